@@ -1,0 +1,34 @@
+"""Typed artifact records and their MCAP layout: the one place that says what each
+artifact contains. Used by ``gen2real/``, ``tasks/`` and ``flows/`` alike."""
+
+from artifacts_schema.errors import (
+    CorruptMcapError,
+    NonFiniteValueError,
+    SchemaError,
+    UnknownArtifactTypeError,
+    UnknownSchemaVersionError,
+)
+from artifacts_schema.manifest import ArtifactRef, FileEntry, Manifest, payload_digest
+from artifacts_schema.mcap_io import McapReader, McapWriter
+from artifacts_schema.registry import KNOWN_VERSIONS, check_version, current_version
+from artifacts_schema.scene import CameraModel, CollisionAssetRecord, SceneRecord
+
+__all__ = [
+    "KNOWN_VERSIONS",
+    "ArtifactRef",
+    "CameraModel",
+    "CollisionAssetRecord",
+    "CorruptMcapError",
+    "FileEntry",
+    "Manifest",
+    "McapReader",
+    "McapWriter",
+    "NonFiniteValueError",
+    "SceneRecord",
+    "SchemaError",
+    "UnknownArtifactTypeError",
+    "UnknownSchemaVersionError",
+    "check_version",
+    "current_version",
+    "payload_digest",
+]

@@ -1,0 +1,12 @@
+# quick: seconds to a few minutes; tests and CI. Sizes and counts only.
+collision:
+  target_faces: 600
+  threshold: 0.1
+  max_convex_hull: 8
+  resolution: 1000
+  mcts_iterations: 60
+scene:
+  settle_seconds: 0.3
+  camera:
+    width: 160
+    height: 120

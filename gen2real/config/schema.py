@@ -1,0 +1,122 @@
+"""Configuration records. Every model forbids unknown keys and is immutable.
+
+Units: metres, seconds, degrees where the field name ends in ``_deg``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class _Config(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+    def canonical_json(self) -> str:
+        """Key-sorted, whitespace-free JSON: the form that enters cache keys."""
+        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+
+    def digest(self) -> str:
+        """SHA-256 of :meth:`canonical_json`."""
+        return hashlib.sha256(self.canonical_json().encode()).hexdigest()
+
+
+Range = tuple[float, float]
+
+
+def _check_range(name: str, r: Range) -> None:
+    if r[0] > r[1]:
+        raise ValueError(f"{name}: lower bound {r[0]} exceeds upper bound {r[1]}")
+
+
+class StoreConfig(_Config):
+    root: str | None = None
+    """fsspec URL of the artifact store; ``None`` means ``<GEN2REAL_HOME>/store``."""
+
+
+class CollisionConfig(_Config):
+    """Convex decomposition of an object mesh (CoACD, Wei et al. 2022)."""
+
+    method: Literal["coacd", "convex_hull"] = "coacd"
+    target_faces: int = Field(1500, ge=100)
+    threshold: float = Field(0.05, gt=0.0, le=1.0)
+    max_convex_hull: int = Field(16, ge=-1)
+    preprocess_mode: Literal["on", "off", "auto"] = "off"
+    resolution: int = Field(2000, ge=100)
+    mcts_iterations: int = Field(150, ge=10)
+    seed: int = 0
+
+
+class TableConfig(_Config):
+    size: tuple[float, float] = (0.8, 0.6)
+    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+    rgba: tuple[float, float, float, float] = (0.55, 0.42, 0.3, 1.0)
+
+
+class ObjectLookConfig(_Config):
+    rgba: tuple[float, float, float, float] = (0.85, 0.85, 0.82, 1.0)
+    density: float = Field(500.0, gt=0.0)
+    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+
+
+class PlacementConfig(_Config):
+    x_range: Range = (-0.06, 0.06)
+    y_range: Range = (-0.06, 0.06)
+    yaw_range_deg: Range = (-180.0, 180.0)
+    drop_height: float = Field(0.002, ge=0.0, le=0.1)
+
+    @model_validator(mode="after")
+    def _ranges(self) -> PlacementConfig:
+        for name in ("x_range", "y_range", "yaw_range_deg"):
+            _check_range(name, getattr(self, name))
+        return self
+
+
+class CameraConfig(_Config):
+    """A pinhole camera looking at ``look_at`` from a spherical offset."""
+
+    width: int = Field(320, ge=16, le=4096)
+    height: int = Field(240, ge=16, le=4096)
+    fovy_deg: float = Field(50.0, gt=1.0, lt=170.0)
+    distance: float = Field(0.45, gt=0.05)
+    elevation_deg: float = Field(45.0, gt=-89.0, lt=89.9)
+    azimuth_deg: float = 180.0
+    look_at: tuple[float, float, float] = (0.0, 0.0, 0.05)
+    znear: float = Field(0.05, gt=0.0)
+    zfar: float = Field(3.0, gt=0.0)
+
+    @model_validator(mode="after")
+    def _clip(self) -> CameraConfig:
+        if self.znear >= self.zfar:
+            raise ValueError(f"znear ({self.znear}) must be below zfar ({self.zfar})")
+        return self
+
+
+class RenderConfig(_Config):
+    shadows: bool = False
+    reflections: bool = False
+    skybox: bool = False
+
+
+class SceneConfig(_Config):
+    """Stage 0: the object on a table and the first RGB-D frame."""
+
+    backend: Literal["mujoco"] = "mujoco"
+    timestep: float = Field(0.002, gt=0.0, le=0.02)
+    settle_seconds: float = Field(0.6, ge=0.0, le=10.0)
+    table: TableConfig = TableConfig()
+    object: ObjectLookConfig = ObjectLookConfig()
+    placement: PlacementConfig = PlacementConfig()
+    camera: CameraConfig = CameraConfig()
+    render: RenderConfig = RenderConfig()
+
+
+class Gen2RealConfig(_Config):
+    """The whole configuration of one per-object run."""
+
+    store: StoreConfig = StoreConfig()
+    collision: CollisionConfig = CollisionConfig()
+    scene: SceneConfig = SceneConfig()

@@ -1,0 +1,31 @@
+"""Errors a user can act on. Each message says what is wrong and what to do."""
+
+
+class Gen2RealError(Exception):
+    """Base class of every error the library raises on purpose."""
+
+
+class ConfigError(Gen2RealError, ValueError):
+    """A configuration file, profile or override is invalid (names the key)."""
+
+
+class UnknownObjectError(Gen2RealError, KeyError):
+    """An object id that no catalogue knows (lists the closest ids)."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class StoreError(Gen2RealError):
+    """The artifact store cannot serve a request."""
+
+
+class ArtifactNotFoundError(StoreError, KeyError):
+    """No artifact with this id (or id prefix) is in the store."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+class IntegrityError(StoreError):
+    """An artifact's payload does not hash to its id, or its manifest is damaged."""

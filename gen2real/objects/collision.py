@@ -1,0 +1,77 @@
+"""Collision geometry by approximate convex decomposition (CoACD, Wei et al., SIGGRAPH 2022).
+
+MuJoCo collides a mesh through its convex hull, so a mug's handle or a banana's curve needs
+several convex parts. The mesh is first decimated with open3d's quadric decimation (CoACD on
+the full 16k-face YCB mesh takes minutes; on ~1.5k faces, seconds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from gen2real.config.schema import CollisionConfig
+
+
+@dataclass(frozen=True)
+class Decomposition:
+    parts: tuple[tuple[np.ndarray, np.ndarray], ...]
+    """``(vertices (V, 3) float64, faces (F, 3) int64)`` per convex part, object frame, metres."""
+    input_faces: int
+    decimated_faces: int
+
+    @property
+    def volume(self) -> float:
+        return float(sum(trimesh.Trimesh(v, f).volume for v, f in self.parts))
+
+
+def decimate(mesh: trimesh.Trimesh, target_faces: int) -> trimesh.Trimesh:
+    """Quadric-error decimation to about ``target_faces`` faces (open3d)."""
+    if len(mesh.faces) <= target_faces:
+        return mesh
+    import open3d as o3d
+
+    o3 = o3d.geometry.TriangleMesh(
+        o3d.utility.Vector3dVector(np.asarray(mesh.vertices, dtype=np.float64)),
+        o3d.utility.Vector3iVector(np.asarray(mesh.faces, dtype=np.int32)),
+    )
+    o3 = o3.simplify_quadric_decimation(target_number_of_triangles=int(target_faces))
+    o3.remove_degenerate_triangles()
+    o3.remove_unreferenced_vertices()
+    return trimesh.Trimesh(np.asarray(o3.vertices), np.asarray(o3.triangles), process=True)
+
+
+def _hull(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    hull = trimesh.convex.convex_hull(vertices)
+    return np.asarray(hull.vertices, dtype=np.float64), np.asarray(hull.faces, dtype=np.int64)
+
+
+def decompose(mesh: trimesh.Trimesh, cfg: CollisionConfig) -> Decomposition:
+    """Convex parts of ``mesh`` per ``cfg`` (``coacd`` or a single ``convex_hull``).
+
+    Each CoACD part is re-hulled with qhull so every part is exactly convex and
+    outward-oriented, as MuJoCo expects.
+    """
+    small = decimate(mesh, cfg.target_faces)
+    if cfg.method == "convex_hull":
+        parts = (_hull(np.asarray(mesh.vertices)),)
+    else:
+        import coacd
+
+        coacd.set_log_level("error")
+        cm = coacd.Mesh(np.asarray(small.vertices, dtype=np.float64), np.asarray(small.faces, dtype=np.int64))
+        raw = coacd.run_coacd(
+            cm,
+            threshold=cfg.threshold,
+            max_convex_hull=cfg.max_convex_hull,
+            preprocess_mode=cfg.preprocess_mode,
+            resolution=cfg.resolution,
+            mcts_iterations=cfg.mcts_iterations,
+            seed=cfg.seed,
+        )
+        parts = tuple(_hull(np.asarray(v)) for v, _ in raw if len(v) >= 4)
+        if not parts:
+            parts = (_hull(np.asarray(mesh.vertices)),)
+    return Decomposition(parts=parts, input_faces=len(mesh.faces), decimated_faces=len(small.faces))

@@ -1,0 +1,118 @@
+"""Stage 0 (scene): place the object on the table at a seeded random pose, let it settle
+under gravity, and render the first RGB-D frame from the configured camera.
+
+The object keeps the upright of its YCB scan (the mesh's z axis up, as it rested on the
+scanner's turntable), gets a random yaw and table position from ``placement``, and is dropped
+``drop_height`` above the table; MuJoCo then settles it on its convex collision parts, so the
+recorded pose is one the simulator itself holds at rest.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from artifacts_schema import CameraModel, SceneRecord
+from gen2real.config.schema import SceneConfig
+from gen2real.geometry.camera import intrinsics_from_fovy, look_at_optical, spherical_eye
+from gen2real.geometry.transforms import from_mujoco_pose, mujoco_quat, transform_points, yaw_transform
+from gen2real.sim.render import OPTICAL_TO_MUJOCO, Camera, SceneRenderer
+from gen2real.sim.scene_model import CAMERA, OBJECT_BODY, ObjectBody, build_table_scene
+
+SCENE_STAGE_VERSION = "1"
+
+
+@dataclass(frozen=True)
+class SceneResult:
+    record: SceneRecord
+    metrics: dict[str, float]
+
+
+def sample_placement(parts, cfg: SceneConfig, seed: int) -> np.ndarray:
+    """``T_world_object`` before settling: random yaw and (x, y), lowest part point at the drop height."""
+    rng = np.random.default_rng(seed)
+    p = cfg.placement
+    yaw = np.deg2rad(rng.uniform(*p.yaw_range_deg))
+    xy = np.array([rng.uniform(*p.x_range), rng.uniform(*p.y_range)])
+    T = yaw_transform(yaw, np.zeros(3))
+    z_min = min(transform_points(T, v)[:, 2].min() for v, _ in parts)
+    T[:3, 3] = [xy[0], xy[1], p.drop_height - z_min]
+    return T
+
+
+def camera_pose(cfg: SceneConfig) -> np.ndarray:
+    """``T_world_camera`` of the optical frame from the spherical camera settings."""
+    c = cfg.camera
+    eye = spherical_eye(np.asarray(c.look_at), c.distance, c.elevation_deg, c.azimuth_deg)
+    return look_at_optical(eye, np.asarray(c.look_at))
+
+
+def make_scene(
+    obj: ObjectBody,
+    cfg: SceneConfig,
+    seed: int,
+    *,
+    object_id: str,
+    object_name: str,
+    collision_asset_id: str,
+    source_mesh_sha256: str,
+) -> SceneResult:
+    """Build, settle and render the scene. Deterministic for a given seed and config."""
+    T_place = sample_placement(obj.parts, cfg, seed)
+    T_world_camera = camera_pose(cfg)
+    T_cam_mj = T_world_camera.copy()
+    T_cam_mj[:3, :3] = T_world_camera[:3, :3] @ OPTICAL_TO_MUJOCO
+    spec = build_table_scene(obj, cfg, T_cam_mj)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    qadr = model.jnt_qposadr[model.body(OBJECT_BODY).jntadr[0]]
+    data.qpos[qadr : qadr + 3] = T_place[:3, 3]
+    data.qpos[qadr + 3 : qadr + 7] = mujoco_quat(T_place[:3, :3])
+    mujoco.mj_forward(model, data)
+    n_steps = int(round(cfg.settle_seconds / cfg.timestep))
+    for _ in range(n_steps):
+        mujoco.mj_step(model, data)
+    dadr = model.jnt_dofadr[model.body(OBJECT_BODY).jntadr[0]]
+    residual_speed = float(np.linalg.norm(data.qvel[dadr : dadr + 3]))
+    pos = data.qpos[qadr : qadr + 3].copy()
+    quat = data.qpos[qadr + 3 : qadr + 7].copy()
+    quat /= np.linalg.norm(quat)
+    T_world_object = from_mujoco_pose(pos, quat)
+    # Render exactly the recorded pose (no residual drift between pose and pixels).
+    data.qpos[qadr : qadr + 3] = pos
+    data.qpos[qadr + 3 : qadr + 7] = quat
+    data.qvel[:] = 0.0
+    mujoco.mj_forward(model, data)
+
+    c = cfg.camera
+    fx, fy, cx, cy = intrinsics_from_fovy(c.width, c.height, c.fovy_deg)
+    with SceneRenderer(model, Camera(CAMERA, c.width, c.height, c.zfar), cfg.render) as r:
+        rgb = r.rgb(data)
+        depth = r.depth(data)
+
+    tilt = np.degrees(np.arccos(np.clip(T_world_object[2, 2] * T_place[2, 2] + 0.0, -1.0, 1.0)))
+    record = SceneRecord(
+        object_id=object_id,
+        object_name=object_name,
+        collision_asset_id=collision_asset_id,
+        source_mesh_sha256=source_mesh_sha256,
+        object_mass=obj.mass,
+        T_world_object=T_world_object,
+        T_world_camera=T_world_camera,
+        camera=CameraModel(c.width, c.height, fx, fy, cx, cy, c.znear, c.zfar),
+        table_height=0.0,
+        table_size=tuple(cfg.table.size),
+        rgb=rgb,
+        depth=depth,
+    )
+    metrics = {
+        "settle_steps": float(n_steps),
+        "settle_residual_speed_mps": residual_speed,
+        "settle_displacement_m": float(np.linalg.norm(T_world_object[:3, 3] - T_place[:3, 3])),
+        "settle_tilt_deg": float(tilt),
+        "valid_depth_fraction": float((depth > 0).mean()),
+        "object_height_m": float(T_world_object[2, 3]),
+    }
+    return SceneResult(record=record, metrics=metrics)
