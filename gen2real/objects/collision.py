@@ -75,3 +75,44 @@ def decompose(mesh: trimesh.Trimesh, cfg: CollisionConfig) -> Decomposition:
         if not parts:
             parts = (_hull(np.asarray(mesh.vertices)),)
     return Decomposition(parts=parts, input_faces=len(mesh.faces), decimated_faces=len(small.faces))
+
+
+COLLISION_STAGE_VERSION = "1"
+
+
+def build_collision_asset(info, cfg: CollisionConfig):
+    """The :class:`~artifacts_schema.CollisionAssetRecord` of a catalogued object, and metrics.
+
+    Mass: the catalogued (measured) mass when known, else ``density`` x the parts' volume is
+    left to the caller; here unknown masses use 500 kg/m^3 over the convex parts.
+    """
+    import time
+
+    from artifacts_schema import CollisionAssetRecord
+
+    mesh = info.load_mesh()
+    t0 = time.perf_counter()
+    dec = decompose(mesh, cfg)
+    seconds = time.perf_counter() - t0
+    hull_volume = float(mesh.convex_hull.volume)
+    mass = info.mass if info.mass is not None else 500.0 * dec.volume
+    record = CollisionAssetRecord(
+        object_id=info.object_id,
+        source=info.source,
+        source_mesh_sha256=info.mesh_sha256,
+        method=cfg.method,
+        mass=float(mass),
+        parts=dec.parts,
+    )
+    metrics = {
+        "parts": len(dec.parts),
+        "input_faces": dec.input_faces,
+        "decimated_faces": dec.decimated_faces,
+        "parts_volume_m3": dec.volume,
+        "hull_volume_m3": hull_volume,
+        "parts_to_hull_volume": dec.volume / hull_volume if hull_volume > 0 else float("nan"),
+        "mass_kg": float(mass),
+        "mass_source": "catalogue" if info.mass is not None else "density",
+        "decompose_seconds": seconds,
+    }
+    return record, metrics

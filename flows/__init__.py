@@ -1,0 +1,1 @@
+"""Prefect flows: DAG wiring, the ``gen2real`` command, deployments and schedules."""

@@ -1,0 +1,97 @@
+"""The per-object flow: image + instruction → ... → evaluation. Today: collision, scene.
+
+Each stage is a cached task; the flow only wires artifact references between them and
+records, per stage, its final state (``Completed``, ``Cached`` or ``Failed``), artifact id
+and wall seconds.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from prefect import flow
+from prefect.runtime import flow_run
+from prefect.states import State
+
+from gen2real.config import load_config
+from gen2real.home import Home
+from gen2real.objects import ObjectCatalog
+from tasks import Runtime, bind
+from tasks.runtime import result_storage
+from tasks.scene import collision_task, scene_task
+
+
+class StageFailedError(RuntimeError):
+    """A stage failed; ``summary`` holds the rows of the stages that ran."""
+
+    def __init__(self, message: str, summary: dict[str, Any]):
+        super().__init__(message)
+        self.summary = summary
+
+
+def _run_stage(name: str, task, rows: list[dict[str, Any]], **kwargs: Any):
+    t0 = time.perf_counter()
+    state: State = task(**kwargs, return_state=True)
+    seconds = time.perf_counter() - t0
+    row = {"name": name, "state": state.name, "artifact_id": None, "seconds": round(seconds, 3)}
+    rows.append(row)
+    if state.is_failed() or state.is_crashed() or state.is_cancelled():
+        row["state"] = "Failed"
+        err = state.result(raise_on_failure=False)
+        row["error"] = f"{type(err).__name__}: {err}" if isinstance(err, BaseException) else str(err)
+        return None
+    ref = state.result()
+    row["artifact_id"] = ref.id
+    if row["state"] not in ("Completed", "Cached"):
+        row["state"] = "Completed"
+    return ref
+
+
+@flow(name="gen2real-object", log_prints=True, validate_parameters=True)
+def object_flow(
+    object_id: str,
+    instruction: str | None = None,
+    profile: str = "default",
+    seed: int = 0,
+    overrides: list[str] | None = None,
+) -> dict[str, Any]:
+    """Run every stage for one object; returns the run summary.
+
+    Args:
+        object_id: a YCB id (``gen2real objects`` lists them).
+        instruction: the grasp instruction (used from the video stage on).
+        profile: ``quick``, ``default`` or ``paper``.
+        seed: the run's seed (scene placement, later the demonstrator and PPO).
+        overrides: dotted-key config overrides, ``["scene.camera.width=640"]``.
+    """
+    t0 = time.perf_counter()
+    cfg = load_config(profile, overrides or [])
+    ObjectCatalog().get(object_id)  # unknown id: a clear error before any stage runs
+    runtime = Runtime.create(Home.from_env(), cfg.store.root)
+    rows: list[dict[str, Any]] = []
+    summary: dict[str, Any] = {
+        "flow_run_id": str(flow_run.get_id()),
+        "object": object_id,
+        "instruction": instruction,
+        "profile": profile,
+        "seed": seed,
+        "store": runtime.store_url,
+        "stages": rows,
+    }
+
+    def finish() -> dict[str, Any]:
+        summary["seconds"] = round(time.perf_counter() - t0, 3)
+        failed = [r for r in rows if r["state"] == "Failed"]
+        if failed:
+            raise StageFailedError(f"stage {failed[0]['name']} failed: {failed[0].get('error')}", summary)
+        return summary
+
+    storage = result_storage(runtime)
+    collision = _run_stage("collision", bind(collision_task, runtime, storage), rows,
+                           object_id=object_id, config=cfg.collision, runtime=runtime)
+    if collision is None:
+        return finish()
+    _run_stage("scene", bind(scene_task, runtime, storage), rows,
+               object_id=object_id, collision=collision, config=cfg.scene, seed=seed, runtime=runtime)
+    return finish()

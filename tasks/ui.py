@@ -1,0 +1,46 @@
+"""What each task shows in the Prefect UI: a link to its artifact and a table of metrics."""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+from prefect.artifacts import create_link_artifact, create_markdown_artifact, create_table_artifact
+
+from gen2real.store import StoredArtifact
+
+
+def artifact_key(*parts: str) -> str:
+    """A Prefect artifact key: lowercase letters, digits and dashes only."""
+    return re.sub(r"[^a-z0-9-]+", "-", "-".join(parts).lower()).strip("-")
+
+
+def _fmt(value: Any) -> Any:
+    if isinstance(value, float):
+        return float(f"{value:.6g}")
+    return value
+
+
+def publish(stage: str, subject: str, artifact: StoredArtifact, summary: str = "") -> None:
+    """Link, metrics table and a short markdown summary for one stored artifact."""
+    m = artifact.manifest
+    key = artifact_key(stage, subject)
+    create_link_artifact(
+        key=key,
+        link=artifact.uri,
+        link_text=f"{m.type} {m.id[:12]}",
+        description=f"{stage} artifact of {subject} (`gen2real inspect {m.id[:12]}`)",
+    )
+    rows = [{"metric": k, "value": _fmt(v)} for k, v in sorted(m.metrics.items())]
+    rows += [{"metric": f"seconds.{k}", "value": _fmt(v)} for k, v in sorted(m.timings.items())]
+    create_table_artifact(key=f"{key}-metrics", table=rows, description=f"{stage} metrics for {subject}")
+    parents = "\n".join(f"- {role}: `{pid[:12]}`" for role, pid in m.parents.items()) or "- none"
+    create_markdown_artifact(
+        key=f"{key}-summary",
+        markdown=(
+            f"### {stage}: {subject}\n\n{summary}\n\n"
+            f"**artifact** `{m.id}` ({m.type} v{m.schema_version}, backend `{m.backend}`)\n\n"
+            f"**files**: {', '.join(f'`{n}`' for n in m.files)}\n\n**parents**\n{parents}\n"
+        ),
+        description=f"{stage} summary for {subject}",
+    )
