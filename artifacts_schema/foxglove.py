@@ -97,9 +97,7 @@ def decode_raw_image(msg: RawImage) -> np.ndarray:
     return arr.reshape(shape).copy()
 
 
-def camera_calibration(
-    K: np.ndarray, width: int, height: int, frame_id: str, t_ns: int
-) -> CameraCalibration:
+def camera_calibration(K: np.ndarray, width: int, height: int, frame_id: str, t_ns: int) -> CameraCalibration:
     """A distortion-free pinhole calibration (``frame_id`` is the optical frame)."""
     K = np.asarray(K, dtype=np.float64)
     P = np.zeros((3, 4))

@@ -20,8 +20,7 @@ def current_version(artifact_type: str) -> int:
 def check_type(artifact_type: str) -> None:
     if artifact_type not in KNOWN_VERSIONS:
         raise UnknownArtifactTypeError(
-            f"artifact type {artifact_type!r} is not known; known types: "
-            f"{', '.join(sorted(KNOWN_VERSIONS))}"
+            f"artifact type {artifact_type!r} is not known; known types: {', '.join(sorted(KNOWN_VERSIONS))}"
         )
 
 

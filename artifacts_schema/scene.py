@@ -103,7 +103,11 @@ class CollisionAssetRecord:
     """``(vertices (V, 3) float64, faces (F, 3) int64)`` per convex part."""
 
     def write_mcap(self, path: Path, provenance: dict[str, Any], config: dict[str, Any]) -> None:
-        prov = {**provenance, "artifact_type": "CollisionAsset", "schema_version": COLLISION_SCHEMA_VERSION}
+        prov = {
+            **provenance,
+            "artifact_type": "CollisionAsset",
+            "schema_version": COLLISION_SCHEMA_VERSION,
+        }
         with McapWriter(path) as w:
             _write_provenance(w, prov, config)
             w.add_json(
@@ -204,7 +208,11 @@ class SceneRecord:
                 0,
             )
             cam = self.camera
-            w.add_protobuf("/camera/calibration", fx.camera_calibration(cam.K, cam.width, cam.height, CAMERA, 0), 0)
+            w.add_protobuf(
+                "/camera/calibration",
+                fx.camera_calibration(cam.K, cam.width, cam.height, CAMERA, 0),
+                0,
+            )
             w.add_protobuf("/camera/rgb", fx.raw_image(self.rgb, CAMERA, 0, "rgb8"), 0)
             w.add_protobuf("/camera/depth", fx.raw_image(self.depth, CAMERA, 0, "32FC1"), 0)
             w.add_protobuf(
@@ -218,7 +226,9 @@ class SceneRecord:
             table_T[2, 3] = self.table_height - 0.01
             cubes = [(table_T, (*self.table_size, 0.02), (0.55, 0.42, 0.3, 1.0))]
             meshes = [(object_stl, self.T_world_object, (0.85, 0.85, 0.82, 1.0))] if object_stl else []
-            w.add_protobuf("/scene/entities", fx.scene_update("scene", WORLD, 0, meshes=meshes, cubes=cubes), 0)
+            w.add_protobuf(
+                "/scene/entities", fx.scene_update("scene", WORLD, 0, meshes=meshes, cubes=cubes), 0
+            )
 
     @classmethod
     def read_mcap(cls, path: Path) -> SceneRecord:

@@ -22,7 +22,9 @@ from rich.console import Console
 from rich.table import Table
 from rich.tree import Tree
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="Gen2Real: grasping from one generated video.")
+app = typer.Typer(
+    add_completion=False, no_args_is_help=True, help="Gen2Real: grasping from one generated video."
+)
 out = Console()
 err = Console(stderr=True)
 
@@ -79,8 +81,12 @@ def run(
     from flows.per_object import StageFailedError, object_flow
 
     state = object_flow(
-        object_id=object_id, instruction=instruction, profile=profile, seed=seed,
-        overrides=overrides, return_state=True,
+        object_id=object_id,
+        instruction=instruction,
+        profile=profile,
+        seed=seed,
+        overrides=overrides,
+        return_state=True,
     )
     result = state.result(raise_on_failure=False)
     if isinstance(result, StageFailedError):
@@ -92,7 +98,9 @@ def run(
     if as_json:
         keys = ("flow_run_id", "object", "stages", "seconds")
         doc = {k: summary.get(k) for k in keys}
-        doc["stages"] = [{k: r.get(k) for k in ("name", "state", "artifact_id", "seconds")} for r in summary["stages"]]
+        doc["stages"] = [
+            {k: r.get(k) for k in ("name", "state", "artifact_id", "seconds")} for r in summary["stages"]
+        ]
         sys.stdout.write(json.dumps(doc) + "\n")
     else:
         _print_summary(summary)
@@ -106,7 +114,12 @@ def _print_summary(summary: dict[str, Any]) -> None:
     colours = {"Completed": "green", "Cached": "cyan", "Failed": "red"}
     for r in summary["stages"]:
         c = colours.get(r["state"], "white")
-        table.add_row(r["name"], f"[{c}]{r['state']}[/]", (r["artifact_id"] or "-")[:16], f"{r['seconds']:.2f}")
+        table.add_row(
+            r["name"],
+            f"[{c}]{r['state']}[/]",
+            (r["artifact_id"] or "-")[:16],
+            f"{r['seconds']:.2f}",
+        )
     out.print(table)
     for r in summary["stages"]:
         if r.get("error"):
@@ -135,7 +148,15 @@ def inspect(
     table = Table(title=f"{m.type} {m.id}", show_header=False)
     table.add_column("field")
     table.add_column("value", overflow="fold")
-    for field in ("type", "schema_version", "stage", "stage_version", "backend", "seed", "created_at"):
+    for field in (
+        "type",
+        "schema_version",
+        "stage",
+        "stage_version",
+        "backend",
+        "seed",
+        "created_at",
+    ):
         table.add_row(field, str(getattr(m, field)))
     table.add_row("uri", art.uri)
     for name, entry in m.files.items():
@@ -152,7 +173,10 @@ def inspect(
             if parent.get("missing"):
                 node.add(f"{role}: [red]{parent['id'][:12]} missing[/]")
             else:
-                grow(node.add(f"{role}: [bold]{parent['type']}[/] {parent['id'][:12]} ({parent['stage']})"), parent)
+                grow(
+                    node.add(f"{role}: [bold]{parent['type']}[/] {parent['id'][:12]} ({parent['stage']})"),
+                    parent,
+                )
 
     grow(tree, lineage)
     out.print(tree)
@@ -171,9 +195,17 @@ def ls_(
             continue
         if type_ and m.type != type_:
             continue
-        rows.append({"id": m.id, "type": m.type, "stage": m.stage, "object": m.provenance.get("object_id"),
-                     "seed": m.seed, "created_at": m.created_at,
-                     "bytes": sum(f.size for f in m.files.values())})
+        rows.append(
+            {
+                "id": m.id,
+                "type": m.type,
+                "stage": m.stage,
+                "object": m.provenance.get("object_id"),
+                "seed": m.seed,
+                "created_at": m.created_at,
+                "bytes": sum(f.size for f in m.files.values()),
+            }
+        )
     rows.sort(key=lambda r: r["created_at"], reverse=True)
     if as_json:
         sys.stdout.write(json.dumps(rows) + "\n")
@@ -182,8 +214,15 @@ def ls_(
     for col in ("id", "type", "stage", "object", "seed", "created", "size"):
         table.add_column(col)
     for r in rows:
-        table.add_row(r["id"][:12], r["type"], r["stage"], str(r["object"]), str(r["seed"]),
-                      r["created_at"][:19], f"{r['bytes'] / 1024:.0f} KiB")
+        table.add_row(
+            r["id"][:12],
+            r["type"],
+            r["stage"],
+            str(r["object"]),
+            str(r["seed"]),
+            r["created_at"][:19],
+            f"{r['bytes'] / 1024:.0f} KiB",
+        )
     out.print(table)
     for artifact_id, exc in damaged:
         err.print(f"[red]damaged[/] {artifact_id[:12]}: {exc}", highlight=False)
@@ -210,7 +249,7 @@ def bench(
 ) -> None:
     """Print benchmark figures (cached flow vs no-op flow, MCAP throughput)."""
     _prepare_env(quiet=True)
-    from gen2real.bench import run_benchmarks
+    from flows.bench import run_benchmarks
 
     run_benchmarks(profile=profile, object_id=object_id, repeats=repeats, console=out)
 

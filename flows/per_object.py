@@ -88,10 +88,24 @@ def object_flow(
         return summary
 
     storage = result_storage(runtime)
-    collision = _run_stage("collision", bind(collision_task, runtime, storage), rows,
-                           object_id=object_id, config=cfg.collision, runtime=runtime)
+    collision = _run_stage(
+        "collision",
+        bind(collision_task, runtime, storage),
+        rows,
+        object_id=object_id,
+        config=cfg.collision,
+        runtime=runtime,
+    )
     if collision is None:
         return finish()
-    _run_stage("scene", bind(scene_task, runtime, storage), rows,
-               object_id=object_id, collision=collision, config=cfg.scene, seed=seed, runtime=runtime)
+    _run_stage(
+        "scene",
+        bind(scene_task, runtime, storage),
+        rows,
+        object_id=object_id,
+        collision=collision,
+        config=cfg.scene,
+        seed=seed,
+        runtime=runtime,
+    )
     return finish()

@@ -118,29 +118,58 @@ class StageCachePolicy(CachePolicy):
                 ref = ArtifactRef.model_validate(ref)
             intact = isinstance(ref, ArtifactRef) and runtime.store().is_intact(ref.id)
         except Exception as exc:  # an unreadable record is as good as none
-            logger.warning("cache record %s for stage %s is unreadable (%s); recomputing", key[:12], self.stage, exc)
+            logger.warning(
+                "cache record %s for stage %s is unreadable (%s); recomputing",
+                key[:12],
+                self.stage,
+                exc,
+            )
             intact = False
             ref = None
         if not intact:
             what = ref.id[:12] if isinstance(ref, ArtifactRef) else "?"
             logger.warning(
-                "stage %s: cached artifact %s is missing or fails its hash check; recomputing", self.stage, what
+                "stage %s: cached artifact %s is missing or fails its hash check; recomputing",
+                self.stage,
+                what,
             )
             record_path.unlink(missing_ok=True)
 
 
 class StaleAwareLockManager(FileSystemLockManager):
-    """Prefect's file lock manager, plus: a lock whose holder process on this host is dead
-    (a run killed with ``kill -9``) is stale and is removed instead of waited on forever."""
+    """Prefect's file lock manager, plus: a lock whose holding process on this host is dead
+    (a run killed with ``kill -9``) is stale and is removed instead of waited on forever.
+
+    Prefect names a lock's holder by task-run id, so the lock file also records the
+    holder's host and pid (written atomically next to Prefect's fields).
+    """
 
     def __init__(self, lock_files_directory: Path) -> None:
         super().__init__(Path(lock_files_directory))
 
+    def acquire_lock(
+        self,
+        key: str,
+        holder: str,
+        acquire_timeout: float | None = None,
+        hold_timeout: float | None = None,
+    ) -> bool:
+        acquired = super().acquire_lock(key, holder, acquire_timeout, hold_timeout)
+        if acquired:
+            path = self._lock_path_for_key(key)
+            info = json.loads(path.read_bytes())
+            info.update(host=socket.gethostname(), pid=os.getpid())
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(json.dumps(info))
+            os.replace(tmp, path)
+            self._locks.pop(key, None)
+        return acquired
+
     def is_locked(self, key: str, use_cache: bool = False) -> bool:
+        path = self._lock_path_for_key(key)
         try:
             locked = super().is_locked(key, use_cache=use_cache)
         except ValueError:  # a lock file cut off between create and write (killed holder)
-            path = self._lock_path_for_key(key)
             try:
                 age = time.time() - path.stat().st_mtime
             except FileNotFoundError:
@@ -152,17 +181,16 @@ class StaleAwareLockManager(FileSystemLockManager):
             return True
         if not locked:
             return False
-        info = self._get_lock_info(key, use_cache=False)
-        if info is None:
+        try:
+            info = json.loads(path.read_bytes())
+        except (OSError, ValueError):
+            return True
+        pid, host = info.get("pid"), info.get("host")
+        if isinstance(pid, int) and host == socket.gethostname() and not _alive(pid):
+            logger.warning("removing stale cache lock %s of dead process %d", key[:12], pid)
+            path.unlink(missing_ok=True)
+            self._locks.pop(key, None)
             return False
-        parts = str(info.get("holder", "")).split(":")
-        if len(parts) >= 2 and parts[0] == socket.gethostname() and parts[1].isdigit():
-            pid = int(parts[1])
-            if not _alive(pid):
-                logger.warning("removing stale cache lock %s of dead process %d", key[:12], pid)
-                Path(info["path"]).unlink(missing_ok=True)
-                self._locks.pop(key, None)
-                return False
         return True
 
 

@@ -33,7 +33,8 @@ def collision_task(object_id: str, config: CollisionConfig, runtime: Runtime) ->
     t0 = time.perf_counter()
     info = ObjectCatalog().get(object_id)
     progress = create_progress_artifact(
-        progress=0.0, key=artifact_key("collision", object_id, "progress"),
+        progress=0.0,
+        key=artifact_key("collision", object_id, "progress"),
         description=f"convex decomposition of {object_id}",
     )
     record, metrics = build_collision_asset(info, config)
@@ -79,9 +80,13 @@ def scene_task(
     mesh = info.load_mesh()
     body = ObjectBody(visual=(mesh.vertices, mesh.faces), parts=asset.parts, mass=asset.mass)
     result = make_scene(
-        body, config, seed,
-        object_id=object_id, object_name=info.name,
-        collision_asset_id=collision.id, source_mesh_sha256=info.mesh_sha256,
+        body,
+        config,
+        seed,
+        object_id=object_id,
+        object_name=info.name,
+        collision_asset_id=collision.id,
+        source_mesh_sha256=info.mesh_sha256,
     )
     t_compute = time.perf_counter() - t0
     with ArtifactDraft(
@@ -97,9 +102,16 @@ def scene_task(
         provenance={"gen2real": __version__, "object_id": object_id},
     ) as draft:
         stl = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(file_type="stl")
-        result.record.write_mcap(draft.path("scene.mcap"), draft.provenance_fields(), draft.config, object_stl=stl)
+        result.record.write_mcap(
+            draft.path("scene.mcap"), draft.provenance_fields(), draft.config, object_stl=stl
+        )
         save_rgbd_preview(result.record.rgb, result.record.depth, draft.path("preview.png"))
         draft.timings.update(compute=t_compute, total=time.perf_counter() - t0)
         stored = store.put(draft)
-    publish("scene", object_id, stored, f"{info.name} at seed {seed}: `preview.png` shows RGB and depth.")
+    publish(
+        "scene",
+        object_id,
+        stored,
+        f"{info.name} at seed {seed}: `preview.png` shows RGB and depth.",
+    )
     return stored.ref

@@ -22,7 +22,15 @@ def _fmt(value: Any) -> Any:
 
 
 def publish(stage: str, subject: str, artifact: StoredArtifact, summary: str = "") -> None:
-    """Link, metrics table and a short markdown summary for one stored artifact."""
+    """Link, metrics table and a short markdown summary for one stored artifact.
+
+    Outside a flow or task run (a task's logic called through ``task.fn``) there is no run
+    to attach them to, and nothing is published.
+    """
+    from prefect.context import FlowRunContext, TaskRunContext
+
+    if FlowRunContext.get() is None and TaskRunContext.get() is None:
+        return
     m = artifact.manifest
     key = artifact_key(stage, subject)
     create_link_artifact(

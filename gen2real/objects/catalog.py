@@ -81,7 +81,9 @@ class ObjectCatalog:
         query = object_id.strip().lower()
         by_name = {i.split("_", 1)[-1]: i for i in self.ids}
         hits = difflib.get_close_matches(query, self.ids, n=n, cutoff=0.4)
-        hits += [by_name[k] for k in difflib.get_close_matches(query.split("_", 1)[-1], by_name, n=n, cutoff=0.4)]
+        hits += [
+            by_name[k] for k in difflib.get_close_matches(query.split("_", 1)[-1], by_name, n=n, cutoff=0.4)
+        ]
         hits += [i for i in self.ids if query and query.split("_", 1)[-1] in i]
         return list(dict.fromkeys(hits))[:n]
 

@@ -17,7 +17,12 @@ import numpy as np
 from artifacts_schema import CameraModel, SceneRecord
 from gen2real.config.schema import SceneConfig
 from gen2real.geometry.camera import intrinsics_from_fovy, look_at_optical, spherical_eye
-from gen2real.geometry.transforms import from_mujoco_pose, mujoco_quat, transform_points, yaw_transform
+from gen2real.geometry.transforms import (
+    from_mujoco_pose,
+    mujoco_quat,
+    transform_points,
+    yaw_transform,
+)
 from gen2real.sim.render import OPTICAL_TO_MUJOCO, Camera, SceneRenderer
 from gen2real.sim.scene_model import CAMERA, OBJECT_BODY, ObjectBody, build_table_scene
 
@@ -71,7 +76,7 @@ def make_scene(
     data.qpos[qadr : qadr + 3] = T_place[:3, 3]
     data.qpos[qadr + 3 : qadr + 7] = mujoco_quat(T_place[:3, :3])
     mujoco.mj_forward(model, data)
-    n_steps = int(round(cfg.settle_seconds / cfg.timestep))
+    n_steps = round(cfg.settle_seconds / cfg.timestep)
     for _ in range(n_steps):
         mujoco.mj_step(model, data)
     dadr = model.jnt_dofadr[model.body(OBJECT_BODY).jntadr[0]]

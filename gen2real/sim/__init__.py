@@ -7,7 +7,7 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from gen2real.sim.render import Camera, SceneRenderer  # noqa: E402
-from gen2real.sim.scene_model import ObjectBody, build_table_scene  # noqa: E402
+from gen2real.sim.render import Camera, SceneRenderer
+from gen2real.sim.scene_model import ObjectBody, build_table_scene
 
 __all__ = ["Camera", "ObjectBody", "SceneRenderer", "build_table_scene"]

@@ -35,12 +35,13 @@ class ObjectBody:
         volume = max(float(merged.volume), 1e-9)
         merged.density = self.mass / volume
         com = np.asarray(merged.center_mass)
-        I = np.asarray(merged.moment_inertia)  # about the centre of mass, object axes
+        inertia = np.asarray(merged.moment_inertia)  # about the centre of mass, object axes
         # guard against tiny negative eigenvalues from overlapping parts
-        w, V = np.linalg.eigh(0.5 * (I + I.T))
+        w, V = np.linalg.eigh(0.5 * (inertia + inertia.T))
         floor = 1e-7 * max(self.mass, 1e-3)
-        I = (V * np.maximum(w, floor)) @ V.T
-        return com, np.array([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])
+        inertia = (V * np.maximum(w, floor)) @ V.T
+        i = inertia
+        return com, np.array([i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]])
 
 
 def _add_mesh(spec: mujoco.MjSpec, name: str, vertices: np.ndarray, faces: np.ndarray) -> None:
@@ -87,8 +88,15 @@ def build_table_scene(
         friction=list(cfg.table.friction),
     )
     # A floor far below so the depth image has a background even past the table edge.
-    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.1], pos=[0, 0, -0.75],
-                   rgba=[0.35, 0.36, 0.38, 1.0], contype=0, conaffinity=0)
+    world.add_geom(
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[3, 3, 0.1],
+        pos=[0, 0, -0.75],
+        rgba=[0.35, 0.36, 0.38, 1.0],
+        contype=0,
+        conaffinity=0,
+    )
 
     body = world.add_body(name=OBJECT_BODY)
     body.add_freejoint(name="object_free")

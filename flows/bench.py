@@ -1,0 +1,122 @@
+"""``gen2real bench``: figures measured side by side in one process.
+
+* A fully cached rerun of the per-object flow against an empty flow with the same number
+  of no-op tasks (the ratio is the price of content-keyed caching and artifact checks).
+* MCAP write and read throughput (MB/s of payload) for RGB + depth frames and JSON arrays.
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from prefect import flow, task
+from prefect.cache_policies import NO_CACHE
+from rich.console import Console
+from rich.table import Table
+
+from artifacts_schema import McapReader, McapWriter
+from artifacts_schema import foxglove as fx
+from artifacts_schema.mcap_io import encode_ndarray
+
+
+@task(cache_policy=NO_CACHE, persist_result=False)
+def _noop(i: int) -> int:
+    return i
+
+
+@flow(name="gen2real-bench-noop")
+def _noop_flow(n: int) -> int:
+    return sum(_noop(i) for i in range(n))
+
+
+def _time(fn, repeats: int) -> list[float]:
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def bench_flow(profile: str, object_id: str, repeats: int) -> dict[str, float]:
+    from flows.per_object import object_flow
+
+    first = object_flow(object_id=object_id, profile=profile)  # computes or hits the cache
+    n_tasks = len(first["stages"])
+
+    def cached() -> None:
+        summary = object_flow(object_id=object_id, profile=profile)
+        states = {s["state"] for s in summary["stages"]}
+        if states != {"Cached"}:
+            raise RuntimeError(f"benchmark rerun was not fully cached: {summary['stages']}")
+
+    _noop_flow(n_tasks)  # warm
+    t_cached = statistics.median(_time(cached, repeats))
+    t_noop = statistics.median(_time(lambda: _noop_flow(n_tasks), repeats))
+    return {"tasks": n_tasks, "cached_s": t_cached, "noop_s": t_noop, "ratio": t_cached / t_noop}
+
+
+def bench_mcap(frames: int = 60, width: int = 320, height: int = 240, repeats: int = 3) -> dict[str, float]:
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, size=(frames, height, width, 3), dtype=np.uint8)
+    rgb[:, : height // 2] //= 16  # partly compressible, like a real image
+    depth = rng.uniform(0.3, 1.5, size=(frames, height, width)).astype(np.float32)
+    arrays = rng.standard_normal((frames, 21, 3))
+    payload = rgb.nbytes + depth.nbytes + arrays.nbytes
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.mcap"
+
+        def write() -> None:
+            with McapWriter(path) as w:
+                for i in range(frames):
+                    t = i * 33_333_333
+                    w.add_protobuf("/camera/rgb", fx.raw_image(rgb[i], "camera", t, "rgb8"), t)
+                    w.add_protobuf("/camera/depth", fx.raw_image(depth[i], "camera", t, "32FC1"), t)
+                    w.add_json(
+                        "/hand/keypoints",
+                        "gen2real.NDArray",
+                        encode_ndarray("keypoints", arrays[i]),
+                        t,
+                    )
+
+        def read() -> None:
+            with McapReader(path) as r:
+                for m in r.messages():
+                    if m.schema == "foxglove.RawImage":
+                        fx.decode_raw_image(m.value)
+
+        t_w = statistics.median(_time(write, repeats))
+        size = path.stat().st_size
+        t_r = statistics.median(_time(read, repeats))
+    mb = payload / 1e6
+    return {"payload_mb": mb, "file_mb": size / 1e6, "write_mbps": mb / t_w, "read_mbps": mb / t_r}
+
+
+def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console | None = None) -> dict:
+    console = console or Console()
+    console.print(
+        f"[bold]gen2real bench[/] · flow profile {profile} · object {object_id} · {repeats} repeats (median)"
+    )
+    f = bench_flow(profile, object_id, repeats)
+    t = Table(title="cached flow vs no-op flow")
+    for c in ("tasks", "cached rerun s", "no-op flow s", "ratio"):
+        t.add_column(c, justify="right")
+    t.add_row(str(f["tasks"]), f"{f['cached_s']:.3f}", f"{f['noop_s']:.3f}", f"{f['ratio']:.2f}x")
+    console.print(t)
+    m = bench_mcap(repeats=repeats)
+    t = Table(title="MCAP throughput (zstd chunks, CRCs on)")
+    for c in ("payload MB", "file MB", "write MB/s", "read MB/s", "read/write"):
+        t.add_column(c, justify="right")
+    t.add_row(
+        f"{m['payload_mb']:.1f}",
+        f"{m['file_mb']:.1f}",
+        f"{m['write_mbps']:.0f}",
+        f"{m['read_mbps']:.0f}",
+        f"{m['read_mbps'] / m['write_mbps']:.2f}x",
+    )
+    console.print(t)
+    return {"flow": f, "mcap": m}

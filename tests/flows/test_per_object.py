@@ -1,0 +1,149 @@
+"""The per-object flow under one Prefect test server: Completed → Cached, reruns, repairs."""
+
+import shutil
+import threading
+from pathlib import Path
+
+import pytest
+
+from artifacts_schema import CollisionAssetRecord, SceneRecord
+from gen2real.errors import UnknownObjectError
+from gen2real.store import ArtifactStore
+
+FAST = ["collision.method=convex_hull"]  # a real, fast decomposition setting
+
+
+def _run(**kw):
+    from flows.per_object import object_flow
+
+    kw.setdefault("object_id", "025_mug")
+    kw.setdefault("profile", "quick")
+    kw.setdefault("overrides", FAST)
+    return object_flow(**kw)
+
+
+def _states(summary):
+    return {s["name"]: s["state"] for s in summary["stages"]}
+
+
+def _ids(summary):
+    return {s["name"]: s["artifact_id"] for s in summary["stages"]}
+
+
+def test_completed_then_cached(prefect_harness, home):
+    first = _run()
+    assert _states(first) == {"collision": "Completed", "scene": "Completed"}
+    second = _run()
+    assert _states(second) == {"collision": "Cached", "scene": "Cached"}
+    assert _ids(first) == _ids(second)
+    assert first["flow_run_id"] != second["flow_run_id"]
+    store = ArtifactStore(home.store)
+    scene = store.get(_ids(first)["scene"])
+    assert scene.manifest.parents == {"collision": _ids(first)["collision"]}
+    rec = SceneRecord.read_mcap(scene.path("scene.mcap"))
+    assert rec.object_id == "025_mug" and rec.collision_asset_id == _ids(first)["collision"]
+
+
+def test_changed_scene_setting_reruns_only_the_scene(prefect_harness, home):
+    base = _run()
+    changed = _run(overrides=[*FAST, "scene.camera.elevation_deg=30"])
+    assert _states(changed) == {"collision": "Cached", "scene": "Completed"}
+    assert _ids(changed)["scene"] != _ids(base)["scene"]
+    seeded = _run(seed=5)
+    assert _states(seeded) == {"collision": "Cached", "scene": "Completed"}
+
+
+def test_changed_collision_setting_reruns_both(prefect_harness, home):
+    base = _run()
+    changed = _run(overrides=["collision.method=coacd", "collision.max_convex_hull=4"])
+    assert _states(changed) == {"collision": "Completed", "scene": "Completed"}
+    assert _ids(changed)["collision"] != _ids(base)["collision"]
+
+
+@pytest.mark.parametrize("damage", ["delete", "tamper", "cache_record"])
+def test_damaged_artifact_or_record_is_recomputed(prefect_harness, home, damage):
+    first = _run()
+    store = ArtifactStore(home.store)
+    scene_id = _ids(first)["scene"]
+    folder = Path(store.get(scene_id).path("scene.mcap")).parent
+    if damage == "delete":
+        shutil.rmtree(folder)
+    elif damage == "tamper":
+        data = bytearray((folder / "scene.mcap").read_bytes())
+        data[len(data) // 2] ^= 0x01
+        (folder / "scene.mcap").write_bytes(bytes(data))
+    else:
+        for record in home.results.iterdir():
+            record.write_text("{garbage")
+    again = _run()
+    if damage == "cache_record":
+        assert _states(again) == {"collision": "Completed", "scene": "Completed"}
+    else:
+        assert _states(again) == {"collision": "Cached", "scene": "Completed"}
+    assert _ids(again)["scene"] == scene_id  # deterministic: the same content, the same id
+    assert store.is_intact(scene_id)
+    if damage == "tamper":  # the damaged copy is kept aside, not lost
+        assert len(list((home.store / ".quarantine").iterdir())) == 1
+    assert _states(_run()) == {"collision": "Cached", "scene": "Cached"}
+
+
+def test_unknown_object_fails_before_any_stage(prefect_harness, home):
+    with pytest.raises(UnknownObjectError, match="closest: 025_mug"):
+        _run(object_id="025_mugg")
+    assert not any(home.store.glob("??/*"))
+
+
+def test_two_runs_of_the_same_key_compute_once(prefect_harness, home):
+    out: list = [None, None]
+
+    def go(i):
+        out[i] = _run(overrides=["collision.max_convex_hull=6"])
+
+    threads = [threading.Thread(target=go, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=300)
+    states = sorted(_states(o)["collision"] for o in out)
+    assert states == ["Cached", "Completed"]
+    assert _ids(out[0]) == _ids(out[1])
+
+
+def test_task_logic_through_fn(prefect_harness, home, quick_config):
+    from tasks.runtime import Runtime
+    from tasks.scene import collision_task, scene_task
+
+    runtime = Runtime.create(home)
+    cfg = quick_config.model_copy(
+        update={"collision": quick_config.collision.model_copy(update={"method": "convex_hull"})}
+    )
+    ref = collision_task.fn(object_id="011_banana", config=cfg.collision, runtime=runtime)
+    store = runtime.store()
+    asset = CollisionAssetRecord.read_mcap(store.get(ref.id).path("collision.mcap"))
+    assert asset.object_id == "011_banana" and len(asset.parts) == 1 and asset.mass == 0.066
+    scene_ref = scene_task.fn(
+        object_id="011_banana", collision=ref, config=cfg.scene, seed=2, runtime=runtime
+    )
+    scene = store.get(scene_ref.id)
+    assert set(scene.manifest.files) == {"scene.mcap", "preview.png"}
+    assert scene.manifest.metrics["valid_depth_fraction"] > 0.5
+
+
+def test_each_task_publishes_a_link_and_a_metrics_table(prefect_harness, home):
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import ArtifactFilter, ArtifactFilterKey
+
+    summary = _run(object_id="005_tomato_soup_can")
+    with get_client(sync_client=True) as client:
+        for key, kind in [
+            ("scene-005-tomato-soup-can", "markdown"),
+            ("scene-005-tomato-soup-can-metrics", "table"),
+            ("collision-005-tomato-soup-can-metrics", "table"),
+        ]:
+            arts = client.read_artifacts(artifact_filter=ArtifactFilter(key=ArtifactFilterKey(any_=[key])))
+            assert arts and arts[0].type == kind, key
+        link = client.read_artifacts(
+            artifact_filter=ArtifactFilter(key=ArtifactFilterKey(any_=["scene-005-tomato-soup-can"]))
+        )
+    assert any(a.type == "markdown" for a in link)
+    assert _ids(summary)["scene"]

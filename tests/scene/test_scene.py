@@ -1,0 +1,97 @@
+"""Stage 0 library: camera geometry round trips, seeded placement, every YCB object."""
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial import cKDTree
+
+from gen2real.config import load_config
+from gen2real.geometry import backproject, transform_points
+from gen2real.objects.collision import build_collision_asset
+from gen2real.scene import make_scene
+from gen2real.sim import ObjectBody
+
+
+def _scene(catalog, record, cfg, seed, object_id="025_mug"):
+    info = catalog.get(object_id)
+    mesh = info.load_mesh()
+    body = ObjectBody((mesh.vertices, mesh.faces), record.parts, record.mass)
+    res = make_scene(
+        body,
+        cfg.scene,
+        seed,
+        object_id=object_id,
+        object_name=info.name,
+        collision_asset_id="0" * 64,
+        source_mesh_sha256=info.mesh_sha256,
+    )
+    return res, mesh
+
+
+def test_depth_back_projects_onto_the_posed_mesh_and_the_table(catalog, mug_collision, quick_config):
+    """pose → pixels → points → same surface: intrinsics, extrinsics and depth agree."""
+    res, mesh = _scene(catalog, mug_collision[0], quick_config, seed=3)
+    rec = res.record
+    pts = transform_points(rec.T_world_camera, backproject(rec.depth, rec.camera.K))
+    on_table = np.abs(pts[:, 0]) < 0.3
+    table = pts[on_table & (pts[:, 2] < 0.001) & (pts[:, 2] > -0.01)]
+    assert len(table) > 1000 and np.abs(table[:, 2]).max() < 5e-4  # the table top is z = 0
+    posed = mesh.copy().apply_transform(rec.T_world_object)
+    above = pts[on_table & (pts[:, 2] > 0.004)]
+    surface, _ = trimesh.sample.sample_surface(posed, 100_000, seed=0)
+    dist, _ = cKDTree(surface).query(above)
+    assert len(above) > 50
+    assert np.median(dist) < 1e-3 and np.percentile(dist, 95) < 2.5e-3
+
+
+def test_object_is_seen_where_its_pose_says(catalog, mug_collision, quick_config):
+    res, _ = _scene(catalog, mug_collision[0], quick_config, seed=0)
+    rec = res.record
+    centre = rec.T_world_object[:3, 3] + [0, 0, 0.04]
+    c = np.linalg.inv(rec.T_world_camera) @ np.append(centre, 1.0)
+    u, v = (rec.camera.K @ (c[:3] / c[2]))[:2]
+    assert 0 <= u < rec.camera.width and 0 <= v < rec.camera.height
+    # the object is nearer the camera than the table behind it at that pixel
+    assert 0 < rec.depth[round(v), round(u)] < c[2] + 0.06
+
+
+def test_placement_is_seeded_and_within_range(catalog, mug_collision, quick_config):
+    a, _ = _scene(catalog, mug_collision[0], quick_config, seed=7)
+    b, _ = _scene(catalog, mug_collision[0], quick_config, seed=7)
+    c, _ = _scene(catalog, mug_collision[0], quick_config, seed=8)
+    assert np.array_equal(a.record.T_world_object, b.record.T_world_object)
+    assert np.array_equal(a.record.rgb, b.record.rgb)
+    assert not np.allclose(a.record.T_world_object, c.record.T_world_object)
+    p = quick_config.scene.placement
+    for r in (a, c):
+        x, y = r.record.T_world_object[:2, 3]
+        assert p.x_range[0] - 0.01 < x < p.x_range[1] + 0.01 and p.y_range[0] - 0.01 < y < p.y_range[1] + 0.01
+        assert r.metrics["settle_tilt_deg"] < 3.0  # the mug rests upright
+
+
+def test_camera_settings_change_the_image(catalog, mug_collision):
+    cfg = load_config("quick", ["scene.camera.width=96", "scene.camera.height=72"])
+    res, _ = _scene(catalog, mug_collision[0], cfg, seed=0)
+    assert res.record.rgb.shape == (72, 96, 3) and res.record.depth.shape == (72, 96)
+    assert res.record.camera.cx == 47.5
+
+
+def _all_ids():
+    from gen2real.objects import ObjectCatalog
+
+    return ObjectCatalog().ids
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("object_id", _all_ids())
+def test_every_ycb_object_gets_a_scene(catalog, object_id):
+    """Any YCB id, not only the paper's six: it rests on the table and is seen in depth."""
+    cfg = load_config("quick", ["collision.method=convex_hull"])
+    record, _ = build_collision_asset(catalog.get(object_id), cfg.collision)
+    res, mesh = _scene(catalog, record, cfg, seed=1, object_id=object_id)
+    rec = res.record
+    lowest = transform_points(rec.T_world_object, np.asarray(mesh.convex_hull.vertices))[:, 2].min()
+    assert -0.003 < lowest < 0.004, f"{object_id} is not resting on the table (lowest point {lowest:.4f} m)"
+    pts = transform_points(rec.T_world_camera, backproject(rec.depth, rec.camera.K))
+    assert (pts[:, 2] > 0.004).sum() > 10, f"{object_id} is not visible in the depth image"
+    assert rec.rgb.std() > 1.0
