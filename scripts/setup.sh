@@ -29,7 +29,10 @@ stamp=.venv/.gen2real-install-stamp
 want="$(sha256sum pyproject.toml | cut -d' ' -f1)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     echo "[setup] installing the project into .venv (first time: a few minutes)"
-    .venv/bin/pip install -q -e ".[dev]"
+    # (pip warns about this machine's extra package indexes on every line: keep the log readable)
+    .venv/bin/pip install -q -e ".[dev]" 2>&1 | grep -v "^WARNING: Location" || true
+    .venv/bin/python -c "import gen2real, prefect, mujoco, open3d, torch" \
+        || { echo "[setup] the install is broken"; exit 1; }
     echo "$want" > "$stamp"
 else
     echo "[setup] .venv is up to date"

@@ -6,7 +6,6 @@ import time
 
 import trimesh
 from prefect import task
-from prefect.artifacts import create_progress_artifact, update_progress_artifact
 
 from artifacts_schema import ArtifactRef, CollisionAssetRecord, current_version
 from gen2real import __version__
@@ -18,9 +17,9 @@ from gen2real.scene import SCENE_STAGE_VERSION, make_scene
 from gen2real.scene.preview import save_rgbd_preview
 from gen2real.sim import ObjectBody
 from gen2real.store import ArtifactDraft
-from tasks.caching import StageCachePolicy
+from tasks.caching import StageCachePolicy, stage_cache_key
 from tasks.runtime import Runtime
-from tasks.ui import artifact_key, publish
+from tasks.ui import Progress, artifact_key, publish
 
 
 @task(
@@ -32,13 +31,11 @@ def collision_task(object_id: str, config: CollisionConfig, runtime: Runtime) ->
     """Convex decomposition of ``object_id``'s YCB mesh, stored as a CollisionAsset."""
     t0 = time.perf_counter()
     info = ObjectCatalog().get(object_id)
-    progress = create_progress_artifact(
-        progress=0.0,
-        key=artifact_key("collision", object_id, "progress"),
-        description=f"convex decomposition of {object_id}",
+    progress = Progress(
+        artifact_key("collision", object_id, "progress"), f"convex decomposition of {object_id}"
     )
     record, metrics = build_collision_asset(info, config)
-    update_progress_artifact(progress, progress=90.0)
+    progress.update(90.0)
     with ArtifactDraft(
         type="CollisionAsset",
         schema_version=current_version("CollisionAsset"),
@@ -47,13 +44,16 @@ def collision_task(object_id: str, config: CollisionConfig, runtime: Runtime) ->
         backend=config.method,
         config=config.model_dump(mode="json"),
         seed=config.seed,
+        cache_key=stage_cache_key(
+            "collision", COLLISION_STAGE_VERSION, {"object_id": object_id, "config": config}
+        ),
         metrics=metrics,
         provenance={"gen2real": __version__, "object_id": object_id},
     ) as draft:
         record.write_mcap(draft.path("collision.mcap"), draft.provenance_fields(), draft.config)
         draft.timings["total"] = time.perf_counter() - t0
         stored = runtime.store().put(draft)
-    update_progress_artifact(progress, progress=100.0)
+    progress.update(100.0)
     publish("collision", object_id, stored, f"{metrics['parts']} convex parts ({config.method}).")
     return stored.ref
 
@@ -98,6 +98,11 @@ def scene_task(
         config=config.model_dump(mode="json"),
         parents={"collision": collision.id},
         seed=seed,
+        cache_key=stage_cache_key(
+            "scene",
+            SCENE_STAGE_VERSION,
+            {"object_id": object_id, "collision": collision, "config": config, "seed": seed},
+        ),
         metrics=result.metrics,
         provenance={"gen2real": __version__, "object_id": object_id},
     ) as draft:

@@ -21,15 +21,36 @@ def _fmt(value: Any) -> Any:
     return value
 
 
+def _in_run() -> bool:
+    from prefect.context import FlowRunContext, TaskRunContext
+
+    return FlowRunContext.get() is not None or TaskRunContext.get() is not None
+
+
+class Progress:
+    """A Prefect progress artifact (0-100 %) for a long stage; silent outside a run."""
+
+    def __init__(self, key: str, description: str):
+        from prefect.artifacts import create_progress_artifact
+
+        self._id = None
+        if _in_run():
+            self._id = create_progress_artifact(progress=0.0, key=key, description=description)
+
+    def update(self, percent: float) -> None:
+        from prefect.artifacts import update_progress_artifact
+
+        if self._id is not None:
+            update_progress_artifact(self._id, progress=float(min(max(percent, 0.0), 100.0)))
+
+
 def publish(stage: str, subject: str, artifact: StoredArtifact, summary: str = "") -> None:
     """Link, metrics table and a short markdown summary for one stored artifact.
 
     Outside a flow or task run (a task's logic called through ``task.fn``) there is no run
     to attach them to, and nothing is published.
     """
-    from prefect.context import FlowRunContext, TaskRunContext
-
-    if FlowRunContext.get() is None and TaskRunContext.get() is None:
+    if not _in_run():
         return
     m = artifact.manifest
     key = artifact_key(stage, subject)

@@ -14,7 +14,7 @@ def depth_colormap(depth: np.ndarray) -> np.ndarray:
     valid = depth > 0
     out = np.zeros((*depth.shape, 3), dtype=np.uint8)
     if valid.any():
-        lo, hi = np.percentile(depth[valid], [1, 99])
+        lo, hi = np.percentile(depth[valid], [1, 70])  # the near scene, not the far floor
         norm = np.clip((depth - lo) / max(hi - lo, 1e-6), 0, 1)
         rgb = colormaps["turbo"](1.0 - norm)[..., :3]
         out[valid] = (rgb[valid] * 255).astype(np.uint8)

@@ -40,6 +40,7 @@ def test_completed_then_cached(prefect_harness, home):
     store = ArtifactStore(home.store)
     scene = store.get(_ids(first)["scene"])
     assert scene.manifest.parents == {"collision": _ids(first)["collision"]}
+    assert (home.results / scene.manifest.cache_key).exists()  # the key Prefect cached under
     rec = SceneRecord.read_mcap(scene.path("scene.mcap"))
     assert rec.object_id == "025_mug" and rec.collision_asset_id == _ids(first)["collision"]
 
