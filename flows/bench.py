@@ -54,10 +54,23 @@ def bench_flow(profile: str, object_id: str, repeats: int) -> dict[str, float]:
         if states != {"Cached"}:
             raise RuntimeError(f"benchmark rerun was not fully cached: {summary['stages']}")
 
-    _noop_flow(n_tasks)  # warm
-    t_cached = statistics.median(_time(cached, repeats))
-    t_noop = statistics.median(_time(lambda: _noop_flow(n_tasks), repeats))
-    return {"tasks": n_tasks, "cached_s": t_cached, "noop_s": t_noop, "ratio": t_cached / t_noop}
+    for _ in range(2):  # warm both paths, then alternate so background server work hits both alike
+        cached()
+        _noop_flow(n_tasks)
+    t_c, t_n = [], []
+    for _ in range(repeats):
+        t_c += _time(cached, 1)
+        t_n += _time(lambda: _noop_flow(n_tasks), 1)
+    t_cached, t_noop = statistics.median(t_c), statistics.median(t_n)
+    return {
+        "tasks": n_tasks,
+        "cached_s": t_cached,
+        "noop_s": t_noop,
+        "ratio": t_cached / t_noop,
+        "cached_min_s": min(t_c),
+        "noop_min_s": min(t_n),
+        "ratio_min": min(t_c) / min(t_n),
+    }
 
 
 def bench_mcap(frames: int = 60, width: int = 320, height: int = 240, repeats: int = 3) -> dict[str, float]:
@@ -102,10 +115,17 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
         f"[bold]gen2real bench[/] · flow profile {profile} · object {object_id} · {repeats} repeats (median)"
     )
     f = bench_flow(profile, object_id, repeats)
-    t = Table(title="cached flow vs no-op flow")
-    for c in ("tasks", "cached rerun s", "no-op flow s", "ratio"):
+    t = Table(title="fully cached flow rerun vs an empty flow with as many no-op tasks")
+    for c in ("statistic", "tasks", "cached rerun s", "no-op flow s", "ratio"):
         t.add_column(c, justify="right")
-    t.add_row(str(f["tasks"]), f"{f['cached_s']:.3f}", f"{f['noop_s']:.3f}", f"{f['ratio']:.2f}x")
+    t.add_row("median", str(f["tasks"]), f"{f['cached_s']:.3f}", f"{f['noop_s']:.3f}", f"{f['ratio']:.2f}x")
+    t.add_row(
+        "best",
+        str(f["tasks"]),
+        f"{f['cached_min_s']:.3f}",
+        f"{f['noop_min_s']:.3f}",
+        f"{f['ratio_min']:.2f}x",
+    )
     console.print(t)
     m = bench_mcap(repeats=repeats)
     t = Table(title="MCAP throughput (zstd chunks, CRCs on)")

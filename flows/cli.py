@@ -245,7 +245,7 @@ def objects() -> None:
 def bench(
     profile: Annotated[str, typer.Option(help="profile of the flow being re-run")] = "quick",
     object_id: Annotated[str, typer.Option("--object", help="object of the cached flow")] = "025_mug",
-    repeats: Annotated[int, typer.Option(help="timed repetitions per figure")] = 3,
+    repeats: Annotated[int, typer.Option(help="timed repetitions per figure")] = 9,
 ) -> None:
     """Print benchmark figures (cached flow vs no-op flow, MCAP throughput)."""
     _prepare_env(quiet=True)

@@ -44,8 +44,13 @@ def result_storage(runtime: Runtime) -> LocalFileSystem:
     storage persisted server-side to pass it to a task; the block is named after the path)."""
     path = str(runtime.paths.results)
     name = "gen2real-results-" + hashlib.sha256(path.encode()).hexdigest()[:12]
-    block = LocalFileSystem(basepath=path)
-    block.save(name, overwrite=True)
+    try:
+        block = LocalFileSystem.load(name)
+        if block.basepath == path:
+            return block
+    except ValueError:  # not saved yet on this Prefect server
+        pass
+    LocalFileSystem(basepath=path).save(name, overwrite=True)
     return LocalFileSystem.load(name)
 
 
