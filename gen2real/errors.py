@@ -29,3 +29,7 @@ class ArtifactNotFoundError(StoreError, KeyError):
 
 class IntegrityError(StoreError):
     """An artifact's payload does not hash to its id, or its manifest is damaged."""
+
+
+class MissingResourceError(Gen2RealError, FileNotFoundError):
+    """A backend needs weights, a key, a licensed file or hardware that is absent (says how to supply it)."""
