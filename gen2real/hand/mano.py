@@ -54,5 +54,4 @@ class ManoHand:
         joints = out.joints.reshape(*batch, -1, 3)[..., :16, :]
         tip_vertex = [744, 320, 443, 554, 671]  # fingertip vertices (thumb..little) of the MANO mesh
         keypoints = torch.cat([joints, verts[..., tip_vertex, :]], dim=-2)
-        eye = torch.eye(3, dtype=self.dtype).expand((*batch, 16, 3, 3))
-        return HandOutput(joints=joints, keypoints=keypoints, points=verts, rotations=eye)
+        return HandOutput(joints=joints, keypoints=keypoints, points=verts, rotations=None)

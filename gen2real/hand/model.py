@@ -94,7 +94,7 @@ class HandOutput:
     joints: torch.Tensor  # (..., 16, 3)
     keypoints: torch.Tensor  # (..., 21, 3), MANO order
     points: torch.Tensor  # (..., N, 3) capsule-skin surface points
-    rotations: torch.Tensor  # (..., 16, 3, 3) joint frames (world ← rest-aligned joint frame)
+    rotations: torch.Tensor | None  # (..., 16, 3, 3) joint frames (world ← rest-aligned); None for MANO
 
 
 def _joint_finger() -> list[int | None]:
@@ -152,20 +152,15 @@ class HandModel:
             kind, v = spec
             return joints[v] if kind == "joint" else tips[v] if kind == "tip" else np.asarray(v)
 
-        areas = []
-        for _, a, b, r in caps:
-            length = np.linalg.norm(rest_point(b) - rest_point(a))
-            areas.append(2 * math.pi * r * length + 4 * math.pi * r * r)
-        areas = np.asarray(areas)
-        counts = np.maximum(4, np.floor(self.n_points * areas / areas.sum()).astype(int))
-        while counts.sum() > self.n_points:
-            counts[np.argmax(counts)] -= 1
-        while counts.sum() < self.n_points:
-            counts[np.argmax(areas / counts)] += 1
+        # Over-sample the capsules by area, keep the points on the outer skin of the rest pose
+        # (not buried in a neighbouring capsule), then thin to n_points by farthest-point sampling.
+        ends = [(rest_point(a), rest_point(b), r) for _, a, b, r in caps]
+        areas = np.asarray([2 * math.pi * r * np.linalg.norm(pb - pa) + 4 * math.pi * r * r for pa, pb, r in ends])
+        n_candidates = 6 * self.n_points
+        counts = np.maximum(8, np.round(n_candidates * areas / areas.sum()).astype(int))
         cap_idx, u, dirs = [], [], []
         golden = math.pi * (3.0 - math.sqrt(5.0))
-        for c, ((_, a, b, r), n) in enumerate(zip(caps, counts, strict=True)):
-            pa, pb = rest_point(a), rest_point(b)
+        for c, ((pa, pb, r), n) in enumerate(zip(ends, counts, strict=True)):
             e = (pb - pa) / max(np.linalg.norm(pb - pa), 1e-9)
             n1 = np.cross(e, [0.0, 0.0, 1.0])
             if np.linalg.norm(n1) < 1e-6:
@@ -173,8 +168,7 @@ class HandModel:
             n1 /= np.linalg.norm(n1)
             n2 = np.cross(e, n1)
             length = np.linalg.norm(pb - pa)
-            frac_cyl = (2 * math.pi * r * length) / (2 * math.pi * r * length + 4 * math.pi * r * r)
-            n_cyl = int(round(n * frac_cyl))
+            n_cyl = int(round(n * length / (length + 2 * r)))
             n_cap = n - n_cyl
             for i in range(n_cyl):  # cylinder: golden-angle spiral along the axis
                 phi = i * golden
@@ -184,10 +178,29 @@ class HandModel:
             for i in range(n_cap):  # both end caps: a Fibonacci sphere split by the axis
                 z = 1.0 - 2.0 * (i + 0.5) / n_cap
                 rho = math.sqrt(max(0.0, 1.0 - z * z))
-                d = z * e + rho * (math.cos(i * golden) * n1 + math.sin(i * golden) * n2)
                 cap_idx.append(c)
                 u.append(1.0 if z > 0 else 0.0)
-                dirs.append(d)
+                dirs.append(z * e + rho * (math.cos(i * golden) * n1 + math.sin(i * golden) * n2))
+        cap_idx, u, dirs = np.asarray(cap_idx), np.asarray(u), np.asarray(dirs)
+        A = np.stack([ends[c][0] for c in cap_idx])
+        B = np.stack([ends[c][1] for c in cap_idx])
+        R = np.asarray([ends[c][2] for c in cap_idx])
+        pts = A + u[:, None] * (B - A) + R[:, None] * dirs
+        outer = np.ones(len(pts), dtype=bool)
+        for pa, pb, r in ends:  # buried: more than 1 mm inside any capsule
+            ab = pb - pa
+            t = np.clip(((pts - pa) @ ab) / max(ab @ ab, 1e-12), 0.0, 1.0)
+            outer &= np.linalg.norm(pts - (pa + t[:, None] * ab), axis=1) > r - 1e-3
+        keep = np.flatnonzero(outer)
+        if len(keep) < self.n_points:
+            raise ValueError(f"hand skin has only {len(keep)} outer points; ask for fewer than {self.n_points}")
+        import open3d as o3d
+
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts[keep]))
+        picked = np.asarray(cloud.farthest_point_down_sample(self.n_points).points)
+        lookup = {tuple(np.round(p, 12)): i for i, p in zip(keep, pts[keep], strict=True)}
+        sel = np.asarray([lookup[tuple(np.round(p, 12))] for p in picked])
+        cap_idx, u, dirs = cap_idx[sel].tolist(), u[sel].tolist(), dirs[sel]
         kw = {"dtype": self.dtype, "device": self.device}
         self._pt_capsule = torch.as_tensor(cap_idx, dtype=torch.long, device=self.device)
         self._pt_u = torch.as_tensor(u, **kw)
@@ -275,6 +288,11 @@ class HandModel:
         """Zero ``(global_orient, pose, transl)`` for a batch."""
         kw = {"dtype": self.dtype, "device": self.device}
         return torch.zeros((*batch, 3), **kw), torch.zeros((*batch, 45), **kw), torch.zeros((*batch, 3), **kw)
+
+    @property
+    def point_capsule(self) -> torch.Tensor:
+        """(N,) index of the capsule each skin point lies on."""
+        return self._pt_capsule
 
     @property
     def capsule_radii(self) -> torch.Tensor:
