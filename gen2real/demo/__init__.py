@@ -1,0 +1,1 @@
+"""Demonstration generation: language → grasp strategy → human grasp → synthetic video."""
