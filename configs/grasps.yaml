@@ -26,7 +26,7 @@ objects:
   025_mug:
     parts:
       handle: {box: {min: [0.020, -0.004, 0.010], max: [0.060, 0.040, 0.076]}}
-      body: {box: {min: [-0.068, -0.030, 0.0], max: [0.022, 0.065, 0.082]}}
+      body: {box: {min: [-0.068, -0.030, 0.012], max: [0.015, 0.065, 0.062]}}
     strategies:
       handle_pinch: {part: handle, approach: [-1, 0, 0], grasp_type: pinch,
                      cues: [handle, handles, loop, ear]}

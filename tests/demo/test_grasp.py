@@ -1,0 +1,69 @@
+"""Human grasp synthesis on the paper's six objects and for language-chosen parts."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from gen2real.demo.grasp import synthesize_grasp
+from gen2real.demo.language import StrategyBook
+from gen2real.objects.collision import build_collision_asset
+
+PAPER = ["005_tomato_soup_can", "035_power_drill", "021_bleach_cleanser", "003_cracker_box", "011_banana", "025_mug"]
+
+
+@pytest.fixture(scope="module")
+def assets(catalog, quick_config):
+    cache = {}
+
+    def get(object_id):
+        if object_id not in cache:
+            info = catalog.get(object_id)
+            record, _ = build_collision_asset(info, quick_config.collision)
+            mesh = info.load_mesh()
+            p, fi = trimesh.sample.sample_surface(mesh, 6000, seed=0)
+            cache[object_id] = (record, (p, mesh.face_normals[fi]))
+        return cache[object_id]
+
+    return get
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("object_id", PAPER)
+def test_every_paper_object_gets_a_grasp(assets, object_id):
+    record, surface = assets(object_id)
+    strategy = StrategyBook().choose(object_id, None)
+    g = synthesize_grasp(strategy, record.parts, surface, table_height=0.0, seed=0)
+    assert g.metrics["penetration_mm"] < 5.0
+    assert g.metrics["tips_in_contact"] >= 3
+    assert g.metrics["below_table_mm"] < 3.0
+    assert np.isfinite(g.pose).all() and np.isfinite(g.transl).all()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("object_id", "instruction", "part"),
+    [
+        ("025_mug", "pick up the mug by its handle", "handle"),
+        ("025_mug", "grasp the mug around its body", "body"),
+        ("035_power_drill", "pick up the drill by its handle", "handle"),
+        ("035_power_drill", "grasp the drill from the top", "top"),
+    ],
+)
+def test_instructions_put_the_fingertips_on_their_part(assets, object_id, instruction, part):
+    record, surface = assets(object_id)
+    strategy = StrategyBook().choose(object_id, instruction)
+    assert strategy.part.name == part
+    g = synthesize_grasp(strategy, record.parts, surface, table_height=0.0, seed=1)
+    assert g.metrics["tips_on_part"] / g.metrics["tips_in_contact"] > 0.5  # most contacts on the part
+
+
+@pytest.mark.slow
+def test_grasps_are_stable_across_seeds(assets):
+    record, surface = assets("025_mug")
+    strategy = StrategyBook().choose("025_mug", "pick up the mug by its handle")
+    wrists = []
+    for seed in (0, 1, 2):
+        g = synthesize_grasp(strategy, record.parts, surface, table_height=0.0, seed=seed)
+        assert g.metrics["tips_on_part"] >= 3
+        wrists.append(g.transl)
+    assert np.ptp(np.stack(wrists), axis=0).max() < 0.12
