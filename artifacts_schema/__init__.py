@@ -12,6 +12,7 @@ from artifacts_schema.manifest import ArtifactRef, FileEntry, Manifest, payload_
 from artifacts_schema.mcap_io import McapReader, McapWriter
 from artifacts_schema.registry import KNOWN_VERSIONS, check_version, current_version
 from artifacts_schema.scene import CameraModel, CollisionAssetRecord, SceneRecord
+from artifacts_schema.video import GroundTruthRecord, HandTrack, VideoRecord
 
 __all__ = [
     "KNOWN_VERSIONS",
@@ -20,6 +21,8 @@ __all__ = [
     "CollisionAssetRecord",
     "CorruptMcapError",
     "FileEntry",
+    "GroundTruthRecord",
+    "HandTrack",
     "Manifest",
     "McapReader",
     "McapWriter",
@@ -28,6 +31,7 @@ __all__ = [
     "SchemaError",
     "UnknownArtifactTypeError",
     "UnknownSchemaVersionError",
+    "VideoRecord",
     "check_version",
     "current_version",
     "payload_digest",

@@ -177,3 +177,32 @@ def scene_update(
             CubePrimitive(pose=_pose(T), size=Vector3(x=size[0], y=size[1], z=size[2]), color=_color(rgba))
         )
     return SceneUpdate(entities=[entity])
+
+
+def skeleton_update(
+    entity_id: str,
+    frame_id: str,
+    t_ns: int,
+    points: np.ndarray,
+    edges: list[tuple[int, int]],
+    rgba=(1.0, 0.55, 0.3, 1.0),
+    thickness: float = 0.004,
+) -> SceneUpdate:
+    """A skeleton as a Foxglove line list (``points`` (K, 3) in ``frame_id``)."""
+    from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
+    from foxglove_schemas_protobuf.Point3_pb2 import Point3
+
+    line = LinePrimitive(
+        type=LinePrimitive.LINE_LIST,
+        pose=_pose(np.eye(4)),
+        thickness=thickness,
+        scale_invariant=False,
+        color=_color(rgba),
+    )
+    for a, b in edges:
+        for k in (a, b):
+            x, y, z = (float(v) for v in points[k])
+            line.points.append(Point3(x=x, y=y, z=z))
+    entity = SceneEntity(timestamp=timestamp(t_ns), frame_id=frame_id, id=entity_id, frame_locked=False)
+    entity.lines.append(line)
+    return SceneUpdate(entities=[entity])

@@ -8,6 +8,9 @@ from artifacts_schema.errors import UnknownArtifactTypeError, UnknownSchemaVersi
 KNOWN_VERSIONS: dict[str, tuple[int, ...]] = {
     "CollisionAsset": (1,),
     "Scene": (1,),
+    "Video": (1,),
+    "GroundTruth": (1,),
+    "DepthVideo": (1,),
 }
 
 

@@ -23,7 +23,7 @@ scene:
   table:
     size: [0.8, 0.6]        # m, x and y extent of the table top (its top is world z = 0)
     friction: [1.0, 0.005, 0.0001]
-    rgba: [0.55, 0.42, 0.3, 1.0]
+    rgba: [0.42, 0.45, 0.5, 1.0]   # cool grey: unlike skin, as a hand segmenter wants
   object:
     rgba: [0.85, 0.85, 0.82, 1.0]
     density: 500.0          # kg/m^3 for objects without a catalogued mass
@@ -48,3 +48,35 @@ scene:
     shadows: false
     reflections: false
     skybox: false
+
+video:
+  backend: synthetic        # synthetic (offline demonstrator) | kling (image-to-video API)
+  fps: 15.0
+  duration: 4.0             # s
+  phases: [0.35, 0.5, 0.7]  # ends of approach, pre-shape, close (fractions); then lift
+  approach_distance: 0.12   # m the hand travels in along the approach direction
+  lift_height: 0.10         # m
+  hand_points: 778          # skin points of the hand model
+  grasp:
+    restarts: 16
+    iterations: 300
+    lr: 0.01
+    max_part_points: 1200
+    contact_tolerance: 0.005  # m: a fingertip this close to the surface is in contact
+    max_penetration: 0.005    # m
+  defects:                  # the defects of generated video; 0 switches one off
+    hand_jitter_m: 0.004      # σ of per-frame wrist position noise
+    hand_jitter_rad: 0.03     # σ of per-frame joint angle noise
+    penetration_m: 0.006      # hand pushed into the object while holding it
+    object_position_drift_m: 0.015   # total slow drift of the object over the clip
+    object_scale_drift: 0.04  # apparent size grows by this fraction over the clip
+    camera_drift_m: 0.01      # total camera translation drift
+    camera_drift_deg: 1.0     # total camera rotation drift
+    flicker: 0.04             # σ of per-frame brightness gain
+  kling:
+    api_base: https://api-singapore.klingai.com
+    model_name: kling-v2-1
+    mode: std
+    duration: "5"
+    poll_interval: 5.0        # s, first poll delay (then backoff)
+    timeout: 900.0            # s deadline for a generation

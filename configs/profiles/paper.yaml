@@ -7,3 +7,9 @@ scene:
   camera:
     width: 640
     height: 480
+video:
+  fps: 24.0
+  duration: 5.0
+  grasp:
+    restarts: 32
+    iterations: 500

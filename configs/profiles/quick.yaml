@@ -10,3 +10,11 @@ scene:
   camera:
     width: 160
     height: 120
+video:
+  fps: 8.0
+  duration: 3.0
+  hand_points: 400
+  grasp:
+    restarts: 8
+    iterations: 150
+    max_part_points: 600

@@ -53,7 +53,7 @@ class CollisionConfig(_Config):
 class TableConfig(_Config):
     size: tuple[float, float] = (0.8, 0.6)
     friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
-    rgba: tuple[float, float, float, float] = (0.55, 0.42, 0.3, 1.0)
+    rgba: tuple[float, float, float, float] = (0.42, 0.45, 0.5, 1.0)
 
 
 class ObjectLookConfig(_Config):
@@ -114,9 +114,67 @@ class SceneConfig(_Config):
     render: RenderConfig = RenderConfig()
 
 
+class GraspConfig(_Config):
+    """Human grasp synthesis (gen2real/demo/grasp.py)."""
+
+    restarts: int = Field(16, ge=1, le=256)
+    iterations: int = Field(300, ge=1)
+    lr: float = Field(0.01, gt=0.0)
+    max_part_points: int = Field(1200, ge=50)
+    contact_tolerance: float = Field(0.005, gt=0.0)
+    max_penetration: float = Field(0.005, gt=0.0)
+
+
+class DefectsConfig(_Config):
+    """The defects of generated video, added by the synthetic demonstrator (each 0 = off)."""
+
+    hand_jitter_m: float = Field(0.004, ge=0.0)
+    hand_jitter_rad: float = Field(0.03, ge=0.0)
+    penetration_m: float = Field(0.006, ge=0.0)
+    object_position_drift_m: float = Field(0.015, ge=0.0)
+    object_scale_drift: float = Field(0.04, ge=0.0, le=0.5)
+    camera_drift_m: float = Field(0.01, ge=0.0)
+    camera_drift_deg: float = Field(1.0, ge=0.0)
+    flicker: float = Field(0.04, ge=0.0, le=0.5)
+
+
+class KlingConfig(_Config):
+    """Kling AI image-to-video API (keys from KLING_ACCESS_KEY / KLING_SECRET_KEY)."""
+
+    api_base: str = "https://api-singapore.klingai.com"
+    model_name: str = "kling-v2-1"
+    mode: Literal["std", "pro"] = "std"
+    duration: Literal["5", "10"] = "5"
+    poll_interval: float = Field(5.0, gt=0.0)
+    timeout: float = Field(900.0, gt=0.0)
+
+
+class VideoConfig(_Config):
+    """Stage 1: the hand-object video (``synthetic`` demonstrator or the ``kling`` API)."""
+
+    backend: Literal["synthetic", "kling"] = "synthetic"
+    fps: float = Field(15.0, gt=0.0, le=60.0)
+    duration: float = Field(4.0, ge=1.0, le=10.0)
+    phases: tuple[float, float, float] = (0.35, 0.5, 0.7)
+    approach_distance: float = Field(0.12, ge=0.0)
+    lift_height: float = Field(0.10, ge=0.0)
+    hand_points: int = Field(778, ge=64)
+    grasp: GraspConfig = GraspConfig()
+    defects: DefectsConfig = DefectsConfig()
+    kling: KlingConfig = KlingConfig()
+
+    @model_validator(mode="after")
+    def _phases(self) -> VideoConfig:
+        a, b, c = self.phases
+        if not 0.0 < a < b < c < 1.0:
+            raise ValueError(f"phases must be increasing fractions in (0, 1), got {self.phases}")
+        return self
+
+
 class Gen2RealConfig(_Config):
     """The whole configuration of one per-object run."""
 
     store: StoreConfig = StoreConfig()
     collision: CollisionConfig = CollisionConfig()
     scene: SceneConfig = SceneConfig()
+    video: VideoConfig = VideoConfig()

@@ -18,12 +18,13 @@ fingertips in contact, and the share of contacts on the named part.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import roma
 import torch
 
+from gen2real.config.schema import GraspConfig
 from gen2real.demo.language import GraspStrategy
 from gen2real.errors import Gen2RealError
 from gen2real.hand import FINGERS, HandModel, JointLimits
@@ -35,26 +36,17 @@ class GraspSynthesisError(Gen2RealError, RuntimeError):
     """No restart produced an acceptable grasp (says which figure failed)."""
 
 
-@dataclass(frozen=True)
-class GraspConfigLike:
-    restarts: int = 16
-    iterations: int = 300
-    lr: float = 0.01
-    contact_tolerance: float = 0.005
-    max_penetration: float = 0.005
-    max_part_points: int = 1200
-    weights: dict = field(
-        default_factory=lambda: {
-            "contact": 400.0,
-            "penetration": 3000.0,
-            "closure": 0.05,
-            "approach": 2.0,
-            "palm": 300.0,
-            "table": 3000.0,
-            "limits": 1.0,
-            "prior": 0.002,
-        }
-    )
+#: energy weights (metres squared for distances); see the module docstring
+WEIGHTS = {
+    "contact": 400.0,
+    "penetration": 3000.0,
+    "closure": 0.05,
+    "approach": 2.0,
+    "palm": 300.0,
+    "table": 3000.0,
+    "limits": 1.0,
+    "prior": 0.002,
+}
 
 
 @dataclass(frozen=True)
@@ -96,7 +88,7 @@ def synthesize_grasp(
     surface: tuple[np.ndarray, np.ndarray],
     table_height: float,
     seed: int,
-    cfg: GraspConfigLike | None = None,
+    cfg: GraspConfig | None = None,
     model: HandModel | None = None,
 ) -> Grasp:
     """Optimize a grasp for ``strategy`` on the object.
@@ -108,7 +100,7 @@ def synthesize_grasp(
         table_height: the table plane's height in the object frame (z).
         seed: seeds the restarts.
     """
-    cfg = cfg or GraspConfigLike()
+    cfg = cfg or GraspConfig()
     model = model or HandModel()
     dtype = model.dtype
     limits = JointLimits(dtype=dtype)
@@ -116,7 +108,9 @@ def synthesize_grasp(
     pts, nrm = surface
     on_part = strategy.part.contains(pts)
     if on_part.sum() < 20:
-        raise GraspSynthesisError(f"part {strategy.part.name!r} of {strategy.object_id} holds no mesh surface")
+        raise GraspSynthesisError(
+            f"part {strategy.part.name!r} of {strategy.object_id} holds no mesh surface"
+        )
     rng = np.random.default_rng(seed)
     sel = np.flatnonzero(on_part)
     if len(sel) > cfg.max_part_points:  # nearest-neighbour cost grows with the samples
@@ -148,9 +142,14 @@ def synthesize_grasp(
     used_pads = [pads[f] for f in FINGER_ORDER if f in used]
     a_t = torch.as_tensor(approach, dtype=dtype)
     power = strategy.grasp_type == "power"
-    w = cfg.weights
-    opt = torch.optim.Adam([{"params": [go], "lr": cfg.lr}, {"params": [tr], "lr": cfg.lr * 0.5},
-                            {"params": [pose], "lr": cfg.lr * 2}])
+    w = WEIGHTS
+    opt = torch.optim.Adam(
+        [
+            {"params": [go], "lr": cfg.lr},
+            {"params": [tr], "lr": cfg.lr * 0.5},
+            {"params": [pose], "lr": cfg.lr * 2},
+        ]
+    )
 
     def energy(final: bool = False):
         out = model(go, pose, tr)
@@ -174,18 +173,27 @@ def synthesize_grasp(
         ) ** 2
         e_table = (torch.relu(table_height + 0.002 - P[..., 2]) ** 2).sum(-1)
         if power:  # a power grasp holds the part against the palm
-            d_palm = torch.cdist(palm_centre[:, None], part_pts[None].expand(B, -1, -1))[:, 0].min(dim=-1).values
+            d_palm = (
+                torch.cdist(palm_centre[:, None], part_pts[None].expand(B, -1, -1))[:, 0].min(dim=-1).values
+            )
             e_palm = torch.relu(d_palm - 0.03) ** 2
         else:
             e_palm = torch.zeros_like(e_table)
         e_lim = limits.penalty(pose)
         e_prior = pose.square().sum(-1)
-        total = (w["contact"] * e_contact + w["penetration"] * e_pen + w["closure"] * e_closure
-                 + w["approach"] * e_approach + w["table"] * e_table + w["limits"] * e_lim + w["prior"] * e_prior
-                 + w["palm"] * e_palm)
+        total = (
+            w["contact"] * e_contact
+            + w["penetration"] * e_pen
+            + w["closure"] * e_closure
+            + w["approach"] * e_approach
+            + w["table"] * e_table
+            + w["limits"] * e_lim
+            + w["prior"] * e_prior
+            + w["palm"] * e_palm
+        )
         return total, contact_d
 
-    for it in range(cfg.iterations):
+    for _ in range(cfg.iterations):
         opt.zero_grad()
         total, _ = energy()
         total.sum().backward()
@@ -230,8 +238,8 @@ def synthesize_grasp(
     if bad:
         raise GraspSynthesisError(
             f"no acceptable grasp for {strategy.object_id}/{strategy.name} after {B} restarts: best has "
-            f"penetration {pen * 1e3:.1f} mm (max {cfg.max_penetration * 1e3:.0f}), {n_contact} fingertips in "
-            f"contact (need 3), {below * 1e3:.1f} mm below the table"
+            f"penetration {pen * 1e3:.1f} mm (max {cfg.max_penetration * 1e3:.0f}), "
+            f"{n_contact} fingertips in contact (need 3), {below * 1e3:.1f} mm below the table"
         )
     return Grasp(
         global_orient=go[b].detach().numpy().astype(np.float64),

@@ -83,5 +83,7 @@ class JointLimits:
         """A MANO pose flexing every joint to ``amount`` (0..1) of its flexion range."""
         local = torch.zeros((*batch, 15, 3), dtype=self.lo.dtype, device=self.lo.device)
         amount = torch.as_tensor(amount, dtype=self.lo.dtype, device=self.lo.device)
-        local[..., 1] = torch.clamp(self.lo[:, 1], min=0.0) + amount[..., None] * (self.hi[:, 1] - torch.clamp(self.lo[:, 1], min=0.0))
+        local[..., 1] = torch.clamp(self.lo[:, 1], min=0.0) + amount[..., None] * (
+            self.hi[:, 1] - torch.clamp(self.lo[:, 1], min=0.0)
+        )
         return self.from_local(local)

@@ -13,7 +13,6 @@ outputs): 0 wrist, 1-4 thumb (CMC, MCP, IP, tip), 5-8 index, 9-12 middle, 13-16 
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 JOINT_NAMES: tuple[str, ...] = (
     "wrist",
@@ -48,8 +47,7 @@ MANO_TO_OPENPOSE: tuple[int, ...] = tuple(int(i) for i in np.argsort(OPENPOSE_TO
 
 def mano_to_openpose(keypoints):
     """Reorder ``(..., 21, D)`` keypoints from MANO order to OpenPose order (numpy or torch)."""
-    idx = list(OPENPOSE_TO_MANO)
-    return keypoints[..., idx, :] if not isinstance(keypoints, torch.Tensor) else keypoints[..., idx, :]
+    return keypoints[..., list(OPENPOSE_TO_MANO), :]
 
 
 def openpose_to_mano(keypoints):

@@ -60,8 +60,11 @@ def test_gradient_is_finite_at_the_zero_pose():
 def test_bone_lengths_are_anthropometric_and_preserved_by_pose():
     m = HandModel(dtype=torch.float64)
     rest = m(*m.zeros())
-    posed = m(torch.tensor([0.3, -0.2, 1.0], dtype=torch.float64), 0.3 * torch.randn(45, dtype=torch.float64),
-              torch.tensor([0.1, 0.2, 0.3], dtype=torch.float64))
+    posed = m(
+        torch.tensor([0.3, -0.2, 1.0], dtype=torch.float64),
+        0.3 * torch.randn(45, dtype=torch.float64),
+        torch.tensor([0.1, 0.2, 0.3], dtype=torch.float64),
+    )
     for finger, (chain, tip) in FINGERS.items():
         idx = [*chain, tip]
         lr = (rest.keypoints[idx[1:]] - rest.keypoints[idx[:-1]]).norm(dim=-1)
@@ -85,7 +88,11 @@ def test_global_pose_moves_the_whole_hand_rigidly():
 
 def test_skin_points_lie_on_the_capsules():
     m = HandModel(dtype=torch.float64)
-    out = m(torch.zeros(3, dtype=torch.float64), 0.4 * torch.rand(45, dtype=torch.float64), torch.zeros(3, dtype=torch.float64))
+    out = m(
+        torch.zeros(3, dtype=torch.float64),
+        0.4 * torch.rand(45, dtype=torch.float64),
+        torch.zeros(3, dtype=torch.float64),
+    )
     A, B = m.capsule_segments(out)
     P = out.points
     ab = B - A

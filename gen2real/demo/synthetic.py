@@ -1,0 +1,127 @@
+"""The ``synthetic`` video backend: a human-hand demonstrator rendered in MuJoCo, then the
+defects of generated video added on purpose, each a config knob with the run's seed.
+
+Returns the video (what a generator would give: RGB frames, fps, the nominal camera) and
+the GroundTruth (the clean hand and object trajectories, the trajectories as rendered,
+the true camera poses and the rendered depth). GroundTruth is for evaluation and training
+only; no stage of the per-object flow may read it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from gen2real.config.schema import DefectsConfig, SceneConfig, VideoConfig
+from gen2real.demo.grasp import Grasp, synthesize_grasp
+from gen2real.demo.language import GraspStrategy
+from gen2real.demo.render import hand_segments, render_clip
+from gen2real.demo.trajectory import DemoMotion, demo_motion
+from gen2real.hand import HandModel, JointLimits
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    rgb: np.ndarray  # (T, H, W, 3) uint8, with defects
+    depth: np.ndarray  # (T, H, W) float32 metres of the rendered frames (before flicker)
+    fps: float
+    clean: DemoMotion
+    rendered: DemoMotion  # what the frames show (jittered hand, drifting object)
+    camera_poses: np.ndarray  # (T, 4, 4) true T_world_camera per frame (drift included)
+    object_scale: np.ndarray  # (T,) apparent object scale per frame
+    grasp: Grasp
+    metrics: dict
+
+
+def apply_defects(
+    motion: DemoMotion,
+    T_world_camera: np.ndarray,
+    approach_world: np.ndarray,
+    d: DefectsConfig,
+    rng: np.random.Generator,
+) -> tuple[DemoMotion, np.ndarray, np.ndarray]:
+    """The motion as a flawed generator would render it, the per-frame camera and object scale."""
+    n = len(motion.times)
+    s = motion.times / motion.times[-1]
+    transl = motion.transl + rng.normal(0.0, d.hand_jitter_m, (n, 3))
+    pose = motion.pose + rng.normal(0.0, d.hand_jitter_rad, (n, 45))
+    holding = motion.phase >= 2
+    transl = transl + holding[:, None] * approach_world[None] * d.penetration_m
+    drift_dir = np.array([*rng.normal(size=2), 0.0])
+    drift_dir /= max(np.linalg.norm(drift_dir), 1e-9)
+    T_obj = motion.T_world_object.copy()
+    T_obj[:, :3, 3] += s[:, None] * d.object_position_drift_m * drift_dir[None]
+    scale = 1.0 + s * d.object_scale_drift
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    cam_dir = rng.normal(size=3)
+    cam_dir /= np.linalg.norm(cam_dir)
+    cams = np.repeat(T_world_camera[None], n, axis=0)
+    for i in range(n):
+        R = Rotation.from_rotvec(axis * np.deg2rad(d.camera_drift_deg) * s[i]).as_matrix()
+        cams[i, :3, :3] = R @ T_world_camera[:3, :3]
+        cams[i, :3, 3] = T_world_camera[:3, 3] + cam_dir * d.camera_drift_m * s[i]
+    rendered = DemoMotion(
+        motion.times, motion.global_orient, transl, pose, T_obj, motion.grasped, motion.phase
+    )
+    return rendered, cams, scale
+
+
+def make_demonstration(
+    strategy: GraspStrategy,
+    visual: tuple[np.ndarray, np.ndarray],
+    parts,
+    T_world_object: np.ndarray,
+    T_world_camera: np.ndarray,
+    scene_cfg: SceneConfig,
+    cfg: VideoConfig,
+    seed: int,
+) -> Demonstration:
+    """Synthesize the grasp, the motion, render it and add the configured defects."""
+    rng = np.random.default_rng(seed)
+    mesh = trimesh.Trimesh(*visual, process=False)
+    pts, fi = trimesh.sample.sample_surface(mesh, 6000, seed=seed)
+    surface = (np.asarray(pts), np.asarray(mesh.face_normals[fi]))
+    # the table plane (world z = 0) in the object frame, for an object resting near upright
+    table_in_object = -float(T_world_object[2, 3]) / max(float(T_world_object[2, 2]), 0.5)
+    hand = HandModel(n_points=cfg.hand_points)
+    grasp = synthesize_grasp(strategy, parts, surface, table_in_object, seed, cfg.grasp, hand)
+    open_pose = JointLimits(dtype=torch.float64).flexion_pose(0.05).numpy()
+    motion = demo_motion(
+        grasp,
+        T_world_object,
+        cfg.duration,
+        cfg.fps,
+        cfg.phases,
+        cfg.approach_distance,
+        cfg.lift_height,
+        open_pose,
+    )
+    approach_world = T_world_object[:3, :3] @ np.asarray(strategy.approach)
+    rendered, cams, scale = apply_defects(motion, T_world_camera, approach_world, cfg.defects, rng)
+    hand64 = HandModel(n_points=cfg.hand_points, dtype=torch.float64)
+    segs = hand_segments(hand64, rendered.global_orient, rendered.transl, rendered.pose)
+    radii = hand64.capsule_radii.numpy()
+    scale_arg = scale if cfg.defects.object_scale_drift > 0 else None
+    clip = render_clip(
+        visual,
+        scene_cfg,
+        T_world_camera,
+        rendered.T_world_object,
+        segs,
+        radii,
+        object_scale=scale_arg,
+        camera_poses=cams,
+    )
+    gain = 1.0 + rng.normal(0.0, cfg.defects.flicker, len(clip.rgb))
+    rgb = np.clip(clip.rgb.astype(np.float32) * gain[:, None, None, None], 0, 255).astype(np.uint8)
+    metrics = {f"grasp_{k}": v for k, v in grasp.metrics.items()}
+    metrics.update(
+        frames=len(rgb),
+        lift_m=float(motion.T_world_object[-1, 2, 3] - motion.T_world_object[0, 2, 3]),
+    )
+    return Demonstration(rgb, clip.depth, cfg.fps, motion, rendered, cams, scale, grasp, metrics)
