@@ -89,8 +89,7 @@ def decode_raw_image(msg: RawImage) -> np.ndarray:
     expected = msg.height * msg.width * channels * dtype.itemsize
     if len(msg.data) != expected or msg.step != msg.width * channels * dtype.itemsize:
         raise SchemaError(
-            f"RawImage {msg.width}x{msg.height} {msg.encoding} holds {len(msg.data)} bytes, "
-            f"expected {expected}"
+            f"RawImage {msg.width}x{msg.height} {msg.encoding} holds {len(msg.data)} bytes, expected {expected}"
         )
     arr = np.frombuffer(msg.data, dtype=dtype)
     shape = (msg.height, msg.width) if channels == 1 else (msg.height, msg.width, channels)

@@ -113,9 +113,7 @@ class McapWriter:
             if existing != schema_name:
                 raise SchemaError(f"topic {topic} already carries {existing}, not {schema_name}")
             return cid
-        sid = self._schema_id(
-            schema_name, "protobuf" if encoding == "protobuf" else "jsonschema", schema_data
-        )
+        sid = self._schema_id(schema_name, "protobuf" if encoding == "protobuf" else "jsonschema", schema_data)
         cid = self._writer.register_channel(topic=topic, message_encoding=encoding, schema_id=sid)
         self._channels[topic] = (cid, schema_name)
         return cid
@@ -128,9 +126,7 @@ class McapWriter:
         else:
             fds = b""
         cid = self._channel_id(topic, name, "protobuf", fds)
-        self._writer.add_message(
-            cid, log_time=int(t_ns), publish_time=int(t_ns), data=message.SerializeToString()
-        )
+        self._writer.add_message(cid, log_time=int(t_ns), publish_time=int(t_ns), data=message.SerializeToString())
 
     def add_json(self, topic: str, schema_name: str, obj: Any, t_ns: int) -> None:
         """A JSON message on a custom channel whose schema is ``jsonschema/<schema_name>.json``."""
@@ -191,9 +187,7 @@ class McapReader:
         except OSError as exc:
             raise CorruptMcapError(f"cannot open MCAP file {self.path}: {exc}") from exc
         try:
-            self._reader = SeekingReader(
-                self._stream, validate_crcs=True, decoder_factories=[DecoderFactory()]
-            )
+            self._reader = SeekingReader(self._stream, validate_crcs=True, decoder_factories=[DecoderFactory()])
             self._summary = self._reader.get_summary()
         except (McapError, ValueError, EOFError, OSError, KeyError, IndexError) as exc:
             self.close()
@@ -204,8 +198,7 @@ class McapReader:
         if self._summary is None:
             self.close()
             raise CorruptMcapError(
-                f"{self.path} has no summary section: it is truncated or was not finished "
-                "(was the writer killed?)"
+                f"{self.path} has no summary section: it is truncated or was not finished (was the writer killed?)"
             )
 
     def close(self) -> None:
@@ -252,9 +245,7 @@ class McapReader:
         if dec is None:
             dec = DecoderFactory().decoder_for(channel.message_encoding, schema)
             if dec is None:
-                raise CorruptMcapError(
-                    f"{self.path}: no decoder for {channel.message_encoding} on {channel.topic}"
-                )
+                raise CorruptMcapError(f"{self.path}: no decoder for {channel.message_encoding} on {channel.topic}")
             self._decoders[channel.id] = dec
         return dec(msg.data)
 

@@ -133,8 +133,7 @@ class CollisionAssetRecord:
             _read_version(r, "CollisionAsset")
             msg = r.one("/collision/parts").value
         parts = tuple(
-            (np.asarray(p["vertices"], dtype=np.float64), np.asarray(p["faces"], dtype=np.int64))
-            for p in msg["parts"]
+            (np.asarray(p["vertices"], dtype=np.float64), np.asarray(p["faces"], dtype=np.int64)) for p in msg["parts"]
         )
         return cls(
             object_id=msg["object_id"],
@@ -217,18 +216,14 @@ class SceneRecord:
             w.add_protobuf("/camera/depth", fx.raw_image(self.depth, CAMERA, 0, "32FC1"), 0)
             w.add_protobuf(
                 "/tf",
-                fx.frame_transforms(
-                    [(WORLD, OBJECT, self.T_world_object), (WORLD, CAMERA, self.T_world_camera)], 0
-                ),
+                fx.frame_transforms([(WORLD, OBJECT, self.T_world_object), (WORLD, CAMERA, self.T_world_camera)], 0),
                 0,
             )
             table_T = np.eye(4)
             table_T[2, 3] = self.table_height - 0.01
             cubes = [(table_T, (*self.table_size, 0.02), (0.55, 0.42, 0.3, 1.0))]
             meshes = [(object_stl, self.T_world_object, (0.85, 0.85, 0.82, 1.0))] if object_stl else []
-            w.add_protobuf(
-                "/scene/entities", fx.scene_update("scene", WORLD, 0, meshes=meshes, cubes=cubes), 0
-            )
+            w.add_protobuf("/scene/entities", fx.scene_update("scene", WORLD, 0, meshes=meshes, cubes=cubes), 0)
 
     @classmethod
     def read_mcap(cls, path: Path) -> SceneRecord:

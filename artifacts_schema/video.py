@@ -67,9 +67,7 @@ class VideoRecord:
                 "frames": len(self.rgb), "camera": self.camera.as_dict(), "T_world_camera": self.T_world_camera,
             }, 0)  # fmt: skip
             cam = self.camera
-            w.add_protobuf(
-                "/camera/calibration", fx.camera_calibration(cam.K, cam.width, cam.height, CAMERA, 0), 0
-            )
+            w.add_protobuf("/camera/calibration", fx.camera_calibration(cam.K, cam.width, cam.height, CAMERA, 0), 0)
             w.add_protobuf("/tf", fx.frame_transforms([(WORLD, CAMERA, self.T_world_camera)], 0), 0)
             for i, frame in enumerate(self.rgb):
                 t = _ns(i, self.fps)

@@ -80,3 +80,18 @@ video:
     duration: "5"
     poll_interval: 5.0        # s, first poll delay (then backoff)
     timeout: 900.0            # s deadline for a generation
+
+depth:
+  backend: mono-sim         # mono-sim (emulated network, offline) | network (local weights)
+  weights_path: null        # network: a local Depth Anything folder (transformers format)
+  mono_sim:                 # how a monocular video-depth network errs
+    scale_range: [0.5, 2.0]   # one unknown scale per sequence
+    shift_range: [-0.2, 0.2]  # and one unknown shift (m)
+    blur_px: 1.5              # σ of the edge blur
+    noise: 0.01               # relative noise
+    flicker: 0.03             # σ of the per-frame scale flicker
+  align:
+    robust_loss: soft_l1      # scipy least_squares loss
+    f_scale: 0.01             # m, inlier scale of the robust loss
+    per_frame: true           # also refine each frame against the aligned first frame
+    max_pixels: 20000         # pixels sampled per fit

@@ -111,9 +111,7 @@ def bench_mcap(frames: int = 60, width: int = 320, height: int = 240, repeats: i
 
 def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console | None = None) -> dict:
     console = console or Console()
-    console.print(
-        f"[bold]gen2real bench[/] · flow profile {profile} · object {object_id} · {repeats} repeats (median)"
-    )
+    console.print(f"[bold]gen2real bench[/] · flow profile {profile} · object {object_id} · {repeats} repeats (median)")
     f = bench_flow(profile, object_id, repeats)
     t = Table(title="fully cached flow rerun vs an empty flow with as many no-op tasks")
     for c in ("statistic", "tasks", "cached rerun s", "no-op flow s", "ratio"):

@@ -22,9 +22,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.tree import Tree
 
-app = typer.Typer(
-    add_completion=False, no_args_is_help=True, help="Gen2Real: grasping from one generated video."
-)
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="Gen2Real: grasping from one generated video.")
 out = Console()
 err = Console(stderr=True)
 
@@ -98,9 +96,7 @@ def run(
     if as_json:
         keys = ("flow_run_id", "object", "stages", "seconds")
         doc = {k: summary.get(k) for k in keys}
-        doc["stages"] = [
-            {k: r.get(k) for k in ("name", "state", "artifact_id", "seconds")} for r in summary["stages"]
-        ]
+        doc["stages"] = [{k: r.get(k) for k in ("name", "state", "artifact_id", "seconds")} for r in summary["stages"]]
         sys.stdout.write(json.dumps(doc) + "\n")
     else:
         _print_summary(summary)

@@ -1,4 +1,4 @@
-"""The per-object flow: image + instruction → ... → evaluation. Today: collision, scene.
+"""The per-object flow: image + instruction → ... → evaluation. Today: collision, scene, video, depth.
 
 Each stage is a cached task; the flow only wires artifact references between them and
 records, per stage, its final state (``Completed``, ``Cached`` or ``Failed``), artifact id
@@ -18,8 +18,10 @@ from gen2real.config import load_config
 from gen2real.home import Home
 from gen2real.objects import ObjectCatalog
 from tasks import Runtime, bind
+from tasks.depth import depth_task
 from tasks.runtime import result_storage
 from tasks.scene import collision_task, scene_task
+from tasks.video import video_task
 
 
 class StageFailedError(RuntimeError):
@@ -42,7 +44,11 @@ def _run_stage(name: str, task, rows: list[dict[str, Any]], **kwargs: Any):
         row["error"] = f"{type(err).__name__}: {err}" if isinstance(err, BaseException) else str(err)
         return None
     ref = state.result()
-    row["artifact_id"] = ref.id
+    if isinstance(ref, dict):  # a stage writing several artifacts: the first is its main one
+        row["artifact_id"] = next(iter(ref.values())).id
+        row["artifacts"] = {role: r.id for role, r in ref.items()}
+    else:
+        row["artifact_id"] = ref.id
     if row["state"] not in ("Completed", "Cached"):
         row["state"] = "Completed"
     return ref
@@ -98,13 +104,40 @@ def object_flow(
     )
     if collision is None:
         return finish()
-    _run_stage(
+    scene = _run_stage(
         "scene",
         bind(scene_task, runtime, storage),
         rows,
         object_id=object_id,
         collision=collision,
         config=cfg.scene,
+        seed=seed,
+        runtime=runtime,
+    )
+    if scene is None:
+        return finish()
+    video = _run_stage(
+        "video",
+        bind(video_task, runtime, storage),
+        rows,
+        object_id=object_id,
+        instruction=instruction,
+        scene=scene,
+        config=cfg.video,
+        scene_config=cfg.scene,
+        seed=seed,
+        runtime=runtime,
+    )
+    if video is None:
+        return finish()
+    _run_stage(
+        "depth",
+        bind(depth_task, runtime, storage),
+        rows,
+        video=video["video"],
+        scene=scene,
+        ground_truth=video.get("ground_truth"),
+        config=cfg.depth,
         seed=seed,
         runtime=runtime,
     )

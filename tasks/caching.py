@@ -136,6 +136,17 @@ class StageCachePolicy(CachePolicy):
             record_path.unlink(missing_ok=True)
 
 
+def artifact_refs(result: Any) -> list[ArtifactRef]:
+    """The artifact references in a task result: one ref, or a mapping of role → ref."""
+    if isinstance(result, ArtifactRef):
+        return [result]
+    if isinstance(result, dict) and "id" in result and "type" in result:
+        return [ArtifactRef.model_validate(result)]
+    if isinstance(result, dict):
+        return [r for v in result.values() for r in artifact_refs(v)]
+    raise TypeError(f"a stage result must be artifact references, not {type(result).__name__}")
+
+
 class StaleAwareLockManager(FileSystemLockManager):
     """Prefect's file lock manager, plus: a lock whose holding process on this host is dead
     (a run killed with ``kill -9``) is stale and is removed instead of waited on forever.

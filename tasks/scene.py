@@ -31,9 +31,7 @@ def collision_task(object_id: str, config: CollisionConfig, runtime: Runtime) ->
     """Convex decomposition of ``object_id``'s YCB mesh, stored as a CollisionAsset."""
     t0 = time.perf_counter()
     info = ObjectCatalog().get(object_id)
-    progress = Progress(
-        artifact_key("collision", object_id, "progress"), f"convex decomposition of {object_id}"
-    )
+    progress = Progress(artifact_key("collision", object_id, "progress"), f"convex decomposition of {object_id}")
     record, metrics = build_collision_asset(info, config)
     progress.update(90.0)
     with ArtifactDraft(
@@ -44,9 +42,7 @@ def collision_task(object_id: str, config: CollisionConfig, runtime: Runtime) ->
         backend=config.method,
         config=config.model_dump(mode="json"),
         seed=config.seed,
-        cache_key=stage_cache_key(
-            "collision", COLLISION_STAGE_VERSION, {"object_id": object_id, "config": config}
-        ),
+        cache_key=stage_cache_key("collision", COLLISION_STAGE_VERSION, {"object_id": object_id, "config": config}),
         metrics=metrics,
         provenance={"gen2real": __version__, "object_id": object_id},
     ) as draft:
@@ -63,9 +59,7 @@ def collision_task(object_id: str, config: CollisionConfig, runtime: Runtime) ->
     cache_policy=StageCachePolicy(stage="scene", version=SCENE_STAGE_VERSION),
     persist_result=True,
 )
-def scene_task(
-    object_id: str, collision: ArtifactRef, config: SceneConfig, seed: int, runtime: Runtime
-) -> ArtifactRef:
+def scene_task(object_id: str, collision: ArtifactRef, config: SceneConfig, seed: int, runtime: Runtime) -> ArtifactRef:
     """The object on the table at a seeded pose and the first RGB-D frame, stored as a Scene."""
     t0 = time.perf_counter()
     store = runtime.store()
@@ -107,9 +101,7 @@ def scene_task(
         provenance={"gen2real": __version__, "object_id": object_id},
     ) as draft:
         stl = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(file_type="stl")
-        result.record.write_mcap(
-            draft.path("scene.mcap"), draft.provenance_fields(), draft.config, object_stl=stl
-        )
+        result.record.write_mcap(draft.path("scene.mcap"), draft.provenance_fields(), draft.config, object_stl=stl)
         save_rgbd_preview(result.record.rgb, result.record.depth, draft.path("preview.png"))
         draft.timings.update(compute=t_compute, total=time.perf_counter() - t0)
         stored = store.put(draft)

@@ -171,6 +171,34 @@ class VideoConfig(_Config):
         return self
 
 
+class MonoSimConfig(_Config):
+    """How the ``mono-sim`` backend degrades rendered depth like a monocular video-depth network."""
+
+    scale_range: Range = (0.5, 2.0)
+    shift_range: Range = (-0.2, 0.2)
+    blur_px: float = Field(1.5, ge=0.0)
+    noise: float = Field(0.01, ge=0.0)
+    flicker: float = Field(0.03, ge=0.0, le=0.5)
+
+
+class DepthAlignConfig(_Config):
+    """Global scale alignment to the Scene's first depth frame, then per-frame refinement."""
+
+    robust_loss: Literal["linear", "huber", "soft_l1", "cauchy"] = "soft_l1"
+    f_scale: float = Field(0.01, gt=0.0)
+    per_frame: bool = True
+    max_pixels: int = Field(20000, ge=100)
+
+
+class DepthConfig(_Config):
+    """Stage 2: metric depth for every video frame."""
+
+    backend: Literal["mono-sim", "network"] = "mono-sim"
+    weights_path: str | None = None
+    mono_sim: MonoSimConfig = MonoSimConfig()
+    align: DepthAlignConfig = DepthAlignConfig()
+
+
 class Gen2RealConfig(_Config):
     """The whole configuration of one per-object run."""
 
@@ -178,3 +206,4 @@ class Gen2RealConfig(_Config):
     collision: CollisionConfig = CollisionConfig()
     scene: SceneConfig = SceneConfig()
     video: VideoConfig = VideoConfig()
+    depth: DepthConfig = DepthConfig()

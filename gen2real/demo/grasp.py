@@ -108,9 +108,7 @@ def synthesize_grasp(
     pts, nrm = surface
     on_part = strategy.part.contains(pts)
     if on_part.sum() < 20:
-        raise GraspSynthesisError(
-            f"part {strategy.part.name!r} of {strategy.object_id} holds no mesh surface"
-        )
+        raise GraspSynthesisError(f"part {strategy.part.name!r} of {strategy.object_id} holds no mesh surface")
     rng = np.random.default_rng(seed)
     sel = np.flatnonzero(on_part)
     if len(sel) > cfg.max_part_points:  # nearest-neighbour cost grows with the samples
@@ -173,9 +171,7 @@ def synthesize_grasp(
         ) ** 2
         e_table = (torch.relu(table_height + 0.002 - P[..., 2]) ** 2).sum(-1)
         if power:  # a power grasp holds the part against the palm
-            d_palm = (
-                torch.cdist(palm_centre[:, None], part_pts[None].expand(B, -1, -1))[:, 0].min(dim=-1).values
-            )
+            d_palm = torch.cdist(palm_centre[:, None], part_pts[None].expand(B, -1, -1))[:, 0].min(dim=-1).values
             e_palm = torch.relu(d_palm - 0.03) ** 2
         else:
             e_palm = torch.zeros_like(e_table)

@@ -116,9 +116,7 @@ class StrategyBook:
             if s["part"] not in parts:
                 raise ConfigError(f"{self.path}: {object_id}.{name} names unknown part {s['part']!r}")
             if s["grasp_type"] not in self._types:
-                raise ConfigError(
-                    f"{self.path}: {object_id}.{name} names unknown grasp type {s['grasp_type']!r}"
-                )
+                raise ConfigError(f"{self.path}: {object_id}.{name} names unknown grasp type {s['grasp_type']!r}")
             a = np.asarray(s["approach"], dtype=float)
             a = a / np.linalg.norm(a)
             out.append(

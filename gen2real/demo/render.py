@@ -89,14 +89,8 @@ def render_clip(
         pos=[0, 0, -0.01],
         rgba=list(cfg.table.rgba),
     )
-    world.add_geom(
-        type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.1], pos=[0, 0, -0.75], rgba=[0.35, 0.36, 0.38, 1.0]
-    )
-    scales = (
-        np.ones(1)
-        if object_scale is None
-        else np.linspace(object_scale.min(), object_scale.max(), scale_levels)
-    )
+    world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.1], pos=[0, 0, -0.75], rgba=[0.35, 0.36, 0.38, 1.0])
+    scales = np.ones(1) if object_scale is None else np.linspace(object_scale.min(), object_scale.max(), scale_levels)
     obj = world.add_body(name="object", mocap=True)
     for k, sc in enumerate(scales):
         m = spec.add_mesh(name=f"object_{k}")

@@ -65,9 +65,7 @@ def apply_defects(
         R = Rotation.from_rotvec(axis * np.deg2rad(d.camera_drift_deg) * s[i]).as_matrix()
         cams[i, :3, :3] = R @ T_world_camera[:3, :3]
         cams[i, :3, 3] = T_world_camera[:3, 3] + cam_dir * d.camera_drift_m * s[i]
-    rendered = DemoMotion(
-        motion.times, motion.global_orient, transl, pose, T_obj, motion.grasped, motion.phase
-    )
+    rendered = DemoMotion(motion.times, motion.global_orient, transl, pose, T_obj, motion.grasped, motion.phase)
     return rendered, cams, scale
 
 

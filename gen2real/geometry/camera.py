@@ -31,9 +31,7 @@ def look_at_optical(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 
     return T
 
 
-def spherical_eye(
-    target: np.ndarray, distance: float, elevation_deg: float, azimuth_deg: float
-) -> np.ndarray:
+def spherical_eye(target: np.ndarray, distance: float, elevation_deg: float, azimuth_deg: float) -> np.ndarray:
     """Camera position ``distance`` from ``target``; azimuth 0 puts it on the -x side looking +x."""
     el, az = np.deg2rad(elevation_deg), np.deg2rad(azimuth_deg)
     forward = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), -np.sin(el)])

@@ -31,9 +31,7 @@ class ManoHand:
         try:
             import smplx
         except ImportError as exc:
-            raise MissingResourceError(
-                f"the MANO backend needs the `smplx` package ({exc}). {_HOW}"
-            ) from None
+            raise MissingResourceError(f"the MANO backend needs the `smplx` package ({exc}). {_HOW}") from None
         try:
             self._mano = smplx.MANO(str(path), is_rhand=True, use_pca=False, flat_hand_mean=True).to(dtype)
         except ModuleNotFoundError as exc:  # the official pickle holds chumpy objects

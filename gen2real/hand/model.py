@@ -84,9 +84,7 @@ class HandShape:
 
     @classmethod
     def neutral(cls, batch: tuple[int, ...] = (), dtype=torch.float32, device=None) -> HandShape:
-        return cls(
-            torch.ones(batch, dtype=dtype, device=device), torch.ones((*batch, 5), dtype=dtype, device=device)
-        )
+        return cls(torch.ones(batch, dtype=dtype, device=device), torch.ones((*batch, 5), dtype=dtype, device=device))
 
 
 @dataclass(frozen=True)
@@ -164,9 +162,7 @@ class HandModel:
         # Over-sample the capsules by area, keep the points on the outer skin of the rest pose
         # (not buried in a neighbouring capsule), then thin to n_points by farthest-point sampling.
         ends = [(rest_point(a), rest_point(b), r) for _, a, b, r in caps]
-        areas = np.asarray(
-            [2 * math.pi * r * np.linalg.norm(pb - pa) + 4 * math.pi * r * r for pa, pb, r in ends]
-        )
+        areas = np.asarray([2 * math.pi * r * np.linalg.norm(pb - pa) + 4 * math.pi * r * r for pa, pb, r in ends])
         n_candidates = 6 * self.n_points
         counts = np.maximum(8, np.round(n_candidates * areas / areas.sum()).astype(int))
         cap_idx, u, dirs = [], [], []
@@ -204,9 +200,7 @@ class HandModel:
             outer &= np.linalg.norm(pts - (pa + t[:, None] * ab), axis=1) > r - 1e-3
         keep = np.flatnonzero(outer)
         if len(keep) < self.n_points:
-            raise ValueError(
-                f"hand skin has only {len(keep)} outer points; ask for fewer than {self.n_points}"
-            )
+            raise ValueError(f"hand skin has only {len(keep)} outer points; ask for fewer than {self.n_points}")
         import open3d as o3d
 
         cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts[keep]))
@@ -255,9 +249,7 @@ class HandModel:
             shape = HandShape.neutral(dtype=global_orient.dtype, device=global_orient.device)
         shape = HandShape(shape.scale.expand(batch), shape.finger_scale.expand((*batch, 5)))
         offsets, tip_offsets = self._scaled_offsets(shape)
-        local = roma.rotvec_to_rotmat(
-            torch.cat([global_orient[..., None, :], pose.reshape(*batch, 15, 3)], dim=-2)
-        )
+        local = roma.rotvec_to_rotmat(torch.cat([global_orient[..., None, :], pose.reshape(*batch, 15, 3)], dim=-2))
         rots: list[torch.Tensor] = [local[..., 0, :, :]]
         pos: list[torch.Tensor] = [transl]
         for j in range(1, 16):
@@ -318,9 +310,7 @@ class HandModel:
         """``(frame joint, end a, end b, radius)`` per capsule (for rendering)."""
         return list(self._capsules)
 
-    def capsule_segments(
-        self, out: HandOutput, shape: HandShape | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
+    def capsule_segments(self, out: HandOutput, shape: HandShape | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """World endpoints ``(A, B)`` (..., C, 3) of every skin capsule of a posed hand."""
         batch = out.joints.shape[:-2]
         if shape is None:
@@ -337,8 +327,5 @@ class HandModel:
                     lst.append(tips[..., v, :])
                 else:
                     local = torch.as_tensor(v, dtype=out.joints.dtype, device=out.joints.device) * s
-                    lst.append(
-                        out.joints[..., frame, :]
-                        + (out.rotations[..., frame, :, :] @ local[..., None])[..., 0]
-                    )
+                    lst.append(out.joints[..., frame, :] + (out.rotations[..., frame, :, :] @ local[..., None])[..., 0])
         return torch.stack(ends_a, dim=-2), torch.stack(ends_b, dim=-2)

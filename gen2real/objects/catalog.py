@@ -81,9 +81,7 @@ class ObjectCatalog:
         query = object_id.strip().lower()
         by_name = {i.split("_", 1)[-1]: i for i in self.ids}
         hits = difflib.get_close_matches(query, self.ids, n=n, cutoff=0.4)
-        hits += [
-            by_name[k] for k in difflib.get_close_matches(query.split("_", 1)[-1], by_name, n=n, cutoff=0.4)
-        ]
+        hits += [by_name[k] for k in difflib.get_close_matches(query.split("_", 1)[-1], by_name, n=n, cutoff=0.4)]
         hits += [i for i in self.ids if query and query.split("_", 1)[-1] in i]
         return list(dict.fromkeys(hits))[:n]
 
@@ -93,8 +91,7 @@ class ObjectCatalog:
             near = self.closest(object_id)
             hint = f"; closest: {', '.join(near)}" if near else ""
             raise UnknownObjectError(
-                f"unknown object {object_id!r} ({len(self.ids)} YCB ids are available, "
-                f"see `gen2real objects`){hint}"
+                f"unknown object {object_id!r} ({len(self.ids)} YCB ids are available, see `gen2real objects`){hint}"
             )
         facts = self._facts.get(object_id, {})
         default_name = object_id.split("_", 1)[-1].replace("_", " ").title()

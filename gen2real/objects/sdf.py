@@ -16,9 +16,7 @@ def convex_parts_sdf(parts, points: np.ndarray) -> np.ndarray:
     out = np.full(len(points), np.inf, dtype=np.float64)
     for v, f in parts:
         scene = o3d.t.geometry.RaycastingScene()
-        scene.add_triangles(
-            o3d.core.Tensor(np.asarray(v, np.float32)), o3d.core.Tensor(np.asarray(f, np.uint32))
-        )
+        scene.add_triangles(o3d.core.Tensor(np.asarray(v, np.float32)), o3d.core.Tensor(np.asarray(f, np.uint32)))
         out = np.minimum(out, scene.compute_signed_distance(q).numpy())
     return out
 
@@ -52,8 +50,6 @@ class GridSDF:
         shape = points.shape[:-1]
         p = points.reshape(1, -1, 1, 1, 3).to(self.values.dtype)
         g = 2.0 * (p - self._lo) / (self._hi - self._lo) - 1.0
-        v = torch.nn.functional.grid_sample(
-            self.values, g, mode="bilinear", padding_mode="border", align_corners=True
-        )
+        v = torch.nn.functional.grid_sample(self.values, g, mode="bilinear", padding_mode="border", align_corners=True)
         outside = (torch.relu(self._lo - p) + torch.relu(p - self._hi)).norm(dim=-1)
         return (v.reshape(-1) + outside.reshape(-1)).reshape(shape).to(points.dtype)

@@ -127,9 +127,7 @@ class StoredArtifact:
     def path(self, name: str) -> Path:
         """A local path to payload file ``name`` (downloaded and re-verified if the root is remote)."""
         if name not in self.manifest.files:
-            raise StoreError(
-                f"artifact {self.id[:12]} has no file {name!r}; it has {sorted(self.manifest.files)}"
-            )
+            raise StoreError(f"artifact {self.id[:12]} has no file {name!r}; it has {sorted(self.manifest.files)}")
         return self.store.local_path(self.id, name, self.manifest.files[name].sha256)
 
     @property
@@ -152,9 +150,7 @@ class ArtifactStore:
         if self.local:
             self.root = os.path.abspath(self.root)
         self.fs.makedirs(self.root, exist_ok=True)
-        self._cache_dir = (
-            Path(cache_dir) if cache_dir else Path(tempfile.gettempdir()) / "gen2real-store-cache"
-        )
+        self._cache_dir = Path(cache_dir) if cache_dir else Path(tempfile.gettempdir()) / "gen2real-store-cache"
 
     # -- paths -------------------------------------------------------------------------------
     def _dir(self, artifact_id: str) -> str:
@@ -269,9 +265,7 @@ class ArtifactStore:
         if len(prefix) == 64 and self.fs.exists(f"{self._dir(prefix)}/{MANIFEST}"):
             return prefix
         if len(prefix) < 4 or any(c not in "0123456789abcdef" for c in prefix):
-            raise ArtifactNotFoundError(
-                f"no artifact {prefix!r}: give an id or a prefix of at least 4 hex digits"
-            )
+            raise ArtifactNotFoundError(f"no artifact {prefix!r}: give an id or a prefix of at least 4 hex digits")
         bucket = f"{self.root}/{prefix[:2]}"
         matches = []
         if self.fs.exists(bucket):
@@ -280,9 +274,7 @@ class ArtifactStore:
         if not matches:
             raise ArtifactNotFoundError(f"no artifact with id {prefix!r} in store {self.url}")
         if len(matches) > 1:
-            raise ArtifactNotFoundError(
-                f"id prefix {prefix!r} is ambiguous: {', '.join(m[:12] for m in matches)}"
-            )
+            raise ArtifactNotFoundError(f"id prefix {prefix!r} is ambiguous: {', '.join(m[:12] for m in matches)}")
         return matches[0]
 
     def exists(self, artifact_id: str) -> bool:
@@ -299,9 +291,7 @@ class ArtifactStore:
         try:
             data = json.loads(raw)
         except json.JSONDecodeError as exc:
-            raise IntegrityError(
-                f"artifact {artifact_id[:12]}: manifest.json is not valid JSON ({exc})"
-            ) from None
+            raise IntegrityError(f"artifact {artifact_id[:12]}: manifest.json is not valid JSON ({exc})") from None
         try:
             manifest = Manifest.model_validate(data)
         except ValidationError as exc:

@@ -28,9 +28,7 @@ def test_profiles_only_change_sizes_and_counts():
 
         for key, value in walk(data):
             assert not key.endswith(("backend", "method")), f"{profile} sets {key}"
-            assert isinstance(value, (int, float)) and not isinstance(value, bool), (
-                f"{profile}: {key}={value!r}"
-            )
+            assert isinstance(value, (int, float)) and not isinstance(value, bool), f"{profile}: {key}={value!r}"
 
 
 def test_dotted_override_sets_a_nested_key():

@@ -95,9 +95,7 @@ def test_scene_mcap_opens_with_the_mcap_reader_and_pixels_match(two_runs, cli_ho
     from gen2real.sim import ObjectBody
 
     store = ArtifactStore(cli_home / "store")
-    asset = CollisionAssetRecord.read_mcap(
-        store.get(art.manifest.parents["collision"]).path("collision.mcap")
-    )
+    asset = CollisionAssetRecord.read_mcap(store.get(art.manifest.parents["collision"]).path("collision.mcap"))
     info = ObjectCatalog().get("025_mug")
     mesh = info.load_mesh()
     res = make_scene(
@@ -154,9 +152,7 @@ def test_a_run_killed_mid_stage_loses_nothing_and_the_rerun_completes(tmp_path):
     )
     assert ok.returncode == 0, ok.stderr[-2000:]
     store = ArtifactStore(home / "store")
-    before = {
-        m.id: {n: sha256_file(store.get(m.id).path(n)) for n in m.files} for m in store.iter_manifests()
-    }
+    before = {m.id: {n: sha256_file(store.get(m.id).path(n)) for n in m.files} for m in store.iter_manifests()}
     # the mug's decomposition runs for seconds: kill -9 while the stage holds its cache lock
     args = ["run", "025_mug", "--profile", "quick", "--json"]
     proc = subprocess.Popen(

@@ -122,9 +122,7 @@ def test_task_logic_through_fn(prefect_harness, home, quick_config):
     store = runtime.store()
     asset = CollisionAssetRecord.read_mcap(store.get(ref.id).path("collision.mcap"))
     assert asset.object_id == "011_banana" and len(asset.parts) == 1 and asset.mass == 0.066
-    scene_ref = scene_task.fn(
-        object_id="011_banana", collision=ref, config=cfg.scene, seed=2, runtime=runtime
-    )
+    scene_ref = scene_task.fn(object_id="011_banana", collision=ref, config=cfg.scene, seed=2, runtime=runtime)
     scene = store.get(scene_ref.id)
     assert set(scene.manifest.files) == {"scene.mcap", "preview.png"}
     assert scene.manifest.metrics["valid_depth_fraction"] > 0.5

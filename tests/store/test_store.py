@@ -15,9 +15,7 @@ from gen2real.store import ArtifactDraft, ArtifactStore, sha256_file
 
 
 def _draft(content: bytes = b"payload", **kw) -> ArtifactDraft:
-    d = ArtifactDraft(
-        type="Scene", schema_version=1, stage="scene", stage_version="1", backend="mujoco", **kw
-    )
+    d = ArtifactDraft(type="Scene", schema_version=1, stage="scene", stage_version="1", backend="mujoco", **kw)
     d.path("scene.mcap").write_bytes(content)
     d.path("preview.png").write_bytes(b"png" + content)
     return d
@@ -119,9 +117,7 @@ def test_a_writer_killed_mid_commit_leaves_no_artifact_and_loses_nothing(tmp_pat
     with _draft(b"precious") as d:
         keep = store.put(d)
     before = sha256_file(keep.path("scene.mcap"))
-    proc = subprocess.Popen(
-        [sys.executable, "-c", _KILLED_WRITER, str(root)], stdout=subprocess.PIPE, text=True
-    )
+    proc = subprocess.Popen([sys.executable, "-c", _KILLED_WRITER, str(root)], stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "ready"
     staging = root / ".staging"
     deadline = time.time() + 60
