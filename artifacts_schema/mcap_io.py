@@ -121,10 +121,8 @@ class McapWriter:
     def add_protobuf(self, topic: str, message: Any, t_ns: int) -> None:
         """A Foxglove (or any protobuf) message; its schema is registered on first use."""
         name = message.DESCRIPTOR.full_name
-        if topic not in self._channels:
-            fds = build_file_descriptor_set(type(message)).SerializeToString()
-        else:
-            fds = b""
+        new = topic not in self._channels
+        fds = build_file_descriptor_set(type(message)).SerializeToString() if new else b""
         cid = self._channel_id(topic, name, "protobuf", fds)
         self._writer.add_message(cid, log_time=int(t_ns), publish_time=int(t_ns), data=message.SerializeToString())
 

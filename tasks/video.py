@@ -67,7 +67,8 @@ def video_task(
     if config.backend == "kling":
         from gen2real.demo.kling import KlingClient
 
-        frames = KlingClient.from_env(config.kling).generate(rec.rgb, instruction or f"pick up the {info.name}")
+        prompt = instruction or f"a human hand picks up the {info.name}"
+        frames, fps = KlingClient.from_env(config.kling).generate(rec.rgb, prompt)
         demo = None
     else:
         from gen2real.demo.synthetic import make_demonstration
@@ -86,7 +87,7 @@ def video_task(
             config,
             seed,
         )
-        frames = demo.rgb
+        frames, fps = demo.rgb, config.fps
     progress.update(70.0)
     t_compute = time.perf_counter() - t0
     common = dict(
@@ -102,12 +103,12 @@ def video_task(
         scene_id=scene.id,
         backend=config.backend,
         instruction=instruction,
-        fps=config.fps,
+        fps=fps or config.fps,
         rgb=frames,
         camera=rec.camera,
         T_world_camera=rec.T_world_camera,
     )
-    metrics = {"frames": len(frames), "fps": config.fps, **(demo.metrics if demo else {})}
+    metrics = {"frames": len(frames), "fps": video.fps, **(demo.metrics if demo else {})}
     with ArtifactDraft(
         type="Video",
         schema_version=current_version("Video"),

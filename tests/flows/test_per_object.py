@@ -22,6 +22,13 @@ def _run(**kw):
     return object_flow(**kw)
 
 
+STAGES = ("collision", "scene", "video", "depth")
+
+
+def _all(state):
+    return dict.fromkeys(STAGES, state)
+
+
 def _states(summary):
     return {s["name"]: s["state"] for s in summary["stages"]}
 
@@ -32,9 +39,9 @@ def _ids(summary):
 
 def test_completed_then_cached(prefect_harness, home):
     first = _run()
-    assert _states(first) == {"collision": "Completed", "scene": "Completed"}
+    assert _states(first) == _all("Completed")
     second = _run()
-    assert _states(second) == {"collision": "Cached", "scene": "Cached"}
+    assert _states(second) == _all("Cached")
     assert _ids(first) == _ids(second)
     assert first["flow_run_id"] != second["flow_run_id"]
     store = ArtifactStore(home.store)
@@ -48,16 +55,23 @@ def test_completed_then_cached(prefect_harness, home):
 def test_changed_scene_setting_reruns_only_the_scene(prefect_harness, home):
     base = _run()
     changed = _run(overrides=[*FAST, "scene.camera.elevation_deg=30"])
-    assert _states(changed) == {"collision": "Cached", "scene": "Completed"}
+    assert _states(changed) == {**_all("Completed"), "collision": "Cached"}
     assert _ids(changed)["scene"] != _ids(base)["scene"]
     seeded = _run(seed=5)
-    assert _states(seeded) == {"collision": "Cached", "scene": "Completed"}
+    assert _states(seeded) == {**_all("Completed"), "collision": "Cached"}
+
+
+def test_changed_depth_setting_reruns_only_depth(prefect_harness, home):
+    base = _run()
+    changed = _run(overrides=[*FAST, "depth.mono_sim.noise=0.02"])
+    assert _states(changed) == {**_all("Cached"), "depth": "Completed"}
+    assert _ids(changed)["video"] == _ids(base)["video"] and _ids(changed)["depth"] != _ids(base)["depth"]
 
 
 def test_changed_collision_setting_reruns_both(prefect_harness, home):
     base = _run()
     changed = _run(overrides=["collision.method=coacd", "collision.max_convex_hull=4"])
-    assert _states(changed) == {"collision": "Completed", "scene": "Completed"}
+    assert _states(changed) == _all("Completed")
     assert _ids(changed)["collision"] != _ids(base)["collision"]
 
 
@@ -78,14 +92,14 @@ def test_damaged_artifact_or_record_is_recomputed(prefect_harness, home, damage)
             record.write_text("{garbage")
     again = _run()
     if damage == "cache_record":
-        assert _states(again) == {"collision": "Completed", "scene": "Completed"}
-    else:
-        assert _states(again) == {"collision": "Cached", "scene": "Completed"}
+        assert _states(again) == _all("Completed")
+    else:  # the same scene content comes back with the same id, so what follows stays cached
+        assert _states(again) == {**_all("Cached"), "scene": "Completed"}
     assert _ids(again)["scene"] == scene_id  # deterministic: the same content, the same id
     assert store.is_intact(scene_id)
     if damage == "tamper":  # the damaged copy is kept aside, not lost
         assert len(list((home.store / ".quarantine").iterdir())) == 1
-    assert _states(_run()) == {"collision": "Cached", "scene": "Cached"}
+    assert _states(_run()) == _all("Cached")
 
 
 def test_unknown_object_fails_before_any_stage(prefect_harness, home):
