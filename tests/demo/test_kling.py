@@ -4,6 +4,7 @@ import io
 import json
 import threading
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import ClassVar
 
 import httpx
 import jwt
@@ -34,8 +35,8 @@ def _mp4(frames: int = 6, w: int = 64, h: int = 48) -> bytes:
 
 
 class _Kling(BaseHTTPRequestHandler):
-    script: list = []
-    seen: list = []
+    script: ClassVar[list] = []
+    seen: ClassVar[list] = []
     video = b""
 
     def log_message(self, *a):
@@ -134,5 +135,5 @@ def test_without_keys_or_offline():
 
 
 def test_corrupt_video_is_refused():
-    with pytest.raises(KlingError, match="cannot be decoded|no frames"):
+    with pytest.raises(KlingError, match=r"cannot be decoded|no frames"):
         decode_video(b"\x00\x00\x00\x18ftypmp42 garbage")
