@@ -1,0 +1,75 @@
+"""Depth: the emulated network's planted scale and shift are recovered; metrics; bad input."""
+
+import numpy as np
+import pytest
+
+from gen2real.config import load_config
+from gen2real.config.schema import DepthAlignConfig, MonoSimConfig
+from gen2real.depth.align import DepthAlignmentError, align_depth, depth_metrics
+from gen2real.depth.mono_sim import emulate_network_depth
+from gen2real.depth.network import DepthNetwork
+from gen2real.errors import MissingResourceError
+
+
+def _scene_depth(T=6, h=60, w=80, seed=0):
+    """A tilted table plane, a box on it, and a 'hand' blob moving in from frame 2."""
+    rng = np.random.default_rng(seed)
+    v, u = np.mgrid[0:h, 0:w]
+    base = 0.5 + 0.004 * v + 0.001 * u
+    base[20:35, 30:45] -= 0.06  # the object
+    frames = np.repeat(base[None], T, axis=0).astype(np.float32)
+    for t in range(2, T):
+        frames[t, 5 + 3 * t : 20 + 3 * t, 50:65] = 0.35 + 0.01 * rng.random()
+    frames[:, :3, :] = 0.0  # nothing seen there
+    return frames
+
+
+def test_alignment_recovers_a_planted_scale_and_shift():
+    truth = _scene_depth()
+    cfg = MonoSimConfig(blur_px=0.0, noise=0.0, flicker=0.0, scale_range=(1.7, 1.7), shift_range=(-0.15, -0.15))
+    rel, planted = emulate_network_depth(truth, cfg, seed=3)
+    depth, info = align_depth(rel, truth[0], DepthAlignConfig(), seed=0)
+    assert info["scale"] == pytest.approx(1 / 1.7, rel=1e-3)
+    assert info["shift"] == pytest.approx(0.15 / 1.7, abs=1e-3)
+    assert depth_metrics(depth, truth)["abs_rel"] < 5e-3
+
+
+def test_alignment_is_robust_to_noise_flicker_and_a_moving_hand():
+    truth = _scene_depth(T=10)
+    rel, planted = emulate_network_depth(truth, MonoSimConfig(flicker=0.05), seed=1)
+    depth, info = align_depth(rel, truth[0], DepthAlignConfig(), seed=0)
+    m = depth_metrics(depth, truth)
+    assert m["abs_rel"] < 0.03 and m["delta_1_25"] > 0.97
+    unrefined, _ = align_depth(rel, truth[0], DepthAlignConfig(per_frame=False), seed=0)
+    assert depth_metrics(unrefined, truth)["abs_rel"] > m["abs_rel"]  # per-frame refinement removes flicker
+
+
+def test_metrics_on_known_values():
+    t = np.full((1, 2, 2), 2.0, dtype=np.float32)
+    p = np.array([[[2.0, 2.2], [1.0, 0.0]]], dtype=np.float32)
+    m = depth_metrics(p, t)
+    assert m["pixels"] == 3
+    assert m["abs_rel"] == pytest.approx((0 + 0.1 + 0.5) / 3)
+    assert m["delta_1_25"] == pytest.approx(2 / 3)
+
+
+def test_empty_reference_and_nan_are_clear_errors():
+    truth = _scene_depth()
+    with pytest.raises(DepthAlignmentError, match="empty"):
+        align_depth(truth, np.zeros_like(truth[0]), DepthAlignConfig())
+    bad = truth.copy()
+    bad[1, 5, 5] = np.nan
+    with pytest.raises(DepthAlignmentError, match="NaN"):
+        align_depth(bad, truth[0], DepthAlignConfig())
+
+
+def test_network_backend_without_weights_says_what_to_supply(tmp_path):
+    with pytest.raises(MissingResourceError, match="depth.weights_path"):
+        DepthNetwork(None)
+    with pytest.raises(MissingResourceError, match="config.json missing"):
+        DepthNetwork(str(tmp_path))
+
+
+def test_default_depth_settings_are_the_documented_ones():
+    cfg = load_config("default").depth
+    assert cfg.backend == "mono-sim" and cfg.align.per_frame
