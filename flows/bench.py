@@ -109,6 +109,41 @@ def bench_mcap(frames: int = 60, width: int = 320, height: int = 240, repeats: i
     return {"payload_mb": mb, "file_mb": size / 1e6, "write_mbps": mb / t_w, "read_mbps": mb / t_r}
 
 
+def bench_demo(profile: str, object_id: str) -> dict[str, float]:
+    """Seconds per frame of the synthetic demonstrator (grasp synthesis + render + defects) and
+    of the depth stage (mono-sim emulation + robust alignment), on one object."""
+    from gen2real.config import load_config
+    from gen2real.demo.language import StrategyBook
+    from gen2real.demo.synthetic import make_demonstration
+    from gen2real.depth.align import align_depth
+    from gen2real.depth.mono_sim import emulate_network_depth
+    from gen2real.objects import ObjectCatalog
+    from gen2real.objects.collision import build_collision_asset
+    from gen2real.scene import make_scene
+    from gen2real.sim import ObjectBody
+
+    cfg = load_config(profile)
+    info = ObjectCatalog().get(object_id)
+    mesh = info.load_mesh()
+    record, _ = build_collision_asset(info, cfg.collision)
+    scene = make_scene(ObjectBody((mesh.vertices, mesh.faces), record.parts, record.mass), cfg.scene, 0,
+                       object_id=object_id, object_name=info.name, collision_asset_id="0" * 64,
+                       source_mesh_sha256=info.mesh_sha256).record  # fmt: skip
+    strategy = StrategyBook().choose(object_id, None, info.name)
+    t0 = time.perf_counter()
+    demo = make_demonstration(strategy, (mesh.vertices, mesh.faces), record.parts, scene.T_world_object,
+                              scene.T_world_camera, cfg.scene, cfg.video, 0)  # fmt: skip
+    t_demo = time.perf_counter() - t0
+    n = len(demo.rgb)
+    t0 = time.perf_counter()
+    rel, _ = emulate_network_depth(demo.depth, cfg.depth.mono_sim, 0)
+    align_depth(rel, scene.depth, cfg.depth.align, 0)
+    t_depth = time.perf_counter() - t0
+    h, w = demo.rgb.shape[1:3]
+    return {"frames": n, "size": f"{w}x{h}", "demo_s": t_demo, "demo_s_per_frame": t_demo / n,
+            "depth_s": t_depth, "depth_s_per_frame": t_depth / n}  # fmt: skip
+
+
 def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console | None = None) -> dict:
     console = console or Console()
     console.print(f"[bold]gen2real bench[/] · flow profile {profile} · object {object_id} · {repeats} repeats (median)")
@@ -137,4 +172,11 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
         f"{m['read_mbps'] / m['write_mbps']:.2f}x",
     )
     console.print(t)
-    return {"flow": f, "mcap": m}
+    d = bench_demo(profile, object_id)
+    t = Table(title=f"demonstrator and depth ({d['frames']} frames, {d['size']})")
+    for c in ("stage", "total s", "s / frame"):
+        t.add_column(c, justify="right")
+    t.add_row("video: synthetic demonstrator", f"{d['demo_s']:.2f}", f"{d['demo_s_per_frame']:.3f}")
+    t.add_row("depth: mono-sim + alignment", f"{d['depth_s']:.2f}", f"{d['depth_s_per_frame']:.4f}")
+    console.print(t)
+    return {"flow": f, "mcap": m, "demo": d}

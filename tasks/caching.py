@@ -112,26 +112,20 @@ class StageCachePolicy(CachePolicy):
         record_path = self._record_path(key, runtime, task_ctx)
         if not record_path.exists():
             return
+        broken: list[ArtifactRef] = []
         try:
-            ref = ResultRecord.deserialize(record_path.read_bytes()).result
-            if isinstance(ref, dict):
-                ref = ArtifactRef.model_validate(ref)
-            intact = isinstance(ref, ArtifactRef) and runtime.store().is_intact(ref.id)
+            refs = artifact_refs(ResultRecord.deserialize(record_path.read_bytes()).result)
+            store = runtime.store()
+            broken = [r for r in refs if not store.is_intact(r.id)]
+            intact = bool(refs) and not broken
         except Exception as exc:  # an unreadable record is as good as none
-            logger.warning(
-                "cache record %s for stage %s is unreadable (%s); recomputing",
-                key[:12],
-                self.stage,
-                exc,
-            )
+            logger.warning("cache record %s for stage %s is unreadable (%s); recomputing", key[:12], self.stage, exc)
             intact = False
-            ref = None
         if not intact:
-            what = ref.id[:12] if isinstance(ref, ArtifactRef) else "?"
             logger.warning(
                 "stage %s: cached artifact %s is missing or fails its hash check; recomputing",
                 self.stage,
-                what,
+                ", ".join(r.id[:12] for r in broken) or "?",
             )
             record_path.unlink(missing_ok=True)
 

@@ -64,12 +64,22 @@ def publish(stage: str, subject: str, artifact: StoredArtifact, summary: str = "
     rows += [{"metric": f"seconds.{k}", "value": _fmt(v)} for k, v in sorted(m.timings.items())]
     create_table_artifact(key=f"{key}-metrics", table=rows, description=f"{stage} metrics for {subject}")
     parents = "\n".join(f"- {role}: `{pid[:12]}`" for role, pid in m.parents.items()) or "- none"
+    pictures = [n for n in m.files if n.endswith(".png")]
+    for name in pictures:  # the plots and contact sheets a person wants to see
+        create_link_artifact(
+            key=artifact_key(stage, subject, name.rsplit(".", 1)[0]),
+            link=f"{artifact.uri}/{name}",
+            link_text=f"{name} ({m.type} {m.id[:12]})",
+            description=f"{stage} picture of {subject}",
+        )
+    gallery = "\n".join(f"- [{n}]({artifact.uri}/{n})" for n in pictures)
     create_markdown_artifact(
         key=f"{key}-summary",
         markdown=(
             f"### {stage}: {subject}\n\n{summary}\n\n"
             f"**artifact** `{m.id}` ({m.type} v{m.schema_version}, backend `{m.backend}`)\n\n"
             f"**files**: {', '.join(f'`{n}`' for n in m.files)}\n\n**parents**\n{parents}\n"
+            + (f"\n**pictures**\n{gallery}\n" if pictures else "")
         ),
         description=f"{stage} summary for {subject}",
     )

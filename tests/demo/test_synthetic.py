@@ -14,8 +14,9 @@ from gen2real.objects.sdf import convex_parts_sdf
 from gen2real.scene import make_scene
 from gen2real.sim import ObjectBody
 
-NO_DEFECTS = [f"video.defects.{k}=0" for k in ("hand_jitter_m", "hand_jitter_rad", "penetration_m",
-              "object_position_drift_m", "object_scale_drift", "camera_drift_m", "camera_drift_deg", "flicker")]  # fmt: skip
+_KNOBS = ("hand_jitter_m", "hand_jitter_rad", "penetration_m", "object_position_drift_m", "object_scale_drift",
+          "camera_drift_m", "camera_drift_deg", "flicker")  # fmt: skip
+NO_DEFECTS = [f"video.defects.{k}=0" for k in _KNOBS]
 
 
 @pytest.fixture(scope="module")
@@ -48,8 +49,9 @@ def _tips_in_object_frame(demo, frame):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("instruction", "part"), [("pick up the mug by its handle", "handle"),
-                                                   ("grasp the mug around its body", "body")])
+@pytest.mark.parametrize(
+    ("instruction", "part"), [("pick up the mug by its handle", "handle"), ("grasp the mug around its body", "body")]
+)
 def test_ground_truth_contacts_follow_the_instruction(mug, instruction, part):
     strategy, demo = _demo(mug, instruction)
     assert strategy.part.name == part
@@ -87,7 +89,7 @@ def test_defects_are_knobs_and_the_object_follows_the_hand(mug):
 
 @pytest.mark.slow
 def test_video_and_ground_truth_round_trip(mug, tmp_path):
-    mesh, record, scene = mug
+    _mesh, _record, scene = mug
     _, demo = _demo(mug, "pick up the mug by its handle")
     video = VideoRecord("025_mug", "a" * 64, "synthetic", "pick up the mug by its handle", demo.fps, demo.rgb,
                         scene.camera, scene.T_world_camera)  # fmt: skip

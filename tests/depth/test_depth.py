@@ -27,7 +27,7 @@ def _scene_depth(T=6, h=60, w=80, seed=0):
 def test_alignment_recovers_a_planted_scale_and_shift():
     truth = _scene_depth()
     cfg = MonoSimConfig(blur_px=0.0, noise=0.0, flicker=0.0, scale_range=(1.7, 1.7), shift_range=(-0.15, -0.15))
-    rel, planted = emulate_network_depth(truth, cfg, seed=3)
+    rel, _planted = emulate_network_depth(truth, cfg, seed=3)
     depth, info = align_depth(rel, truth[0], DepthAlignConfig(), seed=0)
     assert info["scale"] == pytest.approx(1 / 1.7, rel=1e-3)
     assert info["shift"] == pytest.approx(0.15 / 1.7, abs=1e-3)
@@ -36,8 +36,8 @@ def test_alignment_recovers_a_planted_scale_and_shift():
 
 def test_alignment_is_robust_to_noise_flicker_and_a_moving_hand():
     truth = _scene_depth(T=10)
-    rel, planted = emulate_network_depth(truth, MonoSimConfig(flicker=0.05), seed=1)
-    depth, info = align_depth(rel, truth[0], DepthAlignConfig(), seed=0)
+    rel, _planted = emulate_network_depth(truth, MonoSimConfig(flicker=0.05), seed=1)
+    depth, _info = align_depth(rel, truth[0], DepthAlignConfig(), seed=0)
     m = depth_metrics(depth, truth)
     assert m["abs_rel"] < 0.03 and m["delta_1_25"] > 0.97
     unrefined, _ = align_depth(rel, truth[0], DepthAlignConfig(per_frame=False), seed=0)
@@ -64,9 +64,9 @@ def test_empty_reference_and_nan_are_clear_errors():
 
 
 def test_network_backend_without_weights_says_what_to_supply(tmp_path):
-    with pytest.raises(MissingResourceError, match="depth.weights_path"):
+    with pytest.raises(MissingResourceError, match=r"depth\.weights_path"):
         DepthNetwork(None)
-    with pytest.raises(MissingResourceError, match="config.json missing"):
+    with pytest.raises(MissingResourceError, match=r"config\.json missing"):
         DepthNetwork(str(tmp_path))
 
 

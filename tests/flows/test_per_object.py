@@ -48,6 +48,11 @@ def test_completed_then_cached(prefect_harness, home):
     scene = store.get(_ids(first)["scene"])
     assert scene.manifest.parents == {"collision": _ids(first)["collision"]}
     assert (home.results / scene.manifest.cache_key).exists()  # the key Prefect cached under
+    depth = store.get(_ids(first)["depth"]).manifest
+    assert depth.metrics["abs_rel"] < 0.05 and depth.metrics["delta_1_25"] > 0.9  # the default depth settings
+    video = first["stages"][2]["artifacts"]
+    gt = store.get(video["ground_truth"]).manifest
+    assert gt.type == "GroundTruth" and gt.parents["video"] == video["video"]
     rec = SceneRecord.read_mcap(scene.path("scene.mcap"))
     assert rec.object_id == "025_mug" and rec.collision_asset_id == _ids(first)["collision"]
 
