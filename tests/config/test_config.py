@@ -49,7 +49,7 @@ def test_override_parses_yaml_values():
     [
         ("scene.camera.widht=3", ["scene.camera.widht", "width"]),
         ("scen.camera=1", ["'scen'", "scene"]),
-        ("depth.noise=0.02", ["'depth'"]),
+        ("depth.noise=0.02", ["depth.noise", "mono_sim"]),
     ],
 )
 def test_unknown_key_is_named(override, names):

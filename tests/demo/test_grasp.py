@@ -75,3 +75,33 @@ def test_grasps_are_stable_across_seeds(assets):
         assert g.metrics["tips_on_part"] >= 3
         palm_normal = Rotation.from_rotvec(g.global_orient).as_matrix() @ np.array([0.0, 0.0, -1.0])
         assert palm_normal @ np.asarray(strategy.approach) > np.cos(np.deg2rad(45))
+
+
+def _all_ids():
+    from gen2real.objects import ObjectCatalog
+
+    return ObjectCatalog().ids
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("object_id", _all_ids())
+def test_every_ycb_object_gets_a_grasp_or_a_clear_error(catalog, object_id):
+    """Any YCB id: its default strategy yields an acceptable grasp, or GraspSynthesisError saying why."""
+    from gen2real.config import load_config
+    from gen2real.config.schema import GraspConfig
+    from gen2real.demo.grasp import GraspSynthesisError
+
+    cfg = load_config("quick", ["collision.method=convex_hull"])
+    info = catalog.get(object_id)
+    record, _ = build_collision_asset(info, cfg.collision)
+    mesh = info.load_mesh()
+    p, fi = trimesh.sample.sample_surface(mesh, 3000, seed=0)
+    strategy = StrategyBook().choose(object_id, None, info.name)
+    table = float(mesh.bounds[0, 2])  # upright on the table: the plane through the lowest point
+    try:
+        g = synthesize_grasp(strategy, record.parts, (p, mesh.face_normals[fi]), table_height=table, seed=0,
+                             cfg=GraspConfig(restarts=6, iterations=120, max_part_points=400))  # fmt: skip
+    except GraspSynthesisError as exc:
+        assert object_id in str(exc) and "restarts" in str(exc)
+        return
+    assert g.metrics["penetration_mm"] < 5.0 and g.metrics["tips_in_contact"] >= 3
