@@ -1,7 +1,7 @@
 # Object parts and grasp strategies: data, not code (gen2real/demo/language.py reads it).
 #
 # A part is a box in the object frame (metres; the YCB mesh frame, z up as scanned) or
-# `whole: true`. A strategy names a part, an approach direction (the direction the hand
+# `whole: true`; `outer_only: true` keeps only its outside (normals pointing away from its axis). A strategy names a part, an approach direction (the direction the hand
 # moves in as it closes in, object frame), a grasp type, and the cue words and phrases of
 # instructions that ask for it. Objects without an entry use `default`.
 
@@ -26,7 +26,7 @@ objects:
   025_mug:
     parts:
       handle: {box: {min: [0.020, -0.004, 0.010], max: [0.060, 0.040, 0.076]}}
-      body: {box: {min: [-0.068, -0.030, 0.012], max: [0.015, 0.065, 0.062]}}
+      body: {box: {min: [-0.068, -0.030, 0.012], max: [0.015, 0.065, 0.062]}, outer_only: true}
     strategies:
       handle_pinch: {part: handle, approach: [-1, 0, 0], grasp_type: pinch,
                      cues: [handle, handles, loop, ear]}

@@ -66,13 +66,15 @@ def run(
 ) -> None:
     """Run the per-object flow; print each stage's state, artifact and seconds."""
     from gen2real.config import load_config
+    from gen2real.demo.language import StrategyBook
     from gen2real.errors import Gen2RealError
     from gen2real.objects import ObjectCatalog
 
     overrides = list(set_ or [])
     try:  # fail fast, before Prefect's server starts
         load_config(profile, overrides)
-        ObjectCatalog().get(object_id)
+        info = ObjectCatalog().get(object_id)
+        StrategyBook().choose(object_id, instruction, info.name)
     except Gen2RealError as exc:
         _fail(str(exc))
     _prepare_env(quiet=as_json)

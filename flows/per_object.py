@@ -15,6 +15,7 @@ from prefect.runtime import flow_run
 from prefect.states import State
 
 from gen2real.config import load_config
+from gen2real.demo.language import StrategyBook
 from gen2real.home import Home
 from gen2real.objects import ObjectCatalog
 from tasks import Runtime, bind
@@ -73,7 +74,8 @@ def object_flow(
     """
     t0 = time.perf_counter()
     cfg = load_config(profile, overrides or [])
-    ObjectCatalog().get(object_id)  # unknown id: a clear error before any stage runs
+    info = ObjectCatalog().get(object_id)  # unknown id: a clear error before any stage runs
+    strategy = StrategyBook().choose(object_id, instruction, info.name)  # so is an unfit instruction
     runtime = Runtime.create(Home.from_env(), cfg.store.root)
     rows: list[dict[str, Any]] = []
     summary: dict[str, Any] = {
@@ -122,6 +124,7 @@ def object_flow(
         rows,
         object_id=object_id,
         instruction=instruction,
+        strategy=strategy.as_dict(),
         scene=scene,
         config=cfg.video,
         scene_config=cfg.scene,

@@ -19,7 +19,7 @@ from gen2real import __version__
 from gen2real.config.schema import SceneConfig, VideoConfig
 from gen2real.demo import VIDEO_STAGE_VERSION
 from gen2real.demo.contact_sheet import save_contact_sheet
-from gen2real.demo.language import StrategyBook
+from gen2real.demo.language import GraspStrategy
 from gen2real.objects import ObjectCatalog
 from gen2real.store import ArtifactDraft
 from tasks.caching import StageCachePolicy
@@ -44,6 +44,7 @@ def _keypoints(model, motion):
 def video_task(
     object_id: str,
     instruction: str | None,
+    strategy: dict,
     scene: ArtifactRef,
     config: VideoConfig,
     scene_config: SceneConfig,
@@ -51,6 +52,9 @@ def video_task(
     runtime: Runtime,
 ) -> dict[str, ArtifactRef]:
     """Generate the video from the Scene's first frame and the instruction.
+
+    ``strategy`` is the grasp strategy the instruction chose (``GraspStrategy.as_dict()``),
+    passed in so that editing ``configs/grasps.yaml`` changes the cache key.
 
     Returns ``{"video": ref}``, plus ``"ground_truth"`` from the synthetic backend.
     """
@@ -73,12 +77,12 @@ def video_task(
     else:
         from gen2real.demo.synthetic import make_demonstration
 
-        strategy = StrategyBook().choose(object_id, instruction, info.name)
+        chosen = GraspStrategy.from_dict(strategy)
         collision = store.get(rec.collision_asset_id)
         parts = CollisionAssetRecord.read_mcap(collision.path("collision.mcap")).parts
         mesh = info.load_mesh()
         demo = make_demonstration(
-            strategy,
+            chosen,
             (mesh.vertices, mesh.faces),
             parts,
             rec.T_world_object,

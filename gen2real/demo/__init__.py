@@ -1,3 +1,4 @@
 """Demonstration generation: language → grasp strategy → human grasp → synthetic video."""
 
-VIDEO_STAGE_VERSION = "1"
+#: bump when the demonstrator's algorithm changes, so cached videos are recomputed
+VIDEO_STAGE_VERSION = "3"

@@ -4,7 +4,8 @@ Energy (all in the object frame, metres), minimised by Adam over a batch of rest
 
 * contact   - each of the strategy's fingertips touches the named part (distance of the
   nearest fingertip-pad skin point to the part's surface samples);
-* penetration - no skin point inside the object (signed distance of the convex parts);
+* penetration - no skin point inside the object (signed distance of the convex parts; for an
+  ``outer_only`` part also of the part's convex hull, so a mug's body is wrapped, not entered);
 * closure   - the contact normals cancel (|sum n_i|^2, a force-closure proxy as in
   DexGraspNet, Wang et al. 2023);
 * approach  - the palm faces along the approach direction, the wrist on the approach side;
@@ -104,11 +105,17 @@ def synthesize_grasp(
     model = model or HandModel()
     dtype = model.dtype
     limits = JointLimits(dtype=dtype)
-    sdf = GridSDF(parts, dtype=dtype)
     pts, nrm = surface
-    on_part = strategy.part.contains(pts)
+    on_part = strategy.part.surface_mask(pts, nrm)
     if on_part.sum() < 20:
         raise GraspSynthesisError(f"part {strategy.part.name!r} of {strategy.object_id} holds no mesh surface")
+    keep_out = list(parts)
+    if strategy.part.outer_only:  # grasp around the outside: the part's hull is solid to the hand
+        import trimesh
+
+        hull = trimesh.convex.convex_hull(pts[on_part])
+        keep_out.append((np.asarray(hull.vertices), np.asarray(hull.faces)))
+    sdf = GridSDF(keep_out, dtype=dtype)
     rng = np.random.default_rng(seed)
     sel = np.flatnonzero(on_part)
     if len(sel) > cfg.max_part_points:  # nearest-neighbour cost grows with the samples
@@ -201,6 +208,9 @@ def synthesize_grasp(
         total, contact_d = energy()
         out = model(go, pose, tr)
     # exact figures per restart, from the convex parts (not the grid)
+    from scipy.spatial import cKDTree
+
+    part_tree = cKDTree(pts[on_part])
     results = []
     for b in range(B):
         P = out.points[b].numpy().astype(np.float64)
@@ -213,7 +223,7 @@ def synthesize_grasp(
             dq = convex_parts_sdf(parts, q)
             if np.min(np.abs(dq)) < cfg.contact_tolerance or dq.min() < 0:
                 tips_in_contact += 1
-                if strategy.part.contains(q[np.argmin(np.abs(dq))][None])[0]:
+                if part_tree.query(q)[0].min() < cfg.contact_tolerance + 0.003:  # touching the part's surface
                     tips_on_part += 1
         below = float(max(0.0, table_height - P[:, 2].min()))
         ok = pen < cfg.max_penetration and tips_in_contact >= 3 and below < 0.003

@@ -31,6 +31,9 @@ class PartRegion:
     name: str
     box_min: tuple[float, float, float] | None = None
     box_max: tuple[float, float, float] | None = None
+    outer_only: bool = False
+    """Only the outside counts (e.g. a mug's body: not its inner wall), judged by surface
+    normals pointing away from the part's vertical axis."""
 
     @property
     def whole(self) -> bool:
@@ -41,6 +44,15 @@ class PartRegion:
         if self.whole:
             return np.ones(len(points), dtype=bool)
         return np.all((points >= self.box_min) & (points <= self.box_max), axis=1)
+
+    def surface_mask(self, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """(N,) bool: which surface samples (points, outward normals) belong to the part."""
+        inside = self.contains(points)
+        if not self.outer_only or not inside.any():
+            return inside
+        centre = points[inside].mean(axis=0)
+        radial = points[:, :2] - centre[:2]
+        return inside & ((radial * normals[:, :2]).sum(axis=1) > 0.0)
 
 
 @dataclass(frozen=True)
@@ -58,14 +70,28 @@ class GraspStrategy:
     default: bool = False
 
     def as_dict(self) -> dict:
+        """Everything that defines the strategy, as plain JSON (it enters the video stage's cache key)."""
         return {
             "object_id": self.object_id,
             "name": self.name,
             "part": self.part.name,
+            "part_box_min": list(self.part.box_min) if self.part.box_min else None,
+            "part_box_max": list(self.part.box_max) if self.part.box_max else None,
+            "part_outer_only": self.part.outer_only,
             "approach": list(self.approach),
             "grasp_type": self.grasp_type,
             "fingers": list(self.fingers),
+            "cues": list(self.cues),
+            "default": self.default,
         }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> GraspStrategy:
+        box_min, box_max = d.get("part_box_min"), d.get("part_box_max")
+        part = PartRegion(d["part"], tuple(box_min) if box_min else None, tuple(box_max) if box_max else None,
+                          bool(d.get("part_outer_only", False)))  # fmt: skip
+        return cls(d["object_id"], d["name"], part, tuple(d["approach"]), d["grasp_type"], tuple(d["fingers"]),
+                   tuple(d.get("cues", ())), bool(d.get("default", False)))  # fmt: skip
 
 
 def _normalize(text: str) -> list[str]:
@@ -110,7 +136,9 @@ class StrategyBook:
             if spec.get("whole"):
                 parts[name] = PartRegion(name)
             else:
-                parts[name] = PartRegion(name, tuple(spec["box"]["min"]), tuple(spec["box"]["max"]))
+                parts[name] = PartRegion(
+                    name, tuple(spec["box"]["min"]), tuple(spec["box"]["max"]), bool(spec.get("outer_only", False))
+                )
         out = []
         for name, s in entry["strategies"].items():
             if s["part"] not in parts:
