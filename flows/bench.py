@@ -48,8 +48,11 @@ def bench_flow(profile: str, object_id: str, repeats: int) -> dict[str, float]:
     first = object_flow(object_id=object_id, profile=profile)  # computes or hits the cache
     n_tasks = len(first["stages"])
 
+    body: list[float] = []
+
     def cached() -> None:
         summary = object_flow(object_id=object_id, profile=profile)
+        body.append(summary["seconds"])
         states = {s["state"] for s in summary["stages"]}
         if states != {"Cached"}:
             raise RuntimeError(f"benchmark rerun was not fully cached: {summary['stages']}")
@@ -70,6 +73,7 @@ def bench_flow(profile: str, object_id: str, repeats: int) -> dict[str, float]:
         "cached_min_s": min(t_c),
         "noop_min_s": min(t_n),
         "ratio_min": min(t_c) / min(t_n),
+        "cached_body_s": statistics.median(body),
     }
 
 
@@ -160,6 +164,11 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
         f"{f['ratio_min']:.2f}x",
     )
     console.print(t)
+    console.print(
+        f"inside the cached flow (config, catalogue, {f['tasks']} cache checks with hash verification): "
+        f"{f['cached_body_s']:.3f} s median; the rest of a run is Prefect's own start/finish, which "
+        "sometimes stalls ~2 s on the embedded server (hence median vs best)."
+    )
     m = bench_mcap(repeats=repeats)
     t = Table(title="MCAP throughput (zstd chunks, CRCs on)")
     for c in ("payload MB", "file MB", "write MB/s", "read MB/s", "read/write"):
