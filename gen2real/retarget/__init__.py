@@ -1,0 +1,1 @@
+"""Kinematic retargeting of a human hand trajectory to a robot hand."""

@@ -1,0 +1,84 @@
+"""Batched, differentiable forward kinematics of a robot hand with pytorch-kinematics.
+
+The chain is built from an MJCF file. pytorch-kinematics' MJCF loader looks joint types up
+in a dict keyed by ``mujoco.mjtJoint``; on MuJoCo 4 the enum no longer hashes equal to the
+plain ints MuJoCo's model views return, so the lookup is given a table that answers both,
+for the duration of the build (the installed package is not modified).
+"""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+
+import mujoco
+import torch
+
+
+class _JointTypes(dict):
+    def __missing__(self, key):
+        return dict.__getitem__(self, mujoco.mjtJoint(int(key)))
+
+
+@contextlib.contextmanager
+def _mujoco4_joint_types():
+    import pytorch_kinematics.mjcf as pk_mjcf
+
+    original = pk_mjcf.JOINT_TYPE_MAP
+    pk_mjcf.JOINT_TYPE_MAP = _JointTypes(original)
+    try:
+        yield
+    finally:
+        pk_mjcf.JOINT_TYPE_MAP = original
+
+
+def chain_from_mjcf(path: str | Path, root_body: str, dtype: torch.dtype = torch.float32):
+    """A pytorch-kinematics chain from an MJCF file, rooted at ``root_body``."""
+    import pytorch_kinematics as pk
+
+    with _mujoco4_joint_types():
+        chain = pk.build_chain_from_mjcf(Path(path).read_text(), body=root_body)
+    return chain.to(dtype=dtype)
+
+
+class HandKinematics:
+    """Fingertip positions of a hand given its actuated joints and its wrist pose.
+
+    Args:
+        mjcf: the hand's MJCF file; ``root_body`` its wrist body (its own joints are ignored:
+            the wrist pose is an input).
+        actuated: names of the actuated joints (the optimization variables).
+        couplings: actuated joint → [(follower, multiplier, offset)].
+        tips: names of the fingertip sites.
+    """
+
+    def __init__(self, mjcf, root_body, actuated, couplings, tips, dtype=torch.float64):
+        self.chain = chain_from_mjcf(mjcf, root_body, dtype)
+        self.names = self.chain.get_joint_parameter_names()
+        self.actuated, self.tips, self.dtype = tuple(actuated), tuple(tips), dtype
+        n = len(self.names)
+        # full joints = A @ actuated + b  (couplings are linear)
+        A = torch.zeros((n, len(self.actuated)), dtype=dtype)
+        b = torch.zeros(n, dtype=dtype)
+        for i, name in enumerate(self.actuated):
+            A[self.names.index(name), i] = 1.0
+            for follower, k, off in couplings.get(name, []):
+                A[self.names.index(follower), i] = k
+                b[self.names.index(follower)] = off
+        self.A, self.b = A, b
+        m = mujoco.MjModel.from_xml_path(str(mjcf))
+        self.lower = torch.tensor([m.jnt_range[m.joint(j).id][0] for j in self.actuated], dtype=dtype)
+        self.upper = torch.tensor([m.jnt_range[m.joint(j).id][1] for j in self.actuated], dtype=dtype)
+
+    def full_joints(self, actuated: torch.Tensor) -> torch.Tensor:
+        """(..., n_joints) all joints from (..., n_actuated), in ``self.names`` order."""
+        return actuated @ self.A.T + self.b
+
+    def fingertips(self, actuated: torch.Tensor, R: torch.Tensor | None = None, t: torch.Tensor | None = None):
+        """(N, n_tips, 3) fingertips for (N, n_actuated) joints, in the world if the wrist
+        rotation ``R`` (N, 3, 3) and position ``t`` (N, 3) are given, else in the wrist frame."""
+        fk = self.chain.forward_kinematics(self.full_joints(actuated))
+        p = torch.stack([fk[name].get_matrix()[:, :3, 3] for name in self.tips], dim=1)
+        if R is not None:
+            p = p @ R.transpose(-1, -2) + t[:, None, :]
+        return p
