@@ -54,6 +54,7 @@ class HandKinematics:
 
     def __init__(self, mjcf, root_body, actuated, couplings, tips, dtype=torch.float64):
         self.chain = chain_from_mjcf(mjcf, root_body, dtype)
+        self.chain_mjcf, self.root_body = Path(mjcf), root_body
         self.names = self.chain.get_joint_parameter_names()
         self.actuated, self.tips, self.dtype = tuple(actuated), tuple(tips), dtype
         n = len(self.names)

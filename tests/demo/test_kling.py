@@ -117,7 +117,9 @@ def test_failed_task_and_bad_key_are_clear_errors(server):
     with pytest.raises(KlingError, match="content moderation"):
         _client(server).generate(np.zeros((48, 64, 3), np.uint8), "x")
     with pytest.raises(KlingError, match="Authentication failed"):
-        _client(server, secret="wrong").generate(np.zeros((48, 64, 3), np.uint8), "x")
+        _client(server, secret="a-wrong-secret-that-is-long-enough-for-hs256").generate(
+            np.zeros((48, 64, 3), np.uint8), "x"
+        )
 
 
 def test_deadline(server):

@@ -1,0 +1,27 @@
+"""Round trip: random robot joints → FK fingertips and wrist → retarget from a perturbed start
+→ the same fingertips within 2 mm, over 100 random poses."""
+
+import roma
+import torch
+
+from gen2real.retarget.optimizer import Retargeter
+from gen2real.robot import INSPIRE_ACTUATED, INSPIRE_COUPLINGS, INSPIRE_RIGHT_MJCF, INSPIRE_TIPS
+from gen2real.robot.kinematics import HandKinematics
+
+
+def test_round_trip_over_100_random_poses():
+    kin = HandKinematics(INSPIRE_RIGHT_MJCF, "wrist", INSPIRE_ACTUATED, INSPIRE_COUPLINGS, INSPIRE_TIPS)
+    g = torch.Generator().manual_seed(0)
+    n = 100
+    dt = torch.float64
+    a = kin.lower + (kin.upper - kin.lower) * torch.rand(n, 6, generator=g, dtype=dt)
+    R = roma.random_rotmat(n, dtype=dt)
+    t = 0.1 * torch.randn(n, 3, generator=g, dtype=dt)
+    tips = kin.fingertips(a, R, t)
+    a0 = (a + 0.3 * torch.randn(n, 6, generator=g, dtype=dt)).clamp(kin.lower, kin.upper)
+    R0 = roma.rotvec_to_rotmat(0.1 * torch.randn(n, 3, generator=g, dtype=dt)) @ R
+    t0 = t + 0.01 * torch.randn(n, 3, generator=g, dtype=dt)
+    res = Retargeter(kin)(tips, R, t, a0, init_wrist_R=R0, init_wrist_t=t0)
+    err = (kin.fingertips(res.actuated, res.wrist_R, res.wrist_t) - tips).norm(dim=-1)
+    assert err.max() < 0.002
+    assert torch.all(res.actuated >= kin.lower) and torch.all(res.actuated <= kin.upper)
