@@ -1,0 +1,40 @@
+# Inspire RH56 right hand (the project's MJCF). Any hand given as a URDF/MJCF plus such a
+# file goes through the same code (gen2real/robot/config.py).
+name: inspire_right
+model: package://gen2real/robot/assets/inspire_right.xml   # or a path relative to this file
+wrist_body: wrist
+joints: [thumb_proximal_yaw_joint, thumb_proximal_pitch_joint, thumb_intermediate_joint, thumb_distal_joint,
+         index_proximal_joint, index_intermediate_joint, middle_proximal_joint, middle_intermediate_joint,
+         ring_proximal_joint, ring_intermediate_joint, pinky_proximal_joint, pinky_intermediate_joint]
+actuators:    # actuator name -> the joint it drives
+  thumb_yaw: thumb_proximal_yaw_joint
+  thumb_pitch: thumb_proximal_pitch_joint
+  index: index_proximal_joint
+  middle: middle_proximal_joint
+  ring: ring_proximal_joint
+  pinky: pinky_proximal_joint
+couplings:    # follower = multiplier * source + offset
+  - {follower: thumb_intermediate_joint, source: thumb_proximal_pitch_joint, multiplier: 1.334, offset: 0.0}
+  - {follower: thumb_distal_joint, source: thumb_proximal_pitch_joint, multiplier: 0.667, offset: 0.0}
+  - {follower: index_intermediate_joint, source: index_proximal_joint, multiplier: 1.06399, offset: -0.04545}
+  - {follower: middle_intermediate_joint, source: middle_proximal_joint, multiplier: 1.06399, offset: -0.04545}
+  - {follower: ring_intermediate_joint, source: ring_proximal_joint, multiplier: 1.06399, offset: -0.04545}
+  - {follower: pinky_intermediate_joint, source: pinky_proximal_joint, multiplier: 1.06399, offset: -0.04545}
+fingertips:   # robot fingertip site -> human keypoint (MANO order names)
+  thumb_tip: thumb_tip
+  index_tip: index_tip
+  middle_tip: middle_tip
+  ring_tip: ring_tip
+  pinky_tip: little_tip
+# The human wrist frame (x along the middle finger, y toward the thumb, z out of the back of
+# the hand) expressed in the robot's wrist frame, as columns: R_robot = R_human @ human_axes^T.
+human_wrist_axes_in_robot: [[0, 0, -1], [0, 1, 0], [1, 0, 0]]
+# Human joint angles -> robot actuated joints (the joint-similarity targets): robot joint =
+# scale * sum of the human joints' anatomical component (flexion / abduction) + offset.
+joint_map:
+  - {robot: thumb_proximal_yaw_joint, human: [thumb_cmc], component: abduction, scale: 1.0, offset: 0.0}
+  - {robot: thumb_proximal_pitch_joint, human: [thumb_mcp, thumb_ip], component: flexion, scale: 0.35, offset: 0.0}
+  - {robot: index_proximal_joint, human: [index_mcp, index_pip], component: flexion, scale: 0.5, offset: 0.0}
+  - {robot: middle_proximal_joint, human: [middle_mcp, middle_pip], component: flexion, scale: 0.5, offset: 0.0}
+  - {robot: ring_proximal_joint, human: [ring_mcp, ring_pip], component: flexion, scale: 0.5, offset: 0.0}
+  - {robot: pinky_proximal_joint, human: [little_mcp, little_pip], component: flexion, scale: 0.5, offset: 0.0}

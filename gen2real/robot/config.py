@@ -1,0 +1,134 @@
+"""Robot hand configs (``configs/robots/*.yaml``): a URDF/MJCF model plus the names that matter.
+
+``RobotConfig.load(name_or_path)`` validates the file against the model and the human hand's
+topology; ``.build()`` returns the runtime :class:`~gen2real.robot.kinematics.HandKinematics`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+import mujoco
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
+
+from gen2real.errors import ConfigError
+from gen2real.hand.topology import JOINT_NAMES, KEYPOINT_NAMES
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Coupling(_Strict):
+    follower: str
+    source: str
+    multiplier: float
+    offset: float = 0.0
+
+
+class JointMapEntry(_Strict):
+    robot: str
+    human: list[str]
+    component: Literal["flexion", "abduction", "twist"]
+    scale: float = 1.0
+    offset: float = 0.0
+
+
+class RobotConfig(_Strict):
+    name: str
+    model: str
+    wrist_body: str
+    joints: list[str]
+    actuators: dict[str, str]
+    couplings: list[Coupling] = []
+    fingertips: dict[str, str]
+    human_wrist_axes_in_robot: list[list[float]]
+    joint_map: list[JointMapEntry] = []
+    source: str = ""
+    """The YAML file this config came from (set by :meth:`load`)."""
+
+    @model_validator(mode="after")
+    def _names(self) -> RobotConfig:
+        joints = set(self.joints)
+        for act, j in self.actuators.items():
+            if j not in joints:
+                raise ValueError(f"actuator {act} drives unknown joint {j!r}")
+        for c in self.couplings:
+            if c.follower not in joints or c.source not in joints:
+                raise ValueError(f"coupling {c.follower} <- {c.source} names a joint the hand does not have")
+        for site, kp in self.fingertips.items():
+            if kp not in KEYPOINT_NAMES:
+                raise ValueError(f"fingertip {site} maps to unknown human keypoint {kp!r}")
+        for e in self.joint_map:
+            if e.robot not in joints:
+                raise ValueError(f"joint_map names unknown robot joint {e.robot!r}")
+            bad = [h for h in e.human if h not in JOINT_NAMES]
+            if bad:
+                raise ValueError(f"joint_map for {e.robot} names unknown human joints {bad}")
+        R = np.asarray(self.human_wrist_axes_in_robot, dtype=float)
+        if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+            raise ValueError("human_wrist_axes_in_robot must be a 3x3 rotation")
+        return self
+
+    @classmethod
+    def load(cls, name_or_path: str | Path) -> RobotConfig:
+        from gen2real.config.loader import CONFIG_DIR
+
+        path = Path(name_or_path)
+        if not path.suffix:
+            path = CONFIG_DIR / "robots" / f"{name_or_path}.yaml"
+        if not path.exists():
+            known = sorted(p.stem for p in (CONFIG_DIR / "robots").glob("*.yaml"))
+            raise ConfigError(f"no robot config {name_or_path!r}; known robots: {', '.join(known)}")
+        try:
+            data = yaml.safe_load(path.read_text())
+            cfg = cls.model_validate({**data, "source": str(path)})
+        except (yaml.YAMLError, ValidationError) as exc:
+            raise ConfigError(f"robot config {path} is invalid: {exc}") from None
+        cfg.check_model()
+        return cfg
+
+    @property
+    def model_path(self) -> Path:
+        if self.model.startswith("package://"):
+            import gen2real
+
+            return Path(gen2real.__file__).resolve().parents[1] / self.model.removeprefix("package://")
+        return (Path(self.source).parent / self.model).resolve()
+
+    @property
+    def actuated(self) -> tuple[str, ...]:
+        return tuple(self.actuators.values())
+
+    def couplings_by_source(self) -> dict[str, list[tuple[str, float, float]]]:
+        out: dict[str, list[tuple[str, float, float]]] = {}
+        for c in self.couplings:
+            out.setdefault(c.source, []).append((c.follower, c.multiplier, c.offset))
+        return out
+
+    def check_model(self) -> None:
+        """Every named joint, body and fingertip exists in the model file."""
+        path = self.model_path
+        if not path.exists():
+            raise ConfigError(f"robot {self.name}: model file {path} not found")
+        m = mujoco.MjModel.from_xml_path(str(path))
+        for j in self.joints:
+            if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) < 0:
+                raise ConfigError(f"robot {self.name}: joint {j!r} is not in {path.name}")
+        if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, self.wrist_body) < 0:
+            raise ConfigError(f"robot {self.name}: wrist body {self.wrist_body!r} is not in {path.name}")
+        for site in self.fingertips:
+            if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, site) < 0:
+                raise ConfigError(f"robot {self.name}: fingertip site {site!r} is not in {path.name}")
+
+    def build(self, dtype=None):
+        """The runtime kinematics (pytorch-kinematics chain + couplings + fingertips)."""
+        import torch
+
+        from gen2real.robot.kinematics import HandKinematics
+
+        return HandKinematics(self.model_path, self.wrist_body, self.actuated, self.couplings_by_source(),
+                              tuple(self.fingertips), dtype or torch.float64)  # fmt: skip

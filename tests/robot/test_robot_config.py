@@ -1,0 +1,57 @@
+"""Robot configs: the Inspire YAML validates against its model and builds its kinematics."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from gen2real.errors import ConfigError
+from gen2real.robot import INSPIRE_ACTUATED, INSPIRE_COUPLINGS
+from gen2real.robot.config import RobotConfig
+
+
+def test_inspire_config_builds_and_matches_the_model_constants():
+    cfg = RobotConfig.load("inspire_right")
+    assert cfg.actuated == INSPIRE_ACTUATED
+    assert cfg.couplings_by_source() == INSPIRE_COUPLINGS
+    kin = cfg.build()
+    assert len(kin.names) == 12 and kin.tips == tuple(cfg.fingertips)
+
+
+def test_wrist_convention_matches_the_hand_geometry():
+    """The configured human-wrist axes agree (within 10°) with the model: x toward the middle
+    finger, z out of the back of the hand (away from where the fingers curl), y toward the thumb."""
+    cfg = RobotConfig.load("inspire_right")
+    m = mujoco.MjModel.from_xml_path(str(cfg.model_path))
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    base = d.xpos[m.body("middle_proximal").id].copy()
+    tip0 = d.site_xpos[m.site("middle_tip").id].copy()
+    d.qpos[m.jnt_qposadr[m.joint("middle_proximal_joint").id]] = 1.0
+    mujoco.mj_kinematics(m, d)
+    flex = d.site_xpos[m.site("middle_tip").id] - tip0
+    x = base / np.linalg.norm(base)
+    z = -(flex - (flex @ x) * x)
+    z /= np.linalg.norm(z)
+    C = np.asarray(cfg.human_wrist_axes_in_robot)
+    assert np.degrees(np.arccos(np.clip(C[:, 0] @ x, -1, 1))) < 10
+    assert np.degrees(np.arccos(np.clip(C[:, 2] @ z, -1, 1))) < 10
+    d.qpos[:] = 0
+    mujoco.mj_kinematics(m, d)
+    assert d.xpos[m.body("thumb_proximal_base").id] @ C[:, 1] > 0  # the thumb is on +y
+
+
+def test_bad_configs_are_clear_errors(tmp_path):
+    good = RobotConfig.load("inspire_right").model_dump(exclude={"source"})
+    with pytest.raises(ConfigError, match="no robot config 'shadow'.*inspire_right"):
+        RobotConfig.load("shadow")
+    bad = dict(good, fingertips={"thumb_tip": "thumb_nail"})
+    import yaml
+
+    p = tmp_path / "bad.yaml"
+    p.write_text(yaml.safe_dump(bad))
+    with pytest.raises(ConfigError, match="thumb_nail"):
+        RobotConfig.load(p)
+    bad = dict(good, model="missing.xml")
+    p.write_text(yaml.safe_dump(bad))
+    with pytest.raises(ConfigError, match="not found"):
+        RobotConfig.load(p)
