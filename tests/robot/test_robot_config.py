@@ -42,7 +42,7 @@ def test_wrist_convention_matches_the_hand_geometry():
 
 def test_bad_configs_are_clear_errors(tmp_path):
     good = RobotConfig.load("inspire_right").model_dump(exclude={"source"})
-    with pytest.raises(ConfigError, match="no robot config 'shadow'.*inspire_right"):
+    with pytest.raises(ConfigError, match=r"no robot config 'shadow'.*inspire_right"):
         RobotConfig.load("shadow")
     bad = dict(good, fingertips={"thumb_tip": "thumb_nail"})
     import yaml
