@@ -6,7 +6,7 @@ wrist_body: wrist
 joints: [thumb_proximal_yaw_joint, thumb_proximal_pitch_joint, thumb_intermediate_joint, thumb_distal_joint,
          index_proximal_joint, index_intermediate_joint, middle_proximal_joint, middle_intermediate_joint,
          ring_proximal_joint, ring_intermediate_joint, pinky_proximal_joint, pinky_intermediate_joint]
-actuators:    # actuator name -> the joint it drives
+actuators:    # actuator name -> the joint it drives (in this order: the actuated-joint vector)
   thumb_yaw: thumb_proximal_yaw_joint
   thumb_pitch: thumb_proximal_pitch_joint
   index: index_proximal_joint

@@ -114,6 +114,18 @@ class RobotConfig(_Strict):
         path = self.model_path
         if not path.exists():
             raise ConfigError(f"robot {self.name}: model file {path} not found")
+        if path.suffix.lower() == ".urdf":
+            import pytorch_kinematics as pk
+
+            chain = pk.build_chain_from_urdf(path.read_bytes())
+            names = set(chain.get_joint_parameter_names())
+            for j in self.joints:
+                if j not in names:
+                    raise ConfigError(f"robot {self.name}: joint {j!r} is not in {path.name}")
+            for link in self.fingertips:
+                if chain.find_frame(link) is None:
+                    raise ConfigError(f"robot {self.name}: fingertip link {link!r} is not in {path.name}")
+            return
         m = mujoco.MjModel.from_xml_path(str(path))
         for j in self.joints:
             if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) < 0:

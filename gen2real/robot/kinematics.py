@@ -41,20 +41,41 @@ def chain_from_mjcf(path: str | Path, root_body: str, dtype: torch.dtype = torch
     return chain.to(dtype=dtype)
 
 
+def _joint_limits(chain) -> dict[str, tuple[float, float]]:
+    """Joint name → (lower, upper), walking the chain's frames."""
+    out: dict[str, tuple[float, float]] = {}
+
+    def walk(frame) -> None:
+        j = frame.joint
+        if j is not None and j.joint_type != "fixed" and j.limits is not None:
+            out[j.name] = (float(j.limits[0]), float(j.limits[1]))
+        for child in frame.children:
+            walk(child)
+
+    walk(chain._root)
+    return out
+
+
 class HandKinematics:
     """Fingertip positions of a hand given its actuated joints and its wrist pose.
 
     Args:
-        mjcf: the hand's MJCF file; ``root_body`` its wrist body (its own joints are ignored:
-            the wrist pose is an input).
+        mjcf: the hand's MJCF (or URDF) file; ``root_body`` its wrist body (its own joints are
+            ignored: the wrist pose is an input; a URDF's root link is its wrist).
         actuated: names of the actuated joints (the optimization variables).
         couplings: actuated joint → [(follower, multiplier, offset)].
         tips: names of the fingertip sites.
     """
 
     def __init__(self, mjcf, root_body, actuated, couplings, tips, dtype=torch.float64):
-        self.chain = chain_from_mjcf(mjcf, root_body, dtype)
-        self.chain_mjcf, self.root_body = Path(mjcf), root_body
+        path = Path(mjcf)
+        self.chain_mjcf, self.root_body = path, root_body
+        if path.suffix.lower() == ".urdf":  # a bring-your-own hand: the chain's root is the URDF's
+            import pytorch_kinematics as pk
+
+            self.chain = pk.build_chain_from_urdf(path.read_bytes()).to(dtype=dtype)
+        else:
+            self.chain = chain_from_mjcf(path, root_body, dtype)
         self.names = self.chain.get_joint_parameter_names()
         self.actuated, self.tips, self.dtype = tuple(actuated), tuple(tips), dtype
         n = len(self.names)
@@ -67,9 +88,9 @@ class HandKinematics:
                 A[self.names.index(follower), i] = k
                 b[self.names.index(follower)] = off
         self.A, self.b = A, b
-        m = mujoco.MjModel.from_xml_path(str(mjcf))
-        self.lower = torch.tensor([m.jnt_range[m.joint(j).id][0] for j in self.actuated], dtype=dtype)
-        self.upper = torch.tensor([m.jnt_range[m.joint(j).id][1] for j in self.actuated], dtype=dtype)
+        limits = _joint_limits(self.chain)  # by name: the chain's own limit lists follow another order
+        self.lower = torch.tensor([limits[j][0] for j in self.actuated], dtype=dtype)
+        self.upper = torch.tensor([limits[j][1] for j in self.actuated], dtype=dtype)
 
     def full_joints(self, actuated: torch.Tensor) -> torch.Tensor:
         """(..., n_joints) all joints from (..., n_actuated), in ``self.names`` order."""

@@ -55,3 +55,24 @@ def test_bad_configs_are_clear_errors(tmp_path):
     p.write_text(yaml.safe_dump(bad))
     with pytest.raises(ConfigError, match="not found"):
         RobotConfig.load(p)
+
+
+def test_a_hand_from_a_urdf_goes_through_the_same_code(tmp_path):
+    """Bring your own hand: the dex-urdf Inspire URDF plus a YAML, through the same loader and
+    kinematics, gives the same fingertips as the project's MJCF."""
+    import torch
+    import yaml
+
+    from tests.conftest import SHARED
+
+    ours = RobotConfig.load("inspire_right")
+    data = ours.model_dump(exclude={"source"})
+    data.update(name="dex_urdf_inspire", model=str(SHARED / "assets/inspire_hand/inspire_hand_right.urdf"),
+                wrist_body="base")  # fmt: skip
+    p = tmp_path / "dex.yaml"
+    p.write_text(yaml.safe_dump(data, sort_keys=False))
+    theirs = RobotConfig.load(p)
+    k1, k2 = ours.build(), theirs.build()
+    assert torch.allclose(k1.lower, k2.lower) and torch.allclose(k1.upper, k2.upper)
+    a = k1.lower + (k1.upper - k1.lower) * torch.rand(20, 6, generator=torch.Generator().manual_seed(1), dtype=k1.dtype)
+    assert (k1.fingertips(a) - k2.fingertips(a)).abs().max() < 1e-6
