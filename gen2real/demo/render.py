@@ -13,7 +13,7 @@ from gen2real.config.schema import SceneConfig
 from gen2real.geometry.transforms import mujoco_quat
 from gen2real.hand import HandModel
 from gen2real.sim.render import OPTICAL_TO_MUJOCO, Camera, SceneRenderer
-from gen2real.sim.scene_model import CAMERA
+from gen2real.sim.scene_model import CAMERA, table_world_spec
 
 SKIN_RGBA = (0.87, 0.66, 0.55, 1.0)
 HIDDEN_GROUP = 5
@@ -70,26 +70,9 @@ def render_clip(
     A, B = segments
     T = len(T_world_object)
     lengths = np.linalg.norm(B[0] - A[0], axis=-1)
-    spec = mujoco.MjSpec()
+    spec = table_world_spec(cfg)
     cam = cfg.camera
-    spec.visual.global_.offwidth = max(cam.width, 640)
-    spec.visual.global_.offheight = max(cam.height, 480)
-    spec.stat.extent = 1.0
-    spec.stat.center = [0.0, 0.0, 0.0]
-    spec.visual.map.znear = cam.znear
-    spec.visual.map.zfar = cam.zfar
-    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
-    spec.visual.headlight.diffuse = [0.45, 0.45, 0.45]
     world = spec.worldbody
-    world.add_light(name="key", pos=[0.3, -0.3, 1.5], dir=[-0.2, 0.2, -1.0], diffuse=[0.6, 0.6, 0.6])
-    sx, sy = cfg.table.size
-    world.add_geom(
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=[sx / 2, sy / 2, 0.01],
-        pos=[0, 0, -0.01],
-        rgba=list(cfg.table.rgba),
-    )
-    world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.1], pos=[0, 0, -0.75], rgba=[0.35, 0.36, 0.38, 1.0])
     scales = np.ones(1) if object_scale is None else np.linspace(object_scale.min(), object_scale.max(), scale_levels)
     obj = world.add_body(name="object", mocap=True)
     for k, sc in enumerate(scales):

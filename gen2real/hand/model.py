@@ -12,6 +12,7 @@ leading batch shape ``(...)``, typically ``(B, T)``.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -74,6 +75,93 @@ def rest_geometry() -> tuple[np.ndarray, np.ndarray]:
     return joints, tips
 
 
+def _capsule_specs() -> list:
+    """Skin capsules ``(frame joint, end a, end b, radius)``; an end is ``("joint", i)``,
+    ``("tip", i)`` or ``("fixed", xyz in the frame)``."""
+    caps = []  # (frame j, a-kind, b-kind, radius); a/b are ('joint', idx) / ('tip', idx) / ('fixed', xyz)
+    for f in FINGER_ORDER:
+        chain, tip = FINGERS[f]
+        ends = [("joint", c) for c in chain[1:]] + [("tip", tip - 16)]
+        for k, j in enumerate(chain):
+            caps.append((j, ("joint", j), ends[k], _RADII[f][k]))
+    for f in ("index", "middle", "ring", "little"):
+        root = FINGERS[f][0][0]
+        start = np.array([0.012, 0.45 * _ROOTS[f][1], -0.004])
+        caps.append((0, ("fixed", start), ("joint", root), _PALM_RADIUS))
+    caps.append((0, ("joint", FINGERS["index"][0][0]), ("joint", FINGERS["little"][0][0]), _PALM_RADIUS))
+    caps.append(
+        (
+            0,
+            ("fixed", np.array([0.006, 0.024, -0.006])),
+            ("fixed", np.array([0.006, -0.026, -0.006])),
+            0.016,
+        )
+    )
+    return caps
+
+
+@functools.cache
+def _skin_samples(n_points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(capsule index, axial u, unit direction)`` of ``n_points`` skin samples; cached, since
+    the farthest-point thinning costs seconds and depends only on the count."""
+    joints, tips = rest_geometry()
+    caps = _capsule_specs()
+
+    def rest_point(spec):
+        kind, v = spec
+        return joints[v] if kind == "joint" else tips[v] if kind == "tip" else np.asarray(v)
+
+    # Over-sample the capsules by area, keep the points on the outer skin of the rest pose
+    # (not buried in a neighbouring capsule), then thin to n_points by farthest-point sampling.
+    ends = [(rest_point(a), rest_point(b), r) for _, a, b, r in caps]
+    areas = np.asarray([2 * math.pi * r * np.linalg.norm(pb - pa) + 4 * math.pi * r * r for pa, pb, r in ends])
+    n_candidates = 6 * n_points
+    counts = np.maximum(8, np.round(n_candidates * areas / areas.sum()).astype(int))
+    cap_idx, u, dirs = [], [], []
+    golden = math.pi * (3.0 - math.sqrt(5.0))
+    for c, ((pa, pb, r), n) in enumerate(zip(ends, counts, strict=True)):
+        e = (pb - pa) / max(np.linalg.norm(pb - pa), 1e-9)
+        n1 = np.cross(e, [0.0, 0.0, 1.0])
+        if np.linalg.norm(n1) < 1e-6:
+            n1 = np.cross(e, [0.0, 1.0, 0.0])
+        n1 /= np.linalg.norm(n1)
+        n2 = np.cross(e, n1)
+        length = np.linalg.norm(pb - pa)
+        n_cyl = round(n * length / (length + 2 * r))
+        n_cap = n - n_cyl
+        for i in range(n_cyl):  # cylinder: golden-angle spiral along the axis
+            phi = i * golden
+            cap_idx.append(c)
+            u.append((i + 0.5) / n_cyl)
+            dirs.append(math.cos(phi) * n1 + math.sin(phi) * n2)
+        for i in range(n_cap):  # both end caps: a Fibonacci sphere split by the axis
+            z = 1.0 - 2.0 * (i + 0.5) / n_cap
+            rho = math.sqrt(max(0.0, 1.0 - z * z))
+            cap_idx.append(c)
+            u.append(1.0 if z > 0 else 0.0)
+            dirs.append(z * e + rho * (math.cos(i * golden) * n1 + math.sin(i * golden) * n2))
+    cap_idx, u, dirs = np.asarray(cap_idx), np.asarray(u), np.asarray(dirs)
+    A = np.stack([ends[c][0] for c in cap_idx])
+    B = np.stack([ends[c][1] for c in cap_idx])
+    R = np.asarray([ends[c][2] for c in cap_idx])
+    pts = A + u[:, None] * (B - A) + R[:, None] * dirs
+    outer = np.ones(len(pts), dtype=bool)
+    for pa, pb, r in ends:  # buried: more than 1 mm inside any capsule
+        ab = pb - pa
+        t = np.clip(((pts - pa) @ ab) / max(ab @ ab, 1e-12), 0.0, 1.0)
+        outer &= np.linalg.norm(pts - (pa + t[:, None] * ab), axis=1) > r - 1e-3
+    keep = np.flatnonzero(outer)
+    if len(keep) < n_points:
+        raise ValueError(f"hand skin has only {len(keep)} outer points; ask for fewer than {n_points}")
+    import open3d as o3d
+
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts[keep]))
+    picked = np.asarray(cloud.farthest_point_down_sample(n_points).points)
+    lookup = {tuple(np.round(p, 12)): i for i, p in zip(keep, pts[keep], strict=True)}
+    sel = np.asarray([lookup[tuple(np.round(p, 12))] for p in picked])
+    return cap_idx[sel], u[sel], dirs[sel]
+
+
 @dataclass(frozen=True)
 class HandShape:
     """Shape held fixed over a sequence: global ``scale`` (...,) and ``finger_scale`` (..., 5)
@@ -133,85 +221,13 @@ class HandModel:
 
     # -- skin ---------------------------------------------------------------------------------
     def _build_skin(self, joints: np.ndarray, tips: np.ndarray) -> None:
-        """Capsules: (frame joint, child joint or tip or palm point, radius)."""
-        caps = []  # (frame j, a-kind, b-kind, radius); a/b are ('joint', idx) / ('tip', idx) / ('fixed', xyz)
-        for f in FINGER_ORDER:
-            chain, tip = FINGERS[f]
-            ends = [("joint", c) for c in chain[1:]] + [("tip", tip - 16)]
-            for k, j in enumerate(chain):
-                caps.append((j, ("joint", j), ends[k], _RADII[f][k]))
-        for f in ("index", "middle", "ring", "little"):
-            root = FINGERS[f][0][0]
-            start = np.array([0.012, 0.45 * _ROOTS[f][1], -0.004])
-            caps.append((0, ("fixed", start), ("joint", root), _PALM_RADIUS))
-        caps.append((0, ("joint", FINGERS["index"][0][0]), ("joint", FINGERS["little"][0][0]), _PALM_RADIUS))
-        caps.append(
-            (
-                0,
-                ("fixed", np.array([0.006, 0.024, -0.006])),
-                ("fixed", np.array([0.006, -0.026, -0.006])),
-                0.016,
-            )
-        )
+        caps = _capsule_specs()
         self._capsules = caps
-
-        def rest_point(spec):
-            kind, v = spec
-            return joints[v] if kind == "joint" else tips[v] if kind == "tip" else np.asarray(v)
-
-        # Over-sample the capsules by area, keep the points on the outer skin of the rest pose
-        # (not buried in a neighbouring capsule), then thin to n_points by farthest-point sampling.
-        ends = [(rest_point(a), rest_point(b), r) for _, a, b, r in caps]
-        areas = np.asarray([2 * math.pi * r * np.linalg.norm(pb - pa) + 4 * math.pi * r * r for pa, pb, r in ends])
-        n_candidates = 6 * self.n_points
-        counts = np.maximum(8, np.round(n_candidates * areas / areas.sum()).astype(int))
-        cap_idx, u, dirs = [], [], []
-        golden = math.pi * (3.0 - math.sqrt(5.0))
-        for c, ((pa, pb, r), n) in enumerate(zip(ends, counts, strict=True)):
-            e = (pb - pa) / max(np.linalg.norm(pb - pa), 1e-9)
-            n1 = np.cross(e, [0.0, 0.0, 1.0])
-            if np.linalg.norm(n1) < 1e-6:
-                n1 = np.cross(e, [0.0, 1.0, 0.0])
-            n1 /= np.linalg.norm(n1)
-            n2 = np.cross(e, n1)
-            length = np.linalg.norm(pb - pa)
-            n_cyl = round(n * length / (length + 2 * r))
-            n_cap = n - n_cyl
-            for i in range(n_cyl):  # cylinder: golden-angle spiral along the axis
-                phi = i * golden
-                cap_idx.append(c)
-                u.append((i + 0.5) / n_cyl)
-                dirs.append(math.cos(phi) * n1 + math.sin(phi) * n2)
-            for i in range(n_cap):  # both end caps: a Fibonacci sphere split by the axis
-                z = 1.0 - 2.0 * (i + 0.5) / n_cap
-                rho = math.sqrt(max(0.0, 1.0 - z * z))
-                cap_idx.append(c)
-                u.append(1.0 if z > 0 else 0.0)
-                dirs.append(z * e + rho * (math.cos(i * golden) * n1 + math.sin(i * golden) * n2))
-        cap_idx, u, dirs = np.asarray(cap_idx), np.asarray(u), np.asarray(dirs)
-        A = np.stack([ends[c][0] for c in cap_idx])
-        B = np.stack([ends[c][1] for c in cap_idx])
-        R = np.asarray([ends[c][2] for c in cap_idx])
-        pts = A + u[:, None] * (B - A) + R[:, None] * dirs
-        outer = np.ones(len(pts), dtype=bool)
-        for pa, pb, r in ends:  # buried: more than 1 mm inside any capsule
-            ab = pb - pa
-            t = np.clip(((pts - pa) @ ab) / max(ab @ ab, 1e-12), 0.0, 1.0)
-            outer &= np.linalg.norm(pts - (pa + t[:, None] * ab), axis=1) > r - 1e-3
-        keep = np.flatnonzero(outer)
-        if len(keep) < self.n_points:
-            raise ValueError(f"hand skin has only {len(keep)} outer points; ask for fewer than {self.n_points}")
-        import open3d as o3d
-
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts[keep]))
-        picked = np.asarray(cloud.farthest_point_down_sample(self.n_points).points)
-        lookup = {tuple(np.round(p, 12)): i for i, p in zip(keep, pts[keep], strict=True)}
-        sel = np.asarray([lookup[tuple(np.round(p, 12))] for p in picked])
-        cap_idx, u, dirs = cap_idx[sel].tolist(), u[sel].tolist(), dirs[sel]
+        cap_idx, u, dirs = _skin_samples(self.n_points)
         kw = {"dtype": self.dtype, "device": self.device}
         self._pt_capsule = torch.as_tensor(cap_idx, dtype=torch.long, device=self.device)
         self._pt_u = torch.as_tensor(u, **kw)
-        self._pt_dir = torch.as_tensor(np.asarray(dirs), **kw)
+        self._pt_dir = torch.as_tensor(dirs, **kw)
         self._cap_frame = torch.as_tensor([c[0] for c in caps], dtype=torch.long, device=self.device)
         self._cap_radius = torch.as_tensor([c[3] for c in caps], **kw)
 

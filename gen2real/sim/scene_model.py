@@ -50,20 +50,10 @@ def _add_mesh(spec: mujoco.MjSpec, name: str, vertices: np.ndarray, faces: np.nd
     mesh.userface = np.asarray(faces, dtype=np.int32).ravel().tolist()
 
 
-def build_table_scene(
-    obj: ObjectBody,
-    cfg: SceneConfig,
-    T_world_camera_mj: np.ndarray | None = None,
-) -> mujoco.MjSpec:
-    """The table + object spec; with ``T_world_camera_mj`` (MuJoCo camera axes) a fixed camera.
-
-    Args:
-        obj: the object's geometry and mass.
-        cfg: scene settings (table size and friction, object look, timestep, camera clip).
-        T_world_camera_mj: 4x4 pose of a MuJoCo camera (looks along its -z, y up).
-    """
+def table_world_spec(cfg: SceneConfig) -> mujoco.MjSpec:
+    """The shared world of every render: clip planes in metres, lights, the table (its top at
+    z = 0) and a far floor. The scene and the demonstrator both start from it."""
     spec = mujoco.MjSpec()
-    spec.modelname = "gen2real_table_scene"
     spec.option.timestep = cfg.timestep
     cam = cfg.camera
     spec.visual.global_.offwidth = max(cam.width, 640)
@@ -97,6 +87,24 @@ def build_table_scene(
         contype=0,
         conaffinity=0,
     )
+    return spec
+
+
+def build_table_scene(
+    obj: ObjectBody,
+    cfg: SceneConfig,
+    T_world_camera_mj: np.ndarray | None = None,
+) -> mujoco.MjSpec:
+    """The table + object spec; with ``T_world_camera_mj`` (MuJoCo camera axes) a fixed camera.
+
+    Args:
+        obj: the object's geometry and mass.
+        cfg: scene settings (table size and friction, object look, timestep, camera clip).
+        T_world_camera_mj: 4x4 pose of a MuJoCo camera (looks along its -z, y up).
+    """
+    spec = table_world_spec(cfg)
+    spec.modelname = "gen2real_table_scene"
+    world = spec.worldbody
 
     body = world.add_body(name=OBJECT_BODY)
     body.add_freejoint(name="object_free")
@@ -131,5 +139,5 @@ def build_table_scene(
         camera = world.add_camera(name=CAMERA)
         camera.pos = T_world_camera_mj[:3, 3].tolist()
         camera.quat = mujoco_quat(T_world_camera_mj[:3, :3]).tolist()
-        camera.fovy = cam.fovy_deg
+        camera.fovy = cfg.camera.fovy_deg
     return spec
