@@ -11,6 +11,7 @@ from artifacts_schema.errors import (
 from artifacts_schema.manifest import ArtifactRef, FileEntry, Manifest, payload_digest
 from artifacts_schema.mcap_io import McapReader, McapWriter
 from artifacts_schema.registry import KNOWN_VERSIONS, check_version, current_version
+from artifacts_schema.robot import RobotTrajectoryRecord
 from artifacts_schema.scene import CameraModel, CollisionAssetRecord, SceneRecord
 from artifacts_schema.video import GroundTruthRecord, HandTrack, VideoRecord
 
@@ -27,6 +28,7 @@ __all__ = [
     "McapReader",
     "McapWriter",
     "NonFiniteValueError",
+    "RobotTrajectoryRecord",
     "SceneRecord",
     "SchemaError",
     "UnknownArtifactTypeError",

@@ -11,6 +11,7 @@ KNOWN_VERSIONS: dict[str, tuple[int, ...]] = {
     "Video": (1,),
     "GroundTruth": (1,),
     "DepthVideo": (1,),
+    "RobotTrajectory": (1,),
 }
 
 

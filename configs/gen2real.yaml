@@ -1,6 +1,11 @@
 # Gen2Real base configuration. Every key is validated by gen2real/config/schema.py;
 # profiles in configs/profiles/ overlay sizes and counts, `--set a.b=v` overrides a key.
 
+# Where retargeting takes the human hand trajectory from: ground_truth (the synthetic
+# demonstrator's GroundTruth hand as rendered: an evaluation mode, recorded in every
+# downstream manifest), ground_truth_clean (its plan before defects), parsed (stages 3-5).
+demo_source: ground_truth
+
 store:
   # fsspec URL of the artifact store; null means <GEN2REAL_HOME>/store.
   root: null
@@ -95,3 +100,15 @@ depth:
     f_scale: 0.01             # m, inlier scale of the robust loss
     per_frame: true           # also refine each frame against the aligned first frame
     max_pixels: 20000         # pixels sampled per fit
+
+retarget:
+  method: optimize          # optimize | copy (the paper's "No Retargeting": joint map + wrist copied)
+  robot: inspire_right      # configs/robots/<name>.yaml, or a path to such a file
+  scale: 1.0                # human->robot hand scale about the wrist; auto = chain-length ratio
+  orientation_weight: 0.05  # sqrt(λo), m per rad of wrist rotation error
+  joint_weight: 0.005       # sqrt(λa), m per rad of joint-map disagreement
+  smooth_weight: 0.02       # temporal smoothness (joints per rad, wrist position unitless)
+  iterations: 25            # Levenberg-Marquardt iterations (all frames at once)
+  restarts: 1               # restarts of frames left above tolerance
+  tolerance: 0.002          # m mean fingertip error that counts as solved
+  render_frames: 4          # frames of the retargeted hand rendered over the object

@@ -29,12 +29,19 @@ fingertips:   # robot fingertip site -> human keypoint (MANO order names)
 # The human wrist frame (x along the middle finger, y toward the thumb, z out of the back of
 # the hand) expressed in the robot's wrist frame, as columns: R_robot = R_human @ human_axes^T.
 human_wrist_axes_in_robot: [[0, 0, -1], [0, 1, 0], [1, 0, 0]]
-# Human joint angles -> robot actuated joints (the joint-similarity targets): robot joint =
-# scale * sum of the human joints' anatomical component (flexion / abduction) + offset.
+# Human joint angles -> robot actuated joints (the joint-similarity targets, and the whole of
+# the "No Retargeting" variant): robot joint = scale * sum of the human joints' anatomical
+# component (flexion / abduction / twist, gen2real/hand/limits.py) + offset. Components as the
+# anatomy pairs them (thumb opposition = the thumb's MCP+IP flexion in this hand model's thumb
+# frame; pitch = CMC abduction; a finger = its MCP+PIP+DIP flexion, since the Inspire couples
+# its two joints); scale and offset fitted by least squares to the optimizer's solutions
+# (joint weight 0) on the six paper objects' clean GroundTruth (python scripts/fit_joint_map.py),
+# the index-to-little fingers sharing the middle finger's fit (the best conditioned; the four
+# are kinematically identical on the Inspire).
 joint_map:
-  - {robot: thumb_proximal_yaw_joint, human: [thumb_cmc], component: abduction, scale: 1.0, offset: 0.0}
-  - {robot: thumb_proximal_pitch_joint, human: [thumb_mcp, thumb_ip], component: flexion, scale: 0.35, offset: 0.0}
-  - {robot: index_proximal_joint, human: [index_mcp, index_pip], component: flexion, scale: 0.5, offset: 0.0}
-  - {robot: middle_proximal_joint, human: [middle_mcp, middle_pip], component: flexion, scale: 0.5, offset: 0.0}
-  - {robot: ring_proximal_joint, human: [ring_mcp, ring_pip], component: flexion, scale: 0.5, offset: 0.0}
-  - {robot: pinky_proximal_joint, human: [little_mcp, little_pip], component: flexion, scale: 0.5, offset: 0.0}
+  - {robot: thumb_proximal_yaw_joint, human: [thumb_mcp, thumb_ip], component: flexion, scale: 0.99, offset: 0.22}
+  - {robot: thumb_proximal_pitch_joint, human: [thumb_cmc], component: abduction, scale: -0.96, offset: 0.0}
+  - {robot: index_proximal_joint, human: [index_mcp, index_pip, index_dip], component: flexion, scale: 0.19, offset: 0.22}
+  - {robot: middle_proximal_joint, human: [middle_mcp, middle_pip, middle_dip], component: flexion, scale: 0.19, offset: 0.22}
+  - {robot: ring_proximal_joint, human: [ring_mcp, ring_pip, ring_dip], component: flexion, scale: 0.19, offset: 0.22}
+  - {robot: pinky_proximal_joint, human: [little_mcp, little_pip, little_dip], component: flexion, scale: 0.19, offset: 0.22}

@@ -199,11 +199,40 @@ class DepthConfig(_Config):
     align: DepthAlignConfig = DepthAlignConfig()
 
 
+class RetargetConfig(_Config):
+    """Stage 6: kinematic retargeting of the human hand trajectory to the robot hand
+    (objective and solver: :mod:`gen2real.retarget.optimizer`)."""
+
+    method: Literal["optimize", "copy"] = "optimize"
+    """``copy`` is the paper's "No Retargeting": joint map and wrist copied, no optimization."""
+    robot: str = "inspire_right"
+    scale: float | Literal["auto"] = 1.0
+    orientation_weight: float = Field(0.05, ge=0.0)
+    joint_weight: float = Field(0.005, ge=0.0)
+    smooth_weight: float = Field(0.02, ge=0.0)
+    iterations: int = Field(25, ge=1)
+    restarts: int = Field(1, ge=0)
+    tolerance: float = Field(0.002, gt=0.0)
+    render_frames: int = Field(4, ge=0, le=12)
+
+    @model_validator(mode="after")
+    def _scale(self) -> RetargetConfig:
+        if self.scale != "auto" and not 0.2 <= float(self.scale) <= 5.0:
+            raise ValueError(f"scale must be 'auto' or in [0.2, 5], got {self.scale}")
+        return self
+
+
 class Gen2RealConfig(_Config):
     """The whole configuration of one per-object run."""
+
+    demo_source: Literal["ground_truth", "ground_truth_clean", "parsed"] = "ground_truth"
+    """Where retargeting takes the human trajectory from: ``ground_truth`` (the GroundTruth hand
+    as rendered, defects included; an explicit evaluation mode), ``ground_truth_clean`` (the
+    demonstrator's plan, before defects) or ``parsed`` (stages 3-5; not built yet)."""
 
     store: StoreConfig = StoreConfig()
     collision: CollisionConfig = CollisionConfig()
     scene: SceneConfig = SceneConfig()
     video: VideoConfig = VideoConfig()
     depth: DepthConfig = DepthConfig()
+    retarget: RetargetConfig = RetargetConfig()

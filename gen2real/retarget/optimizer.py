@@ -1,18 +1,36 @@
-"""Batched retargeting (the paper's kinematic retargeting objective), WORK IN PROGRESS (issue 4):
+"""Batched kinematic retargeting: the paper's objective, solved for every frame at once.
 
-``J = ||q - q̂||² + λo ||log(R(w) R(ŵ)ᵀ)||² + λa ||j - ĵ||²`` per frame. ``q`` are the robot's
-fingertip positions and ``q̂`` the human's (scaled about the wrist by the caller), ``R(w)``
-the robot wrist rotation and ``R(ŵ)`` the target one, ``j`` the robot's actuated joints and
-``ĵ`` their targets from the human joint angles.
+Per frame ``t`` the cost is the paper's
 
-Solver: Levenberg-Marquardt on every frame at once (12 variables a frame: 6 actuated
-joints, a wrist rotation correction and the wrist position), Jacobians by ``torch.func``
-(vmap of jacfwd) through :class:`~gen2real.robot.compiled.CompiledTips`. The 6 actuated
-joints go through a sigmoid onto their ranges, so limits and couplings hold by construction.
-Frames that stay above ``tolerance`` are restarted from mid-range joints, then from random ones.
+    J_t = Σ_k ||p_k(a_t, R_t, x_t) - p̂_k||²  +  λo ||log(R_t R̂_tᵀ)||²  +  λa ||a_t - â_t||²
 
-Not yet: the temporal smoothness term, the human→robot joint map, the RobotTrajectory
-artifact, flow wiring, and speed (about 10 ms a frame here, from vmap overhead).
+(fingertip positions ``p_k`` against the human's scaled fingertips ``p̂_k``; wrist rotation
+against the human wrist expressed in the robot's wrist convention; actuated joints against
+their targets from the human joint angles through the robot config's joint map) plus a
+temporal smoothness term ``λs Σ_{t' ∈ {t-1, t+1}} (||a_t - a_t'||² + ||x_t - x_t'||² +
+||log(R_t R_t'ᵀ)||²)``. The weights in the config are the square roots (``orientation`` in
+metres per radian, ``joints`` metres per radian, ``smooth`` per radian and dimensionless
+for the wrist position), so every residual reads in metres.
+
+Variables per frame: the robot's **actuated** joints (6 on the Inspire), the wrist rotation
+(a left-multiplied increment on SO(3)) and the wrist position. Optimizing the actuated
+joints, with the followers given by the linear couplings, makes every configuration one the
+real hand can execute: the couplings hold exactly and no penalty weight needs tuning. The
+actuated joints are kept in ``[lo, hi]``, the range that keeps every follower inside its own
+limits too, by projection: each step is clipped to the box, and a joint resting on a bound
+whose gradient points outward leaves that step's system (an active set), so joint limits
+hold exactly as well. (A sigmoid reparametrization saturates: a Gauss–Newton step from near a
+limit lands where its derivative is 0 and the joint never moves again.)
+
+Solver: Levenberg–Marquardt, all frames batched in torch, with analytic Jacobians
+(:class:`~gen2real.robot.compiled.CompiledTips`; the rotation residuals use the inverse left
+Jacobian of SO(3)). The smoothness term couples neighbouring frames; each iteration solves
+every frame's 12×12 system with its neighbours held at their current values (block Jacobi).
+The coupled system is block diagonally dominant, so the iteration converges to the joint
+minimum; each frame's step is accepted only if it lowers that frame's cost. Start: the
+joint-map targets, the target wrist rotation and the least-squares wrist position for them.
+Frames left above ``tolerance`` are restarted from mid-range joints and keep the better
+result.
 """
 
 from __future__ import annotations
@@ -21,108 +39,256 @@ from dataclasses import dataclass
 
 import roma
 import torch
-from torch.func import jacfwd, vmap
 
-from gen2real.robot.compiled import CompiledTips
+from gen2real.robot.compiled import _skew
 from gen2real.robot.kinematics import HandKinematics
 
 
 @dataclass(frozen=True)
 class RetargetWeights:
-    orientation: float = 0.1  # sqrt(λo), metres per radian
-    joints: float = 0.0  # sqrt(λa), metres per radian
-    iterations: int = 30
-    restarts: int = 4
-    tolerance: float = 0.001  # m mean fingertip error that counts as solved
+    """Square roots of the objective's weights (see the module docstring) and solver knobs."""
+
+    orientation: float = 0.05
+    joints: float = 0.005
+    smooth: float = 0.0
+    iterations: int = 25
+    restarts: int = 1
+    tolerance: float = 0.002
+    rtol: float = 1e-6
+    outlier_factor: float = 1.5
 
 
 @dataclass(frozen=True)
 class RetargetResult:
-    actuated: torch.Tensor  # (T, 6)
-    joints: torch.Tensor  # (T, 12) in HandKinematics.names order
+    actuated: torch.Tensor  # (T, n_a)
+    joints: torch.Tensor  # (T, n_joints) in HandKinematics.names order
     wrist_R: torch.Tensor  # (T, 3, 3)
     wrist_t: torch.Tensor  # (T, 3)
+    tips: torch.Tensor  # (T, K, 3) world
     tip_error: torch.Tensor  # (T,) mean fingertip distance (m)
+    iterations: int
+
+
+def so3_log_jinv(R: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``φ = log(R)`` (..., 3) and the inverse left Jacobian ``J_l⁻¹(φ)`` (..., 3, 3), with
+    ``log(exp(δ) R) ≈ φ + J_l⁻¹(φ) δ`` for small ``δ``."""
+    phi = roma.rotmat_to_rotvec(R)
+    th = phi.norm(dim=-1, keepdim=True)[..., None]
+    small = th < 1e-4
+    ths = torch.where(small, torch.ones_like(th), th)
+    coef = torch.where(small, torch.full_like(th, 1.0 / 12.0),
+                       1.0 / ths**2 - (1.0 + torch.cos(ths)) / (2.0 * ths * torch.sin(ths)))  # fmt: skip
+    P = _skew(phi)
+    eye = torch.eye(3, dtype=R.dtype).expand_as(P)
+    return phi, eye - 0.5 * P + coef * (P @ P)
 
 
 class Retargeter:
-    """Retargets fingertip and wrist targets to a robot hand (see the module docstring)."""
+    """Retargets fingertip and wrist targets to a robot hand (see the module docstring).
 
-    def __init__(self, kin: HandKinematics, weights: RetargetWeights | None = None):
-        self.kin, self.w = kin, weights or RetargetWeights()
-        self.tips = CompiledTips(kin.chain_mjcf, kin.root_body, kin.names, kin.tips, kin.dtype)
-        lo, hi, A, b = kin.lower, kin.upper, kin.A, kin.b
+    Args:
+        kin: the hand's kinematics.
+        weights: objective weights and solver settings.
+        free_wrist: optimize the wrist pose (default); ``False`` holds it at the target and
+            solves the hand joints only (what dex-retargeting's position optimizer does).
+    """
 
-        def residual(x, tips, R_target, a_target):
-            a = lo + (hi - lo) * torch.sigmoid(x[:6])
-            R = roma.rotvec_to_rotmat(x[6:9]) @ R_target
-            p = self.tips(a @ A.T + b) @ R.T + x[9:12]
-            return torch.cat([(p - tips).reshape(-1), self.w.orientation * x[6:9], self.w.joints * (a - a_target)])
+    def __init__(self, kin: HandKinematics, weights: RetargetWeights | None = None, free_wrist: bool = True):
+        self.kin, self.w, self.free_wrist = kin, weights or RetargetWeights(), free_wrist
+        self.tips_fn = kin.compiled
+        self.na = len(kin.actuated)
+        self.n = self.na + (6 if free_wrist else 0)
 
-        self._r = vmap(residual)
-        self._J = vmap(jacfwd(residual))
+    def _joints(self, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return u, torch.ones_like(u)
 
-    def _x0(self, a0: torch.Tensor, t0: torch.Tensor, rot0: torch.Tensor | None = None) -> torch.Tensor:
-        lo, hi = self.kin.lower, self.kin.upper
-        frac = ((a0 - lo) / (hi - lo)).clamp(0.02, 0.98)  # a start at a limit would saturate the sigmoid
-        rot0 = torch.zeros_like(t0) if rot0 is None else rot0
-        return torch.cat([torch.log(frac) - torch.log1p(-frac), rot0, t0], dim=1)
+    def _u(self, a: torch.Tensor) -> torch.Tensor:
+        return a.clamp(self.kin.lower, self.kin.upper)
 
-    def _lm(self, x, tips, R0, a_target):
-        r = self._r(x, tips, R0, a_target)
-        cost = (r**2).sum(-1)
-        mu = torch.full((len(x),), 1e-3, dtype=x.dtype)
-        for _ in range(self.w.iterations):
-            J = self._J(x, tips, R0, a_target)
-            H = J.transpose(1, 2) @ J
-            g = (J.transpose(1, 2) @ r[..., None])[..., 0]
-            D = torch.diag_embed(H.diagonal(dim1=1, dim2=2) + 1e-9)
-            xn = x - torch.linalg.solve(H + mu[:, None, None] * D, g)
-            rn = self._r(xn, tips, R0, a_target)
+    # -- residuals ------------------------------------------------------------------------------
+    def _data(self, u, R, x, target):
+        """Residuals and Jacobian of the per-frame terms (tips, orientation, joints)."""
+        T, na, w = u.shape[0], self.na, self.w
+        a, dadu = self._joints(u)
+        pl, Jl = self.tips_fn(a, jacobian=True)  # (T, K, 3), (T, K, 3, na)
+        if not self.free_wrist:  # residuals in the wrist frame: the same norms, no rotation per step
+            r = [(pl - target["tips_local"]).reshape(T, -1)]
+            rows = [Jl.reshape(T, -1, na)]
+            if w.joints > 0:
+                r.append(w.joints * (a - target["joints"]))
+                rows.append(torch.diag_embed(w.joints * dadu))
+            return torch.cat(r, dim=1), torch.cat(rows, dim=1), None
+        Rp = pl @ R.transpose(-1, -2)  # (T, K, 3) rotated, wrist at origin
+        p = Rp + x[:, None]
+        K = p.shape[1]
+        r = [(p - target["tips"]).reshape(T, 3 * K)]
+        Ja = (R[:, None] @ Jl * dadu[:, None, None, :]).reshape(T, 3 * K, na)
+        rows = [Ja]
+        if self.free_wrist:
+            eye = torch.eye(3, dtype=u.dtype).expand(T, K, 3, 3)
+            rows = [torch.cat([Ja, (-_skew(Rp)).reshape(T, 3 * K, 3), eye.reshape(T, 3 * K, 3)], dim=-1)]
+            phi, Jinv = so3_log_jinv(R @ target["R"].transpose(-1, -2))
+            r.append(w.orientation * phi)
+            z = torch.zeros(T, 3, na, dtype=u.dtype)
+            rows.append(torch.cat([z, w.orientation * Jinv, torch.zeros(T, 3, 3, dtype=u.dtype)], dim=-1))
+        if w.joints > 0:
+            r.append(w.joints * (a - target["joints"]))
+            Jj = torch.diag_embed(w.joints * dadu)
+            rows.append(torch.cat([Jj, torch.zeros(T, na, self.n - na, dtype=u.dtype)], dim=-1))
+        return torch.cat(r, dim=1), torch.cat(rows, dim=1), p
+
+    def _smooth(self, u, R, x, nb):
+        """Residuals and Jacobian of the smoothness term against fixed neighbours ``nb``."""
+        ws = self.w.smooth
+        a, dadu = self._joints(u)
+        T, na = u.shape[0], self.na
+        r, rows = [], []
+        for a_n, R_n, x_n, m in nb:  # previous and next frame, with a mask for the ends
+            m = m[:, None]
+            r.append(ws * m * (a - a_n))
+            blk = [torch.diag_embed(ws * m * dadu)]
+            if self.free_wrist:
+                blk.append(torch.zeros(T, na, 6, dtype=u.dtype))
+            rows.append(torch.cat(blk, dim=-1))
+            if self.free_wrist:
+                phi, Jinv = so3_log_jinv(R @ R_n.transpose(-1, -2))
+                r += [ws * m * phi, ws * m * (x - x_n)]
+                z3 = torch.zeros(T, 3, 3, dtype=u.dtype)
+                eye = torch.eye(3, dtype=u.dtype).expand(T, 3, 3)
+                rows.append(torch.cat([torch.zeros(T, 3, na, dtype=u.dtype), ws * m[..., None] * Jinv, z3], -1))
+                rows.append(torch.cat([torch.zeros(T, 3, na, dtype=u.dtype), z3, ws * m[..., None] * eye], -1))
+        return torch.cat(r, dim=1), torch.cat(rows, dim=1)
+
+    def _neighbours(self, u, R, x):
+        a, _ = self._joints(u)
+        T = u.shape[0]
+        ones = torch.ones(T, dtype=u.dtype)
+        first, last = ones.clone(), ones.clone()
+        first[0], last[-1] = 0.0, 0.0
+        prev = (torch.roll(a, 1, 0), torch.roll(R, 1, 0), torch.roll(x, 1, 0), first)
+        nxt = (torch.roll(a, -1, 0), torch.roll(R, -1, 0), torch.roll(x, -1, 0), last)
+        return [prev, nxt]
+
+    # -- solver ---------------------------------------------------------------------------------
+    def _solve(self, u, R, x, target, iterations: int, nb_fixed=None):
+        smooth = self.w.smooth > 0 and (nb_fixed is not None or u.shape[0] > 1)
+        r, J, _ = self._data(u, R, x, target)
+        mu = torch.full((u.shape[0],), 1e-3, dtype=u.dtype)
+        k = 0
+        for k in range(iterations):  # noqa: B007
+            if smooth:
+                nb = nb_fixed if nb_fixed is not None else self._neighbours(u, R, x)
+                rs, Js = self._smooth(u, R, x, nb)
+                rr, JJ = torch.cat([r, rs], 1), torch.cat([J, Js], 1)
+            else:
+                rr, JJ = r, J
+            cost = (rr**2).sum(-1)
+            Jt = JJ.transpose(1, 2)
+            H = Jt @ JJ
+            g = (Jt @ rr[..., None])[..., 0]
+            # joints on a bound whose descent direction points out of the box leave the system
+            lo, hi = self.kin.lower, self.kin.upper
+            ga = g[:, : self.na]
+            act = ((u <= lo + 1e-12) & (ga > 0)) | ((u >= hi - 1e-12) & (ga < 0))
+            if self.n > self.na:
+                act = torch.cat([act, torch.zeros_like(act[:, :1]).expand(-1, self.n - self.na)], 1)
+            keep = (~act).to(u.dtype)
+            H = H * keep[:, :, None] * keep[:, None, :] + torch.diag_embed(act.to(u.dtype))
+            g = g * keep
+            A = H + torch.diag_embed(mu[:, None] * H.diagonal(dim1=1, dim2=2) + 1e-12)
+            L, info = torch.linalg.cholesky_ex(A)  # A is positive definite: H ⪰ 0 plus the damping
+            step = -torch.cholesky_solve(g[..., None], L)[..., 0]
+            un = torch.maximum(torch.minimum(u + step[:, : self.na], hi), lo)
+            if self.free_wrist:
+                Rn = roma.rotvec_to_rotmat(step[:, self.na : self.na + 3]) @ R
+                xn = x + step[:, self.na + 3 :]
+            else:
+                Rn, xn = R, x
+            rn, Jn, _ = self._data(un, Rn, xn, target)
             cn = (rn**2).sum(-1)
+            if smooth:
+                cn = cn + (self._smooth(un, Rn, xn, nb)[0] ** 2).sum(-1)
             ok = cn < cost
-            x = torch.where(ok[:, None], xn, x)
-            r = torch.where(ok[:, None], rn, r)
-            cost = torch.where(ok, cn, cost)
-            mu = torch.where(ok, mu * 0.3, mu * 10.0).clamp(1e-9, 1e9)
-        return x
+            u, x = torch.where(ok[:, None], un, u), torch.where(ok[:, None], xn, x)
+            R = torch.where(ok[:, None, None], Rn, R)
+            r, J = torch.where(ok[:, None], rn, r), torch.where(ok[:, None, None], Jn, J)
+            mu = torch.where(ok, mu * 0.3, mu * 10.0).clamp(1e-10, 1e8)
+            # converged: no frame's cost still falls by more than ``rtol`` of itself (or 1e-14 m²)
+            gain = torch.where(ok, cost - cn, torch.zeros_like(cost))
+            if not bool((gain > self.w.rtol * cost + 1e-14).any()):
+                break
+        self.last_iterations = k + 1
+        return u, R, x
 
-    def __call__(self, tips, wrist_R, wrist_t, init_actuated=None, joint_targets=None, seed: int = 0,
-                 init_wrist_R=None, init_wrist_t=None):  # fmt: skip
-        """Retarget T frames: ``tips`` (T, n_tips, 3), target wrist ``wrist_R`` (T, 3, 3) and
-        ``wrist_t`` (T, 3); warm starts ``init_actuated`` (T, 6), ``init_wrist_R``, ``init_wrist_t``
-        (default: the targets)."""
+    def _initial_position(self, a, R, tips):
+        """The wrist position that best fits the fingertips for joints ``a`` and rotation ``R``."""
+        return (tips - self.tips_fn(a) @ R.transpose(-1, -2)).mean(1)
+
+    def __call__(self, *args, **kwargs) -> RetargetResult:
+        """See :meth:`solve`; runs with one intra-op thread: these tensors are far too small
+        to gain from more, and on a busy machine spinning worker threads cost 5x."""
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            return self.solve(*args, **kwargs)
+        finally:
+            torch.set_num_threads(threads)
+
+    def solve(self, tips, wrist_R, joint_targets=None, init_actuated=None, init_wrist_R=None,
+              init_wrist_t=None, wrist_t=None) -> RetargetResult:  # fmt: skip
+        """Retarget T frames.
+
+        Args:
+            tips: (T, K, 3) target fingertips (world), in the kinematics' fingertip order.
+            wrist_R: (T, 3, 3) target wrist rotation (robot convention).
+            joint_targets: (T, n_a) targets of the joint-similarity term (default mid-range).
+            init_actuated, init_wrist_R, init_wrist_t: warm starts (default: the joint
+                targets, the target rotation, the best wrist position for them).
+            wrist_t: (T, 3) the wrist position when ``free_wrist`` is off.
+        """
         kin, dt = self.kin, self.kin.dtype
         T = tips.shape[0]
-        tips, R0, t0 = tips.to(dt), wrist_R.to(dt), wrist_t.to(dt)
+        tips, R_t = tips.to(dt), wrist_R.to(dt)
         mid = ((kin.lower + kin.upper) / 2).expand(T, -1)
-        a0 = init_actuated.to(dt) if init_actuated is not None else mid
-        a_target = joint_targets.to(dt) if joint_targets is not None else mid
-        rot0 = None if init_wrist_R is None else roma.rotmat_to_rotvec(init_wrist_R.to(dt) @ R0.transpose(-1, -2))
-        if init_wrist_t is not None:
-            t0 = init_wrist_t.to(dt)
-        x = self._lm(self._x0(a0, t0, rot0), tips, R0, a_target)
-        gen = torch.Generator().manual_seed(seed)
-        for k in range(self.w.restarts):
-            err = self._errors(x, tips, R0)
-            bad = err > self.w.tolerance
-            if not bad.any():
+        a_t = joint_targets.to(dt).clamp(kin.lower, kin.upper) if joint_targets is not None else mid
+        target = {"tips": tips, "R": R_t, "joints": a_t}
+        a0 = init_actuated.to(dt) if init_actuated is not None else a_t
+        R0 = init_wrist_R.to(dt) if init_wrist_R is not None else R_t
+        if not self.free_wrist:
+            if wrist_t is None:
+                raise ValueError("free_wrist=False needs the wrist position wrist_t")
+            x0 = wrist_t.to(dt)
+            target["tips_local"] = (tips - x0[:, None]) @ R0
+        else:
+            x0 = init_wrist_t.to(dt) if init_wrist_t is not None else self._initial_position(a0, R0, tips)
+        u, R, x = self._solve(self._u(a0), R0, x0, target, self.w.iterations)
+        iters = self.w.iterations
+        for _ in range(self.w.restarts):
+            err = self._errors(u, R, x, tips)
+            # a local minimum shows as a frame much worse than its trajectory (targets a hand
+            # cannot reach exactly leave every frame above an absolute tolerance)
+            bar = torch.clamp(self.w.outlier_factor * err.median(), min=self.w.tolerance)
+            bad = torch.nonzero(err > bar).flatten()
+            if len(bad) == 0:
                 break
-            n = int(bad.sum())
-            start = (
-                mid[:n] if k == 0 else kin.lower + (kin.upper - kin.lower) * torch.rand(n, 6, generator=gen, dtype=dt)
-            )
-            xb = self._lm(self._x0(start, t0[bad]), tips[bad], R0[bad], a_target[bad])
-            better = self._errors(xb, tips[bad], R0[bad]) < err[bad]
-            idx = torch.nonzero(bad).flatten()[better]
-            x[idx] = xb[better]
-        a = kin.lower + (kin.upper - kin.lower) * torch.sigmoid(x[:, :6])
-        R = roma.rotvec_to_rotmat(x[:, 6:9]) @ R0
-        return RetargetResult(a, kin.full_joints(a), R, x[:, 9:12], self._errors(x, tips, R0))
+            sub = {k: v[bad] for k, v in target.items()}
+            ub = self._u(mid[bad])
+            Rb = R_t[bad]
+            xb = self._initial_position(mid[bad], Rb, tips[bad]) if self.free_wrist else x[bad]
+            nb = None
+            if self.w.smooth > 0 and T > 1:
+                full = self._neighbours(u, R, x)
+                nb = [tuple(v[bad] for v in n) for n in full]
+            ub, Rb, xb = self._solve(ub, Rb, xb, sub, self.w.iterations, nb_fixed=nb)
+            better = self._errors(ub, Rb, xb, tips[bad]) < err[bad]
+            idx = bad[better]
+            u[idx], R[idx], x[idx] = ub[better], Rb[better], xb[better]
+            iters += self.w.iterations
+        a, _ = self._joints(u)
+        p = self.tips_fn(a) @ R.transpose(-1, -2) + x[:, None]
+        return RetargetResult(a, kin.full_joints(a), R, x, p, (p - tips).norm(dim=-1).mean(-1), iters)
 
-    def _errors(self, x, tips, R0) -> torch.Tensor:
-        kin = self.kin
-        a = kin.lower + (kin.upper - kin.lower) * torch.sigmoid(x[:, :6])
-        R = roma.rotvec_to_rotmat(x[:, 6:9]) @ R0
-        p = self.tips(kin.full_joints(a)) @ R.transpose(-1, -2) + x[:, None, 9:12]
+    def _errors(self, u, R, x, tips) -> torch.Tensor:
+        a, _ = self._joints(u)
+        p = self.tips_fn(a) @ R.transpose(-1, -2) + x[:, None]
         return (p - tips).norm(dim=-1).mean(-1)

@@ -89,8 +89,35 @@ class HandKinematics:
                 b[self.names.index(follower)] = off
         self.A, self.b = A, b
         limits = _joint_limits(self.chain)  # by name: the chain's own limit lists follow another order
-        self.lower = torch.tensor([limits[j][0] for j in self.actuated], dtype=dtype)
-        self.upper = torch.tensor([limits[j][1] for j in self.actuated], dtype=dtype)
+        self.joint_lower = torch.tensor([limits[j][0] for j in self.names], dtype=dtype)
+        self.joint_upper = torch.tensor([limits[j][1] for j in self.names], dtype=dtype)
+        # The actuated range in which every coupled follower stays inside its own limits too
+        # (the Inspire's thumb followers would pass theirs by 4e-4 rad at full pitch otherwise).
+        lower, upper = [], []
+        for i, name in enumerate(self.actuated):
+            lo, hi = limits[name]
+            for f in range(n):
+                k = float(A[f, i])
+                if f == self.names.index(name) or k == 0.0:
+                    continue
+                a, c = (self.joint_lower[f] - b[f]) / k, (self.joint_upper[f] - b[f]) / k
+                lo, hi = max(lo, float(min(a, c))), min(hi, float(max(a, c)))
+            if lo > hi:
+                raise ValueError(f"joint {name}: its couplings leave no range inside every follower's limits")
+            lower.append(lo)
+            upper.append(hi)
+        self.lower = torch.tensor(lower, dtype=dtype)
+        self.upper = torch.tensor(upper, dtype=dtype)
+        self._compiled = None
+
+    @property
+    def compiled(self):
+        """The :class:`~gen2real.robot.compiled.CompiledTips` of this hand (built once)."""
+        if self._compiled is None:
+            from gen2real.robot.compiled import CompiledTips
+
+            self._compiled = CompiledTips(self.chain, self.tips, self.A, self.b, self.dtype)
+        return self._compiled
 
     def full_joints(self, actuated: torch.Tensor) -> torch.Tensor:
         """(..., n_joints) all joints from (..., n_actuated), in ``self.names`` order."""

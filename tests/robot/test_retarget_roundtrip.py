@@ -4,24 +4,38 @@
 import roma
 import torch
 
-from gen2real.retarget.optimizer import Retargeter
+from gen2real.retarget.optimizer import Retargeter, RetargetWeights
 from gen2real.robot import INSPIRE_ACTUATED, INSPIRE_COUPLINGS, INSPIRE_RIGHT_MJCF, INSPIRE_TIPS
 from gen2real.robot.kinematics import HandKinematics
 
 
-def test_round_trip_over_100_random_poses():
-    kin = HandKinematics(INSPIRE_RIGHT_MJCF, "wrist", INSPIRE_ACTUATED, INSPIRE_COUPLINGS, INSPIRE_TIPS)
-    g = torch.Generator().manual_seed(0)
-    n = 100
+def _random_poses(kin, n, seed=0):
+    g = torch.Generator().manual_seed(seed)
     dt = torch.float64
     a = kin.lower + (kin.upper - kin.lower) * torch.rand(n, 6, generator=g, dtype=dt)
     R = roma.random_rotmat(n, dtype=dt)
     t = 0.1 * torch.randn(n, 3, generator=g, dtype=dt)
-    tips = kin.fingertips(a, R, t)
     a0 = (a + 0.3 * torch.randn(n, 6, generator=g, dtype=dt)).clamp(kin.lower, kin.upper)
     R0 = roma.rotvec_to_rotmat(0.1 * torch.randn(n, 3, generator=g, dtype=dt)) @ R
     t0 = t + 0.01 * torch.randn(n, 3, generator=g, dtype=dt)
-    res = Retargeter(kin)(tips, R, t, a0, init_wrist_R=R0, init_wrist_t=t0)
+    return a, R, t, a0, R0, t0
+
+
+def test_round_trip_over_100_random_poses():
+    kin = HandKinematics(INSPIRE_RIGHT_MJCF, "wrist", INSPIRE_ACTUATED, INSPIRE_COUPLINGS, INSPIRE_TIPS)
+    a, R, t, a0, R0, t0 = _random_poses(kin, 100)
+    tips = kin.fingertips(a, R, t)
+    res = Retargeter(kin, RetargetWeights(joints=0.0))(tips, R, init_actuated=a0, init_wrist_R=R0, init_wrist_t=t0)
     err = (kin.fingertips(res.actuated, res.wrist_R, res.wrist_t) - tips).norm(dim=-1)
-    assert err.max() < 0.002
+    assert err.max() < 0.002, float(err.max())
+    assert torch.allclose(res.tip_error, err.mean(-1))
     assert torch.all(res.actuated >= kin.lower) and torch.all(res.actuated <= kin.upper)
+
+
+def test_round_trip_with_the_wrist_held():
+    kin = HandKinematics(INSPIRE_RIGHT_MJCF, "wrist", INSPIRE_ACTUATED, INSPIRE_COUPLINGS, INSPIRE_TIPS)
+    a, R, t, a0, _, _ = _random_poses(kin, 50, seed=1)
+    tips = kin.fingertips(a, R, t)
+    res = Retargeter(kin, RetargetWeights(joints=0.0), free_wrist=False)(tips, R, init_actuated=a0, wrist_t=t)
+    assert res.tip_error.max() < 0.002
+    assert torch.equal(res.wrist_R, R.to(res.wrist_R.dtype))
