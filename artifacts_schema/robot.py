@@ -107,8 +107,8 @@ class RobotTrajectoryRecord:
                 tfs += [(p, c, self.T_parent_link[i, f]) for f, (p, c) in enumerate(self.frames_tf)]
                 w.add_protobuf("/tf", fx.frame_transforms(tfs, t), t)
                 pts = np.stack([self.tips[i], self.tip_targets[i]], axis=1).reshape(-1, 3)
-                w.add_protobuf("/robot/tips", fx.skeleton_update("tip_errors", WORLD, t, pts, edges,
-                                                                 rgba=(0.9, 0.2, 0.2, 1.0), thickness=0.002), t)  # fmt: skip
+                lines = fx.skeleton_update("tip_errors", WORLD, t, pts, edges, (0.9, 0.2, 0.2, 1.0), 0.002)
+                w.add_protobuf("/robot/tips", lines, t)
 
     @classmethod
     def read_mcap(cls, path: Path) -> RobotTrajectoryRecord:

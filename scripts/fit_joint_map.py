@@ -50,9 +50,8 @@ def main() -> None:
             raise SystemExit("no GroundTruth artifacts in the store: run `gen2real run OBJECT` first")
         x, y = np.concatenate(xs[e.robot]), np.concatenate(ys[e.robot])
         (k, b), *_ = np.linalg.lstsq(np.stack([x, np.ones_like(x)], 1), y, rcond=None)
-        print(
-            f"{e.robot}: scale {k:.3f} offset {b:.3f} (corr {np.corrcoef(x, y)[0, 1]:.2f}; config {e.scale}, {e.offset})"
-        )
+        corr = np.corrcoef(x, y)[0, 1]
+        print(f"{e.robot}: scale {k:.3f} offset {b:.3f} (corr {corr:.2f}; config {e.scale}, {e.offset})")
 
 
 if __name__ == "__main__":

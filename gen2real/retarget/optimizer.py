@@ -196,7 +196,7 @@ class Retargeter:
             H = H * keep[:, :, None] * keep[:, None, :] + torch.diag_embed(act.to(u.dtype))
             g = g * keep
             A = H + torch.diag_embed(mu[:, None] * H.diagonal(dim1=1, dim2=2) + 1e-12)
-            L, info = torch.linalg.cholesky_ex(A)  # A is positive definite: H ⪰ 0 plus the damping
+            L, _ = torch.linalg.cholesky_ex(A)  # A is positive definite: H ⪰ 0 plus the damping
             step = -torch.cholesky_solve(g[..., None], L)[..., 0]
             un = torch.maximum(torch.minimum(u + step[:, : self.na], hi), lo)
             if self.free_wrist:
