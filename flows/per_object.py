@@ -1,4 +1,5 @@
-"""The per-object flow: image + instruction → ... → evaluation. Today: collision, scene, video, depth.
+"""The per-object flow: image + instruction → ... → evaluation. Today: collision, scene, video, depth,
+retarget (from the human trajectory named by config ``demo_source``).
 
 Each stage is a cached task; the flow only wires artifact references between them and
 records, per stage, its final state (``Completed``, ``Cached`` or ``Failed``), artifact id
@@ -16,10 +17,13 @@ from prefect.states import State
 
 from gen2real.config import load_config
 from gen2real.demo.language import StrategyBook
+from gen2real.errors import ConfigError
 from gen2real.home import Home
 from gen2real.objects import ObjectCatalog
+from gen2real.robot.config import RobotConfig
 from tasks import Runtime, bind
 from tasks.depth import depth_task
+from tasks.retarget import GROUND_TRUTH_TRACKS, retarget_task
 from tasks.runtime import result_storage
 from tasks.scene import collision_task, scene_task
 from tasks.video import video_task
@@ -76,6 +80,18 @@ def object_flow(
     cfg = load_config(profile, overrides or [])
     info = ObjectCatalog().get(object_id)  # unknown id: a clear error before any stage runs
     strategy = StrategyBook().choose(object_id, instruction, info.name)  # so is an unfit instruction
+    robot = RobotConfig.load(cfg.retarget.robot)  # and an unknown or broken robot config
+    if cfg.demo_source not in GROUND_TRUTH_TRACKS:
+        raise ConfigError(
+            f"demo_source={cfg.demo_source!r} needs the parse and align stages, which are not built yet; "
+            "use demo_source=ground_truth"
+        )
+    if cfg.video.backend != "synthetic":
+        raise ConfigError(
+            f"demo_source={cfg.demo_source} reads the synthetic demonstrator's GroundTruth, which "
+            f"video.backend={cfg.video.backend} does not make; until the parsing stages land, "
+            "use video.backend=synthetic"
+        )
     runtime = Runtime.create(Home.from_env(), cfg.store.root)
     rows: list[dict[str, Any]] = []
     summary: dict[str, Any] = {
@@ -84,6 +100,7 @@ def object_flow(
         "instruction": instruction,
         "profile": profile,
         "seed": seed,
+        "demo_source": cfg.demo_source,
         "store": runtime.store_url,
         "stages": rows,
     }
@@ -133,7 +150,7 @@ def object_flow(
     )
     if video is None:
         return finish()
-    _run_stage(
+    depth = _run_stage(
         "depth",
         bind(depth_task, runtime, storage),
         rows,
@@ -142,6 +159,21 @@ def object_flow(
         ground_truth=video.get("ground_truth"),
         config=cfg.depth,
         seed=seed,
+        runtime=runtime,
+    )
+    if depth is None:
+        return finish()
+    _run_stage(
+        "retarget",
+        bind(retarget_task, runtime, storage),
+        rows,
+        object_id=object_id,
+        demo_source=cfg.demo_source,
+        source=video["ground_truth"],
+        scene=scene,
+        config=cfg.retarget,
+        robot_digest=robot.digest(),
+        scene_config=cfg.scene,
         runtime=runtime,
     )
     return finish()

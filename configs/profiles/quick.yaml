@@ -18,3 +18,6 @@ video:
     restarts: 8
     iterations: 150
     max_part_points: 600
+retarget:
+  iterations: 20
+  render_frames: 2

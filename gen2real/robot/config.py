@@ -91,6 +91,15 @@ class RobotConfig(_Strict):
         cfg.check_model()
         return cfg
 
+    def digest(self) -> str:
+        """SHA-256 over the config's content and the model file's bytes: what the robot is."""
+        import hashlib
+        import json
+
+        h = hashlib.sha256(json.dumps(self.model_dump(mode="json", exclude={"source"}), sort_keys=True).encode())
+        h.update(self.model_path.read_bytes())
+        return h.hexdigest()
+
     @property
     def model_path(self) -> Path:
         if self.model.startswith("package://"):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -43,7 +45,9 @@ def render_robot_over_object(
     spec.attach(mujoco.MjSpec.from_file(str(robot_mjcf)), prefix="robot_", frame=world.add_frame())
     camera = world.add_camera(name=CAMERA)
     camera.fovy = cfg.camera.fovy_deg
-    model = spec.compile()
+    with warnings.catch_warnings():  # the hand's own <option> loses to the world's: expected
+        warnings.filterwarnings("ignore", message="Attach conflict")
+        model = spec.compile()
     data = mujoco.MjData(model)
     cam_id, mocap = model.camera(CAMERA).id, model.body("object").mocapid[0]
     model.cam_pos[cam_id] = T_world_camera[:3, 3]

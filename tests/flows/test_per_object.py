@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from artifacts_schema import CollisionAssetRecord, SceneRecord
-from gen2real.errors import UnknownObjectError
+from artifacts_schema import CollisionAssetRecord, RobotTrajectoryRecord, SceneRecord
+from gen2real.errors import ConfigError, UnknownObjectError
 from gen2real.store import ArtifactStore
 
 FAST = ["collision.method=convex_hull"]  # a real, fast decomposition setting
@@ -22,7 +22,7 @@ def _run(**kw):
     return object_flow(**kw)
 
 
-STAGES = ("collision", "scene", "video", "depth")
+STAGES = ("collision", "scene", "video", "depth", "retarget")
 
 
 def _all(state):
@@ -157,6 +157,8 @@ def test_each_task_publishes_a_link_and_a_metrics_table(prefect_harness, home):
             ("scene-005-tomato-soup-can", "markdown"),
             ("scene-005-tomato-soup-can-metrics", "table"),
             ("collision-005-tomato-soup-can-metrics", "table"),
+            ("retarget-005-tomato-soup-can-metrics", "table"),
+            ("retarget-005-tomato-soup-can-retarget", "markdown"),  # the figure's link
         ]:
             arts = client.read_artifacts(artifact_filter=ArtifactFilter(key=ArtifactFilterKey(any_=[key])))
             assert arts and arts[0].type == kind, key
@@ -165,3 +167,35 @@ def test_each_task_publishes_a_link_and_a_metrics_table(prefect_harness, home):
         )
     assert any(a.type == "markdown" for a in link)
     assert _ids(summary)["scene"]
+
+
+def test_retarget_stage_records_its_demo_source_and_reruns_alone(prefect_harness, home):
+    base = _run()
+    store = ArtifactStore(home.store)
+    ids = _ids(base)
+    rt = store.get(ids["retarget"])
+    m = rt.manifest
+    video = base["stages"][2]["artifacts"]
+    assert m.type == "RobotTrajectory" and m.parents == {"source": video["ground_truth"], "scene": ids["scene"]}
+    assert m.metrics["demo_source"] == "ground_truth" and m.provenance["demo_source"] == "ground_truth"
+    assert base["demo_source"] == "ground_truth"
+    rec = RobotTrajectoryRecord.read_mcap(rt.path("robot_trajectory.mcap"))
+    assert rec.demo_source == "ground_truth" and rec.source_id == video["ground_truth"]
+    assert len(m.metrics["tip_error_mm_per_frame"]) == len(rec.times) == m.metrics["frames"]
+    assert m.metrics["joint_limit_violation_rad_max"] == 0.0 and m.metrics["coupling_violation_rad_max"] < 1e-12
+    assert m.metrics["tip_error_mm_mean"] < 25.0
+    assert "retarget.png" in m.files
+    copy = _run(overrides=[*FAST, "retarget.method=copy"])  # the paper's "No Retargeting"
+    assert _states(copy) == {**_all("Cached"), "retarget": "Completed"}
+    cm = store.get(_ids(copy)["retarget"]).manifest
+    assert cm.backend == "copy" and cm.metrics["solver_iterations"] == 0
+    assert cm.metrics["tip_error_mm_mean"] > m.metrics["tip_error_mm_mean"]
+    clean = _run(overrides=[*FAST, "demo_source=ground_truth_clean"])
+    assert _states(clean) == {**_all("Cached"), "retarget": "Completed"}
+    assert store.get(_ids(clean)["retarget"]).manifest.metrics["demo_source"] == "ground_truth_clean"
+
+
+def test_demo_source_parsed_is_refused_before_any_stage(prefect_harness, home):
+    with pytest.raises(ConfigError, match="parse and align stages"):
+        _run(overrides=[*FAST, "demo_source=parsed"])
+    assert not any(home.store.glob("??/*"))
