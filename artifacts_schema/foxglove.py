@@ -134,9 +134,12 @@ def frame_transforms(transforms: list[tuple[str, str, np.ndarray]], t_ns: int) -
 def decode_frame_transforms(msg: FrameTransforms) -> dict[tuple[str, str], np.ndarray]:
     """``(parent, child) → T_parent_child`` (float64; rotation through a quaternion)."""
     out = {}
-    for tf in msg.transforms:
-        pose = Pose(position=tf.translation, orientation=tf.rotation)
-        out[(tf.parent_frame_id, tf.child_frame_id)] = pose_to_matrix(pose)
+    for tf in msg.transforms:  # field by field: a message decoded from a file has its own classes
+        q, t = tf.rotation, tf.translation
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+        T[:3, 3] = [t.x, t.y, t.z]
+        out[(tf.parent_frame_id, tf.child_frame_id)] = T
     return out
 
 
