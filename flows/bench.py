@@ -3,6 +3,8 @@
 * A fully cached rerun of the per-object flow against an empty flow with the same number
   of no-op tasks (the ratio is the price of content-keyed caching and artifact checks).
 * MCAP write and read throughput (MB/s of payload) for RGB + depth frames and JSON arrays.
+* The demonstrator and depth stages, seconds per frame.
+* Retargeting, ms per frame, beside dex-retargeting when installed (``flows/bench_retarget.py``).
 """
 
 from __future__ import annotations
@@ -188,4 +190,28 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
     t.add_row("video: synthetic demonstrator", f"{d['demo_s']:.2f}", f"{d['demo_s_per_frame']:.3f}")
     t.add_row("depth: mono-sim + alignment", f"{d['depth_s']:.2f}", f"{d['depth_s_per_frame']:.4f}")
     console.print(t)
-    return {"flow": f, "mcap": m, "demo": d}
+    from flows.bench_retarget import bench_retarget
+
+    r = bench_retarget(profile, object_id, repeats=max(3, repeats // 2))
+    t = Table(title=f"retargeting a {r['frames']}-frame human trajectory ({r['object']}, defects on) to the Inspire")
+    for c in ("solver", "task", "ms / frame (median)", "ms / frame (best)", "fingertip error mm"):
+        t.add_column(c, justify="right")
+    t.add_row("gen2real, the stage", "free wrist + smoothness", f"{r['stage_ms_per_frame']:.3f}",
+              f"{r['stage_ms_per_frame_best']:.3f}", f"{r['stage_tip_error_mm']:.2f}")  # fmt: skip
+    t.add_row("gen2real, batched", "hand only, URDF", f"{r['ours_ms_per_frame']:.4f}",
+              f"{r['ours_ms_per_frame_best']:.4f}", f"{r['ours_tip_error_mm']:.2f}")  # fmt: skip
+    if r["dex"] is None:
+        t.add_row("dex-retargeting", "not installed (pip install -e .[dex])", "-", "-", "-")
+    else:
+        x = r["dex"]
+        t.add_row("dex-retargeting 0.5 (SLSQP)", "hand only, URDF", f"{x['ms_per_frame']:.4f}",
+                  f"{x['ms_per_frame_best']:.4f}", f"{x['tip_error_mm']:.2f}")  # fmt: skip
+    console.print(t)
+    if r["dex"] is not None:
+        gap = r["ours_tip_error_mm"] - r["dex"]["tip_error_mm"]
+        console.print(f"gen2real is {r['speedup']:.1f}x faster per frame than dex-retargeting "
+                      f"(best {r['speedup_best']:.1f}x), at {gap:+.2f} mm fingertip error")  # fmt: skip
+    fk = r["fk_pk_ms"] / r["fk_compiled_ms"]
+    console.print(f"fingertip FK + Jacobian, {r['frames']} frames: compiled chain {r['fk_compiled_ms']:.3f} ms vs "
+                  f"pytorch-kinematics FK alone {r['fk_pk_ms']:.3f} ms ({fk:.1f}x)")  # fmt: skip
+    return {"flow": f, "mcap": m, "demo": d, "retarget": r}

@@ -245,7 +245,7 @@ def bench(
     object_id: Annotated[str, typer.Option("--object", help="object of the cached flow")] = "025_mug",
     repeats: Annotated[int, typer.Option(help="timed repetitions per figure")] = 9,
 ) -> None:
-    """Print benchmark figures (cached flow vs no-op flow, MCAP throughput)."""
+    """Print benchmark figures: cached vs no-op flow, MCAP, demonstrator, depth, retargeting vs dex."""
     _prepare_env(quiet=True)
     from flows.bench import run_benchmarks
 

@@ -69,18 +69,47 @@ class RetargetResult:
     iterations: int
 
 
-def so3_log_jinv(R: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+#: beyond this angle (rad) the fast log map hands over to roma (its (R - Rᵀ) / 2 sin θ loses
+#: precision as θ nears π)
+_FAST_LOG_MAX = 2.5
+
+
+def so3_exp(v: torch.Tensor) -> torch.Tensor:
+    """Rodrigues' formula for (..., 3) rotation vectors, with its small-angle series; a few
+    fused ops where ``roma.rotvec_to_rotmat`` takes ~10x longer on this loop's tiny batches
+    (tests/retarget/test_roundtrip.py checks the two agree)."""
+    th2 = (v * v).sum(-1)[..., None, None]
+    small = th2 < 1e-8
+    th = torch.sqrt(torch.where(small, torch.ones_like(th2), th2))
+    a = torch.where(small, 1.0 - th2 / 6.0, torch.sin(th) / th)
+    b = torch.where(small, 0.5 - th2 / 24.0, (1.0 - torch.cos(th)) / (th * th))
+    K = _skew(v)
+    return torch.eye(3, dtype=v.dtype) + a * K + b * (K @ K)
+
+
+def so3_log_jinv(R: torch.Tensor, jacobian: bool = True) -> tuple[torch.Tensor, torch.Tensor | None]:
     """``φ = log(R)`` (..., 3) and the inverse left Jacobian ``J_l⁻¹(φ)`` (..., 3, 3), with
-    ``log(exp(δ) R) ≈ φ + J_l⁻¹(φ) δ`` for small ``δ``."""
-    phi = roma.rotmat_to_rotvec(R)
-    th = phi.norm(dim=-1, keepdim=True)[..., None]
+    ``log(exp(δ) R) ≈ φ + J_l⁻¹(φ) δ`` for small ``δ``. Angles up to 2.5 rad by the closed form
+    (the residuals here are small rotations); any larger angle in the batch goes to roma."""
+    c = ((R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0) * 0.5).clamp(-1.0, 1.0)
+    th = torch.arccos(c)[..., None]
+    if bool((th > _FAST_LOG_MAX).any()):
+        phi = roma.rotmat_to_rotvec(R)
+        th = phi.norm(dim=-1, keepdim=True)
+    else:
+        w = torch.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+        small = th < 1e-6
+        ths = torch.where(small, torch.ones_like(th), th)
+        phi = w * torch.where(small, 0.5 + th * th / 12.0, ths / (2.0 * torch.sin(ths)))
+    if not jacobian:
+        return phi, None
+    th = th[..., None]
     small = th < 1e-4
     ths = torch.where(small, torch.ones_like(th), th)
     coef = torch.where(small, torch.full_like(th, 1.0 / 12.0),
                        1.0 / ths**2 - (1.0 + torch.cos(ths)) / (2.0 * ths * torch.sin(ths)))  # fmt: skip
     P = _skew(phi)
-    eye = torch.eye(3, dtype=R.dtype).expand_as(P)
-    return phi, eye - 0.5 * P + coef * (P @ P)
+    return phi, torch.eye(3, dtype=R.dtype) - 0.5 * P + coef * (P @ P)
 
 
 class Retargeter:
@@ -136,6 +165,18 @@ class Retargeter:
             Jj = torch.diag_embed(w.joints * dadu)
             rows.append(torch.cat([Jj, torch.zeros(T, na, self.n - na, dtype=u.dtype)], dim=-1))
         return torch.cat(r, dim=1), torch.cat(rows, dim=1), p
+
+    def _smooth_cost(self, u, R, x, nb) -> torch.Tensor:
+        """(T,) the smoothness term's value against fixed neighbours ``nb`` (no Jacobian)."""
+        ws2 = self.w.smooth**2
+        total = torch.zeros(u.shape[0], dtype=u.dtype)
+        for a_n, R_n, x_n, m in nb:
+            c = ((u - a_n) ** 2).sum(-1)
+            if self.free_wrist:
+                phi, _ = so3_log_jinv(R @ R_n.transpose(-1, -2), jacobian=False)
+                c = c + (phi**2).sum(-1) + ((x - x_n) ** 2).sum(-1)
+            total = total + ws2 * m * c
+        return total
 
     def _smooth(self, u, R, x, nb):
         """Residuals and Jacobian of the smoothness term against fixed neighbours ``nb``."""
@@ -200,14 +241,14 @@ class Retargeter:
             step = -torch.cholesky_solve(g[..., None], L)[..., 0]
             un = torch.maximum(torch.minimum(u + step[:, : self.na], hi), lo)
             if self.free_wrist:
-                Rn = roma.rotvec_to_rotmat(step[:, self.na : self.na + 3]) @ R
+                Rn = so3_exp(step[:, self.na : self.na + 3]) @ R
                 xn = x + step[:, self.na + 3 :]
             else:
                 Rn, xn = R, x
             rn, Jn, _ = self._data(un, Rn, xn, target)
             cn = (rn**2).sum(-1)
             if smooth:
-                cn = cn + (self._smooth(un, Rn, xn, nb)[0] ** 2).sum(-1)
+                cn = cn + self._smooth_cost(un, Rn, xn, nb)
             ok = cn < cost
             u, x = torch.where(ok[:, None], un, u), torch.where(ok[:, None], xn, x)
             R = torch.where(ok[:, None, None], Rn, R)

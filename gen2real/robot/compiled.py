@@ -17,17 +17,14 @@ from __future__ import annotations
 
 import torch
 
+_LEVI_CIVITA = torch.zeros(3, 3, 3, dtype=torch.float64)
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _LEVI_CIVITA[_i, _j, _k], _LEVI_CIVITA[_j, _i, _k] = 1.0, -1.0
+
 
 def _skew(v: torch.Tensor) -> torch.Tensor:
-    z = torch.zeros_like(v[..., 0])
-    return torch.stack(
-        [
-            torch.stack([z, -v[..., 2], v[..., 1]], -1),
-            torch.stack([v[..., 2], z, -v[..., 0]], -1),
-            torch.stack([-v[..., 1], v[..., 0], z], -1),
-        ],
-        -2,
-    )
+    """``[v]×`` (..., 3, 3) with ``[v]× w = v × w``: ``-ε_ijk v_k`` as one product and sum."""
+    return -(_LEVI_CIVITA.to(v.dtype) * v[..., None, None, :]).sum(-1)
 
 
 def _mm(A: torch.Tensor, B: torch.Tensor) -> torch.Tensor:

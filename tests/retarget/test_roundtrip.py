@@ -39,3 +39,20 @@ def test_round_trip_with_the_wrist_held():
     res = Retargeter(kin, RetargetWeights(joints=0.0), free_wrist=False)(tips, R, init_actuated=a0, wrist_t=t)
     assert res.tip_error.max() < 0.002
     assert torch.equal(res.wrist_R, R.to(res.wrist_R.dtype))
+
+
+def test_fast_rotation_maps_agree_with_roma():
+    from gen2real.retarget.optimizer import so3_exp, so3_log_jinv
+
+    g = torch.Generator().manual_seed(2)
+    v = torch.cat([1e-7 * torch.randn(5, 3, generator=g), 0.8 * torch.randn(200, 3, generator=g)]).double()
+    assert torch.allclose(so3_exp(v), roma.rotvec_to_rotmat(v), atol=1e-12)
+    R = roma.rotvec_to_rotmat(v.clamp(-1.4, 1.4))
+    phi, Jinv = so3_log_jinv(R)
+    assert torch.allclose(phi, roma.rotmat_to_rotvec(R), atol=1e-9)
+    big = roma.rotvec_to_rotmat(torch.tensor([[0.0, 0.0, 3.0]], dtype=torch.float64))  # past the fast path
+    assert torch.allclose(so3_log_jinv(big)[0], torch.tensor([[0.0, 0.0, 3.0]], dtype=torch.float64))
+    # J_l^-1: log(exp(d) R) ≈ log(R) + J_l^-1 d
+    d = 1e-6 * torch.randn(205, 3, generator=g, dtype=torch.float64)
+    moved = roma.rotmat_to_rotvec(roma.rotvec_to_rotmat(d) @ R)
+    assert torch.allclose(moved - phi, (Jinv @ d[..., None])[..., 0], atol=1e-11)
