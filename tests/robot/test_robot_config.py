@@ -76,3 +76,13 @@ def test_a_hand_from_a_urdf_goes_through_the_same_code(tmp_path):
     assert torch.allclose(k1.lower, k2.lower) and torch.allclose(k1.upper, k2.upper)
     a = k1.lower + (k1.upper - k1.lower) * torch.rand(20, 6, generator=torch.Generator().manual_seed(1), dtype=k1.dtype)
     assert (k1.fingertips(a) - k2.fingertips(a)).abs().max() < 1e-6
+    # and it retargets through the same stage code, to the same solution
+    from gen2real.config import load_config
+    from gen2real.retarget.pipeline import retarget_hand
+    from tests.retarget.test_pipeline import _human
+
+    cfg = load_config("quick").retarget
+    human = _human(T=10)
+    o1, o2 = retarget_hand(*human, ours, cfg, kin=k1), retarget_hand(*human, theirs, cfg, kin=k2)
+    assert abs(o1.metrics["tip_error_mm_mean"] - o2.metrics["tip_error_mm_mean"]) < 0.01
+    assert o2.metrics["joint_limit_violation_rad_max"] == 0.0
