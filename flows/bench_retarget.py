@@ -12,7 +12,6 @@ synthesis and motion planning, defects on, no rendering), retargeted
 from __future__ import annotations
 
 import statistics
-import time
 from pathlib import Path
 
 import numpy as np
@@ -64,16 +63,8 @@ def human_trajectory(object_id: str, profile: str, frames: int = 120, seed: int 
             "keypoints": kp.numpy()}  # fmt: skip
 
 
-def _times(fn, repeats: int) -> list[float]:
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return out
-
-
 def bench_retarget(profile: str = "default", object_id: str = "025_mug", repeats: int = 5) -> dict:
+    from flows.bench import _time as _times
     from gen2real.config import load_config
     from gen2real.retarget.optimizer import Retargeter, RetargetWeights
     from gen2real.retarget.pipeline import retarget_hand

@@ -27,10 +27,16 @@ Solver: Levenberg–Marquardt, all frames batched in torch, with analytic Jacobi
 Jacobian of SO(3)). The smoothness term couples neighbouring frames; each iteration solves
 every frame's 12×12 system with its neighbours held at their current values (block Jacobi).
 The coupled system is block diagonally dominant, so the iteration converges to the joint
-minimum; each frame's step is accepted only if it lowers that frame's cost. Start: the
-joint-map targets, the target wrist rotation and the least-squares wrist position for them.
-Frames left above ``tolerance`` are restarted from mid-range joints and keep the better
-result.
+minimum; each frame's step is accepted only if it lowers that frame's cost, and the loop
+stops once no frame's cost still falls by more than ``rtol`` of itself. Start: the joint-map
+targets, the target wrist rotation and the least-squares wrist position for them. A frame
+left much worse than its trajectory (above both ``tolerance`` and ``outlier_factor`` × the
+median error: a local minimum; targets a hand cannot reach leave every frame above any
+absolute tolerance) is restarted from mid-range joints and keeps the better result.
+
+Speed: every op here is on tensors of a few thousand numbers, so the cost is per-op
+overhead; the solver runs with one intra-op thread, the compiled chain keeps the FK and
+Jacobian to ~40 ops, and the SO(3) maps are closed forms (``gen2real bench`` has figures).
 """
 
 from __future__ import annotations
