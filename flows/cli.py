@@ -96,7 +96,7 @@ def run(
     else:
         summary, code = result, 0
     if as_json:
-        keys = ("flow_run_id", "object", "stages", "seconds")
+        keys = ("flow_run_id", "object", "demo_source", "stages", "seconds")
         doc = {k: summary.get(k) for k in keys}
         doc["stages"] = [{k: r.get(k) for k in ("name", "state", "artifact_id", "seconds")} for r in summary["stages"]]
         sys.stdout.write(json.dumps(doc) + "\n")
@@ -122,7 +122,10 @@ def _print_summary(summary: dict[str, Any]) -> None:
     for r in summary["stages"]:
         if r.get("error"):
             err.print(f"[red]{r['name']}[/]: {r['error']}", highlight=False)
-    out.print(f"flow run {summary['flow_run_id']} · {summary['seconds']:.2f} s · store {summary['store']}")
+    out.print(
+        f"flow run {summary['flow_run_id']} · {summary['seconds']:.2f} s · "
+        f"demo_source {summary['demo_source']} · store {summary['store']}"
+    )
 
 
 @app.command()
