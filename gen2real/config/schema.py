@@ -222,6 +222,64 @@ class RetargetConfig(_Config):
         return self
 
 
+class RewardConfig(_Config):
+    """The paper's four reward terms: weights λ and each term's error scales (exp(-k·error))."""
+
+    object_weight: float = Field(1.0, ge=0.0)
+    wrist_weight: float = Field(0.3, ge=0.0)
+    finger_weight: float = Field(0.3, ge=0.0)
+    contact_weight: float = Field(0.3, ge=0.0)
+    object_pos_scale: float = Field(40.0, gt=0.0)  # per metre
+    object_rot_scale: float = Field(2.0, gt=0.0)  # per radian
+    object_vel_scale: float = Field(2.0, ge=0.0)  # per (m/s)
+    wrist_pos_scale: float = Field(30.0, gt=0.0)
+    wrist_rot_scale: float = Field(2.0, gt=0.0)
+    wrist_vel_scale: float = Field(1.0, ge=0.0)
+    joint_scale: float = Field(3.0, gt=0.0)  # per radian of mean joint error
+    joint_vel_scale: float = Field(0.1, ge=0.0)
+    contact_force_threshold: float = Field(0.2, ge=0.0)  # N for a fingertip to count in contact
+
+
+class SuccessConfig(_Config):
+    """The paper's success criteria (every control step of a trial must meet all four)."""
+
+    rotation_deg: float = Field(30.0, gt=0.0)
+    translation_m: float = Field(0.03, gt=0.0)
+    joint_position_m: float = Field(0.08, gt=0.0)
+    fingertip_position_m: float = Field(0.06, gt=0.0)
+
+
+class ControlConfig(_Config):
+    """The MuJoCo grasping environment (stage 7 trains in it, stage 8 evaluates in it)."""
+
+    action_space: Literal["actuators6", "joints12"] = "actuators6"
+    timestep: float = Field(0.002, gt=0.0, le=0.01)
+    control_hz: float = Field(15.0, gt=0.0, le=200.0)
+    hold_seconds: float = Field(0.5, ge=0.0)  # the last anchor held after the reference ends
+    noslip_iterations: int = Field(0, ge=0)
+    wrist_kp_pos: float = Field(800.0, gt=0.0)  # N/m
+    wrist_kv_pos: float = Field(60.0, ge=0.0)  # N s/m
+    wrist_kp_rot: float = Field(40.0, gt=0.0)  # N m/rad
+    wrist_kv_rot: float = Field(2.0, ge=0.0)
+    wrist_force: float = Field(80.0, gt=0.0)  # N, PD force limit
+    wrist_torque: float = Field(8.0, gt=0.0)  # N m
+    residual_wrist_pos: float = Field(0.02, gt=0.0)  # m per unit action
+    residual_wrist_rot: float = Field(0.15, gt=0.0)  # rad per unit action
+    residual_joints: float = Field(0.3, gt=0.0)  # rad per unit action
+    x_range: Range = (-0.03, 0.03)  # m, the object's initial position offset
+    y_range: Range = (-0.03, 0.03)
+    yaw_range_deg: Range = (-20.0, 20.0)
+    terminate_on_failure: bool = True
+    reward: RewardConfig = RewardConfig()
+    success: SuccessConfig = SuccessConfig()
+
+    @model_validator(mode="after")
+    def _ranges(self) -> ControlConfig:
+        for name in ("x_range", "y_range", "yaw_range_deg"):
+            _check_range(name, getattr(self, name))
+        return self
+
+
 class Gen2RealConfig(_Config):
     """The whole configuration of one per-object run."""
 
@@ -236,3 +294,4 @@ class Gen2RealConfig(_Config):
     video: VideoConfig = VideoConfig()
     depth: DepthConfig = DepthConfig()
     retarget: RetargetConfig = RetargetConfig()
+    control: ControlConfig = ControlConfig()

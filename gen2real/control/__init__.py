@@ -1,0 +1,16 @@
+"""Stages 7 and 8: the MuJoCo grasping environment, the anchor-based residual PPO policy and
+its evaluation under the paper's success criteria."""
+
+#: bump when the environment, reward or success rules change (Policy and EvalReport recompute)
+CONTROL_STAGE_VERSION = "1"
+
+
+def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg):
+    """A :class:`~gen2real.control.env.GraspTask` from a RobotTrajectory record (the anchor),
+    the object reference poses (T, 4, 4) at the same frames, the object and its resting pose."""
+    from gen2real.control.env import GraspTask
+    from gen2real.control.reference import Reference
+
+    ref = Reference.from_demo(robot_traj.times, robot_traj.T_world_wrist, robot_traj.joints, robot_traj.actuators,
+                              T_world_object_ref, cfg.control_hz, cfg.hold_seconds)  # fmt: skip
+    return GraspTask(robot=robot, obj=obj, scene=scene_cfg, T_world_object0=T_world_object0, reference=ref)

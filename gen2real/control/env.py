@@ -1,0 +1,271 @@
+"""The grasping environment: a ``gymnasium.Env`` around :mod:`gen2real.control.model`.
+
+**Action** (in [-1, 1] per dimension): 6 wrist coordinates (position and the three wrist hinge
+angles, in the wrist joints' frame) and the hand's 6 actuators or 12 joints. By ``mode``:
+
+* ``residual`` (the paper): ``target = anchor + scale ⊙ action``, the anchor being the
+  retargeted trajectory at the step being commanded; scales ``control.residual_*``.
+* ``absolute`` (the paper's "No Residual"): ``target`` = the action mapped onto the anchor's
+  wrist workspace (its range over the trajectory, widened by 5 cm / 0.3 rad) and onto each
+  hand joint's full range; the anchor is still observed, only no longer added.
+* ``replay`` (the anchor-replay baseline): the action is ignored; ``target = anchor``.
+
+Hand targets are clipped to the joint ranges. Targets go to position actuators (PD) and the
+physics runs ``round(1 / (control_hz · timestep))`` steps per control step.
+
+**Observation**, the paper's ``s_t`` in this order: hand joint positions and velocities (12 +
+12), wrist pose (position + the first two columns of its rotation) and velocity (linear,
+angular), object pose and velocity (same forms), each fingertip's normal contact force on the
+object (K), the anchor at the commanded step (wrist pose, 12 joints) and the object reference
+there (pose). World frame; normalization is the trainer's (``VecNormalize``).
+
+**Episode**: one trial from a random initial object pose (``control.x_range``, ``y_range``,
+``yaw_range_deg``; anchor and object reference move with it), the demonstration's length plus
+``hold_seconds``. ``info`` carries the step's errors and reward terms; the last step's
+``info["is_success"]`` says whether the trial met the success criteria at every step
+(:mod:`gen2real.control.success`). With ``terminate_on_failure`` a trial ends at its first
+failing step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any, Literal
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from gen2real.config.schema import ControlConfig, SceneConfig
+from gen2real.control import reward as rw
+from gen2real.control.model import GraspModel, build_grasp_model
+from gen2real.control.reference import Reference, planar_motion
+from gen2real.control.success import step_errors
+from gen2real.robot.config import RobotConfig
+from gen2real.sim import ObjectBody
+
+Mode = Literal["residual", "absolute", "replay"]
+
+
+@dataclass(frozen=True)
+class GraspTask:
+    """Everything a worker process needs to build the environment (picklable)."""
+
+    robot: RobotConfig
+    obj: ObjectBody
+    scene: SceneConfig
+    T_world_object0: np.ndarray  # (4, 4) the object's resting pose (the Scene's)
+    reference: Reference  # nominal, at the control rate
+
+
+def _rot6(R: np.ndarray) -> np.ndarray:
+    return R[:, :2].T.reshape(-1)
+
+
+def wrist_coordinates(base_R: np.ndarray, T_world_wrist: np.ndarray) -> np.ndarray:
+    """(N, 6) wrist joint coordinates: position in the wrist frame's axes, hinge angles
+    (intrinsic x-y-z) of the rotation relative to ``base_R``."""
+    pos = T_world_wrist[:, :3, 3] @ base_R
+    rel = np.einsum("ji,njk->nik", base_R, T_world_wrist[:, :3, :3])
+    return np.concatenate([pos, Rotation.from_matrix(rel).as_euler("XYZ")], 1)
+
+
+class GraspEnv(gym.Env):
+    metadata = {"render_modes": []}
+
+    def __init__(self, task: GraspTask, cfg: ControlConfig, mode: Mode = "residual", seed: int | None = None):
+        super().__init__()
+        self.task, self.cfg, self.mode = task, cfg, mode
+        ref = task.reference
+        base_R = Rotation.from_matrix(ref.T_world_wrist[:, :3, :3]).mean().as_matrix()
+        self.gm: GraspModel = build_grasp_model(task.robot, task.obj, task.scene, cfg, base_R)
+        m = self.gm.model
+        self.model, self.data = m, mujoco.MjData(m)
+        self.n_sub = max(1, round(1.0 / (cfg.control_hz * cfg.timestep)))
+        joints = task.robot.joints
+        self._hand_act_idx = np.array([joints.index(j) for j in self.gm.hand_act_joints])  # into the 12
+        self._ctrl_lo = m.actuator_ctrlrange[self.gm.hand_act, 0].copy()
+        self._ctrl_hi = m.actuator_ctrlrange[self.gm.hand_act, 1].copy()
+        self._tip_index = {int(b): k for k, b in enumerate(self.gm.tip_bodies)}
+        self.reference = self._with_kinematics(ref)
+        coords = wrist_coordinates(base_R, self.reference.T_world_wrist)
+        self._abs_center = 0.5 * (coords.min(0) + coords.max(0))
+        self._abs_span = 0.5 * (coords.max(0) - coords.min(0)) + np.array([0.05] * 3 + [0.3] * 3)
+        n_act = 6 + len(self.gm.hand_act)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (n_act,), np.float32)
+        self._K = len(self.gm.tip_sites)
+        n_obs = 24 + 9 + 6 + 9 + 6 + self._K + 9 + 12 + 9
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
+        self._rng = np.random.default_rng(seed)
+        self._t = 0
+        self._ep: Reference = self.reference
+
+    # -- set-up ---------------------------------------------------------------------------------
+    def _pose_hand(self, T_wrist: np.ndarray, joints: np.ndarray) -> None:
+        d = self.data
+        d.qpos[self.gm.wrist_qpos] = wrist_coordinates(self.gm.base_R, T_wrist[None])[0]
+        d.qpos[self.gm.hand_qpos] = joints
+
+    def _with_kinematics(self, ref: Reference) -> Reference:
+        """The anchor's fingertip and link positions, posing the model at every step."""
+        m, d = self.model, self.data
+        tips, links = [], []
+        for k in range(ref.steps):
+            self._pose_hand(ref.T_world_wrist[k], ref.joints[k])
+            mujoco.mj_kinematics(m, d)
+            tips.append(d.site_xpos[self.gm.tip_sites].copy())
+            links.append(d.xpos[self.gm.link_bodies].copy())
+        return replace(ref, tips=np.stack(tips), links=np.stack(links))
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        c = self.cfg
+        g = self._rng
+        dx, dy = g.uniform(*c.x_range), g.uniform(*c.y_range)
+        yaw = np.radians(g.uniform(*c.yaw_range_deg))
+        if options and "motion" in options:  # an explicit trial (evaluation)
+            dx, dy, yaw = options["motion"]
+        T0 = self.task.T_world_object0
+        G = planar_motion(T0[:3, 3], dx, dy, yaw)
+        ep = self.reference.moved(G)
+        self._ep, self._G = ep, G
+        self._v_obj, self._v_wrist, self._v_joints = ep.velocities()  # of the moved poses
+        self._anchor_coords = wrist_coordinates(self.gm.base_R, ep.T_world_wrist)
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        To = G @ T0
+        d.qpos[self.gm.object_qpos : self.gm.object_qpos + 3] = To[:3, 3]
+        d.qpos[self.gm.object_qpos + 3 : self.gm.object_qpos + 7] = Rotation.from_matrix(To[:3, :3]).as_quat(
+            scalar_first=True
+        )
+        self._pose_hand(ep.T_world_wrist[0], ep.joints[0])
+        d.ctrl[self.gm.wrist_act] = self._anchor_coords[0]
+        d.ctrl[self.gm.hand_act] = ep.joints[0][self._hand_act_idx]
+        mujoco.mj_forward(m, d)
+        self._t = 0
+        self._ok = True
+        self._worst = dict.fromkeys(("rotation_deg", "translation_m", "joint_position_m", "fingertip_position_m"), 0.0)
+        self._sum = dict.fromkeys(self._worst, 0.0)
+        self._steps = 0
+        return self._obs(), {"motion": (float(dx), float(dy), float(yaw))}
+
+    # -- stepping -------------------------------------------------------------------------------
+    def targets(self, action: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Wrist coordinates (6,) and hand actuator targets for ``action`` at step ``k``."""
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        c = self.cfg
+        anchor_w = self._anchor_coords[k]
+        anchor_h = self._ep.joints[k][self._hand_act_idx]
+        if self.mode == "replay":
+            w, h = anchor_w, anchor_h
+        elif self.mode == "residual":
+            scale = np.array([c.residual_wrist_pos] * 3 + [c.residual_wrist_rot] * 3)
+            w, h = anchor_w + scale * a[:6], anchor_h + c.residual_joints * a[6:]
+        else:
+            w = self._abs_center + self._abs_span * a[:6]
+            h = self._ctrl_lo + (self._ctrl_hi - self._ctrl_lo) * (a[6:] + 1.0) / 2.0
+        return w, np.clip(h, self._ctrl_lo, self._ctrl_hi)
+
+    def step(self, action):
+        k = min(self._t + 1, self._ep.steps - 1)
+        w, h = self.targets(action, k)
+        d = self.data
+        d.ctrl[self.gm.wrist_act] = w
+        d.ctrl[self.gm.hand_act] = h
+        mujoco.mj_step(self.model, d, nstep=self.n_sub)
+        self._t = k
+        if not np.all(np.isfinite(d.qpos)):  # the simulation blew up: a failed trial, not a crash
+            return self._obs(finite=False), -1.0, True, False, {"is_success": False, "diverged": True}
+        state = self.state()
+        errs = step_errors(state["T_object"], self._ep.T_world_object[k], state["links"], self._ep.links[k],
+                           state["tips"], self._ep.tips[k])  # fmt: skip
+        passed = errs.passes(self.cfg.success)
+        self._ok = self._ok and all(passed.values())
+        self._steps += 1
+        for key in self._worst:
+            v = getattr(errs, key)
+            self._worst[key] = max(self._worst[key], v)
+            self._sum[key] += v
+        rc = self.cfg.reward
+        q_ref = self._ep.joints[k]
+        terms = {
+            "object": rw.object_following(
+                state["T_object"], self._ep.T_world_object[k], state["v_object"], self._v_obj[k], rc
+            ),  # fmt: skip
+            "wrist": rw.wrist_tracking(
+                state["T_wrist"], self._ep.T_world_wrist[k], state["v_wrist"], self._v_wrist[k], rc
+            ),  # fmt: skip
+            "finger": rw.finger_joints(state["q"], q_ref, state["qd"], self._v_joints[k], rc),
+            "contact": rw.contact(state["tip_forces"], bool(self._ep.contact_expected[k]), rc),
+        }
+        r = rw.total(terms, rc)
+        failed = not all(passed.values())
+        terminated = bool(failed and self.cfg.terminate_on_failure)
+        truncated = bool(k >= self._ep.steps - 1) and not terminated
+        info: dict[str, Any] = {"errors": errs, "terms": terms, "passed": passed}
+        if terminated or truncated:
+            info["is_success"] = bool(self._ok and k >= self._ep.steps - 1)
+            info["trial"] = self.trial_summary(completed=k >= self._ep.steps - 1)
+        return self._obs(state), float(r), terminated, truncated, info
+
+    def trial_summary(self, completed: bool) -> dict[str, Any]:
+        n = max(self._steps, 1)
+        return {"success": bool(self._ok and completed), "steps": self._steps,
+                **{f"max_{k}": v for k, v in self._worst.items()},
+                **{f"mean_{k}": v / n for k, v in self._sum.items()}}  # fmt: skip
+
+    # -- state ----------------------------------------------------------------------------------
+    def tip_forces(self) -> np.ndarray:
+        """(K,) normal contact force (N) of each fingertip link on the object."""
+        m, d = self.model, self.data
+        out = np.zeros(self._K)
+        f6 = np.zeros(6)
+        obj = self.gm.object_geoms
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.geom1 in obj:
+                other = c.geom2
+            elif c.geom2 in obj:
+                other = c.geom1
+            else:
+                continue
+            k = self._tip_index.get(int(m.geom_bodyid[other]))
+            if k is not None:
+                mujoco.mj_contactForce(m, d, i, f6)
+                out[k] += abs(f6[0])
+        return out
+
+    def state(self) -> dict[str, np.ndarray]:
+        m, d, gm = self.model, self.data, self.gm
+        v = np.zeros(6)
+
+        def pose(body):
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = d.xmat[body].reshape(3, 3), d.xpos[body]
+            return T
+
+        def vel(body):
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, v, 0)
+            return np.concatenate([v[3:], v[:3]])  # linear, angular
+
+        return {
+            "q": d.qpos[gm.hand_qpos].copy(), "qd": d.qvel[gm.hand_dof].copy(),
+            "T_wrist": pose(gm.wrist_body), "v_wrist": vel(gm.wrist_body),
+            "T_object": pose(gm.object_body), "v_object": vel(gm.object_body),
+            "tip_forces": self.tip_forces(), "tips": d.site_xpos[gm.tip_sites].copy(),
+            "links": d.xpos[gm.link_bodies].copy(),
+        }  # fmt: skip
+
+    def _obs(self, state: dict | None = None, finite: bool = True) -> np.ndarray:
+        if not finite:
+            return np.zeros(self.observation_space.shape, np.float32)
+        s = state or self.state()
+        k = min(self._t + 1, self._ep.steps - 1)
+        Tw, To = self._ep.T_world_wrist[k], self._ep.T_world_object[k]
+        parts = [s["q"], s["qd"], s["T_wrist"][:3, 3], _rot6(s["T_wrist"][:3, :3]), s["v_wrist"],
+                 s["T_object"][:3, 3], _rot6(s["T_object"][:3, :3]), s["v_object"], s["tip_forces"],
+                 Tw[:3, 3], _rot6(Tw[:3, :3]), self._ep.joints[k], To[:3, 3], _rot6(To[:3, :3])]  # fmt: skip
+        return np.concatenate(parts).astype(np.float32)
