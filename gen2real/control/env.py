@@ -30,7 +30,7 @@ failing step.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import gymnasium as gym
 import mujoco
@@ -72,7 +72,7 @@ def wrist_coordinates(base_R: np.ndarray, T_world_wrist: np.ndarray) -> np.ndarr
 
 
 class GraspEnv(gym.Env):
-    metadata = {"render_modes": []}
+    metadata: ClassVar[dict] = {"render_modes": []}
 
     def __init__(self, task: GraspTask, cfg: ControlConfig, mode: Mode = "residual", seed: int | None = None):
         super().__init__()
@@ -191,15 +191,12 @@ class GraspEnv(gym.Env):
             self._sum[key] += v
         rc = self.cfg.reward
         q_ref = self._ep.joints[k]
+        T_obj, ep = state["T_object"], self._ep
         terms = {
-            "object": rw.object_following(
-                state["T_object"], self._ep.T_world_object[k], state["v_object"], self._v_obj[k], rc
-            ),  # fmt: skip
-            "wrist": rw.wrist_tracking(
-                state["T_wrist"], self._ep.T_world_wrist[k], state["v_wrist"], self._v_wrist[k], rc
-            ),  # fmt: skip
+            "object": rw.object_following(T_obj, ep.T_world_object[k], state["v_object"], self._v_obj[k], rc),
+            "wrist": rw.wrist_tracking(state["T_wrist"], ep.T_world_wrist[k], state["v_wrist"], self._v_wrist[k], rc),
             "finger": rw.finger_joints(state["q"], q_ref, state["qd"], self._v_joints[k], rc),
-            "contact": rw.contact(state["tip_forces"], bool(self._ep.contact_expected[k]), rc),
+            "contact": rw.contact(state["tip_forces"], bool(ep.contact_expected[k]), rc),
         }
         r = rw.total(terms, rc)
         failed = not all(passed.values())

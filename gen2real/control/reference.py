@@ -51,7 +51,7 @@ class Reference:
 
     @classmethod
     def from_demo(cls, times, T_world_wrist, joints, actuated, T_world_object, control_hz: float,
-                  hold_seconds: float, lift_threshold: float = 0.005, contact_lead: float = 0.5) -> Reference:  # fmt: skip
+                  hold_seconds: float, lift_threshold: float = 0.005, contact_lead: float = 0.5):  # fmt: skip
         """Resample a demonstration. Contact is expected from ``contact_lead`` seconds before
         the object reference first moves ``lift_threshold`` metres from where it started."""
         times = np.asarray(times, dtype=np.float64)
