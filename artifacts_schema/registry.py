@@ -12,6 +12,8 @@ KNOWN_VERSIONS: dict[str, tuple[int, ...]] = {
     "GroundTruth": (1,),
     "DepthVideo": (1,),
     "RobotTrajectory": (1,),
+    "Policy": (1,),
+    "EvalReport": (1,),
 }
 
 

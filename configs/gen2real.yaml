@@ -112,3 +112,65 @@ retarget:
   restarts: 1               # restarts of frames left above tolerance
   tolerance: 0.002          # m mean fingertip error that counts as solved
   render_frames: 4          # frames of the retargeted hand rendered over the object
+
+control:                    # the MuJoCo grasping environment (stages 7 and 8)
+  action_space: actuators6  # actuators6 (the real hand: 6 actuators + couplings) | joints12 (the paper's sim)
+  timestep: 0.002           # s, physics step
+  control_hz: 15.0          # policy rate; the anchor is resampled to it
+  hold_seconds: 0.5         # the last anchor frame held after the demonstration ends
+  noslip_iterations: 0
+  wrist_kp_pos: 800.0       # wrist PD (position actuators on the floating wrist), N/m
+  wrist_kv_pos: 60.0
+  wrist_kp_rot: 40.0        # N m / rad
+  wrist_kv_rot: 2.0
+  wrist_force: 80.0         # N, PD force limit
+  wrist_torque: 8.0         # N m
+  residual_wrist_pos: 0.02  # m per unit of residual action
+  residual_wrist_rot: 0.15  # rad per unit
+  residual_joints: 0.3      # rad per unit
+  x_range: [-0.03, 0.03]    # m, random initial object offset (the anchor moves with it)
+  y_range: [-0.03, 0.03]
+  yaw_range_deg: [-20.0, 20.0]
+  terminate_on_failure: true  # training episodes end at the first step failing a criterion
+  reward:                   # r = λo r_O + λw r_w + λq r_q + λc r_C; each tracking term exp(-Σ k·error)
+    object_weight: 1.0
+    wrist_weight: 0.3
+    finger_weight: 0.3
+    contact_weight: 0.3
+    object_pos_scale: 40.0  # per m
+    object_rot_scale: 2.0   # per rad
+    object_vel_scale: 2.0   # per m/s
+    wrist_pos_scale: 30.0
+    wrist_rot_scale: 2.0
+    wrist_vel_scale: 1.0
+    joint_scale: 3.0        # per rad of mean joint error
+    joint_vel_scale: 0.1
+    contact_force_threshold: 0.2  # N for a fingertip to count as touching
+  success:                  # the paper's criteria, checked at every control step
+    rotation_deg: 30.0
+    translation_m: 0.03
+    joint_position_m: 0.08
+    fingertip_position_m: 0.06
+
+policy:                     # stage 7: stable-baselines3 PPO
+  mode: residual            # set per variant by the flow (residual | absolute = "No Residual")
+  total_timesteps: 400000
+  n_envs: 2                 # worker processes (subproc) or in-process envs (dummy)
+  vec_env: subproc
+  n_steps: 512              # per env per rollout
+  batch_size: 256
+  n_epochs: 5
+  learning_rate: 0.0003
+  gamma: 0.98
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  log_std_init: -1.0        # initial exploration noise exp(-1) = 0.37 of a unit action
+  net_arch: [256, 256]
+
+evaluate:                   # stage 8
+  trials: 200               # randomized trials per variant (the paper profile: 1000)
+  n_envs: 2                 # worker processes
+  variants: [residual, replay, absolute]   # residual PPO, anchor replay, No Residual
+  record_rollouts: 3        # per variant, into rollouts.mcap
+  seed_offset: 100000       # evaluation trial seeds never overlap training seeds

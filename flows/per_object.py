@@ -1,5 +1,6 @@
 """The per-object flow: image + instruction → ... → evaluation. Today: collision, scene, video, depth,
-retarget (from the human trajectory named by config ``demo_source``).
+retarget (from the human trajectory named by config ``demo_source``), policy (one per trained
+variant) and evaluate.
 
 Each stage is a cached task; the flow only wires artifact references between them and
 records, per stage, its final state (``Completed``, ``Cached`` or ``Failed``), artifact id
@@ -22,6 +23,7 @@ from gen2real.home import Home
 from gen2real.objects import ObjectCatalog
 from gen2real.robot.config import RobotConfig
 from tasks import Runtime, bind
+from tasks.control import evaluate_task, policy_task
 from tasks.depth import depth_task
 from tasks.retarget import GROUND_TRUTH_TRACKS, retarget_task
 from tasks.runtime import result_storage
@@ -163,7 +165,7 @@ def object_flow(
     )
     if depth is None:
         return finish()
-    _run_stage(
+    robot_trajectory = _run_stage(
         "retarget",
         bind(retarget_task, runtime, storage),
         rows,
@@ -176,4 +178,22 @@ def object_flow(
         scene_config=cfg.scene,
         runtime=runtime,
     )
+    if robot_trajectory is None:
+        return finish()
+    common = dict(object_id=object_id, demo_source=cfg.demo_source, robot_trajectory=robot_trajectory,
+                  scene=scene, control=cfg.control, retarget=cfg.retarget, scene_config=cfg.scene, seed=seed,
+                  runtime=runtime)  # fmt: skip
+    policies = {}
+    for mode in ("residual", "absolute"):  # one policy per trained variant the evaluation compares
+        if mode not in cfg.evaluate.variants:
+            continue
+        name = "policy" if mode == "residual" else "policy_absolute"
+        ref = _run_stage(name, bind(policy_task, runtime, storage), rows,
+                         config=cfg.policy.model_copy(update={"mode": mode}), **common)  # fmt: skip
+        if ref is None:
+            return finish()
+        policies[mode] = ref
+    _run_stage("evaluate", bind(evaluate_task, runtime, storage), rows, config=cfg.evaluate,
+               residual_policy=policies.get("residual"), absolute_policy=policies.get("absolute"),
+               **common)  # fmt: skip
     return finish()

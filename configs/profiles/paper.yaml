@@ -13,3 +13,7 @@ video:
   grasp:
     restarts: 32
     iterations: 500
+policy:
+  total_timesteps: 1000000
+evaluate:
+  trials: 1000

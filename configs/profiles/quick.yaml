@@ -21,3 +21,13 @@ video:
 retarget:
   iterations: 20
   render_frames: 2
+policy:
+  total_timesteps: 1024
+  n_envs: 1
+  n_steps: 256
+  batch_size: 128
+  n_epochs: 2
+evaluate:
+  trials: 4
+  n_envs: 1
+  record_rollouts: 1

@@ -280,6 +280,37 @@ class ControlConfig(_Config):
         return self
 
 
+class PolicyConfig(_Config):
+    """Stage 7: PPO (stable-baselines3) on vectorized grasping environments."""
+
+    mode: Literal["residual", "absolute"] = "residual"
+    """``absolute`` is the paper's "No Residual": the policy outputs the targets, no anchor added.
+    The per-object flow trains one policy per variant in ``evaluate.variants`` and sets this."""
+    total_timesteps: int = Field(400_000, ge=1)
+    n_envs: int = Field(2, ge=1, le=64)
+    vec_env: Literal["subproc", "dummy"] = "subproc"
+    n_steps: int = Field(512, ge=8)  # per environment per rollout
+    batch_size: int = Field(256, ge=8)
+    n_epochs: int = Field(5, ge=1)
+    learning_rate: float = Field(3e-4, gt=0.0)
+    gamma: float = Field(0.98, gt=0.0, le=1.0)
+    gae_lambda: float = Field(0.95, gt=0.0, le=1.0)
+    clip_range: float = Field(0.2, gt=0.0)
+    ent_coef: float = Field(0.0, ge=0.0)
+    log_std_init: float = -1.0
+    net_arch: tuple[int, ...] = (256, 256)
+
+
+class EvaluateConfig(_Config):
+    """Stage 8: randomized trials of each variant under the success criteria."""
+
+    trials: int = Field(200, ge=1)
+    n_envs: int = Field(2, ge=1, le=64)
+    variants: tuple[Literal["residual", "replay", "absolute"], ...] = ("residual", "replay", "absolute")
+    record_rollouts: int = Field(3, ge=0, le=20)
+    seed_offset: int = 100_000  # evaluation trials never reuse a training seed
+
+
 class Gen2RealConfig(_Config):
     """The whole configuration of one per-object run."""
 
@@ -295,3 +326,5 @@ class Gen2RealConfig(_Config):
     depth: DepthConfig = DepthConfig()
     retarget: RetargetConfig = RetargetConfig()
     control: ControlConfig = ControlConfig()
+    policy: PolicyConfig = PolicyConfig()
+    evaluate: EvaluateConfig = EvaluateConfig()

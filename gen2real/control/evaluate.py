@@ -1,0 +1,130 @@
+"""Stage 8: randomized trials of a variant under the paper's success criteria.
+
+Variants: ``residual`` (the trained residual policy), ``absolute`` (the paper's "No Residual"
+policy) and ``replay`` (the anchor replayed, no policy). Trial ``i`` of worker ``w`` draws its
+initial object pose from the worker's generator seeded ``seed + w``; each worker runs
+``ceil(trials / n_envs)`` trials and the first ``trials`` are kept, so a report is reproducible
+for a given seed and worker count. Trials run to the end (no early termination), so every
+criterion's worst step is measured.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from gen2real.config.schema import ControlConfig, EvaluateConfig, SuccessConfig
+from gen2real.control.env import GraspEnv, GraspTask
+
+CRITERIA = {
+    "rotation": ("max_rotation_deg", "rotation_deg"),
+    "translation": ("max_translation_m", "translation_m"),
+    "joint_position": ("max_joint_position_m", "joint_position_m"),
+    "fingertip_position": ("max_fingertip_position_m", "fingertip_position_m"),
+}
+
+
+def _worker_trials(task, control, mode, policy_dir, seed, n_trials, rank, queue=None):
+    env = GraspEnv(task, control, mode=mode, seed=seed)
+    act = None
+    if mode != "replay":
+        from gen2real.control.train import act_fn, load_policy
+
+        model, norm = load_policy(Path(policy_dir))
+        act = act_fn(model, norm, env.observation_space)
+    rows = []
+    for i in range(n_trials):
+        obs, info = env.reset(seed=seed if i == 0 else None)
+        motion = info["motion"]
+        while True:
+            a = np.zeros(env.action_space.shape) if act is None else act(obs[None])[0]
+            obs, _, term, trunc, info = env.step(a)
+            if term or trunc:
+                break
+        rows.append({"worker": rank, "trial": i, "dx": motion[0], "dy": motion[1],
+                     "yaw_deg": math.degrees(motion[2]), "diverged": bool(info.get("diverged", False)),
+                     **info.get("trial", {"success": False})})  # fmt: skip
+        if queue is not None:
+            queue.put(1)
+    return rows
+
+
+def _run(args):
+    return _worker_trials(*args)
+
+
+def run_trials(task: GraspTask, control: ControlConfig, mode: str, policy_dir: Path | None, trials: int,
+               seed: int, n_envs: int = 2, progress=None) -> pd.DataFrame:  # fmt: skip
+    """One row per trial: the motion, success, and each criterion's worst and mean error."""
+    import multiprocessing as mp
+
+    control = control.model_copy(update={"terminate_on_failure": False})
+    per = math.ceil(trials / n_envs)
+    jobs = [(task, control, mode, str(policy_dir) if policy_dir else None, seed + w, per, w) for w in range(n_envs)]
+    if n_envs == 1:
+        rows = _worker_trials(*jobs[0])
+    else:
+        with mp.get_context("spawn").Pool(n_envs) as pool:
+            res = pool.map_async(_run, jobs)
+            while not res.ready():
+                res.wait(2.0)
+                if progress is not None:
+                    progress(None)
+            rows = [r for part in res.get() for r in part]
+    df = pd.DataFrame(rows).sort_values(["trial", "worker"]).head(trials).reset_index(drop=True)
+    df.insert(0, "variant", mode)
+    return df
+
+
+def summarize(df: pd.DataFrame, cfg: SuccessConfig) -> dict:
+    """Success rate, each criterion's pass rate (its worst step under the threshold) and the
+    mean of each criterion's worst-step and mean error."""
+    out = {"trials": len(df), "success_rate": round(float(df["success"].mean()), 4)}
+    for name, (col, thr) in CRITERIA.items():
+        limit = getattr(cfg, thr)
+        out[f"pass_{name}"] = round(float((df[col] < limit).mean()), 4)
+        out[f"{col}_mean"] = round(float(df[col].mean()), 5)
+        out[f"mean_{thr}_mean"] = round(float(df[f"mean_{thr}"].mean()), 5)
+    out["diverged"] = int(df["diverged"].sum())
+    return out
+
+
+def record_rollout(task: GraspTask, control: ControlConfig, mode: str, policy_dir: Path | None, seed: int) -> dict:
+    """One trial with every step's hand joints, wrist and object poses and fingertip forces."""
+    control = control.model_copy(update={"terminate_on_failure": False})
+    env = GraspEnv(task, control, mode=mode, seed=seed)
+    act = None
+    if mode != "replay":
+        from gen2real.control.train import act_fn, load_policy
+
+        model, norm = load_policy(Path(policy_dir))
+        act = act_fn(model, norm, env.observation_space)
+    obs, info = env.reset(seed=seed)
+    steps = []
+    while True:
+        a = np.zeros(env.action_space.shape) if act is None else act(obs[None])[0]
+        obs, r, term, trunc, info = env.step(a)
+        s = env.state()
+        k = env._t
+        steps.append({"q": s["q"], "T_wrist": s["T_wrist"], "T_object": s["T_object"], "tip_forces": s["tip_forces"],
+                      "T_object_ref": env._ep.T_world_object[k], "T_wrist_ref": env._ep.T_world_wrist[k],
+                      "reward": r})  # fmt: skip
+        if term or trunc:
+            break
+    return {"mode": mode, "seed": seed, "motion": info.get("trial"), "dt": env.reference.dt, "steps": steps,
+            "joint_names": tuple(task.robot.joints), "tip_names": tuple(task.robot.fingertips),
+            "success": bool(info.get("is_success", False))}  # fmt: skip
+
+
+def evaluate_variants(task, control: ControlConfig, cfg: EvaluateConfig, policies: dict[str, Path | None],
+                      seed: int, progress=None) -> tuple[pd.DataFrame, dict]:  # fmt: skip
+    """All ``policies`` (variant → policy folder; ``replay`` needs none) on the same trials."""
+    frames, summary = [], {}
+    for variant, folder in policies.items():
+        df = run_trials(task, control, variant, folder, cfg.trials, seed + cfg.seed_offset, cfg.n_envs, progress)
+        frames.append(df)
+        summary[variant] = summarize(df, control.success)
+    return pd.concat(frames, ignore_index=True), summary

@@ -1,0 +1,151 @@
+"""Stage 7: train the grasping policy with stable-baselines3 PPO.
+
+Vectorized environments (one worker process each with ``vec_env: subproc``), observations
+normalized by ``VecNormalize`` (its statistics are saved beside the policy and frozen for
+evaluation), seeded end to end (``PPO(seed)``, each worker ``seed + rank``). The policy's
+initial action is ~0 (SB3 initializes the action head with gain 0.01) and its exploration
+noise ``exp(log_std_init)``, so residual training starts at anchor replay.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from gen2real.config.schema import ControlConfig, PolicyConfig
+from gen2real.control.env import GraspEnv, GraspTask
+
+POLICY_FILE = "policy.zip"
+NORMALIZATION_FILE = "vecnormalize.pkl"
+
+
+def _make(task: GraspTask, control: ControlConfig, mode: str, seed: int):
+    def build():
+        import torch
+        from stable_baselines3.common.monitor import Monitor
+
+        torch.set_num_threads(1)
+        return Monitor(GraspEnv(task, control, mode=mode, seed=seed), info_keywords=("is_success",))
+
+    return build
+
+
+def make_vec_env(task: GraspTask, control: ControlConfig, mode: str, n_envs: int, seed: int, kind: str = "subproc"):
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    fns = [_make(task, control, mode, seed + i) for i in range(n_envs)]
+    if kind == "subproc" and n_envs > 1:
+        return SubprocVecEnv(fns, start_method="spawn")
+    return DummyVecEnv(fns)
+
+
+def train_policy(
+    task: GraspTask,
+    control: ControlConfig,
+    cfg: PolicyConfig,
+    seed: int,
+    out_dir: Path,
+    progress: Callable[[float], None] | None = None,
+    progress_bar: bool = False,
+) -> dict:
+    """Train; writes ``policy.zip``, ``vecnormalize.pkl``, ``learning_curve.csv`` and
+    ``learning_curve.png`` into ``out_dir`` and returns the training metrics."""
+    import pandas as pd
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    rows: list[dict] = []
+
+    class Curve(BaseCallback):
+        def _on_step(self) -> bool:
+            for info in self.locals["infos"]:
+                ep = info.get("episode")
+                if ep is not None:
+                    rows.append({"timesteps": self.num_timesteps, "return": float(ep["r"]), "length": int(ep["l"]),
+                                 "success": float(info.get("is_success", False))})  # fmt: skip
+            if progress is not None and self.n_calls % 50 == 0:
+                progress(100.0 * self.num_timesteps / cfg.total_timesteps)
+            return True
+
+    torch.manual_seed(seed)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    vec = make_vec_env(task, control, cfg.mode, cfg.n_envs, seed, cfg.vec_env)
+    try:
+        vec = VecNormalize(vec, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=cfg.gamma)
+        model = PPO("MlpPolicy", vec, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+                    learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+                    clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, seed=seed, device="cpu", verbose=0,
+                    policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.log_std_init})  # fmt: skip
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=cfg.total_timesteps, callback=Curve(), progress_bar=progress_bar)
+        wall = time.perf_counter() - t0
+        out_dir.mkdir(parents=True, exist_ok=True)
+        model.save(out_dir / POLICY_FILE)
+        vec.save(str(out_dir / NORMALIZATION_FILE))
+    finally:
+        vec.close()
+        torch.set_num_threads(threads)
+    curve = pd.DataFrame(rows, columns=["timesteps", "return", "length", "success"])
+    curve.to_csv(out_dir / "learning_curve.csv", index=False)
+    learning_curve_plot(curve, out_dir / "learning_curve.png", f"PPO ({cfg.mode}), seed {seed}")
+    tail = curve.tail(max(1, len(curve) // 10))
+    return {
+        "wall_s": round(wall, 2),
+        "timesteps": int(model.num_timesteps),
+        "env_steps_per_s": round(model.num_timesteps / wall, 1),
+        "episodes": len(curve),
+        "final_train_success": round(float(tail["success"].mean()), 4) if len(curve) else 0.0,
+        "final_train_return": round(float(tail["return"].mean()), 3) if len(curve) else 0.0,
+    }
+
+
+def learning_curve_plot(curve, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
+    if len(curve):
+        w = max(1, len(curve) // 30)
+        x = curve["timesteps"].to_numpy()
+        for a, col, label in ((ax[0], "return", "episode return"), (ax[1], "success", "training success rate")):
+            y = curve[col].rolling(w, min_periods=1).mean().to_numpy()
+            a.plot(x, curve[col].to_numpy(), ".", ms=2, alpha=0.25, color="grey")
+            a.plot(x, y, lw=2)
+            a.set_xlabel("environment steps")
+            a.set_ylabel(label)
+            a.grid(alpha=0.3)
+    ax[1].set_ylim(-0.05, 1.05)
+    fig.suptitle(title)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def load_policy(folder: Path):
+    """``(model, normalize)`` of a saved policy (normalization frozen for evaluation)."""
+    from stable_baselines3 import PPO
+
+    model = PPO.load(folder / POLICY_FILE, device="cpu")
+    return model, folder / NORMALIZATION_FILE
+
+
+def act_fn(model, normalization_file: Path, observation_space) -> Callable[[np.ndarray], np.ndarray]:
+    """A deterministic ``obs (N, D) → action (N, A)`` with the saved normalization applied."""
+    import pickle
+
+    with open(normalization_file, "rb") as f:
+        norm = pickle.load(f)
+    rms, clip, eps = norm.obs_rms, norm.clip_obs, norm.epsilon
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        o = np.clip((obs - rms.mean) / np.sqrt(rms.var + eps), -clip, clip)
+        return model.predict(o.astype(np.float32), deterministic=True)[0]
+
+    return act
