@@ -170,6 +170,8 @@ class GraspEnv(gym.Env):
         return w, np.clip(h, self._ctrl_lo, self._ctrl_hi)
 
     def step(self, action):
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action holds NaN or Inf: {action}")
         k = min(self._t + 1, self._ep.steps - 1)
         w, h = self.targets(action, k)
         d = self.data
