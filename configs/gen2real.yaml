@@ -159,13 +159,13 @@ policy:                     # stage 7: stable-baselines3 PPO
   vec_env: subproc
   n_steps: 512              # per env per rollout
   batch_size: 256
-  n_epochs: 5
-  learning_rate: 0.0003
+  n_epochs: 10
+  learning_rate: 0.001
   gamma: 0.98
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
-  log_std_init: -1.0        # initial exploration noise exp(-1) = 0.37 of a unit action
+  log_std_init: -1.5        # initial exploration noise exp(-1.5) = 0.22 of a unit action
   net_arch: [256, 256]
 
 evaluate:                   # stage 8

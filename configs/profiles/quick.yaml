@@ -22,11 +22,10 @@ retarget:
   iterations: 20
   render_frames: 2
 policy:
-  total_timesteps: 1024
+  total_timesteps: 16384
   n_envs: 1
   n_steps: 256
   batch_size: 128
-  n_epochs: 2
 evaluate:
   trials: 4
   n_envs: 1

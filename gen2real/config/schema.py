@@ -291,13 +291,13 @@ class PolicyConfig(_Config):
     vec_env: Literal["subproc", "dummy"] = "subproc"
     n_steps: int = Field(512, ge=8)  # per environment per rollout
     batch_size: int = Field(256, ge=8)
-    n_epochs: int = Field(5, ge=1)
-    learning_rate: float = Field(3e-4, gt=0.0)
+    n_epochs: int = Field(10, ge=1)
+    learning_rate: float = Field(1e-3, gt=0.0)
     gamma: float = Field(0.98, gt=0.0, le=1.0)
     gae_lambda: float = Field(0.95, gt=0.0, le=1.0)
     clip_range: float = Field(0.2, gt=0.0)
     ent_coef: float = Field(0.0, ge=0.0)
-    log_std_init: float = -1.0
+    log_std_init: float = -1.5
     net_arch: tuple[int, ...] = (256, 256)
 
 

@@ -18,6 +18,9 @@ from gen2real.store import ArtifactStore, sha256_file
 GEN2REAL = [sys.executable, "-m", "flows.cli"]
 
 
+SHORT = ["--set", "policy.total_timesteps=1024"]  # a short PPO run: the flow, not the learning, is tested here
+
+
 def _env(home: Path, prefect_home: Path | None = None) -> dict[str, str]:
     env = dict(os.environ)
     env["GEN2REAL_HOME"] = str(home)
@@ -46,7 +49,7 @@ def cli_home(tmp_path_factory):
 @pytest.fixture(scope="module")
 def two_runs(cli_home):
     """`gen2real run 025_mug --profile quick --json`, twice."""
-    runs = [_cli(["run", "025_mug", "--profile", "quick", "--json"], cli_home) for _ in range(2)]
+    runs = [_cli(["run", "025_mug", "--profile", "quick", "--json", *SHORT], cli_home) for _ in range(2)]
     for r in runs:
         assert r.returncode == 0, r.stderr[-3000:]
     return [json.loads(r.stdout) for r in runs]
@@ -148,6 +151,7 @@ def test_a_run_killed_mid_stage_loses_nothing_and_the_rerun_completes(tmp_path):
             "--json",
             "--set",
             "collision.method=convex_hull",
+            *SHORT,
         ],
         home,
     )
@@ -155,7 +159,7 @@ def test_a_run_killed_mid_stage_loses_nothing_and_the_rerun_completes(tmp_path):
     store = ArtifactStore(home / "store")
     before = {m.id: {n: sha256_file(store.get(m.id).path(n)) for n in m.files} for m in store.iter_manifests()}
     # the mug's decomposition runs for seconds: kill -9 while the stage holds its cache lock
-    args = ["run", "025_mug", "--profile", "quick", "--json"]
+    args = ["run", "025_mug", "--profile", "quick", "--json", *SHORT]
     proc = subprocess.Popen(
         [*GEN2REAL, *args],
         env=_env(home),

@@ -10,7 +10,7 @@ from artifacts_schema import CollisionAssetRecord, RobotTrajectoryRecord, SceneR
 from gen2real.errors import ConfigError, UnknownObjectError
 from gen2real.store import ArtifactStore
 
-FAST = ["collision.method=convex_hull"]  # a real, fast decomposition setting
+FAST = ["collision.method=convex_hull", "policy.total_timesteps=1024"]  # real, fast settings
 
 
 def _run(**kw):
@@ -22,7 +22,7 @@ def _run(**kw):
     return object_flow(**kw)
 
 
-STAGES = ("collision", "scene", "video", "depth", "retarget")
+STAGES = ("collision", "scene", "video", "depth", "retarget", "policy", "policy_absolute", "evaluate")
 
 
 def _all(state):
@@ -69,13 +69,13 @@ def test_changed_scene_setting_reruns_only_the_scene(prefect_harness, home):
 def test_changed_depth_setting_reruns_only_depth(prefect_harness, home):
     base = _run()
     changed = _run(overrides=[*FAST, "depth.mono_sim.noise=0.02"])
-    assert _states(changed) == {**_all("Cached"), "depth": "Completed"}
+    assert _states(changed) == {**_all("Cached"), "depth": "Completed"}  # nothing downstream reads depth yet
     assert _ids(changed)["video"] == _ids(base)["video"] and _ids(changed)["depth"] != _ids(base)["depth"]
 
 
 def test_changed_collision_setting_reruns_both(prefect_harness, home):
     base = _run()
-    changed = _run(overrides=["collision.method=coacd", "collision.max_convex_hull=4"])
+    changed = _run(overrides=["collision.method=coacd", "collision.max_convex_hull=4", *FAST[1:]])
     assert _states(changed) == _all("Completed")
     assert _ids(changed)["collision"] != _ids(base)["collision"]
 
@@ -117,7 +117,7 @@ def test_two_runs_of_the_same_key_compute_once(prefect_harness, home):
     out: list = [None, None]
 
     def go(i):
-        out[i] = _run(overrides=["collision.max_convex_hull=6"])
+        out[i] = _run(overrides=["collision.max_convex_hull=6", *FAST[1:]])
 
     threads = [threading.Thread(target=go, args=(i,)) for i in range(2)]
     for t in threads:
@@ -186,12 +186,18 @@ def test_retarget_stage_records_its_demo_source_and_reruns_alone(prefect_harness
     assert m.metrics["tip_error_mm_mean"] < 25.0
     assert "retarget.png" in m.files
     copy = _run(overrides=[*FAST, "retarget.method=copy"])  # the paper's "No Retargeting"
-    assert _states(copy) == {**_all("Cached"), "retarget": "Completed"}
+    downstream = {
+        "retarget": "Completed",
+        "policy": "Completed",
+        "policy_absolute": "Completed",
+        "evaluate": "Completed",
+    }
+    assert _states(copy) == {**_all("Cached"), **downstream}
     cm = store.get(_ids(copy)["retarget"]).manifest
     assert cm.backend == "copy" and cm.metrics["solver_iterations"] == 0
     assert cm.metrics["tip_error_mm_mean"] > m.metrics["tip_error_mm_mean"]
     clean = _run(overrides=[*FAST, "demo_source=ground_truth_clean"])
-    assert _states(clean) == {**_all("Cached"), "retarget": "Completed"}
+    assert _states(clean) == {**_all("Cached"), **downstream}
     assert store.get(_ids(clean)["retarget"]).manifest.metrics["demo_source"] == "ground_truth_clean"
 
 
@@ -199,3 +205,42 @@ def test_demo_source_parsed_is_refused_before_any_stage(prefect_harness, home):
     with pytest.raises(ConfigError, match="parse and align stages"):
         _run(overrides=[*FAST, "demo_source=parsed"])
     assert not any(home.store.glob("??/*"))
+
+
+def test_policy_and_evaluation_stages(prefect_harness, home):
+    import pandas as pd
+
+    from artifacts_schema import McapReader
+    from artifacts_schema.evaluation import read_eval_info
+
+    summary = _run()
+    ids = _ids(summary)
+    store = ArtifactStore(home.store)
+    pol = store.get(ids["policy"]).manifest
+    assert (
+        pol.type == "Policy"
+        and pol.backend == "sb3-ppo-residual"
+        and pol.parents["robot_trajectory"] == ids["retarget"]
+    )
+    assert {"policy.zip", "vecnormalize.pkl", "learning_curve.png", "learning_curve.csv"} <= set(pol.files)
+    assert pol.metrics["demo_source"] == "ground_truth" and pol.metrics["timesteps"] >= 1024
+    assert store.get(ids["policy_absolute"]).manifest.backend == "sb3-ppo-absolute"
+    ev = store.get(ids["evaluate"])
+    m = ev.manifest
+    assert m.type == "EvalReport" and m.parents["residual_policy"] == ids["policy"]
+    assert m.metrics["demo_source"] == "ground_truth"
+    for v in ("residual", "replay", "absolute"):
+        assert m.metrics[f"{v}.trials"] == 4 and 0.0 <= m.metrics[f"{v}.success_rate"] <= 1.0
+    df = pd.read_parquet(ev.path("trials.parquet"))
+    assert len(df) == 12 and set(df["variant"]) == {"residual", "replay", "absolute"}
+    # the same randomized trials for every variant
+    a = df[df.variant == "replay"][["dx", "dy", "yaw_deg"]].to_numpy()
+    b = df[df.variant == "residual"][["dx", "dy", "yaw_deg"]].to_numpy()
+    assert (a == b).all()
+    info = read_eval_info(ev.path("rollouts.mcap"))
+    assert set(info["summary"]) == {"residual", "replay", "absolute"} and len(info["rollouts"]) == 3
+    assert info["criteria"]["translation_m"] == 0.03 and "every control step" in info["criteria"]["rule"]
+    with McapReader(ev.path("rollouts.mcap")) as r:
+        assert r.topics()["/rollout/contact_forces"] == "gen2real.ContactForces"
+        assert sum(1 for _ in r.messages(["/rollout/joint_states"])) == sum(x["steps"] for x in info["rollouts"])
+    assert _states(_run())["evaluate"] == "Cached"
