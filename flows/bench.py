@@ -5,6 +5,7 @@
 * MCAP write and read throughput (MB/s of payload) for RGB + depth frames and JSON arrays.
 * The demonstrator and depth stages, seconds per frame.
 * Retargeting, ms per frame, beside dex-retargeting when installed (``flows/bench_retarget.py``).
+* The grasping environment against bare ``mj_step``, and PPO with 1 and 2 workers (``flows/bench_control.py``).
 """
 
 from __future__ import annotations
@@ -214,4 +215,18 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
     fk = r["fk_pk_ms"] / r["fk_compiled_ms"]
     console.print(f"fingertip FK + Jacobian, {r['frames']} frames: compiled chain {r['fk_compiled_ms']:.3f} ms vs "
                   f"pytorch-kinematics FK alone {r['fk_pk_ms']:.3f} ms ({fk:.1f}x)")  # fmt: skip
-    return {"flow": f, "mcap": m, "demo": d, "retarget": r}
+    from flows.bench_control import bench_control
+
+    c = bench_control()
+    t = Table(title=f"grasping environment ({c['substeps']} physics steps per control step)")
+    for col in ("what", "control steps / s", "ratio"):
+        t.add_column(col, justify="right")
+    t.add_row("bare mj_step (same model, same substeps)", f"{c['bare_steps_per_s']:.0f}", "1.00x")
+    t.add_row("GraspEnv.step (obs, contacts, reward, criteria)", f"{c['env_steps_per_s']:.0f}",
+              f"{1 / c['overhead_ratio']:.2f}x")  # fmt: skip
+    t.add_row("PPO training, 1 worker", f"{c['ppo_1_workers_steps_per_s']:.0f}", "")
+    t.add_row(
+        "PPO training, 2 worker processes", f"{c['ppo_2_workers_steps_per_s']:.0f}", f"{c['ppo_2_vs_1']:.2f}x vs 1"
+    )
+    console.print(t)
+    return {"flow": f, "mcap": m, "demo": d, "retarget": r, "control": c}

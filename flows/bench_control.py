@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 
 
-def bench_control(steps: int = 300, ppo_steps: int = 2048) -> dict:
+def bench_control(steps: int = 300, ppo_steps: int = 8192) -> dict:
     from gen2real.config import load_config
     from gen2real.control.env import GraspEnv
     from gen2real.control.synthetic import box_task
