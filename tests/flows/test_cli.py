@@ -59,7 +59,16 @@ def test_run_json_twice_completed_then_cached(two_runs):
     first, second = two_runs
     assert set(first) == {"flow_run_id", "object", "demo_source", "stages", "seconds"}
     assert first["object"] == "025_mug" and first["demo_source"] == "ground_truth"
-    assert [s["name"] for s in first["stages"]] == ["collision", "scene", "video", "depth", "retarget"]
+    assert [s["name"] for s in first["stages"]] == [
+        "collision",
+        "scene",
+        "video",
+        "depth",
+        "retarget",
+        "policy",
+        "policy_absolute",
+        "evaluate",
+    ]
     assert all(s["state"] == "Completed" for s in first["stages"])
     assert all(s["state"] == "Cached" for s in second["stages"])
     assert [s["artifact_id"] for s in first["stages"]] == [s["artifact_id"] for s in second["stages"]]
