@@ -165,6 +165,7 @@ policy:                     # stage 7: stable-baselines3 PPO
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
+  target_kl: null           # e.g. 0.02: stop an update's epochs early past this KL
   log_std_init: -1.5        # initial exploration noise exp(-1.5) = 0.22 of a unit action
   net_arch: [256, 256]
 

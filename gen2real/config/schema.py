@@ -297,6 +297,7 @@ class PolicyConfig(_Config):
     gae_lambda: float = Field(0.95, gt=0.0, le=1.0)
     clip_range: float = Field(0.2, gt=0.0)
     ent_coef: float = Field(0.0, ge=0.0)
+    target_kl: float | None = None  # stop an update's epochs early past this KL (SB3 PPO)
     log_std_init: float = -1.5
     net_arch: tuple[int, ...] = (256, 256)
 
