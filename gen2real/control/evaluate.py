@@ -27,21 +27,26 @@ CRITERIA = {
 }
 
 
+def _policy(env: GraspEnv, mode: str, policy_dir):
+    """``obs → action`` for ``mode``: zeros for anchor replay, else the saved policy."""
+    if mode == "replay":
+        zero = np.zeros(env.action_space.shape)
+        return lambda obs: zero
+    from gen2real.control.train import act_fn, load_policy
+
+    act = act_fn(*load_policy(Path(policy_dir)))
+    return lambda obs: act(obs[None])[0]
+
+
 def _worker_trials(task, control, mode, policy_dir, seed, n_trials, rank, queue=None):
     env = GraspEnv(task, control, mode=mode, seed=seed)
-    act = None
-    if mode != "replay":
-        from gen2real.control.train import act_fn, load_policy
-
-        model, norm = load_policy(Path(policy_dir))
-        act = act_fn(model, norm, env.observation_space)
+    act = _policy(env, mode, policy_dir)
     rows = []
     for i in range(n_trials):
         obs, info = env.reset(seed=seed if i == 0 else None)
         motion = info["motion"]
         while True:
-            a = np.zeros(env.action_space.shape) if act is None else act(obs[None])[0]
-            obs, _, term, trunc, info = env.step(a)
+            obs, _, term, trunc, info = env.step(act(obs))
             if term or trunc:
                 break
         rows.append({"worker": rank, "trial": i, "dx": motion[0], "dy": motion[1],
@@ -96,17 +101,11 @@ def record_rollout(task: GraspTask, control: ControlConfig, mode: str, policy_di
     """One trial with every step's hand joints, wrist and object poses and fingertip forces."""
     control = control.model_copy(update={"terminate_on_failure": False})
     env = GraspEnv(task, control, mode=mode, seed=seed)
-    act = None
-    if mode != "replay":
-        from gen2real.control.train import act_fn, load_policy
-
-        model, norm = load_policy(Path(policy_dir))
-        act = act_fn(model, norm, env.observation_space)
+    act = _policy(env, mode, policy_dir)
     obs, info = env.reset(seed=seed)
     steps = []
     while True:
-        a = np.zeros(env.action_space.shape) if act is None else act(obs[None])[0]
-        obs, r, term, trunc, info = env.step(a)
+        obs, r, term, trunc, info = env.step(act(obs))
         s = env.state()
         k = env._t
         steps.append({"q": s["q"], "T_wrist": s["T_wrist"], "T_object": s["T_object"], "tip_forces": s["tip_forces"],

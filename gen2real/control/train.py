@@ -137,7 +137,7 @@ def load_policy(folder: Path):
     return model, folder / NORMALIZATION_FILE
 
 
-def act_fn(model, normalization_file: Path, observation_space) -> Callable[[np.ndarray], np.ndarray]:
+def act_fn(model, normalization_file: Path) -> Callable[[np.ndarray], np.ndarray]:
     """A deterministic ``obs (N, D) → action (N, A)`` with the saved normalization applied."""
     import pickle
 

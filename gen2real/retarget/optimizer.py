@@ -134,9 +134,6 @@ class Retargeter:
         self.na = len(kin.actuated)
         self.n = self.na + (6 if free_wrist else 0)
 
-    def _joints(self, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return u, torch.ones_like(u)
-
     def _u(self, a: torch.Tensor) -> torch.Tensor:
         return a.clamp(self.kin.lower, self.kin.upper)
 
@@ -144,20 +141,21 @@ class Retargeter:
     def _data(self, u, R, x, target):
         """Residuals and Jacobian of the per-frame terms (tips, orientation, joints)."""
         T, na, w = u.shape[0], self.na, self.w
-        a, dadu = self._joints(u)
+        a = u  # the actuated joints themselves: limits hold by projection
+        eye_a = torch.ones_like(u)
         pl, Jl = self.tips_fn(a, jacobian=True)  # (T, K, 3), (T, K, 3, na)
         if not self.free_wrist:  # residuals in the wrist frame: the same norms, no rotation per step
             r = [(pl - target["tips_local"]).reshape(T, -1)]
             rows = [Jl.reshape(T, -1, na)]
             if w.joints > 0:
                 r.append(w.joints * (a - target["joints"]))
-                rows.append(torch.diag_embed(w.joints * dadu))
+                rows.append(torch.diag_embed(w.joints * eye_a))
             return torch.cat(r, dim=1), torch.cat(rows, dim=1), None
         Rp = pl @ R.transpose(-1, -2)  # (T, K, 3) rotated, wrist at origin
         p = Rp + x[:, None]
         K = p.shape[1]
         r = [(p - target["tips"]).reshape(T, 3 * K)]
-        Ja = (R[:, None] @ Jl * dadu[:, None, None, :]).reshape(T, 3 * K, na)
+        Ja = (R[:, None] @ Jl).reshape(T, 3 * K, na)
         rows = [Ja]
         if self.free_wrist:
             eye = torch.eye(3, dtype=u.dtype).expand(T, K, 3, 3)
@@ -168,7 +166,7 @@ class Retargeter:
             rows.append(torch.cat([z, w.orientation * Jinv, torch.zeros(T, 3, 3, dtype=u.dtype)], dim=-1))
         if w.joints > 0:
             r.append(w.joints * (a - target["joints"]))
-            Jj = torch.diag_embed(w.joints * dadu)
+            Jj = torch.diag_embed(w.joints * eye_a)
             rows.append(torch.cat([Jj, torch.zeros(T, na, self.n - na, dtype=u.dtype)], dim=-1))
         return torch.cat(r, dim=1), torch.cat(rows, dim=1), p
 
@@ -187,13 +185,14 @@ class Retargeter:
     def _smooth(self, u, R, x, nb):
         """Residuals and Jacobian of the smoothness term against fixed neighbours ``nb``."""
         ws = self.w.smooth
-        a, dadu = self._joints(u)
+        a = u  # the actuated joints themselves: limits hold by projection
+        eye_a = torch.ones_like(u)
         T, na = u.shape[0], self.na
         r, rows = [], []
         for a_n, R_n, x_n, m in nb:  # previous and next frame, with a mask for the ends
             m = m[:, None]
             r.append(ws * m * (a - a_n))
-            blk = [torch.diag_embed(ws * m * dadu)]
+            blk = [torch.diag_embed(ws * m * eye_a)]
             if self.free_wrist:
                 blk.append(torch.zeros(T, na, 6, dtype=u.dtype))
             rows.append(torch.cat(blk, dim=-1))
@@ -207,7 +206,7 @@ class Retargeter:
         return torch.cat(r, dim=1), torch.cat(rows, dim=1)
 
     def _neighbours(self, u, R, x):
-        a, _ = self._joints(u)
+        a = u
         T = u.shape[0]
         ones = torch.ones(T, dtype=u.dtype)
         first, last = ones.clone(), ones.clone()
@@ -331,11 +330,11 @@ class Retargeter:
             idx = bad[better]
             u[idx], R[idx], x[idx] = ub[better], Rb[better], xb[better]
             iters += self.w.iterations
-        a, _ = self._joints(u)
+        a = u
         p = self.tips_fn(a) @ R.transpose(-1, -2) + x[:, None]
         return RetargetResult(a, kin.full_joints(a), R, x, p, (p - tips).norm(dim=-1).mean(-1), iters)
 
     def _errors(self, u, R, x, tips) -> torch.Tensor:
-        a, _ = self._joints(u)
+        a = u
         p = self.tips_fn(a) @ R.transpose(-1, -2) + x[:, None]
         return (p - tips).norm(dim=-1).mean(-1)
