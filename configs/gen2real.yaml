@@ -107,6 +107,7 @@ retarget:
   scale: 1.0                # human->robot hand scale about the wrist; auto = chain-length ratio
   orientation_weight: 0.05  # sqrt(λo), m per rad of wrist rotation error
   joint_weight: 0.005       # sqrt(λa), m per rad of joint-map disagreement
+  shape_weight: 0.5         # sqrt(λk): the robot config's finger-shape keypoints, relative to the tips
   smooth_weight: 0.02       # temporal smoothness (joints per rad, wrist position unitless)
   iterations: 25            # Levenberg-Marquardt iterations (all frames at once)
   restarts: 1               # restarts of frames left above tolerance
@@ -132,6 +133,17 @@ control:                    # the MuJoCo grasping environment (stages 7 and 8)
   y_range: [-0.03, 0.03]
   yaw_range_deg: [-20.0, 20.0]
   terminate_on_failure: true  # training episodes end at the first step failing a criterion
+  anchor:                   # grasp closure of the anchor (gen2real/control/anchor.py)
+    closure: true           # false: the retargeted trajectory itself (the paper's anchor)
+    lift_threshold: 0.005   # m the object reference rises to count as lifted
+    grasp_lead_seconds: 0.1 # the grasp frame, this long before the lift
+    close_seconds: 0.8      # approach (first half) then closing (second half) before it
+    palm_margin: 0.004      # m left between palm and object after the approach
+    approach_max: 0.05      # m, the furthest the wrist moves toward the object
+    squeeze: 0.25           # rad past first contact: the grip
+    contact_tolerance: 0.001  # m, a link this close touches
+    sweep_step_m: 0.002
+    sweep_step_rad: 0.02
   reward:                   # r = λo r_O + λw r_w + λq r_q + λc r_C; each tracking term exp(-Σ k·error)
     object_weight: 1.0
     wrist_weight: 0.3

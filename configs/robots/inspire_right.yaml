@@ -13,6 +13,18 @@ actuators:    # actuator name -> the joint it drives (in this order: the actuate
   middle: middle_proximal_joint
   ring: ring_proximal_joint
   pinky: pinky_proximal_joint
+keypoints:    # finger-shape keypoints: robot link frame (its joint) -> human joint keypoint
+  thumb_intermediate: thumb_mcp
+  thumb_distal: thumb_ip
+  index_proximal: index_mcp
+  index_intermediate: index_pip
+  middle_proximal: middle_mcp
+  middle_intermediate: middle_pip
+  ring_proximal: ring_mcp
+  ring_intermediate: ring_pip
+  pinky_proximal: little_mcp
+  pinky_intermediate: little_pip
+closing_actuators: [thumb_pitch, index, middle, ring, pinky]   # rising values close the hand
 couplings:    # follower = multiplier * source + offset
   - {follower: thumb_intermediate_joint, source: thumb_proximal_pitch_joint, multiplier: 1.334, offset: 0.0}
   - {follower: thumb_distal_joint, source: thumb_proximal_pitch_joint, multiplier: 0.667, offset: 0.0}

@@ -209,6 +209,7 @@ class RetargetConfig(_Config):
     scale: float | Literal["auto"] = 1.0
     orientation_weight: float = Field(0.05, ge=0.0)
     joint_weight: float = Field(0.005, ge=0.0)
+    shape_weight: float = Field(0.5, ge=0.0)  # sqrt(λk): finger-shape keypoints against fingertips
     smooth_weight: float = Field(0.02, ge=0.0)
     iterations: int = Field(25, ge=1)
     restarts: int = Field(1, ge=0)
@@ -249,6 +250,21 @@ class SuccessConfig(_Config):
     fingertip_position_m: float = Field(0.06, gt=0.0)
 
 
+class AnchorConfig(_Config):
+    """Grasp closure of the anchor (:mod:`gen2real.control.anchor`)."""
+
+    closure: bool = True  # false: the anchor is the retargeted trajectory itself (the paper's)
+    lift_threshold: float = Field(0.005, gt=0.0)  # m the object reference rises to count as lifted
+    grasp_lead_seconds: float = Field(0.1, ge=0.0)  # the grasp frame, before the lift
+    close_seconds: float = Field(0.8, gt=0.0)  # approach, then closing, before the grasp frame
+    palm_margin: float = Field(0.004, ge=0.0)  # m left between palm and object after the approach
+    approach_max: float = Field(0.05, ge=0.0)  # m, the furthest the wrist moves toward the object
+    squeeze: float = Field(0.25, ge=0.0)  # rad past first contact: the grip
+    contact_tolerance: float = Field(0.001, ge=0.0)  # m, a link this close touches
+    sweep_step_m: float = Field(0.002, gt=0.0)
+    sweep_step_rad: float = Field(0.02, gt=0.0)
+
+
 class ControlConfig(_Config):
     """The MuJoCo grasping environment (stage 7 trains in it, stage 8 evaluates in it)."""
 
@@ -270,6 +286,7 @@ class ControlConfig(_Config):
     y_range: Range = (-0.03, 0.03)
     yaw_range_deg: Range = (-20.0, 20.0)
     terminate_on_failure: bool = True
+    anchor: AnchorConfig = AnchorConfig()
     reward: RewardConfig = RewardConfig()
     success: SuccessConfig = SuccessConfig()
 

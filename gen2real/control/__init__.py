@@ -2,7 +2,7 @@
 its evaluation under the paper's success criteria."""
 
 #: bump when the environment, reward or success rules change (Policy and EvalReport recompute)
-CONTROL_STAGE_VERSION = "1"
+CONTROL_STAGE_VERSION = "2"
 
 
 def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg):
@@ -13,4 +13,20 @@ def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_ob
 
     ref = Reference.from_demo(robot_traj.times, robot_traj.T_world_wrist, robot_traj.joints, robot_traj.actuators,
                               T_world_object_ref, cfg.control_hz, cfg.hold_seconds)  # fmt: skip
-    return GraspTask(robot=robot, obj=obj, scene=scene_cfg, T_world_object0=T_world_object0, reference=ref)
+    task = GraspTask(robot=robot, obj=obj, scene=scene_cfg, T_world_object0=T_world_object0, reference=ref)
+    return with_closure(task, cfg)
+
+
+def with_closure(task, cfg):
+    """``task`` with its anchor closed on the object (:mod:`gen2real.control.anchor`) when
+    ``cfg.anchor.closure`` is on; the closure report goes to ``task.closure``."""
+    from dataclasses import replace
+
+    from gen2real.control.anchor import close_grasp
+    from gen2real.control.env import GraspEnv
+
+    if not cfg.anchor.closure:
+        return task
+    env = GraspEnv(task, cfg, mode="replay")
+    ref, report = close_grasp(env, task.reference, task.robot, cfg.anchor)
+    return replace(task, reference=ref, closure=None if report is None else report.as_dict())

@@ -57,6 +57,7 @@ class GraspTask:
     scene: SceneConfig
     T_world_object0: np.ndarray  # (4, 4) the object's resting pose (the Scene's)
     reference: Reference  # nominal, at the control rate
+    closure: dict | None = None  # what grasp closure changed (gen2real.control.anchor), if it ran
 
 
 def _rot6(R: np.ndarray) -> np.ndarray:

@@ -51,15 +51,19 @@ class Reference:
 
     @classmethod
     def from_demo(cls, times, T_world_wrist, joints, actuated, T_world_object, control_hz: float,
-                  hold_seconds: float, lift_threshold: float = 0.005, contact_lead: float = 0.5):  # fmt: skip
+                  hold_seconds: float, lift_threshold: float = 0.005, contact_lead: float = 0.5,
+                  slide_threshold: float = 0.02):  # fmt: skip
         """Resample a demonstration. Contact is expected from ``contact_lead`` seconds before
-        the object reference first moves ``lift_threshold`` metres from where it started."""
+        the object reference first rises ``lift_threshold`` metres above where it started, or
+        slides ``slide_threshold`` sideways (larger: a generated video's object drifts about
+        1.5 cm over a clip without being touched)."""
         times = np.asarray(times, dtype=np.float64)
         dt = 1.0 / control_hz
         n = int(np.floor((times[-1] - times[0] + hold_seconds) / dt)) + 1
         t = times[0] + dt * np.arange(n)
         obj = _resample_poses(times, np.asarray(T_world_object), t)
-        moved = np.linalg.norm(obj[:, :3, 3] - obj[0, :3, 3], axis=-1) > lift_threshold
+        d = obj[:, :3, 3] - obj[0, :3, 3]
+        moved = (d[:, 2] > lift_threshold) | (np.linalg.norm(d[:, :2], axis=-1) > slide_threshold)
         t_lift = t[np.argmax(moved)] if moved.any() else np.inf
         return cls(
             dt=dt,

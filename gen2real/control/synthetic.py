@@ -54,5 +54,7 @@ def box_task(control, seconds: float = 2.0, amplitude: float = 0.03, hz: float =
         joints[:, name.index(j)] = act[:, i]
     for c in robot.couplings:
         joints[:, name.index(c.follower)] = c.multiplier * joints[:, name.index(c.source)] + c.offset
-    ref = Reference.from_demo(t, wrist, joints, act, obj_ref, control.control_hz, control.hold_seconds)
+    # no drift in this synthetic reference: any slide is the push
+    ref = Reference.from_demo(t, wrist, joints, act, obj_ref, control.control_hz, control.hold_seconds,
+                              slide_threshold=0.005)
     return GraspTask(robot=robot, obj=obj, scene=load_config("quick").scene, T_world_object0=T0, reference=ref)

@@ -5,6 +5,8 @@
   two hands' wrist-to-middle-fingertip chain lengths (sums of bone lengths, so the pose does
   not change it); ``1.0`` keeps the human's contact points where they are, on the object,
   and leaves the size difference to the free wrist position.
+* **Finger-shape keypoints** (if the config names any): the human joints they map to, scaled
+  the same way.
 * **Wrist rotation:** the human wrist frame (x along the middle finger, y toward the thumb,
   z out of the back of the hand) mapped into the robot's wrist convention:
   ``R_robot = R_human @ Cᵀ``, with ``C`` the config's ``human_wrist_axes_in_robot``.
@@ -37,6 +39,7 @@ class HumanTargets:
     wrist_t: torch.Tensor  # (T, 3) the human wrist position
     joints: torch.Tensor  # (T, n_actuated) joint-map targets (not clipped)
     scale: float
+    keypoints: torch.Tensor | None = None  # (T, M, 3) finger-shape keypoints, scaled like the tips
 
 
 def human_chain_length(keypoints: np.ndarray, tip: str = "middle_tip") -> float:
@@ -97,4 +100,8 @@ def human_targets(
             continue
         total = sum(local[:, JOINT_NAMES.index(h) - 1, _COMPONENT[e.component]] for h in e.human)
         joints[:, i] = e.scale * total + e.offset
-    return HumanTargets(tips, raw, R_h @ C.T, wrist, joints, s)
+    kps = None
+    if robot.keypoints:
+        kidx = [KEYPOINT_NAMES.index(h) for h in robot.keypoints.values()]
+        kps = wrist[:, None] + s * (kp[:, kidx] - wrist[:, None])
+    return HumanTargets(tips, raw, R_h @ C.T, wrist, joints, s, kps)

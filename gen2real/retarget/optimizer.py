@@ -8,7 +8,11 @@ Per frame ``t`` the cost is the paper's
 against the human wrist expressed in the robot's wrist convention; actuated joints against
 their targets from the human joint angles through the robot config's joint map) plus a
 temporal smoothness term ``λs Σ_{t' ∈ {t-1, t+1}} (||a_t - a_t'||² + ||x_t - x_t'||² +
-||log(R_t R_t'ᵀ)||²)``. The weights in the config are the square roots (``orientation`` in
+||log(R_t R_t'ᵀ)||²)`` and, when the robot config names finger-shape keypoints (robot link
+frames ↔ human MCP / PIP / IP joints), ``λk Σ_m ||p_m - p̂_m||²`` over them: the fingertips
+alone leave the finger links and the palm free, and on a hand whose palm is longer than the
+human's the solver then reaches the human's fingertips with the palm centimetres from the
+object and the links through it. The weights in the config are the square roots (``orientation`` in
 metres per radian, ``joints`` metres per radian, ``smooth`` per radian and dimensionless
 for the wrist position), so every residual reads in metres.
 
@@ -56,6 +60,7 @@ class RetargetWeights:
 
     orientation: float = 0.05
     joints: float = 0.005
+    shape: float = 0.0
     smooth: float = 0.0
     iterations: int = 25
     restarts: int = 1
@@ -128,9 +133,19 @@ class Retargeter:
             solves the hand joints only (what dex-retargeting's position optimizer does).
     """
 
-    def __init__(self, kin: HandKinematics, weights: RetargetWeights | None = None, free_wrist: bool = True):
+    def __init__(self, kin: HandKinematics, weights: RetargetWeights | None = None, free_wrist: bool = True,
+                 keypoint_frames: tuple[str, ...] = ()):  # fmt: skip
         self.kin, self.w, self.free_wrist = kin, weights or RetargetWeights(), free_wrist
-        self.tips_fn = kin.compiled
+        self.K = len(kin.tips)
+        self.keypoint_frames = tuple(keypoint_frames) if self.w.shape > 0 else ()
+        if self.keypoint_frames:  # fingertips and finger-shape keypoints, one compiled chain
+            from gen2real.robot.compiled import CompiledTips
+
+            self.tips_fn = CompiledTips(kin.chain, kin.tips + self.keypoint_frames, kin.A, kin.b, kin.dtype)
+        else:
+            self.tips_fn = kin.compiled
+        pw = [1.0] * self.K + [self.w.shape] * len(self.keypoint_frames)
+        self._pw = torch.tensor(pw, dtype=kin.dtype)[:, None]  # (K + M, 1) residual weights
         self.na = len(kin.actuated)
         self.n = self.na + (6 if free_wrist else 0)
 
@@ -144,9 +159,10 @@ class Retargeter:
         a = u  # the actuated joints themselves: limits hold by projection
         eye_a = torch.ones_like(u)
         pl, Jl = self.tips_fn(a, jacobian=True)  # (T, K, 3), (T, K, 3, na)
+        pw = self._pw
         if not self.free_wrist:  # residuals in the wrist frame: the same norms, no rotation per step
-            r = [(pl - target["tips_local"]).reshape(T, -1)]
-            rows = [Jl.reshape(T, -1, na)]
+            r = [(pw * (pl - target["tips_local"])).reshape(T, -1)]
+            rows = [(pw[..., None] * Jl).reshape(T, -1, na)]
             if w.joints > 0:
                 r.append(w.joints * (a - target["joints"]))
                 rows.append(torch.diag_embed(w.joints * eye_a))
@@ -154,12 +170,13 @@ class Retargeter:
         Rp = pl @ R.transpose(-1, -2)  # (T, K, 3) rotated, wrist at origin
         p = Rp + x[:, None]
         K = p.shape[1]
-        r = [(p - target["tips"]).reshape(T, 3 * K)]
+        r = [(pw * (p - target["tips"])).reshape(T, 3 * K)]
         Ja = (R[:, None] @ Jl).reshape(T, 3 * K, na)
         rows = [Ja]
         if self.free_wrist:
             eye = torch.eye(3, dtype=u.dtype).expand(T, K, 3, 3)
-            rows = [torch.cat([Ja, (-_skew(Rp)).reshape(T, 3 * K, 3), eye.reshape(T, 3 * K, 3)], dim=-1)]
+            blk = torch.cat([Ja, (-_skew(Rp)).reshape(T, 3 * K, 3), eye.reshape(T, 3 * K, 3)], dim=-1)
+            rows = [blk * pw.repeat_interleave(3, 0)]
             phi, Jinv = so3_log_jinv(R @ target["R"].transpose(-1, -2))
             r.append(w.orientation * phi)
             z = torch.zeros(T, 3, na, dtype=u.dtype)
@@ -281,7 +298,7 @@ class Retargeter:
             torch.set_num_threads(threads)
 
     def solve(self, tips, wrist_R, joint_targets=None, init_actuated=None, init_wrist_R=None,
-              init_wrist_t=None, wrist_t=None) -> RetargetResult:  # fmt: skip
+              init_wrist_t=None, wrist_t=None, keypoints=None) -> RetargetResult:  # fmt: skip
         """Retarget T frames.
 
         Args:
@@ -291,10 +308,16 @@ class Retargeter:
             init_actuated, init_wrist_R, init_wrist_t: warm starts (default: the joint
                 targets, the target rotation, the best wrist position for them).
             wrist_t: (T, 3) the wrist position when ``free_wrist`` is off.
+            keypoints: (T, M, 3) targets of the finger-shape keypoints (``keypoint_frames``
+                order); needed when there are any.
         """
         kin, dt = self.kin, self.kin.dtype
         T = tips.shape[0]
         tips, R_t = tips.to(dt), wrist_R.to(dt)
+        if self.keypoint_frames:
+            if keypoints is None or keypoints.shape[1] != len(self.keypoint_frames):
+                raise ValueError(f"the solver has {len(self.keypoint_frames)} finger-shape keypoints; pass their targets")
+            tips = torch.cat([tips, keypoints.to(dt)], dim=1)
         mid = ((kin.lower + kin.upper) / 2).expand(T, -1)
         a_t = joint_targets.to(dt).clamp(kin.lower, kin.upper) if joint_targets is not None else mid
         target = {"tips": tips, "R": R_t, "joints": a_t}
@@ -331,10 +354,11 @@ class Retargeter:
             u[idx], R[idx], x[idx] = ub[better], Rb[better], xb[better]
             iters += self.w.iterations
         a = u
-        p = self.tips_fn(a) @ R.transpose(-1, -2) + x[:, None]
-        return RetargetResult(a, kin.full_joints(a), R, x, p, (p - tips).norm(dim=-1).mean(-1), iters)
+        p = (self.tips_fn(a) @ R.transpose(-1, -2) + x[:, None])[:, : self.K]
+        return RetargetResult(a, kin.full_joints(a), R, x, p, (p - tips[:, : self.K]).norm(dim=-1).mean(-1), iters)
 
     def _errors(self, u, R, x, tips) -> torch.Tensor:
+        """(T,) mean fingertip distance (the keypoints' do not count)."""
         a = u
         p = self.tips_fn(a) @ R.transpose(-1, -2) + x[:, None]
-        return (p - tips).norm(dim=-1).mean(-1)
+        return (p - tips)[:, : self.K].norm(dim=-1).mean(-1)

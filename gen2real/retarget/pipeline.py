@@ -35,6 +35,7 @@ class RetargetOutput:
 
 def weights(cfg: RetargetConfig) -> RetargetWeights:
     return RetargetWeights(orientation=cfg.orientation_weight, joints=cfg.joint_weight, smooth=cfg.smooth_weight,
+                           shape=cfg.shape_weight,
                            iterations=cfg.iterations, restarts=cfg.restarts, tolerance=cfg.tolerance)  # fmt: skip
 
 
@@ -80,7 +81,9 @@ def retarget_hand(
         tips = kin.compiled(a) @ R.transpose(-1, -2) + x[:, None]
         iterations = 0
     else:
-        res = Retargeter(kin, weights(cfg))(ht.tips, ht.wrist_R, joint_targets=ht.joints)
+        res = Retargeter(kin, weights(cfg), keypoint_frames=tuple(robot.keypoints))(
+            ht.tips, ht.wrist_R, joint_targets=ht.joints, keypoints=ht.keypoints
+        )
         a, R, x, tips, iterations = res.actuated, res.wrist_R, res.wrist_t, res.tips, res.iterations
     solve_s = time.perf_counter() - t0
     full = kin.full_joints(a)  # (T, n) in chain order

@@ -47,6 +47,12 @@ class RobotConfig(_Strict):
     fingertips: dict[str, str]
     human_wrist_axes_in_robot: list[list[float]]
     joint_map: list[JointMapEntry] = []
+    keypoints: dict[str, str] = {}
+    """Finger-shape keypoints: robot link frame -> human keypoint (MCP / PIP / IP joints), matched
+    with ``retarget.shape_weight`` besides the fingertips."""
+    closing_actuators: list[str] = []
+    """Actuators that close the hand on an object as their value rises (grasp closure of the
+    control anchor); empty: all of them."""
     source: str = ""
     """The YAML file this config came from (set by :meth:`load`)."""
 
@@ -56,6 +62,12 @@ class RobotConfig(_Strict):
         for act, j in self.actuators.items():
             if j not in joints:
                 raise ValueError(f"actuator {act} drives unknown joint {j!r}")
+        for link, kp in self.keypoints.items():
+            if kp not in KEYPOINT_NAMES:
+                raise ValueError(f"keypoint {link} maps to unknown human keypoint {kp!r}")
+        for a in self.closing_actuators:
+            if a not in self.actuators:
+                raise ValueError(f"closing actuator {a!r} is not one of the actuators {list(self.actuators)}")
         for c in self.couplings:
             if c.follower not in joints or c.source not in joints:
                 raise ValueError(f"coupling {c.follower} <- {c.source} names a joint the hand does not have")
@@ -134,6 +146,9 @@ class RobotConfig(_Strict):
             for link in self.fingertips:
                 if chain.find_frame(link) is None:
                     raise ConfigError(f"robot {self.name}: fingertip link {link!r} is not in {path.name}")
+            for link in self.keypoints:
+                if chain.find_frame(link) is None:
+                    raise ConfigError(f"robot {self.name}: keypoint link {link!r} is not in {path.name}")
             return
         m = mujoco.MjModel.from_xml_path(str(path))
         for j in self.joints:
@@ -144,6 +159,9 @@ class RobotConfig(_Strict):
         for site in self.fingertips:
             if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, site) < 0:
                 raise ConfigError(f"robot {self.name}: fingertip site {site!r} is not in {path.name}")
+        for body in self.keypoints:
+            if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body) < 0:
+                raise ConfigError(f"robot {self.name}: keypoint body {body!r} is not in {path.name}")
 
     def build(self, dtype=None):
         """The runtime kinematics (pytorch-kinematics chain + couplings + fingertips)."""

@@ -1,0 +1,250 @@
+"""Grasp closure: the retargeted trajectory made into an anchor a position-controlled hand can
+grasp with.
+
+The retargeting objective (fingertips, wrist rotation, joint similarity) places the robot's
+fingertips near the human's but knows nothing of the object: on the Inspire the long palm
+ends up centimetres from the object while the finger links pass through it, and a position
+target *on* a surface pushes with no force. Replayed, such an anchor shoves the object away.
+Closure keeps the demonstration's wrist motion and timing and changes the anchor only around
+and after the grasp, with kinematic geometry queries on the simulation model
+(``mj_geomDistance`` between the hand's and the object's collision geometry):
+
+1. **Grasp frame** ``k_g``: ``grasp_lead_seconds`` before the object reference first rises
+   ``lift_threshold`` above its start (the height, so a drifting reference does not count).
+2. **Approach**: at ``k_g``, with the hand open (the closing actuators at their lower
+   bounds), the wrist moves along the palm normal (the mean direction the fingertips travel
+   when the hand closes, less its component along the open fingers) until the palm is ``palm_margin`` from the object, at most
+   ``approach_max``, stopping before any hand geometry would touch the object or the table; a
+   palm already closer than its margin backs off instead.
+3. **Closure**: each closing actuator (the robot config's ``closing_actuators``, with its
+   coupled followers) is swept from open toward its upper limit until one of its
+   links comes within ``contact_tolerance`` of the object; its target is that value plus
+   ``squeeze`` (the position error that makes the grip force), clipped to the limit. A finger
+   that touches the table first stops there; one that never touches closes fully (it wraps).
+4. **Trajectory**: over ``close_seconds`` before ``k_g`` the wrist offset ramps in while
+   the hand opens (first half), then the fingers close (second half), both by smoothstep; from ``k_g`` on the
+   fingers hold their targets and the wrist moves **rigidly with the object reference**
+   (the grasp's hand-in-object pose carried along the demonstration's object trajectory), so
+   the anchor holds what the reference lifts. Frames before the window are the retargeted
+   trajectory unchanged.
+
+``control.anchor.closure=false`` gives the paper's anchor, the retargeted trajectory itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import mujoco
+import numpy as np
+
+from gen2real.config.schema import AnchorConfig
+
+
+@dataclass(frozen=True)
+class ClosureReport:
+    """What closure did, for the manifest."""
+
+    grasp_step: int
+    approach_m: float
+    palm_distance_m: float  # palm to object at the grasp, after the approach
+    targets: dict[str, float]  # closing actuator -> target (rad)
+    contact: dict[str, bool]  # closing actuator -> its links reached the object
+
+    def as_dict(self) -> dict:
+        return {"grasp_step": self.grasp_step, "approach_mm": round(self.approach_m * 1e3, 2),
+                "palm_distance_mm": round(self.palm_distance_m * 1e3, 2),
+                "targets_rad": {k: round(v, 4) for k, v in self.targets.items()}, "contact": self.contact}  # fmt: skip
+
+
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+class _Geometry:
+    """Kinematic distance queries between the posed hand and the object / table."""
+
+    def __init__(self, env):
+        self.env, self.m, self.d = env, env.model, mujoco.MjData(env.model)
+        m, gm = self.m, env.gm
+        robot_bodies = {b for b in range(m.nbody) if m.body(b).name.startswith("robot_")}
+        self.hand = [g for g in range(m.ngeom) if m.geom_bodyid[g] in robot_bodies and m.geom_contype[g] | m.geom_conaffinity[g]]
+        self.obj = sorted(gm.object_geoms)
+        self.table = [g for g in range(m.ngeom) if m.geom_bodyid[g] not in robot_bodies and g not in gm.object_geoms
+                      and m.geom_contype[g] | m.geom_conaffinity[g]]  # fmt: skip
+        robot = env.task.robot
+        jbody = {j: int(m.joint("robot_" + j).bodyid[0]) for j in robot.joints}
+
+        def subtree(root):
+            out = set()
+            for b in robot_bodies:
+                x = b
+                while x > 0:
+                    if x == root:
+                        out.add(b)
+                        break
+                    x = int(m.body_parentid[x])
+            return out
+
+        moved = set().union(*(subtree(jbody[j]) for j in robot.joints))
+        self.palm = [g for g in self.hand if m.geom_bodyid[g] not in moved]
+        self.finger = {a: [g for g in self.hand if m.geom_bodyid[g] in subtree(jbody[j])]
+                       for a, j in robot.actuators.items()}  # fmt: skip
+
+    def pose(self, T_wrist, joints, T_obj) -> None:
+        env, d = self.env, self.d
+        gm = env.gm
+        from gen2real.control.env import wrist_coordinates
+
+        d.qpos[gm.wrist_qpos] = wrist_coordinates(gm.base_R, T_wrist[None])[0]
+        d.qpos[gm.hand_qpos] = joints
+        q = gm.object_qpos
+        d.qpos[q : q + 3] = T_obj[:3, 3]
+        from scipy.spatial.transform import Rotation
+
+        d.qpos[q + 3 : q + 7] = Rotation.from_matrix(T_obj[:3, :3]).as_quat(scalar_first=True)
+        mujoco.mj_kinematics(self.m, d)
+
+    def distance(self, geoms, others, fromto=None) -> float:
+        """Smallest signed distance (m) between two geom sets (capped at 0.2 m)."""
+        best, ft = 0.2, np.zeros(6)
+        for g in geoms:
+            for o in others:
+                dist = mujoco.mj_geomDistance(self.m, self.d, g, o, 0.2, ft)
+                if dist < best:
+                    best = dist
+                    if fromto is not None:
+                        fromto[:] = ft
+        return best
+
+
+def close_grasp(env, reference, robot, cfg: AnchorConfig):
+    """The anchor with grasp closure (see the module docstring); ``env`` supplies the model.
+    Returns the new reference and a :class:`ClosureReport` (``None`` if the object reference
+    never lifts, when the anchor is returned unchanged)."""
+    ref = reference
+    z = ref.T_world_object[:, 2, 3] - ref.T_world_object[0, 2, 3]
+    if not (z > cfg.lift_threshold).any():
+        return ref, None
+    k_lift = int(np.argmax(z > cfg.lift_threshold))
+    k_g = max(0, k_lift - round(cfg.grasp_lead_seconds / ref.dt))
+    n_win = max(2, round(cfg.close_seconds / ref.dt))
+    k_s = max(0, k_g - n_win)
+    geo = _Geometry(env)
+    act_names = list(robot.actuators)
+    closing = list(robot.closing_actuators or act_names)
+    idx = {a: act_names.index(a) for a in act_names}
+    kin_lo, kin_hi = _actuated_bounds(env, robot)
+
+    def full(act6):
+        return _full_joints(robot, act6)
+
+    a_open = ref.actuated[k_g].copy()  # the hand opened: closing actuators at their lower bounds
+    for a in closing:
+        a_open[idx[a]] = kin_lo[idx[a]]
+    a_shut = a_open.copy()
+    for a in closing:
+        a_shut[idx[a]] = kin_hi[idx[a]]
+    T_w = ref.T_world_wrist[k_g].copy()
+    T_o = ref.T_world_object[k_g]
+    # 2. approach (or back off) along the palm normal: where the fingertips go when the hand closes
+    geo.pose(T_w, full(a_shut), T_o)
+    tips_shut = geo.d.site_xpos[env.gm.tip_sites].copy()
+    geo.pose(T_w, full(a_open), T_o)
+    tips_open = geo.d.site_xpos[env.gm.tip_sites].copy()
+    f = (tips_open - T_w[:3, 3]).mean(0)  # along the open fingers
+    f = f / max(np.linalg.norm(f), 1e-9)
+    u = (tips_shut - tips_open).mean(0)
+    u = u - (u @ f) * f  # the closing motion across the fingers: the way the palm faces
+    u = u / max(np.linalg.norm(u), 1e-9)
+    palm_d = geo.distance(geo.palm, geo.obj)
+
+    def clear(s):
+        T = T_w.copy()
+        T[:3, 3] += s * u
+        geo.pose(T, full(a_open), T_o)
+        return geo.distance(geo.palm, geo.obj), geo.distance(geo.hand, geo.obj), geo.distance(geo.hand, geo.table)
+
+    s_best, step = 0.0, cfg.sweep_step_m
+    if palm_d > cfg.palm_margin:  # forward while nothing touches and the palm is short of its margin
+        last = palm_d
+        for s in np.arange(step, cfg.approach_max + 1e-9, step):
+            dp, dh, dt = clear(s)
+            if dp < cfg.palm_margin or dh < 0.0 or dt < 0.0 or dp > last:  # touching, or not facing it
+                break
+            s_best, last = float(s), dp
+    else:  # the palm is in or at the object: back off until it clears its margin
+        for s in np.arange(-step, -cfg.approach_max - 1e-9, -step):
+            s_best = float(s)
+            if clear(s)[0] >= cfg.palm_margin:
+                break
+    delta = s_best * u
+    T_w[:3, 3] += delta
+    geo.pose(T_w, full(a_open), T_o)
+    palm_after = geo.distance(geo.palm, geo.obj)
+    # 3. close each closing actuator from open until its links touch the object
+    a_g = a_open
+    target = a_g.copy()
+    touched = {}
+    for a in closing:
+        i = idx[a]
+        v, hit = a_g[i], False
+        trial = a_g.copy()
+        while v < kin_hi[i]:
+            v = min(v + cfg.sweep_step_rad, kin_hi[i])
+            trial[i] = v
+            geo.pose(T_w, full(trial), T_o)
+            if geo.distance(geo.finger[a], geo.table) < 0.0:
+                v -= cfg.sweep_step_rad
+                break
+            if geo.distance(geo.finger[a], geo.obj) < cfg.contact_tolerance:
+                hit = True
+                break
+        target[i] = min(v + cfg.squeeze, kin_hi[i]) if hit else v
+        touched[a] = hit
+    # 4. the trajectory
+    act = ref.actuated.copy()
+    Tw = ref.T_world_wrist.copy()
+    k_m = k_s + (k_g - k_s) // 2
+    for k in range(k_s, k_g + 1):
+        s1 = _smoothstep(np.array((k - k_s) / max(k_m - k_s, 1)))
+        s2 = _smoothstep(np.array((k - k_m) / max(k_g - k_m, 1))) if k >= k_m else 0.0
+        Tw[k, :3, 3] = ref.T_world_wrist[k, :3, 3] + s1 * delta
+        base = (1.0 - s1) * ref.actuated[k] + s1 * a_open  # open while approaching
+        act[k] = (1.0 - s2) * base + s2 * target
+    T_hold = np.linalg.inv(ref.T_world_object[k_g]) @ Tw[k_g]
+    Tw[k_g:] = ref.T_world_object[k_g:] @ T_hold
+    act[k_g:] = target
+    joints = np.stack([full(a) for a in act])
+    out = replace(ref, T_world_wrist=Tw, actuated=act, joints=joints, tips=None, links=None)
+    report = ClosureReport(k_g, float(np.linalg.norm(delta)), float(palm_after),
+                           {a: float(target[idx[a]]) for a in act_names}, touched)  # fmt: skip
+    return out, report
+
+
+def _full_joints(robot, act6: np.ndarray) -> np.ndarray:
+    """All joints (robot config order) from the actuated ones through the couplings."""
+    q = np.zeros(len(robot.joints))
+    for i, j in enumerate(robot.actuated):
+        q[robot.joints.index(j)] = act6[i]
+    for c in robot.couplings:
+        q[robot.joints.index(c.follower)] = c.multiplier * q[robot.joints.index(c.source)] + c.offset
+    return q
+
+
+def _actuated_bounds(env, robot) -> tuple[np.ndarray, np.ndarray]:
+    """The actuated joints' range that keeps every coupled follower within its limits."""
+    m = env.model
+    lo, hi = [], []
+    for j in robot.actuated:
+        r = m.joint("robot_" + j).range.copy()
+        for c in robot.couplings:
+            if c.source != j or c.multiplier == 0:
+                continue
+            fr = m.joint("robot_" + c.follower).range
+            b = sorted(((fr[0] - c.offset) / c.multiplier, (fr[1] - c.offset) / c.multiplier))
+            r = np.array([max(r[0], b[0]), min(r[1], b[1])])
+        lo.append(r[0])
+        hi.append(r[1])
+    return np.array(lo), np.array(hi)
