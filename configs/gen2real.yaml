@@ -119,7 +119,7 @@ control:                    # the MuJoCo grasping environment (stages 7 and 8)
   timestep: 0.002           # s, physics step
   control_hz: 15.0          # policy rate; the anchor is resampled to it
   hold_seconds: 0.5         # the last anchor frame held after the demonstration ends
-  noslip_iterations: 0
+  noslip_iterations: 10      # MuJoCo noslip solver passes: held objects do not creep out of the grip
   wrist_kp_pos: 800.0       # wrist PD (position actuators on the floating wrist), N/m
   wrist_kv_pos: 60.0
   wrist_kp_rot: 40.0        # N m / rad
@@ -142,6 +142,8 @@ control:                    # the MuJoCo grasping environment (stages 7 and 8)
     approach_max: 0.05      # m, the furthest the wrist moves toward the object
     squeeze: 0.25           # rad past first contact: the grip
     contact_tolerance: 0.001  # m, a link this close touches
+    table_clearance: 0.002  # m the open hand is raised clear of the table before approaching
+    opposition_candidates: 9  # thumb opposition values tried when the thumb misses the object
     sweep_step_m: 0.002
     sweep_step_rad: 0.02
   reward:                   # r = λo r_O + λw r_w + λq r_q + λc r_C; each tracking term exp(-Σ k·error)
@@ -166,7 +168,7 @@ control:                    # the MuJoCo grasping environment (stages 7 and 8)
 
 policy:                     # stage 7: stable-baselines3 PPO
   mode: residual            # set per variant by the flow (residual | absolute = "No Residual")
-  total_timesteps: 400000
+  total_timesteps: 100000
   n_envs: 2                 # worker processes (subproc) or in-process envs (dummy)
   vec_env: subproc
   n_steps: 512              # per env per rollout

@@ -25,6 +25,7 @@ keypoints:    # finger-shape keypoints: robot link frame (its joint) -> human jo
   pinky_proximal: little_mcp
   pinky_intermediate: little_pip
 closing_actuators: [thumb_pitch, index, middle, ring, pinky]   # rising values close the hand
+opposition_actuator: thumb_yaw   # turns the thumb toward the fingers
 couplings:    # follower = multiplier * source + offset
   - {follower: thumb_intermediate_joint, source: thumb_proximal_pitch_joint, multiplier: 1.334, offset: 0.0}
   - {follower: thumb_distal_joint, source: thumb_proximal_pitch_joint, multiplier: 0.667, offset: 0.0}

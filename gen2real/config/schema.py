@@ -261,6 +261,8 @@ class AnchorConfig(_Config):
     approach_max: float = Field(0.05, ge=0.0)  # m, the furthest the wrist moves toward the object
     squeeze: float = Field(0.25, ge=0.0)  # rad past first contact: the grip
     contact_tolerance: float = Field(0.001, ge=0.0)  # m, a link this close touches
+    table_clearance: float = Field(0.002, ge=0.0)  # m the open hand is raised clear of the table
+    opposition_candidates: int = Field(9, ge=2)  # thumb opposition values tried when it misses
     sweep_step_m: float = Field(0.002, gt=0.0)
     sweep_step_rad: float = Field(0.02, gt=0.0)
 
@@ -272,7 +274,7 @@ class ControlConfig(_Config):
     timestep: float = Field(0.002, gt=0.0, le=0.01)
     control_hz: float = Field(15.0, gt=0.0, le=200.0)
     hold_seconds: float = Field(0.5, ge=0.0)  # the last anchor held after the reference ends
-    noslip_iterations: int = Field(0, ge=0)
+    noslip_iterations: int = Field(10, ge=0)
     wrist_kp_pos: float = Field(800.0, gt=0.0)  # N/m
     wrist_kv_pos: float = Field(60.0, ge=0.0)  # N s/m
     wrist_kp_rot: float = Field(40.0, gt=0.0)  # N m/rad
@@ -303,7 +305,7 @@ class PolicyConfig(_Config):
     mode: Literal["residual", "absolute"] = "residual"
     """``absolute`` is the paper's "No Residual": the policy outputs the targets, no anchor added.
     The per-object flow trains one policy per variant in ``evaluate.variants`` and sets this."""
-    total_timesteps: int = Field(400_000, ge=1)
+    total_timesteps: int = Field(100_000, ge=1)
     n_envs: int = Field(2, ge=1, le=64)
     vec_env: Literal["subproc", "dummy"] = "subproc"
     n_steps: int = Field(512, ge=8)  # per environment per rollout

@@ -28,5 +28,5 @@ def with_closure(task, cfg):
     if not cfg.anchor.closure:
         return task
     env = GraspEnv(task, cfg, mode="replay")
-    ref, report = close_grasp(env, task.reference, task.robot, cfg.anchor)
+    ref, report = close_grasp(env, task.reference, task.robot, cfg.anchor, task.T_world_object0)
     return replace(task, reference=ref, closure=None if report is None else report.as_dict())

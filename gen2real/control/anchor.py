@@ -11,11 +11,15 @@ and after the grasp, with kinematic geometry queries on the simulation model
 
 1. **Grasp frame** ``k_g``: ``grasp_lead_seconds`` before the object reference first rises
    ``lift_threshold`` above its start (the height, so a drifting reference does not count).
+   The geometry below is queried against the object where it rests (the task's initial
+   pose), not the reference's pose there: a generated video's object reference drifts.
 2. **Approach**: at ``k_g``, with the hand open (the closing actuators at their lower
    bounds), the wrist moves along the palm normal (the mean direction the fingertips travel
    when the hand closes, less its component along the open fingers) until the palm is ``palm_margin`` from the object, at most
    ``approach_max``, stopping before any hand geometry would touch the object or the table; a
    palm already closer than its margin backs off instead.
+   First, a hand the retargeting left in the table is raised until it clears the table by
+   ``table_clearance``.
 3. **Closure**: each closing actuator (the robot config's ``closing_actuators``, with its
    coupled followers) is swept from open toward its upper limit until one of its
    links comes within ``contact_tolerance`` of the object; its target is that value plus
@@ -23,9 +27,9 @@ and after the grasp, with kinematic geometry queries on the simulation model
    that touches the table first stops there; one that never touches closes fully (it wraps).
 4. **Trajectory**: over ``close_seconds`` before ``k_g`` the wrist offset ramps in while
    the hand opens (first half), then the fingers close (second half), both by smoothstep; from ``k_g`` on the
-   fingers hold their targets and the wrist moves **rigidly with the object reference**
-   (the grasp's hand-in-object pose carried along the demonstration's object trajectory), so
-   the anchor holds what the reference lifts. Frames before the window are the retargeted
+   fingers hold their targets and the wrist follows the object reference's **motion** from
+   ``k_g`` rigidly (``T_ref(k) T_ref(k_g)⁻¹`` applied to the grasp's wrist pose), so the
+   anchor carries what the reference lifts. Frames before the window are the retargeted
    trajectory unchanged.
 
 ``control.anchor.closure=false`` gives the paper's anchor, the retargeted trajectory itself.
@@ -69,8 +73,13 @@ class _Geometry:
         self.env, self.m, self.d = env, env.model, mujoco.MjData(env.model)
         m, gm = self.m, env.gm
         robot_bodies = {b for b in range(m.nbody) if m.body(b).name.startswith("robot_")}
-        self.hand = [g for g in range(m.ngeom) if m.geom_bodyid[g] in robot_bodies and m.geom_contype[g] | m.geom_conaffinity[g]]
-        self.obj = sorted(gm.object_geoms)
+        self.hand = [
+            g for g in range(m.ngeom) if m.geom_bodyid[g] in robot_bodies and m.geom_contype[g] | m.geom_conaffinity[g]
+        ]
+        collides = m.geom_contype | m.geom_conaffinity
+        # the object's collision parts only: its visual mesh is a geom too, and a distance to a
+        # mesh geom is to its convex hull (an L-shaped drill's hull holds its grip's gap)
+        self.obj = [g for g in sorted(gm.object_geoms) if collides[g]]
         self.table = [g for g in range(m.ngeom) if m.geom_bodyid[g] not in robot_bodies and g not in gm.object_geoms
                       and m.geom_contype[g] | m.geom_conaffinity[g]]  # fmt: skip
         robot = env.task.robot
@@ -119,8 +128,10 @@ class _Geometry:
         return best
 
 
-def close_grasp(env, reference, robot, cfg: AnchorConfig):
-    """The anchor with grasp closure (see the module docstring); ``env`` supplies the model.
+def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.ndarray):
+    """The anchor with grasp closure (see the module docstring); ``env`` supplies the model,
+    ``T_world_object0`` is where the object rests (where it is until the hand lifts it; the
+    reference of a generated video drifts from it by a centimetre or more).
     Returns the new reference and a :class:`ClosureReport` (``None`` if the object reference
     never lifts, when the anchor is returned unchanged)."""
     ref = reference
@@ -147,7 +158,7 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig):
     for a in closing:
         a_shut[idx[a]] = kin_hi[idx[a]]
     T_w = ref.T_world_wrist[k_g].copy()
-    T_o = ref.T_world_object[k_g]
+    T_o = np.asarray(T_world_object0, dtype=np.float64)
     # 2. approach (or back off) along the palm normal: where the fingertips go when the hand closes
     geo.pose(T_w, full(a_shut), T_o)
     tips_shut = geo.d.site_xpos[env.gm.tip_sites].copy()
@@ -158,6 +169,11 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig):
     u = (tips_shut - tips_open).mean(0)
     u = u - (u @ f) * f  # the closing motion across the fingers: the way the palm faces
     u = u / max(np.linalg.norm(u), 1e-9)
+    # a retargeted wrist can sit in the table: lift the open hand clear of it first
+    geo.pose(T_w, full(a_open), T_o)
+    raise_m = max(0.0, cfg.table_clearance - geo.distance(geo.hand, geo.table))
+    T_w[2, 3] += raise_m
+    geo.pose(T_w, full(a_open), T_o)
     palm_d = geo.distance(geo.palm, geo.obj)
 
     def clear(s):
@@ -179,30 +195,51 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig):
             s_best = float(s)
             if clear(s)[0] >= cfg.palm_margin:
                 break
-    delta = s_best * u
-    T_w[:3, 3] += delta
+    T_w[:3, 3] += s_best * u
+    delta = s_best * u + np.array([0.0, 0.0, raise_m])
     geo.pose(T_w, full(a_open), T_o)
     palm_after = geo.distance(geo.palm, geo.obj)
+
     # 3. close each closing actuator from open until its links touch the object
-    a_g = a_open
-    target = a_g.copy()
-    touched = {}
-    for a in closing:
-        i = idx[a]
-        v, hit = a_g[i], False
-        trial = a_g.copy()
-        while v < kin_hi[i]:
-            v = min(v + cfg.sweep_step_rad, kin_hi[i])
-            trial[i] = v
-            geo.pose(T_w, full(trial), T_o)
-            if geo.distance(geo.finger[a], geo.table) < 0.0:
-                v -= cfg.sweep_step_rad
-                break
-            if geo.distance(geo.finger[a], geo.obj) < cfg.contact_tolerance:
-                hit = True
-                break
-        target[i] = min(v + cfg.squeeze, kin_hi[i]) if hit else v
-        touched[a] = hit
+    def close(base, names):
+        out, hits = base.copy(), {}
+        for a in names:
+            i = idx[a]
+            v, hit = base[i], False
+            trial = base.copy()
+            while v < kin_hi[i]:
+                v = min(v + cfg.sweep_step_rad, kin_hi[i])
+                trial[i] = v
+                geo.pose(T_w, full(trial), T_o)
+                if geo.distance(geo.finger[a], geo.table) < 0.0:
+                    v -= cfg.sweep_step_rad
+                    break
+                if geo.distance(geo.finger[a], geo.obj) < cfg.contact_tolerance:
+                    hit = True
+                    break
+            out[i] = min(v + cfg.squeeze, kin_hi[i]) if hit else max(v, base[i])
+            hits[a] = hit
+        return out, hits
+
+    target, touched = close(a_open, closing)
+    opp = robot.opposition_actuator
+    if opp is not None:  # a thumb that misses at the retargeted opposition: search the opposition
+        thumb = [a for a in closing if set(geo.finger[a]) <= set(geo.finger[opp])]
+        if thumb and not all(touched[a] for a in thumb):
+            i = idx[opp]
+            cands = np.linspace(kin_lo[i], kin_hi[i], cfg.opposition_candidates)
+            for v in cands[np.argsort(np.abs(cands - a_open[i]))]:
+                base = target.copy()
+                base[i] = v
+                for a in thumb:
+                    base[idx[a]] = a_open[idx[a]]
+                geo.pose(T_w, full(base), T_o)
+                if geo.distance(geo.finger[opp], geo.obj) < 0.0 or geo.distance(geo.finger[opp], geo.table) < 0.0:
+                    continue
+                t2, h2 = close(base, thumb)
+                if all(h2.values()):
+                    target, touched = t2, {**touched, **h2}
+                    break
     # 4. the trajectory
     act = ref.actuated.copy()
     Tw = ref.T_world_wrist.copy()

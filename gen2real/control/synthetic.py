@@ -1,6 +1,6 @@
-"""A small synthetic grasping task for tests and benchmarks: a box on the table, the robot
-hand hovering above it on a sinusoidal anchor (which its PD lags), the object reference at
-rest. Needs no artifacts."""
+"""Small synthetic grasping tasks for tests and benchmarks (no artifacts needed): a box on the
+table with the hand hovering above it or pushing it (:func:`box_task`), and a can beside an
+open hand that the reference lifts (:func:`can_task`)."""
 
 from __future__ import annotations
 
@@ -55,6 +55,43 @@ def box_task(control, seconds: float = 2.0, amplitude: float = 0.03, hz: float =
     for c in robot.couplings:
         joints[:, name.index(c.follower)] = c.multiplier * joints[:, name.index(c.source)] + c.offset
     # no drift in this synthetic reference: any slide is the push
-    ref = Reference.from_demo(t, wrist, joints, act, obj_ref, control.control_hz, control.hold_seconds,
-                              slide_threshold=0.005)
+    ref = Reference.from_demo(
+        t, wrist, joints, act, obj_ref, control.control_hz, control.hold_seconds, slide_threshold=0.005
+    )
+    return GraspTask(robot=robot, obj=obj, scene=load_config("quick").scene, T_world_object0=T0, reference=ref)
+
+
+def _full(robot: RobotConfig, act: np.ndarray) -> np.ndarray:
+    joints = np.zeros((len(act), len(robot.joints)))
+    for i, j in enumerate(robot.actuated):
+        joints[:, robot.joints.index(j)] = act[:, i]
+    for c in robot.couplings:
+        joints[:, robot.joints.index(c.follower)] = c.multiplier * joints[:, robot.joints.index(c.source)] + c.offset
+    return joints
+
+
+def can_task(control, seconds: float = 2.5, radius: float = 0.033, height: float = 0.10, mass: float = 0.3,
+             gap: float = 0.02) -> GraspTask:  # fmt: skip
+    """A can (cylinder) on the table, the open hand beside it, palm toward it ``gap`` away and
+    fingers across it; from 1.3 s the object reference and the anchor wrist rise 10 cm in 1 s
+    while the anchor's fingers stay open: an anchor that goes through the motion without
+    grasping, as a retargeted one can (replayed, the can stays on the table)."""
+    robot = RobotConfig.load("inspire_right")
+    t = np.arange(0.0, seconds + 1e-9, 1.0 / 15.0)
+    cyl = trimesh.creation.cylinder(radius=radius, height=height, sections=32)
+    obj = ObjectBody((cyl.vertices, cyl.faces), ((cyl.vertices, cyl.faces),), mass)
+    T0 = np.eye(4)
+    T0[2, 3] = height / 2
+    lift = 0.10 * _smoothstep((t - 1.3) / 1.0)
+    obj_ref = np.repeat(T0[None], len(t), axis=0)
+    obj_ref[:, 2, 3] += lift
+    # wrist frame: palm normal +x, fingers +z; palm centre (0, 0.003, 0.072), finger bases z = 0.137
+    W = np.eye(4)
+    W[:3, :3] = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # palm +x, fingers +y
+    W[:3, 3] = (-(radius + 0.013 + gap), -0.147, height / 2 + 0.003)
+    wrist = np.repeat(W[None], len(t), axis=0)
+    wrist[:, 2, 3] += lift
+    act = np.zeros((len(t), 6))
+    act[:, 0], act[:, 1] = 1.0, 0.1  # thumb turned across the palm, fingers straight
+    ref = Reference.from_demo(t, wrist, _full(robot, act), act, obj_ref, control.control_hz, control.hold_seconds)
     return GraspTask(robot=robot, obj=obj, scene=load_config("quick").scene, T_world_object0=T0, reference=ref)

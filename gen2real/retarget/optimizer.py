@@ -316,7 +316,9 @@ class Retargeter:
         tips, R_t = tips.to(dt), wrist_R.to(dt)
         if self.keypoint_frames:
             if keypoints is None or keypoints.shape[1] != len(self.keypoint_frames):
-                raise ValueError(f"the solver has {len(self.keypoint_frames)} finger-shape keypoints; pass their targets")
+                raise ValueError(
+                    f"the solver has {len(self.keypoint_frames)} finger-shape keypoints; pass their targets"
+                )
             tips = torch.cat([tips, keypoints.to(dt)], dim=1)
         mid = ((kin.lower + kin.upper) / 2).expand(T, -1)
         a_t = joint_targets.to(dt).clamp(kin.lower, kin.upper) if joint_targets is not None else mid

@@ -50,6 +50,9 @@ class RobotConfig(_Strict):
     keypoints: dict[str, str] = {}
     """Finger-shape keypoints: robot link frame -> human keypoint (MCP / PIP / IP joints), matched
     with ``retarget.shape_weight`` besides the fingertips."""
+    opposition_actuator: str | None = None
+    """The actuator that turns the thumb to face the fingers (grasp closure searches it when
+    the thumb misses the object)."""
     closing_actuators: list[str] = []
     """Actuators that close the hand on an object as their value rises (grasp closure of the
     control anchor); empty: all of them."""
@@ -65,9 +68,11 @@ class RobotConfig(_Strict):
         for link, kp in self.keypoints.items():
             if kp not in KEYPOINT_NAMES:
                 raise ValueError(f"keypoint {link} maps to unknown human keypoint {kp!r}")
-        for a in self.closing_actuators:
+        for a in self.closing_actuators + ([self.opposition_actuator] if self.opposition_actuator else []):
             if a not in self.actuators:
-                raise ValueError(f"closing actuator {a!r} is not one of the actuators {list(self.actuators)}")
+                raise ValueError(
+                    f"closing/opposition actuator {a!r} is not one of the actuators {list(self.actuators)}"
+                )
         for c in self.couplings:
             if c.follower not in joints or c.source not in joints:
                 raise ValueError(f"coupling {c.follower} <- {c.source} names a joint the hand does not have")
