@@ -81,7 +81,8 @@ def policy_task(
         },
     ) as draft:
         metrics = train_policy(gtask, control, config, seed, draft.folder, progress=progress.update)
-        draft.metrics.update(demo_source=demo_source, mode=config.mode, action_space=control.action_space, **metrics)
+        draft.metrics.update(demo_source=demo_source, mode=config.mode, action_space=control.action_space,
+                             anchor_closure=gtask.closure, **metrics)  # fmt: skip
         draft.timings.update(train=metrics["wall_s"], total=time.perf_counter() - t0)
         stored = store.put(draft)
     progress.update(100.0)
@@ -130,9 +131,11 @@ def evaluate_task(
     parents = {"robot_trajectory": robot_trajectory.id, "scene": scene.id}
     parents.update({f"{v}_policy": refs[v].id for v in policies if refs.get(v) is not None})
     metrics = {"demo_source": demo_source, "action_space": control.action_space, "trials": config.trials,
+               "anchor_closure": gtask.closure,
                **{f"{v}.{k}": val for v, s in summary.items() for k, val in s.items()}}  # fmt: skip
     criteria = {**control.success.model_dump(), "rule": "all four at every control step, world frame; "
-                "object vs the object reference, joints and fingertips vs the anchor posed kinematically"}  # fmt: skip
+                "object vs the object reference, joints and fingertips vs the anchor (after grasp closure, if on) "
+                "posed kinematically"}  # fmt: skip
     with ArtifactDraft(
         type="EvalReport",
         schema_version=current_version("EvalReport"),
@@ -147,7 +150,8 @@ def evaluate_task(
     ) as draft:
         df.to_parquet(draft.path("trials.parquet"), index=False)
         info = {"object_id": object_id, "demo_source": demo_source, "robot": gtask.robot.name,
-                "action_space": control.action_space, "criteria": criteria, "summary": summary}  # fmt: skip
+                "action_space": control.action_space, "criteria": criteria, "summary": summary,
+                "anchor_closure": gtask.closure}  # fmt: skip
         write_rollouts_mcap(draft.path("rollouts.mcap"), info, rollouts, draft.provenance_fields(), draft.config)
         _success_plot(draft.path("success.png"), summary, object_id, control)
         draft.timings["total"] = time.perf_counter() - t0

@@ -15,9 +15,10 @@ and after the grasp, with kinematic geometry queries on the simulation model
    pose), not the reference's pose there: a generated video's object reference drifts.
 2. **Approach**: at ``k_g``, with the hand open (the closing actuators at their lower
    bounds), the wrist moves along the palm normal (the mean direction the fingertips travel
-   when the hand closes, less its component along the open fingers) until the palm is ``palm_margin`` from the object, at most
-   ``approach_max``, stopping before any hand geometry would touch the object or the table; a
-   palm already closer than its margin backs off instead.
+   when the hand closes, less its component along the open fingers) until the palm is
+   ``palm_margin`` from the object, at most ``approach_max``, stopping before any hand
+   geometry would touch the object or the table; a palm already closer than its margin backs
+   off instead.
    First, a hand the retargeting left in the table is raised until it clears the table by
    ``table_clearance``.
 3. **Closure**: each closing actuator (the robot config's ``closing_actuators``, with its

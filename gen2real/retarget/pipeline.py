@@ -58,6 +58,19 @@ def _link_frames(kin, joints: torch.Tensor, wrist_frame: str, link_frame) -> tup
     return pairs, torch.stack(mats, dim=1).numpy()
 
 
+def _keypoint_metrics(kin, robot, full, R, x, ht) -> dict[str, Any]:
+    """Mean distance (mm) of the robot's finger-shape keypoint frames from their human targets."""
+    if not robot.keypoints or ht.keypoints is None:
+        return {}
+    fk = kin.chain.forward_kinematics(full)
+    local = torch.stack([fk[f].get_matrix()[:, :3, 3] for f in robot.keypoints], dim=1)  # (T, M, 3)
+    world = local @ R.transpose(-1, -2) + x[:, None]
+    err = (world - ht.keypoints).norm(dim=-1)
+    return {"keypoint_error_mm_mean": round(float(err.mean()) * 1e3, 3),
+            "keypoint_error_mm_per_keypoint": {f: round(float(err[:, m].mean()) * 1e3, 3)
+                                               for m, f in enumerate(robot.keypoints)}}  # fmt: skip
+
+
 def retarget_hand(
     global_orient: np.ndarray,
     transl: np.ndarray,
@@ -113,6 +126,7 @@ def retarget_hand(
         "joint_limit_violation_rad_max": limit_violation,
         "coupling_violation_rad_max": coupling,
         "joint_step_rad_max": round(float(steps.max()), 4),
+        **_keypoint_metrics(kin, robot, full, R, x, ht),
         "solver_iterations": iterations,
         "solve_ms_per_frame": round(solve_s * 1e3 / T, 4),
     }

@@ -164,3 +164,23 @@ def test_robot_trajectory_refuses_bad_arrays(robot, kin):
         RobotTrajectoryRecord(**{**rec.__dict__, "joints": joints})
     with pytest.raises(SchemaError, match="tips has shape"):
         RobotTrajectoryRecord(**{**rec.__dict__, "tips": rec.tips[:, :3]})
+
+
+def test_finger_shape_keypoints_pull_the_links_onto_the_human_joints(robot, kin):
+    cfg = load_config("default").retarget
+    human = _human(noise=0.02)
+    with_shape = retarget_hand(*human, robot, cfg, kin=kin).metrics
+    tips_only = retarget_hand(*human, robot, cfg.model_copy(update={"shape_weight": 0.0}), kin=kin).metrics
+    assert robot.keypoints and with_shape["keypoint_error_mm_mean"] < 0.7 * tips_only["keypoint_error_mm_mean"]
+    assert with_shape["tip_error_mm_mean"] < tips_only["tip_error_mm_mean"] + 10.0  # the tips stay close
+    assert set(with_shape["keypoint_error_mm_per_keypoint"]) == set(robot.keypoints)
+
+
+def test_keypoint_solver_needs_keypoint_targets(robot, kin):
+    from gen2real.retarget.optimizer import Retargeter, RetargetWeights
+
+    orient, transl, pose, kp = _human(T=4)
+    ht = human_targets(orient, transl, pose, kp, robot, kin, 1.0)
+    solver = Retargeter(kin, RetargetWeights(shape=0.5), keypoint_frames=tuple(robot.keypoints))
+    with pytest.raises(ValueError, match="keypoints"):
+        solver(ht.tips, ht.wrist_R)
