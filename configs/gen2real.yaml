@@ -116,7 +116,7 @@ retarget:
 
 control:                    # the MuJoCo grasping environment (stages 7 and 8)
   action_space: actuators6  # actuators6 (the real hand: 6 actuators + couplings) | joints12 (the paper's sim)
-  timestep: 0.002           # s, physics step
+  timestep: 0.004           # s, physics step (0.002 gives the same replay outcomes at half the speed)
   control_hz: 15.0          # policy rate; the anchor is resampled to it
   hold_seconds: 0.5         # the last anchor frame held after the demonstration ends
   noslip_iterations: 10      # MuJoCo noslip solver passes: held objects do not creep out of the grip
@@ -168,6 +168,8 @@ control:                    # the MuJoCo grasping environment (stages 7 and 8)
 
 policy:                     # stage 7: stable-baselines3 PPO
   mode: residual            # set per variant by the flow (residual | absolute = "No Residual")
+  keep_best: true           # keep the checkpoint with the best training success over best_window episodes
+  best_window: 100
   total_timesteps: 100000
   n_envs: 2                 # worker processes (subproc) or in-process envs (dummy)
   vec_env: subproc
@@ -175,12 +177,13 @@ policy:                     # stage 7: stable-baselines3 PPO
   batch_size: 256
   n_epochs: 10
   learning_rate: 0.001
+  learning_rate_final: 0.0001  # linear decay to this by the end of the run (null: constant)
   gamma: 0.98
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
-  target_kl: null           # e.g. 0.02: stop an update's epochs early past this KL
-  log_std_init: -1.5        # initial exploration noise exp(-1.5) = 0.22 of a unit action
+  target_kl: 0.05           # stop an update's epochs early past this KL (null: never)
+  log_std_init: -2.0        # initial exploration noise exp(-2) = 0.14 of a unit action
   net_arch: [256, 256]
 
 evaluate:                   # stage 8

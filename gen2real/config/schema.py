@@ -271,7 +271,7 @@ class ControlConfig(_Config):
     """The MuJoCo grasping environment (stage 7 trains in it, stage 8 evaluates in it)."""
 
     action_space: Literal["actuators6", "joints12"] = "actuators6"
-    timestep: float = Field(0.002, gt=0.0, le=0.01)
+    timestep: float = Field(0.004, gt=0.0, le=0.01)
     control_hz: float = Field(15.0, gt=0.0, le=200.0)
     hold_seconds: float = Field(0.5, ge=0.0)  # the last anchor held after the reference ends
     noslip_iterations: int = Field(10, ge=0)
@@ -305,6 +305,8 @@ class PolicyConfig(_Config):
     mode: Literal["residual", "absolute"] = "residual"
     """``absolute`` is the paper's "No Residual": the policy outputs the targets, no anchor added.
     The per-object flow trains one policy per variant in ``evaluate.variants`` and sets this."""
+    keep_best: bool = True  # keep the checkpoint with the best training success (gen2real.control.train)
+    best_window: int = Field(100, ge=1)  # episodes the success rate is taken over
     total_timesteps: int = Field(100_000, ge=1)
     n_envs: int = Field(2, ge=1, le=64)
     vec_env: Literal["subproc", "dummy"] = "subproc"
@@ -312,12 +314,13 @@ class PolicyConfig(_Config):
     batch_size: int = Field(256, ge=8)
     n_epochs: int = Field(10, ge=1)
     learning_rate: float = Field(1e-3, gt=0.0)
+    learning_rate_final: float | None = Field(1e-4, gt=0.0)  # linear decay to this by the end (None: constant)
     gamma: float = Field(0.98, gt=0.0, le=1.0)
     gae_lambda: float = Field(0.95, gt=0.0, le=1.0)
     clip_range: float = Field(0.2, gt=0.0)
     ent_coef: float = Field(0.0, ge=0.0)
-    target_kl: float | None = None  # stop an update's epochs early past this KL (SB3 PPO)
-    log_std_init: float = -1.5
+    target_kl: float | None = 0.05  # stop an update's epochs early past this KL (SB3 PPO)
+    log_std_init: float = -2.0
     net_arch: tuple[int, ...] = (256, 256)
 
 

@@ -5,6 +5,11 @@ normalized by ``VecNormalize`` (its statistics are saved beside the policy and f
 evaluation), seeded end to end (``PPO(seed)``, each worker ``seed + rank``). The policy's
 initial action is ~0 (SB3 initializes the action head with gain 0.01) and its exploration
 noise ``exp(log_std_init)``, so residual training starts at anchor replay.
+
+With ``keep_best`` the saved policy is the checkpoint with the best training success rate
+over the last ``best_window`` episodes (checked at the end of every rollout, the
+normalization statistics saved with it), not necessarily the last one: PPO on these tasks can
+find a grasp and then lose it late in a run (the learning curve marks the checkpoint kept).
 """
 
 from __future__ import annotations
@@ -60,8 +65,20 @@ def train_policy(
     from stable_baselines3.common.vec_env import VecNormalize
 
     rows: list[dict] = []
+    best = {"success": -1.0, "timesteps": 0}
+    best_dir = out_dir / "best"
 
     class Curve(BaseCallback):
+        def _on_rollout_end(self) -> None:
+            if not cfg.keep_best or len(rows) < cfg.best_window:
+                return
+            rate = float(np.mean([r["success"] for r in rows[-cfg.best_window :]]))
+            if rate > best["success"]:
+                best.update(success=rate, timesteps=int(self.num_timesteps))
+                best_dir.mkdir(parents=True, exist_ok=True)
+                self.model.save(best_dir / POLICY_FILE)
+                self.model.get_vec_normalize_env().save(str(best_dir / NORMALIZATION_FILE))
+
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
                 ep = info.get("episode")
@@ -79,7 +96,7 @@ def train_policy(
     try:
         vec = VecNormalize(vec, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=cfg.gamma)
         model = PPO("MlpPolicy", vec, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
-                    learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+                    learning_rate=_schedule(cfg), gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
                     clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, target_kl=cfg.target_kl, seed=seed,
                     device="cpu", verbose=0,
                     policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.log_std_init})  # fmt: skip
@@ -87,16 +104,33 @@ def train_policy(
         model.learn(total_timesteps=cfg.total_timesteps, callback=Curve(), progress_bar=progress_bar)
         wall = time.perf_counter() - t0
         out_dir.mkdir(parents=True, exist_ok=True)
-        model.save(out_dir / POLICY_FILE)
-        vec.save(str(out_dir / NORMALIZATION_FILE))
+        final_rate = float(np.mean([r["success"] for r in rows[-cfg.best_window :]])) if rows else 0.0
+        kept = "final"
+        if cfg.keep_best and best["success"] > final_rate and (best_dir / POLICY_FILE).exists():
+            import shutil
+
+            shutil.move(best_dir / POLICY_FILE, out_dir / POLICY_FILE)
+            shutil.move(best_dir / NORMALIZATION_FILE, out_dir / NORMALIZATION_FILE)
+            kept = "best"
+        else:
+            model.save(out_dir / POLICY_FILE)
+            vec.save(str(out_dir / NORMALIZATION_FILE))
+        if best_dir.exists():
+            import shutil
+
+            shutil.rmtree(best_dir)
     finally:
         vec.close()
         torch.set_num_threads(threads)
     curve = pd.DataFrame(rows, columns=["timesteps", "return", "length", "success"])
     curve.to_csv(out_dir / "learning_curve.csv", index=False)
-    learning_curve_plot(curve, out_dir / "learning_curve.png", f"PPO ({cfg.mode}), seed {seed}")
+    marker = best["timesteps"] if kept == "best" else None
+    learning_curve_plot(curve, out_dir / "learning_curve.png", f"PPO ({cfg.mode}), seed {seed}", marker)
     tail = curve.tail(max(1, len(curve) // 10))
     return {
+        "kept": kept,
+        "kept_at_timesteps": best["timesteps"] if kept == "best" else int(model.num_timesteps),
+        "kept_train_success": round(best["success"] if kept == "best" else final_rate, 4),
         "wall_s": round(wall, 2),
         "timesteps": int(model.num_timesteps),
         "env_steps_per_s": round(model.num_timesteps / wall, 1),
@@ -106,7 +140,16 @@ def train_policy(
     }
 
 
-def learning_curve_plot(curve, path: Path, title: str) -> None:
+def _schedule(cfg: PolicyConfig):
+    """The learning rate: constant, or linear from ``learning_rate`` to ``learning_rate_final``
+    (SB3 calls it with the remaining progress, 1 → 0)."""
+    if cfg.learning_rate_final is None:
+        return cfg.learning_rate
+    lr0, lr1 = cfg.learning_rate, cfg.learning_rate_final
+    return lambda remaining: lr1 + (lr0 - lr1) * remaining
+
+
+def learning_curve_plot(curve, path: Path, title: str, kept_at: int | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -123,6 +166,9 @@ def learning_curve_plot(curve, path: Path, title: str) -> None:
             a.set_xlabel("environment steps")
             a.set_ylabel(label)
             a.grid(alpha=0.3)
+            if kept_at is not None:
+                a.axvline(kept_at, color="tab:red", ls="--", lw=1, label="checkpoint kept")
+                a.legend(loc="lower right", fontsize=8)
     ax[1].set_ylim(-0.05, 1.05)
     fig.suptitle(title)
     fig.savefig(path, dpi=90)

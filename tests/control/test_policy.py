@@ -18,6 +18,7 @@ def test_residual_policy_improves_on_anchor_replay(tmp_path):
     residual = run_trials(task, cfg.control, "residual", tmp_path, 4, seed=7, n_envs=1)
     assert np.allclose(replay[["dx", "dy", "yaw_deg"]], residual[["dx", "dy", "yaw_deg"]])  # the same trials
     r, p = summarize(replay, cfg.control.success), summarize(residual, cfg.control.success)
-    # the object follows its reference far better with the learned residual
-    assert p["mean_translation_m_mean"] < 0.7 * r["mean_translation_m_mean"], (p, r)
+    # the learned residual turns failed trials into successes: the object follows its reference
+    assert p["success_rate"] >= r["success_rate"] + 0.5, (p, r)
+    assert p["mean_translation_m_mean"] < 0.9 * r["mean_translation_m_mean"], (p, r)
     assert p["max_translation_m_mean"] < r["max_translation_m_mean"] - 0.004, (p, r)
