@@ -221,9 +221,11 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
     t = Table(title=f"grasping environment ({c['substeps']} physics steps per control step)")
     for col in ("what", "control steps / s", "ratio"):
         t.add_column(col, justify="right")
-    t.add_row("bare mj_step (same model, same substeps)", f"{c['bare_steps_per_s']:.0f}", "1.00x")
-    t.add_row("GraspEnv.step (obs, contacts, reward, criteria)", f"{c['env_steps_per_s']:.0f}",
-              f"{1 / c['overhead_ratio']:.2f}x")  # fmt: skip
+    for world, label in (("hover", "hand over a box, no contact"), ("grasp", "closed anchor lifting a can")):
+        x = c[world]
+        t.add_row(f"bare mj_step, {label}", f"{x['bare_steps_per_s']:.0f}", "1.00x")
+        t.add_row(f"GraspEnv.step (obs, contacts, reward, criteria), {label}", f"{x['env_steps_per_s']:.0f}",
+                  f"{1 / x['overhead_ratio']:.2f}x")  # fmt: skip
     t.add_row("PPO training, 1 worker", f"{c['ppo_1_workers_steps_per_s']:.0f}", "")
     t.add_row(
         "PPO training, 2 worker processes", f"{c['ppo_2_workers_steps_per_s']:.0f}", f"{c['ppo_2_vs_1']:.2f}x vs 1"
