@@ -224,11 +224,14 @@ def test_policy_and_evaluation_stages(prefect_harness, home):
     )
     assert {"policy.zip", "vecnormalize.pkl", "learning_curve.png", "learning_curve.csv"} <= set(pol.files)
     assert pol.metrics["demo_source"] == "ground_truth" and pol.metrics["timesteps"] >= 1024
+    assert pol.metrics["kept"] in {"best", "final"} and pol.metrics["kept_at_timesteps"] <= pol.metrics["timesteps"]
     assert store.get(ids["policy_absolute"]).manifest.backend == "sb3-ppo-absolute"
     ev = store.get(ids["evaluate"])
     m = ev.manifest
     assert m.type == "EvalReport" and m.parents["residual_policy"] == ids["policy"]
     assert m.metrics["demo_source"] == "ground_truth"
+    closure = m.metrics["anchor_closure"]  # the demonstration lifts the mug: the anchor was closed on it
+    assert closure["grasp_step"] > 0 and set(closure["contact"]) == {"thumb_pitch", "index", "middle", "ring", "pinky"}
     for v in ("residual", "replay", "absolute"):
         assert m.metrics[f"{v}.trials"] == 4 and 0.0 <= m.metrics[f"{v}.success_rate"] <= 1.0
     df = pd.read_parquet(ev.path("trials.parquet"))
@@ -240,6 +243,7 @@ def test_policy_and_evaluation_stages(prefect_harness, home):
     info = read_eval_info(ev.path("rollouts.mcap"))
     assert set(info["summary"]) == {"residual", "replay", "absolute"} and len(info["rollouts"]) == 3
     assert info["criteria"]["translation_m"] == 0.03 and "every control step" in info["criteria"]["rule"]
+    assert info["anchor_closure"] == closure
     with McapReader(ev.path("rollouts.mcap")) as r:
         assert r.topics()["/rollout/contact_forces"] == "gen2real.ContactForces"
         assert sum(1 for _ in r.messages(["/rollout/joint_states"])) == sum(x["steps"] for x in info["rollouts"])

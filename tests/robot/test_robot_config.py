@@ -55,6 +55,13 @@ def test_bad_configs_are_clear_errors(tmp_path):
     p.write_text(yaml.safe_dump(bad))
     with pytest.raises(ConfigError, match="not found"):
         RobotConfig.load(p)
+    for field, value, message in (("closing_actuators", ["thumb_roll"], "thumb_roll"),
+                                  ("opposition_actuator", "thumb_twist", "thumb_twist"),
+                                  ("keypoints", {"index_nail": "index_pip"}, "index_nail"),
+                                  ("keypoints", {"index_proximal": "index_knuckle"}, "index_knuckle")):  # fmt: skip
+        p.write_text(yaml.safe_dump(dict(good, **{field: value})))
+        with pytest.raises(ConfigError, match=message):
+            RobotConfig.load(p)
 
 
 def test_a_hand_from_a_urdf_goes_through_the_same_code(tmp_path):
