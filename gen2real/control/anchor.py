@@ -42,8 +42,10 @@ from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from gen2real.config.schema import AnchorConfig
+from gen2real.control.env import wrist_coordinates
 
 
 @dataclass(frozen=True)
@@ -74,15 +76,13 @@ class _Geometry:
         self.env, self.m, self.d = env, env.model, mujoco.MjData(env.model)
         m, gm = self.m, env.gm
         robot_bodies = {b for b in range(m.nbody) if m.body(b).name.startswith("robot_")}
-        self.hand = [
-            g for g in range(m.ngeom) if m.geom_bodyid[g] in robot_bodies and m.geom_contype[g] | m.geom_conaffinity[g]
-        ]
         collides = m.geom_contype | m.geom_conaffinity
+        self.hand = [g for g in range(m.ngeom) if m.geom_bodyid[g] in robot_bodies and collides[g]]
         # the object's collision parts only: its visual mesh is a geom too, and a distance to a
         # mesh geom is to its convex hull (an L-shaped drill's hull holds its grip's gap)
         self.obj = [g for g in sorted(gm.object_geoms) if collides[g]]
         self.table = [g for g in range(m.ngeom) if m.geom_bodyid[g] not in robot_bodies and g not in gm.object_geoms
-                      and m.geom_contype[g] | m.geom_conaffinity[g]]  # fmt: skip
+                      and collides[g]]  # fmt: skip
         robot = env.task.robot
         jbody = {j: int(m.joint("robot_" + j).bodyid[0]) for j in robot.joints}
 
@@ -103,30 +103,18 @@ class _Geometry:
                        for a, j in robot.actuators.items()}  # fmt: skip
 
     def pose(self, T_wrist, joints, T_obj) -> None:
-        env, d = self.env, self.d
-        gm = env.gm
-        from gen2real.control.env import wrist_coordinates
-
+        d, gm = self.d, self.env.gm
         d.qpos[gm.wrist_qpos] = wrist_coordinates(gm.base_R, T_wrist[None])[0]
         d.qpos[gm.hand_qpos] = joints
         q = gm.object_qpos
         d.qpos[q : q + 3] = T_obj[:3, 3]
-        from scipy.spatial.transform import Rotation
-
         d.qpos[q + 3 : q + 7] = Rotation.from_matrix(T_obj[:3, :3]).as_quat(scalar_first=True)
         mujoco.mj_kinematics(self.m, d)
 
-    def distance(self, geoms, others, fromto=None) -> float:
+    def distance(self, geoms, others) -> float:
         """Smallest signed distance (m) between two geom sets (capped at 0.2 m)."""
-        best, ft = 0.2, np.zeros(6)
-        for g in geoms:
-            for o in others:
-                dist = mujoco.mj_geomDistance(self.m, self.d, g, o, 0.2, ft)
-                if dist < best:
-                    best = dist
-                    if fromto is not None:
-                        fromto[:] = ft
-        return best
+        return min((mujoco.mj_geomDistance(self.m, self.d, g, o, 0.2, None) for g in geoms for o in others),
+                   default=0.2)  # fmt: skip
 
 
 def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.ndarray):
@@ -147,10 +135,9 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
     act_names = list(robot.actuators)
     closing = list(robot.closing_actuators or act_names)
     idx = {a: act_names.index(a) for a in act_names}
-    kin_lo, kin_hi = _actuated_bounds(env, robot)
-
-    def full(act6):
-        return _full_joints(robot, act6)
+    kin = robot.build()  # its actuated range keeps every coupled follower within its limits
+    kin_lo, kin_hi = kin.lower.numpy(), kin.upper.numpy()
+    full = robot.full_joints
 
     a_open = ref.actuated[k_g].copy()  # the hand opened: closing actuators at their lower bounds
     for a in closing:
@@ -171,7 +158,6 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
     u = u - (u @ f) * f  # the closing motion across the fingers: the way the palm faces
     u = u / max(np.linalg.norm(u), 1e-9)
     # a retargeted wrist can sit in the table: lift the open hand clear of it first
-    geo.pose(T_w, full(a_open), T_o)
     raise_m = max(0.0, cfg.table_clearance - geo.distance(geo.hand, geo.table))
     T_w[2, 3] += raise_m
     geo.pose(T_w, full(a_open), T_o)
@@ -254,35 +240,8 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
     T_hold = np.linalg.inv(ref.T_world_object[k_g]) @ Tw[k_g]
     Tw[k_g:] = ref.T_world_object[k_g:] @ T_hold
     act[k_g:] = target
-    joints = np.stack([full(a) for a in act])
+    joints = full(act)
     out = replace(ref, T_world_wrist=Tw, actuated=act, joints=joints, tips=None, links=None)
     report = ClosureReport(k_g, float(np.linalg.norm(delta)), float(palm_after),
                            {a: float(target[idx[a]]) for a in act_names}, touched)  # fmt: skip
     return out, report
-
-
-def _full_joints(robot, act6: np.ndarray) -> np.ndarray:
-    """All joints (robot config order) from the actuated ones through the couplings."""
-    q = np.zeros(len(robot.joints))
-    for i, j in enumerate(robot.actuated):
-        q[robot.joints.index(j)] = act6[i]
-    for c in robot.couplings:
-        q[robot.joints.index(c.follower)] = c.multiplier * q[robot.joints.index(c.source)] + c.offset
-    return q
-
-
-def _actuated_bounds(env, robot) -> tuple[np.ndarray, np.ndarray]:
-    """The actuated joints' range that keeps every coupled follower within its limits."""
-    m = env.model
-    lo, hi = [], []
-    for j in robot.actuated:
-        r = m.joint("robot_" + j).range.copy()
-        for c in robot.couplings:
-            if c.source != j or c.multiplier == 0:
-                continue
-            fr = m.joint("robot_" + c.follower).range
-            b = sorted(((fr[0] - c.offset) / c.multiplier, (fr[1] - c.offset) / c.multiplier))
-            r = np.array([max(r[0], b[0]), min(r[1], b[1])])
-        lo.append(r[0])
-        hi.append(r[1])
-    return np.array(lo), np.array(hi)

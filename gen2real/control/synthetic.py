@@ -48,26 +48,12 @@ def box_task(control, seconds: float = 2.0, amplitude: float = 0.03, hz: float =
         wrist[:, 2, 3] = 0.25
         act = 0.4 + 0.3 * np.sin(2 * np.pi * hz * t)[:, None] * np.ones(6)
         act[:, 1] *= 0.5  # thumb pitch range is 0.6
-    joints = np.zeros((len(t), 12))
-    name = robot.joints
-    for i, j in enumerate(robot.actuated):
-        joints[:, name.index(j)] = act[:, i]
-    for c in robot.couplings:
-        joints[:, name.index(c.follower)] = c.multiplier * joints[:, name.index(c.source)] + c.offset
+    joints = robot.full_joints(act)
     # no drift in this synthetic reference: any slide is the push
     ref = Reference.from_demo(
         t, wrist, joints, act, obj_ref, control.control_hz, control.hold_seconds, slide_threshold=0.005
     )
     return GraspTask(robot=robot, obj=obj, scene=load_config("quick").scene, T_world_object0=T0, reference=ref)
-
-
-def _full(robot: RobotConfig, act: np.ndarray) -> np.ndarray:
-    joints = np.zeros((len(act), len(robot.joints)))
-    for i, j in enumerate(robot.actuated):
-        joints[:, robot.joints.index(j)] = act[:, i]
-    for c in robot.couplings:
-        joints[:, robot.joints.index(c.follower)] = c.multiplier * joints[:, robot.joints.index(c.source)] + c.offset
-    return joints
 
 
 def can_task(control, seconds: float = 2.5, radius: float = 0.033, height: float = 0.10, mass: float = 0.3,
@@ -93,5 +79,5 @@ def can_task(control, seconds: float = 2.5, radius: float = 0.033, height: float
     wrist[:, 2, 3] += lift
     act = np.zeros((len(t), 6))
     act[:, 0], act[:, 1] = 1.0, 0.1  # thumb turned across the palm, fingers straight
-    ref = Reference.from_demo(t, wrist, _full(robot, act), act, obj_ref, control.control_hz, control.hold_seconds)
+    ref = Reference.from_demo(t, wrist, robot.full_joints(act), act, obj_ref, control.control_hz, control.hold_seconds)
     return GraspTask(robot=robot, obj=obj, scene=load_config("quick").scene, T_world_object0=T0, reference=ref)

@@ -125,6 +125,17 @@ class RobotConfig(_Strict):
             return Path(gen2real.__file__).resolve().parents[1] / self.model.removeprefix("package://")
         return (Path(self.source).parent / self.model).resolve()
 
+    def full_joints(self, actuated):
+        """All joints (this config's joint order) from actuated values ``(..., A)`` (actuator
+        order) through the couplings; numpy."""
+        a = np.asarray(actuated, dtype=np.float64)
+        q = np.zeros((*a.shape[:-1], len(self.joints)))
+        for i, j in enumerate(self.actuated):
+            q[..., self.joints.index(j)] = a[..., i]
+        for c in self.couplings:
+            q[..., self.joints.index(c.follower)] = c.multiplier * q[..., self.joints.index(c.source)] + c.offset
+        return q
+
     @property
     def actuated(self) -> tuple[str, ...]:
         return tuple(self.actuators.values())
