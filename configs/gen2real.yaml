@@ -146,6 +146,12 @@ control:                    # the MuJoCo grasping environment (stages 7 and 8)
     opposition_candidates: 9  # thumb opposition values tried when the thumb misses the object
     sweep_step_m: 0.002
     sweep_step_rad: 0.02
+    carry_to_reference: true  # after the grasp the wrist carries the object onto the reference
+    carry_seconds: 0.4      # over which that correction of the rest-vs-reference offset blends in
+    search_candidates: 64   # lift test: perturbed grasps replayed, the best-holding one kept (0: off)
+    search_offset_m: 0.04   # wrist offset range along and across the fingers
+    search_roll_deg: 30.0   # roll range about the palm normal
+    search_tolerance_m: 0.005  # height errors within this of the best tie; the least perturbed wins
   reward:                   # r = λo r_O + λw r_w + λq r_q + λc r_C; each tracking term exp(-Σ k·error)
     object_weight: 1.0
     wrist_weight: 0.3

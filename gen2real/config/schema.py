@@ -265,6 +265,12 @@ class AnchorConfig(_Config):
     opposition_candidates: int = Field(9, ge=2)  # thumb opposition values tried when it misses
     sweep_step_m: float = Field(0.002, gt=0.0)
     sweep_step_rad: float = Field(0.02, gt=0.0)
+    carry_to_reference: bool = True  # after the grasp, carry the object onto the reference (not its rest offset)
+    carry_seconds: float = Field(0.4, gt=0.0)  # over which that correction blends in
+    search_candidates: int = Field(64, ge=0)  # perturbed grasps replayed in the lift test (0: off)
+    search_offset_m: float = Field(0.04, ge=0.0)  # wrist offset range along / across the fingers
+    search_roll_deg: float = Field(30.0, ge=0.0)  # roll range about the palm normal
+    search_tolerance_m: float = Field(0.005, ge=0.0)  # height errors this close to the best tie
 
 
 class ControlConfig(_Config):

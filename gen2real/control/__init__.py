@@ -2,7 +2,7 @@
 its evaluation under the paper's success criteria."""
 
 #: bump when the environment, reward or success rules change (Policy and EvalReport recompute)
-CONTROL_STAGE_VERSION = "2"
+CONTROL_STAGE_VERSION = "3"
 
 
 def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg):
@@ -28,5 +28,8 @@ def with_closure(task, cfg):
     if not cfg.anchor.closure:
         return task
     env = GraspEnv(task, cfg, mode="replay")
-    ref, report = close_grasp(env, task.reference, task.robot, cfg.anchor, task.T_world_object0)
+    sim = None
+    if cfg.anchor.search_candidates > 0:  # the lift test replays whole trials
+        sim = GraspEnv(task, cfg.model_copy(update={"terminate_on_failure": False}), mode="replay")
+    ref, report = close_grasp(env, task.reference, task.robot, cfg.anchor, task.T_world_object0, sim=sim)
     return replace(task, reference=ref, closure=None if report is None else report.as_dict())

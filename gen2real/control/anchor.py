@@ -26,12 +26,24 @@ and after the grasp, with kinematic geometry queries on the simulation model
    links comes within ``contact_tolerance`` of the object; its target is that value plus
    ``squeeze`` (the position error that makes the grip force), clipped to the limit. A finger
    that touches the table first stops there; one that never touches closes fully (it wraps).
-4. **Trajectory**: over ``close_seconds`` before ``k_g`` the wrist offset ramps in while
-   the hand opens (first half), then the fingers close (second half), both by smoothstep; from ``k_g`` on the
-   fingers hold their targets and the wrist follows the object reference's **motion** from
-   ``k_g`` rigidly (``T_ref(k) T_ref(k_g)⁻¹`` applied to the grasp's wrist pose), so the
-   anchor carries what the reference lifts. Frames before the window are the retargeted
-   trajectory unchanged.
+4. **Trajectory**: over ``close_seconds`` before ``k_g`` the wrist moves from the retargeted
+   pose to the grasp's (in the retargeted wrist's frame) while the hand opens (first half),
+   then the fingers close (second half), both by smoothstep; from ``k_g`` on the fingers hold
+   their targets and the wrist follows the object reference's **motion** from ``k_g``
+   rigidly (``T_ref(k) T_ref(k_g)⁻¹`` applied to the grasp's wrist pose), so the anchor
+   carries what the reference lifts. With ``carry_to_reference`` the offset between where the
+   object rests and where the reference has it at ``k_g`` (a generated video's drift) is
+   carried out over ``carry_seconds``: the wrist ends at ``T_ref(k) T_rest⁻¹ T_grasp``, which
+   puts a rigidly held object on its reference. Frames before the window are unchanged.
+5. **Lift test** (``search_candidates`` > 0): a kinematic closure is no proof of a grasp (a
+   pinch may slip, a box may pivot out). The nominal grasp and ``search_candidates`` perturbed
+   ones (the wrist offset along and across the fingers within ``search_offset_m`` and rolled
+   about the palm normal within ``search_roll_deg``, a scrambled Sobol sequence) each go
+   through steps 2-4 and are replayed in the simulation at the object's nominal pose. The
+   one whose object height follows the reference's best from the grasp frame on is kept (the
+   least perturbed within ``search_tolerance_m`` of the best, so a grasp that holds stays as
+   it is). Only the height is scored: lateral and rotational tracking remain the residual
+   policy's job. A replay is ~0.1 s, so the search costs seconds.
 
 ``control.anchor.closure=false`` gives the paper's anchor, the retargeted trajectory itself.
 """
@@ -53,15 +65,19 @@ class ClosureReport:
     """What closure did, for the manifest."""
 
     grasp_step: int
-    approach_m: float
+    approach_m: float  # how far the grasp's wrist is from the retargeted one (search, raise, approach)
     palm_distance_m: float  # palm to object at the grasp, after the approach
     targets: dict[str, float]  # closing actuator -> target (rad)
     contact: dict[str, bool]  # closing actuator -> its links reached the object
+    search: dict | None = None  # the lift test's candidates and choice, when it ran
 
     def as_dict(self) -> dict:
-        return {"grasp_step": self.grasp_step, "approach_mm": round(self.approach_m * 1e3, 2),
-                "palm_distance_mm": round(self.palm_distance_m * 1e3, 2),
-                "targets_rad": {k: round(v, 4) for k, v in self.targets.items()}, "contact": self.contact}  # fmt: skip
+        out = {"grasp_step": self.grasp_step, "approach_mm": round(self.approach_m * 1e3, 2),
+               "palm_distance_mm": round(self.palm_distance_m * 1e3, 2),
+               "targets_rad": {k: round(v, 4) for k, v in self.targets.items()}, "contact": self.contact}  # fmt: skip
+        if self.search is not None:
+            out["search"] = self.search
+        return out
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -117,10 +133,182 @@ class _Geometry:
                    default=0.2)  # fmt: skip
 
 
-def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.ndarray):
+@dataclass(frozen=True)
+class _Grasp:
+    """One planned grasp: the wrist pose at the grasp frame and the hand's closed targets."""
+
+    T_wrist: np.ndarray  # (4, 4) after raise and approach
+    target: np.ndarray  # actuated targets
+    touched: dict[str, bool]
+    palm_distance: float
+
+
+class _Closer:
+    """Plans the approach and closure (steps 2 and 3 of the module docstring) for a grasp
+    wrist pose, against the object at rest."""
+
+    def __init__(self, env, geo: _Geometry, a_ref: np.ndarray, robot, cfg: AnchorConfig, T_o: np.ndarray):
+        self.env, self.geo, self.cfg, self.T_o, self.robot = env, geo, cfg, T_o, robot
+        act_names = list(robot.actuators)
+        self.closing = list(robot.closing_actuators or act_names)
+        self.idx = {a: act_names.index(a) for a in act_names}
+        kin = robot.build()  # its actuated range keeps every coupled follower within its limits
+        self.lo, self.hi = kin.lower.numpy(), kin.upper.numpy()
+        self.full = robot.full_joints
+        self.a_open = a_ref.copy()  # the hand opened: closing actuators at their lower bounds
+        for a in self.closing:
+            self.a_open[self.idx[a]] = self.lo[self.idx[a]]
+        self.a_shut = self.a_open.copy()
+        for a in self.closing:
+            self.a_shut[self.idx[a]] = self.hi[self.idx[a]]
+
+    def axes(self, T_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(u, f)``: the palm normal (where the fingertips go when the hand closes, less its
+        component along the open fingers) and the open fingers' direction, in the world."""
+        geo, sites = self.geo, self.env.gm.tip_sites
+        geo.pose(T_w, self.full(self.a_shut), self.T_o)
+        tips_shut = geo.d.site_xpos[sites].copy()
+        geo.pose(T_w, self.full(self.a_open), self.T_o)
+        tips_open = geo.d.site_xpos[sites].copy()
+        f = (tips_open - T_w[:3, 3]).mean(0)
+        f = f / max(np.linalg.norm(f), 1e-9)
+        u = (tips_shut - tips_open).mean(0)
+        u = u - (u @ f) * f
+        return u / max(np.linalg.norm(u), 1e-9), f
+
+    def plan(self, T_w0: np.ndarray) -> _Grasp:
+        geo, cfg, full, T_o = self.geo, self.cfg, self.full, self.T_o
+        a_open = self.a_open
+        T_w = T_w0.copy()
+        u, _ = self.axes(T_w)
+        # a retargeted wrist can sit in the table: lift the open hand clear of it first
+        geo.pose(T_w, full(a_open), T_o)
+        T_w[2, 3] += max(0.0, cfg.table_clearance - geo.distance(geo.hand, geo.table))
+        geo.pose(T_w, full(a_open), T_o)
+        palm_d = geo.distance(geo.palm, geo.obj)
+
+        def clear(s):
+            T = T_w.copy()
+            T[:3, 3] += s * u
+            geo.pose(T, full(a_open), T_o)
+            return geo.distance(geo.palm, geo.obj), geo.distance(geo.hand, geo.obj), geo.distance(geo.hand, geo.table)
+
+        s_best, step = 0.0, cfg.sweep_step_m
+        if palm_d > cfg.palm_margin:  # forward while nothing touches and the palm is short of its margin
+            last = palm_d
+            for s in np.arange(step, cfg.approach_max + 1e-9, step):
+                dp, dh, dt = clear(s)
+                if dp < cfg.palm_margin or dh < 0.0 or dt < 0.0 or dp > last:  # touching, or not facing it
+                    break
+                s_best, last = float(s), dp
+        else:  # the palm is in or at the object: back off until it clears its margin
+            for s in np.arange(-step, -cfg.approach_max - 1e-9, -step):
+                s_best = float(s)
+                if clear(s)[0] >= cfg.palm_margin:
+                    break
+        T_w[:3, 3] += s_best * u
+        geo.pose(T_w, full(a_open), T_o)
+        palm_after = geo.distance(geo.palm, geo.obj)
+        target, touched = self._close(T_w, a_open, self.closing)
+        opp = self.robot.opposition_actuator
+        if opp is not None:  # a thumb that misses at the retargeted opposition: search the opposition
+            thumb = [a for a in self.closing if set(geo.finger[a]) <= set(geo.finger[opp])]
+            if thumb and not all(touched[a] for a in thumb):
+                i = self.idx[opp]
+                cands = np.linspace(self.lo[i], self.hi[i], cfg.opposition_candidates)
+                for v in cands[np.argsort(np.abs(cands - a_open[i]))]:
+                    base = target.copy()
+                    base[i] = v
+                    for a in thumb:
+                        base[self.idx[a]] = a_open[self.idx[a]]
+                    geo.pose(T_w, full(base), T_o)
+                    if geo.distance(geo.finger[opp], geo.obj) < 0.0 or geo.distance(geo.finger[opp], geo.table) < 0.0:
+                        continue
+                    t2, h2 = self._close(T_w, base, thumb)
+                    if all(h2.values()):
+                        target, touched = t2, {**touched, **h2}
+                        break
+        return _Grasp(T_w, target, touched, float(palm_after))
+
+    def _close(self, T_w, base, names):
+        """Each of ``names`` swept from ``base`` until its links touch the object, plus the squeeze."""
+        geo, cfg = self.geo, self.cfg
+        out, hits = base.copy(), {}
+        for a in names:
+            i = self.idx[a]
+            v, hit = base[i], False
+            trial = base.copy()
+            while v < self.hi[i]:
+                v = min(v + cfg.sweep_step_rad, self.hi[i])
+                trial[i] = v
+                geo.pose(T_w, self.full(trial), self.T_o)
+                if geo.distance(geo.finger[a], geo.table) < 0.0:
+                    v -= cfg.sweep_step_rad
+                    break
+                if geo.distance(geo.finger[a], geo.obj) < cfg.contact_tolerance:
+                    hit = True
+                    break
+            out[i] = min(v + cfg.squeeze, self.hi[i]) if hit else max(v, base[i])
+            hits[a] = hit
+        return out, hits
+
+
+def _blend(T: np.ndarray, s: float) -> np.ndarray:
+    """The rigid transform ``s`` of the way from the identity to ``T`` (slerp, linear)."""
+    out = np.eye(4)
+    out[:3, :3] = Rotation.from_rotvec(s * Rotation.from_matrix(T[:3, :3]).as_rotvec()).as_matrix()
+    out[:3, 3] = s * T[:3, 3]
+    return out
+
+
+def _trajectory(ref, grasp: _Grasp, a_open, k_s: int, k_g: int, T_o: np.ndarray, cfg: AnchorConfig, full):
+    """Step 4: the anchor around and after the grasp frame (the module docstring)."""
+    act = ref.actuated.copy()
+    Tw = ref.T_world_wrist.copy()
+    k_m = k_s + (k_g - k_s) // 2
+    L = np.linalg.inv(ref.T_world_wrist[k_g]) @ grasp.T_wrist  # the grasp, in the retargeted wrist's frame
+    for k in range(k_s, k_g + 1):
+        s1 = float(_smoothstep(np.array((k - k_s) / max(k_m - k_s, 1))))
+        s2 = float(_smoothstep(np.array((k - k_m) / max(k_g - k_m, 1)))) if k >= k_m else 0.0
+        Tw[k] = ref.T_world_wrist[k] @ _blend(L, s1)
+        base = (1.0 - s1) * ref.actuated[k] + s1 * a_open  # open while approaching
+        act[k] = (1.0 - s2) * base + s2 * grasp.target
+    R_g = ref.T_world_object[k_g]
+    hold = np.linalg.inv(R_g) @ Tw[k_g]  # the wrist in the reference's object frame at the grasp
+    C = np.linalg.inv(T_o) @ R_g  # carries the object from where it rests onto the reference
+    n_c = max(1, round(cfg.carry_seconds / ref.dt))
+    for k in range(k_g, ref.steps):
+        w = float(_smoothstep(np.array((k - k_g) / n_c))) if cfg.carry_to_reference else 0.0
+        Tw[k] = ref.T_world_object[k] @ _blend(C, w) @ hold
+    act[k_g:] = grasp.target
+    return replace(ref, T_world_wrist=Tw, actuated=act, joints=full(act), tips=None, links=None)
+
+
+def _lift_error(sim, ref) -> np.ndarray:
+    """Replay ``ref`` in ``sim`` (the trial at the nominal pose) and return the object's height
+    error to the reference at every step (m)."""
+    sim.reference = sim._with_kinematics(ref)
+    sim.reset(options={"motion": (0.0, 0.0, 0.0)})
+    zero = np.zeros(sim.action_space.shape)
+    q = sim.gm.object_qpos + 2
+    err = []
+    for k in range(1, ref.steps):
+        _, _, term, trunc, info = sim.step(zero)
+        if info.get("diverged"):
+            err.append(np.inf)
+            break
+        err.append(abs(float(sim.data.qpos[q]) - float(sim._ep.T_world_object[k, 2, 3])))
+        if term or trunc:
+            break
+    return np.asarray(err)
+
+
+def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.ndarray, sim=None):
     """The anchor with grasp closure (see the module docstring); ``env`` supplies the model,
     ``T_world_object0`` is where the object rests (where it is until the hand lifts it; the
-    reference of a generated video drifts from it by a centimetre or more).
+    reference of a generated video drifts from it by a centimetre or more). ``sim``, a replay
+    :class:`~gen2real.control.env.GraspEnv` of the same task that does not stop on failure,
+    runs the lift test of the grasp search (``cfg.search_candidates`` > 0 needs it).
     Returns the new reference and a :class:`ClosureReport` (``None`` if the object reference
     never lifts, when the anchor is returned unchanged)."""
     ref = reference
@@ -129,119 +317,65 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
         return ref, None
     k_lift = int(np.argmax(z > cfg.lift_threshold))
     k_g = max(0, k_lift - round(cfg.grasp_lead_seconds / ref.dt))
-    n_win = max(2, round(cfg.close_seconds / ref.dt))
-    k_s = max(0, k_g - n_win)
-    geo = _Geometry(env)
-    act_names = list(robot.actuators)
-    closing = list(robot.closing_actuators or act_names)
-    idx = {a: act_names.index(a) for a in act_names}
-    kin = robot.build()  # its actuated range keeps every coupled follower within its limits
-    kin_lo, kin_hi = kin.lower.numpy(), kin.upper.numpy()
-    full = robot.full_joints
-
-    a_open = ref.actuated[k_g].copy()  # the hand opened: closing actuators at their lower bounds
-    for a in closing:
-        a_open[idx[a]] = kin_lo[idx[a]]
-    a_shut = a_open.copy()
-    for a in closing:
-        a_shut[idx[a]] = kin_hi[idx[a]]
-    T_w = ref.T_world_wrist[k_g].copy()
+    k_s = max(0, k_g - max(2, round(cfg.close_seconds / ref.dt)))
     T_o = np.asarray(T_world_object0, dtype=np.float64)
-    # 2. approach (or back off) along the palm normal: where the fingertips go when the hand closes
-    geo.pose(T_w, full(a_shut), T_o)
-    tips_shut = geo.d.site_xpos[env.gm.tip_sites].copy()
-    geo.pose(T_w, full(a_open), T_o)
-    tips_open = geo.d.site_xpos[env.gm.tip_sites].copy()
-    f = (tips_open - T_w[:3, 3]).mean(0)  # along the open fingers
-    f = f / max(np.linalg.norm(f), 1e-9)
-    u = (tips_shut - tips_open).mean(0)
-    u = u - (u @ f) * f  # the closing motion across the fingers: the way the palm faces
-    u = u / max(np.linalg.norm(u), 1e-9)
-    # a retargeted wrist can sit in the table: lift the open hand clear of it first
-    raise_m = max(0.0, cfg.table_clearance - geo.distance(geo.hand, geo.table))
-    T_w[2, 3] += raise_m
-    geo.pose(T_w, full(a_open), T_o)
-    palm_d = geo.distance(geo.palm, geo.obj)
+    closer = _Closer(env, _Geometry(env), ref.actuated[k_g], robot, cfg, T_o)
+    T_w0 = ref.T_world_wrist[k_g]
 
-    def clear(s):
-        T = T_w.copy()
-        T[:3, 3] += s * u
-        geo.pose(T, full(a_open), T_o)
-        return geo.distance(geo.palm, geo.obj), geo.distance(geo.hand, geo.obj), geo.distance(geo.hand, geo.table)
+    def build(perturbation):
+        grasp = closer.plan(_perturbed(closer, T_w0, perturbation, cfg))
+        return grasp, _trajectory(ref, grasp, closer.a_open, k_s, k_g, T_o, cfg, closer.full)
 
-    s_best, step = 0.0, cfg.sweep_step_m
-    if palm_d > cfg.palm_margin:  # forward while nothing touches and the palm is short of its margin
-        last = palm_d
-        for s in np.arange(step, cfg.approach_max + 1e-9, step):
-            dp, dh, dt = clear(s)
-            if dp < cfg.palm_margin or dh < 0.0 or dt < 0.0 or dp > last:  # touching, or not facing it
-                break
-            s_best, last = float(s), dp
-    else:  # the palm is in or at the object: back off until it clears its margin
-        for s in np.arange(-step, -cfg.approach_max - 1e-9, -step):
-            s_best = float(s)
-            if clear(s)[0] >= cfg.palm_margin:
-                break
-    T_w[:3, 3] += s_best * u
-    delta = s_best * u + np.array([0.0, 0.0, raise_m])
-    geo.pose(T_w, full(a_open), T_o)
-    palm_after = geo.distance(geo.palm, geo.obj)
-
-    # 3. close each closing actuator from open until its links touch the object
-    def close(base, names):
-        out, hits = base.copy(), {}
-        for a in names:
-            i = idx[a]
-            v, hit = base[i], False
-            trial = base.copy()
-            while v < kin_hi[i]:
-                v = min(v + cfg.sweep_step_rad, kin_hi[i])
-                trial[i] = v
-                geo.pose(T_w, full(trial), T_o)
-                if geo.distance(geo.finger[a], geo.table) < 0.0:
-                    v -= cfg.sweep_step_rad
-                    break
-                if geo.distance(geo.finger[a], geo.obj) < cfg.contact_tolerance:
-                    hit = True
-                    break
-            out[i] = min(v + cfg.squeeze, kin_hi[i]) if hit else max(v, base[i])
-            hits[a] = hit
-        return out, hits
-
-    target, touched = close(a_open, closing)
-    opp = robot.opposition_actuator
-    if opp is not None:  # a thumb that misses at the retargeted opposition: search the opposition
-        thumb = [a for a in closing if set(geo.finger[a]) <= set(geo.finger[opp])]
-        if thumb and not all(touched[a] for a in thumb):
-            i = idx[opp]
-            cands = np.linspace(kin_lo[i], kin_hi[i], cfg.opposition_candidates)
-            for v in cands[np.argsort(np.abs(cands - a_open[i]))]:
-                base = target.copy()
-                base[i] = v
-                for a in thumb:
-                    base[idx[a]] = a_open[idx[a]]
-                geo.pose(T_w, full(base), T_o)
-                if geo.distance(geo.finger[opp], geo.obj) < 0.0 or geo.distance(geo.finger[opp], geo.table) < 0.0:
-                    continue
-                t2, h2 = close(base, thumb)
-                if all(h2.values()):
-                    target, touched = t2, {**touched, **h2}
-                    break
-    # 4. the trajectory
-    act = ref.actuated.copy()
-    Tw = ref.T_world_wrist.copy()
-    k_m = k_s + (k_g - k_s) // 2
-    for k in range(k_s, k_g + 1):
-        s1 = _smoothstep(np.array((k - k_s) / max(k_m - k_s, 1)))
-        s2 = _smoothstep(np.array((k - k_m) / max(k_g - k_m, 1))) if k >= k_m else 0.0
-        Tw[k, :3, 3] = ref.T_world_wrist[k, :3, 3] + s1 * delta
-        base = (1.0 - s1) * ref.actuated[k] + s1 * a_open  # open while approaching
-        act[k] = (1.0 - s2) * base + s2 * target
-    T_hold = np.linalg.inv(ref.T_world_object[k_g]) @ Tw[k_g]
-    Tw[k_g:] = ref.T_world_object[k_g:] @ T_hold
-    act[k_g:] = target
-    joints = full(act)
-    out = replace(ref, T_world_wrist=Tw, actuated=act, joints=joints, tips=None, links=None)
-    report = ClosureReport(k_g, float(np.linalg.norm(delta)), float(palm_after),
-                           {a: float(target[idx[a]]) for a in act_names}, touched)  # fmt: skip
+    grasp, out = build(np.zeros(3))
+    search = None
+    if cfg.search_candidates > 0:
+        if sim is None:
+            raise ValueError("the grasp search (control.anchor.search_candidates > 0) needs a replay env")
+        out, grasp, search = _search(sim, build, grasp, out, k_g, cfg)
+    names = list(robot.actuators)
+    report = ClosureReport(k_g, float(np.linalg.norm(grasp.T_wrist[:3, 3] - T_w0[:3, 3])), grasp.palm_distance,
+                           {a: float(grasp.target[closer.idx[a]]) for a in names}, grasp.touched,
+                           search)  # fmt: skip
     return out, report
+
+
+def _perturbed(closer: _Closer, T_w0: np.ndarray, p: np.ndarray, cfg: AnchorConfig) -> np.ndarray:
+    """``T_w0`` moved by ``p`` = (along the fingers, across them, roll about the palm normal),
+    each in [-1, 1] of ``search_offset_m`` / ``search_roll_deg``."""
+    if not np.any(p):
+        return T_w0.copy()
+    u, f = closer.axes(T_w0)
+    w = np.cross(u, f)
+    T = T_w0.copy()
+    T[:3, 3] += cfg.search_offset_m * (p[0] * f + p[1] * w)
+    R = Rotation.from_rotvec(np.radians(cfg.search_roll_deg) * p[2] * u).as_matrix()
+    T[:3, :3] = R @ T[:3, :3]
+    return T
+
+
+def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig):
+    """The lift test: the nominal grasp and ``search_candidates`` perturbed ones (a scrambled
+    Sobol sequence, seed 0), each replayed; the anchor whose object height follows the
+    reference's best from the grasp frame on wins, the least perturbed one among those within
+    ``search_tolerance_m`` of the best. Only the height is asked: the lateral and rotational
+    tracking stays the residual policy's job."""
+    from scipy.stats import qmc
+
+    n = cfg.search_candidates
+    pts = 2.0 * qmc.Sobol(3, scramble=True, seed=0).random(1 << int(np.ceil(np.log2(n))))[:n] - 1.0
+    cands = [(np.zeros(3), grasp, out)] + [(p, *build(p)) for p in pts]
+    errs = []
+    for _, _, r in cands:
+        e = _lift_error(sim, r)[max(k_g - 1, 0) :]
+        errs.append(float(e.max()) if e.size else np.inf)
+    errs = np.asarray(errs)
+    size = np.array([np.abs(p).sum() for p, _, _ in cands])
+    ok = np.flatnonzero(errs <= errs.min() + cfg.search_tolerance_m)
+    best = int(ok[np.argmin(size[ok])])
+    p, grasp, out = cands[best]
+    info = {"candidates": len(cands), "nominal_height_error_mm": round(float(errs[0]) * 1e3, 2),
+            "chosen_height_error_mm": round(float(errs[best]) * 1e3, 2), "chosen": best,
+            "offset_along_fingers_mm": round(float(p[0]) * cfg.search_offset_m * 1e3, 2),
+            "offset_across_fingers_mm": round(float(p[1]) * cfg.search_offset_m * 1e3, 2),
+            "roll_deg": round(float(p[2]) * cfg.search_roll_deg, 2)}  # fmt: skip
+    return out, grasp, info

@@ -57,11 +57,12 @@ def box_task(control, seconds: float = 2.0, amplitude: float = 0.03, hz: float =
 
 
 def can_task(control, seconds: float = 2.5, radius: float = 0.033, height: float = 0.10, mass: float = 0.3,
-             gap: float = 0.02) -> GraspTask:  # fmt: skip
+             gap: float = 0.02, raise_wrist: float = 0.0) -> GraspTask:  # fmt: skip
     """A can (cylinder) on the table, the open hand beside it, palm toward it ``gap`` away and
     fingers across it; from 1.3 s the object reference and the anchor wrist rise 10 cm in 1 s
     while the anchor's fingers stay open: an anchor that goes through the motion without
-    grasping, as a retargeted one can (replayed, the can stays on the table)."""
+    grasping, as a retargeted one can (replayed, the can stays on the table). ``raise_wrist``
+    moves the hand up along the can (across the fingers), toward its top rim."""
     robot = RobotConfig.load("inspire_right")
     t = np.arange(0.0, seconds + 1e-9, 1.0 / 15.0)
     cyl = trimesh.creation.cylinder(radius=radius, height=height, sections=32)
@@ -74,7 +75,7 @@ def can_task(control, seconds: float = 2.5, radius: float = 0.033, height: float
     # wrist frame: palm normal +x, fingers +z; palm centre (0, 0.003, 0.072), finger bases z = 0.137
     W = np.eye(4)
     W[:3, :3] = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # palm +x, fingers +y
-    W[:3, 3] = (-(radius + 0.013 + gap), -0.147, height / 2 + 0.003)
+    W[:3, 3] = (-(radius + 0.013 + gap), -0.147, height / 2 + 0.003 + raise_wrist)
     wrist = np.repeat(W[None], len(t), axis=0)
     wrist[:, 2, 3] += lift
     act = np.zeros((len(t), 6))

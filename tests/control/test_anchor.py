@@ -1,5 +1,7 @@
 """Grasp closure of the anchor (gen2real.control.anchor) on a synthetic can."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -45,8 +47,9 @@ def test_closure_shape_of_the_anchor(can, control_cfg):
     fingers = slice(2, 6)
     assert np.all(new.actuated[k_g, fingers] > ref.actuated[k_g, fingers] + 0.3)
     assert np.all(new.actuated[k_g:] == new.actuated[k_g]) and np.all(new.actuated <= 1.47 + 1e-9)
-    # the wrist rides rigidly with the object reference after the grasp
-    rel = np.linalg.inv(new.T_world_object[k_g:]) @ new.T_world_wrist[k_g:]
+    # the wrist rides rigidly with the object reference once the carry correction is in
+    n_c = round(cfg.carry_seconds / ref.dt)
+    rel = np.linalg.inv(new.T_world_object[k_g + n_c :]) @ new.T_world_wrist[k_g + n_c :]
     assert np.allclose(rel, rel[0], atol=1e-9)
     # couplings hold in the closed anchor's joints
     robot = can.robot
@@ -63,3 +66,48 @@ def test_closure_off_or_no_lift_leaves_the_anchor(can, control_cfg):
     push = box_task(control_cfg, kind="push")  # the reference slides, never lifts
     same = with_closure(push, control_cfg)
     assert same.closure is None and np.array_equal(same.reference.actuated, push.reference.actuated)
+
+
+def _with_search(cfg, n):
+    return cfg.model_copy(update={"anchor": cfg.anchor.model_copy(update={"search_candidates": n})})
+
+
+def test_carry_brings_the_grasped_object_onto_a_drifted_reference(control_cfg):
+    """A reference offset 1.5 cm sideways from where the can rests (a generated video's drift):
+    the carry correction takes most of that offset out of the lifted can's error."""
+    can = can_task(control_cfg)
+    ref = can.reference
+    drift = ref.T_world_object.copy()
+    drift[:, 1, 3] += 0.015
+    task = replace(can, reference=replace(ref, T_world_object=drift))
+    off = control_cfg.anchor.model_copy(update={"carry_to_reference": False, "search_candidates": 0})
+    carried, T_c = _replay(with_closure(task, _with_search(control_cfg, 0)), control_cfg)
+    kept, T_k = _replay(with_closure(task, control_cfg.model_copy(update={"anchor": off})), control_cfg)
+    err_c = np.linalg.norm(T_c[:3, 3] - drift[-1, :3, 3])
+    err_k = np.linalg.norm(T_k[:3, 3] - drift[-1, :3, 3])
+    assert T_c[2, 3] > 0.12 and T_k[2, 3] > 0.12  # both lift it
+    assert err_k - err_c > 0.008, (err_c, err_k)  # of the 15 mm drift, over 8 mm corrected
+    assert carried["max_translation_m"] < kept["max_translation_m"]
+
+
+def test_lift_test_search_finds_a_grasp_where_the_nominal_one_drops(control_cfg):
+    """The hand raised to the can's rim: the nominal closure cannot hold it; among 16 perturbed
+    grasps the lift test finds one that lifts it, and reports what it chose."""
+    rim = can_task(control_cfg, raise_wrist=0.085)
+    nominal, T_n = _replay(with_closure(rim, _with_search(control_cfg, 0)), control_cfg)
+    searched_task = with_closure(rim, _with_search(control_cfg, 16))
+    searched, T_s = _replay(searched_task, control_cfg)
+    assert not nominal["success"] and T_n[2, 3] < 0.06
+    assert searched["success"] and T_s[2, 3] > 0.12, searched
+    rep = searched_task.closure["search"]
+    assert rep["candidates"] == 17 and rep["chosen"] > 0
+    assert rep["nominal_height_error_mm"] > 50.0 > 20.0 > rep["chosen_height_error_mm"]
+
+
+def test_lift_test_keeps_a_nominal_grasp_that_already_holds(can, control_cfg):
+    closed = with_closure(can, _with_search(control_cfg, 16))
+    rep = closed.closure["search"]
+    assert rep["chosen"] == 0 and rep["offset_along_fingers_mm"] == 0.0 and rep["roll_deg"] == 0.0
+    plain = with_closure(can, _with_search(control_cfg, 0))
+    assert "search" not in plain.closure
+    assert np.allclose(closed.reference.T_world_wrist, plain.reference.T_world_wrist)
