@@ -151,7 +151,7 @@ control:                    # the MuJoCo grasping environment (stages 7 and 8)
     search_candidates: 64   # lift test: perturbed grasps replayed, the best-holding one kept (0: off)
     search_offset_m: 0.04   # wrist offset range along and across the fingers
     search_roll_deg: 30.0   # roll range about the palm normal
-    search_tolerance_m: 0.005  # height errors within this of the best tie; the least perturbed wins
+    search_hold_m: 0.02     # a grasp holds when the object's height stays this close to the reference's
   reward:                   # r = λo r_O + λw r_w + λq r_q + λc r_C; each tracking term exp(-Σ k·error)
     object_weight: 1.0
     wrist_weight: 0.3

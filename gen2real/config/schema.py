@@ -270,7 +270,7 @@ class AnchorConfig(_Config):
     search_candidates: int = Field(64, ge=0)  # perturbed grasps replayed in the lift test (0: off)
     search_offset_m: float = Field(0.04, ge=0.0)  # wrist offset range along / across the fingers
     search_roll_deg: float = Field(30.0, ge=0.0)  # roll range about the palm normal
-    search_tolerance_m: float = Field(0.005, ge=0.0)  # height errors this close to the best tie
+    search_hold_m: float = Field(0.02, gt=0.0)  # a grasp holds: object height within this of the reference
 
 
 class ControlConfig(_Config):

@@ -39,11 +39,12 @@ and after the grasp, with kinematic geometry queries on the simulation model
    pinch may slip, a box may pivot out). The nominal grasp and ``search_candidates`` perturbed
    ones (the wrist offset along and across the fingers within ``search_offset_m`` and rolled
    about the palm normal within ``search_roll_deg``, a scrambled Sobol sequence) each go
-   through steps 2-4 and are replayed in the simulation at the object's nominal pose. The
-   one whose object height follows the reference's best from the grasp frame on is kept (the
-   least perturbed within ``search_tolerance_m`` of the best, so a grasp that holds stays as
-   it is). Only the height is scored: lateral and rotational tracking remain the residual
-   policy's job. A replay is ~0.1 s, so the search costs seconds.
+   through steps 2-4 and are replayed in the simulation at the object's nominal pose. A grasp
+   holds when the object's height stays within ``search_hold_m`` of the reference's from the
+   grasp frame on; the least perturbed grasp that holds is kept (the nominal one when it
+   holds: the anchor stays as close to the demonstration as physics allows), else the one
+   with the smallest height error. Only the height is asked: lateral and rotational tracking
+   remain the residual policy's job. A replay is ~0.1 s, so the search costs seconds.
 
 ``control.anchor.closure=false`` gives the paper's anchor, the retargeted trajectory itself.
 """
@@ -355,10 +356,11 @@ def _perturbed(closer: _Closer, T_w0: np.ndarray, p: np.ndarray, cfg: AnchorConf
 
 def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig):
     """The lift test: the nominal grasp and ``search_candidates`` perturbed ones (a scrambled
-    Sobol sequence, seed 0), each replayed; the anchor whose object height follows the
-    reference's best from the grasp frame on wins, the least perturbed one among those within
-    ``search_tolerance_m`` of the best. Only the height is asked: the lateral and rotational
-    tracking stays the residual policy's job."""
+    Sobol sequence, seed 0), each replayed; a grasp *holds* when its object's height stays
+    within ``search_hold_m`` of the reference's from the grasp frame on. The least perturbed
+    grasp that holds is kept (the nominal one if it does), the one with the smallest height
+    error if none does. Only the height is asked: the lateral and rotational tracking stays
+    the residual policy's job."""
     from scipy.stats import qmc
 
     n = cfg.search_candidates
@@ -370,7 +372,9 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig):
         errs.append(float(e.max()) if e.size else np.inf)
     errs = np.asarray(errs)
     size = np.array([np.abs(p).sum() for p, _, _ in cands])
-    ok = np.flatnonzero(errs <= errs.min() + cfg.search_tolerance_m)
+    ok = np.flatnonzero(errs < cfg.search_hold_m)
+    if not ok.size:
+        ok = np.flatnonzero(errs == errs.min())
     best = int(ok[np.argmin(size[ok])])
     p, grasp, out = cands[best]
     info = {"candidates": len(cands), "nominal_height_error_mm": round(float(errs[0]) * 1e3, 2),
