@@ -174,8 +174,10 @@ control:                    # the MuJoCo grasping environment (stages 7 and 8)
 
 policy:                     # stage 7: stable-baselines3 PPO
   mode: residual            # set per variant by the flow (residual | absolute = "No Residual")
-  keep_best: true           # keep the checkpoint with the best training success over best_window episodes
-  best_window: 100
+  keep_best: true           # keep the best checkpoint (not the last): best on the validation trials
+  validation_trials: 16     # deterministic randomized trials (own seed) before, during and after training
+  validation_every: 10240   # environment steps between validations
+  best_window: 100          # validation_trials 0: best = training success over this many episodes
   total_timesteps: 100000
   n_envs: 2                 # worker processes (subproc) or in-process envs (dummy)
   vec_env: subproc

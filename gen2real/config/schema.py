@@ -311,8 +311,10 @@ class PolicyConfig(_Config):
     mode: Literal["residual", "absolute"] = "residual"
     """``absolute`` is the paper's "No Residual": the policy outputs the targets, no anchor added.
     The per-object flow trains one policy per variant in ``evaluate.variants`` and sets this."""
-    keep_best: bool = True  # keep the checkpoint with the best training success (gen2real.control.train)
-    best_window: int = Field(100, ge=1)  # episodes the success rate is taken over
+    keep_best: bool = True  # keep the best checkpoint, not the last (gen2real.control.train)
+    validation_trials: int = Field(16, ge=0)  # "best" on these deterministic trials (0: training success)
+    validation_every: int = Field(10_240, ge=1)  # environment steps between validations
+    best_window: int = Field(100, ge=1)  # episodes the training success rate is taken over (validation off)
     total_timesteps: int = Field(100_000, ge=1)
     n_envs: int = Field(2, ge=1, le=64)
     vec_env: Literal["subproc", "dummy"] = "subproc"

@@ -6,10 +6,16 @@ evaluation), seeded end to end (``PPO(seed)``, each worker ``seed + rank``). The
 initial action is ~0 (SB3 initializes the action head with gain 0.01) and its exploration
 noise ``exp(log_std_init)``, so residual training starts at anchor replay.
 
-With ``keep_best`` the saved policy is the checkpoint with the best training success rate
-over the last ``best_window`` episodes (checked at the end of every rollout, the
-normalization statistics saved with it), not necessarily the last one: PPO on these tasks can
-find a grasp and then lose it late in a run (the learning curve marks the checkpoint kept).
+With ``keep_best`` the saved policy is the best checkpoint, not necessarily the last one: PPO
+on these tasks can find a grasp and then lose it late in a run, and a residual can make an
+anchor that already grasps worse before it makes it better. With ``validation_trials`` > 0
+"best" is measured on **validation trials**: the deterministic policy on a fixed set of
+randomized trials (seed ``seed + VALIDATION_SEED``, never an evaluation seed), before
+training (the anchor with a ~0 residual), every ``validation_every`` environment steps and
+at the end; the highest success rate wins, ties to the lower mean worst-step translation
+error. With ``validation_trials: 0`` it is the training success rate over the last
+``best_window`` episodes (checked at every rollout's end). The normalization statistics are
+saved with each checkpoint; the learning curve marks the one kept.
 """
 
 from __future__ import annotations
@@ -25,6 +31,27 @@ from gen2real.control.env import GraspEnv, GraspTask
 
 POLICY_FILE = "policy.zip"
 NORMALIZATION_FILE = "vecnormalize.pkl"
+VALIDATION_SEED = 50_000  # validation trials' seed offset (evaluation uses EvaluateConfig.seed_offset)
+
+
+def validate(model, env: GraspEnv, trials: int, seed: int) -> tuple[float, float]:
+    """``(success rate, mean worst-step translation error m)`` of the deterministic ``model``
+    (its VecNormalize statistics as they are now) on ``trials`` trials of ``env`` (which must
+    not stop on failure), the same trials every call."""
+    norm = model.get_vec_normalize_env()
+    success, worst = [], []
+    for i in range(trials):
+        obs, _ = env.reset(seed=seed if i == 0 else None)
+        while True:
+            o = norm.normalize_obs(obs[None]) if norm is not None else obs[None]
+            action, _ = model.predict(o.astype(np.float32), deterministic=True)
+            obs, _, term, trunc, info = env.step(action[0])
+            if term or trunc:
+                break
+        trial = info.get("trial", {})
+        success.append(bool(trial.get("success", False)))
+        worst.append(min(float(trial.get("max_translation_m", 1.0)), 1.0))
+    return float(np.mean(success)), float(np.mean(worst))
 
 
 def _make(task: GraspTask, control: ControlConfig, mode: str, seed: int):
@@ -65,19 +92,46 @@ def train_policy(
     from stable_baselines3.common.vec_env import VecNormalize
 
     rows: list[dict] = []
-    best = {"success": -1.0, "timesteps": 0}
+    vals: list[dict] = []
+    best = {"success": -1.0, "error": np.inf, "timesteps": 0}
     best_dir = out_dir / "best"
+    validating = cfg.keep_best and cfg.validation_trials > 0
+    val_env = None
+    if validating:
+        val_env = GraspEnv(task, control.model_copy(update={"terminate_on_failure": False}), mode=cfg.mode, seed=seed)
+    next_val = [cfg.validation_every]
+
+    def save_best(model, rate: float, error: float, timesteps: int) -> None:
+        best.update(success=rate, error=error, timesteps=timesteps)
+        best_dir.mkdir(parents=True, exist_ok=True)
+        model.save(best_dir / POLICY_FILE)
+        model.get_vec_normalize_env().save(str(best_dir / NORMALIZATION_FILE))
+
+    def run_validation(model, timesteps: int) -> bool:
+        """Validate ``model``; keep it as the best if it is. Returns whether it was."""
+        rate, error = validate(model, val_env, cfg.validation_trials, seed + VALIDATION_SEED)
+        vals.append({"timesteps": timesteps, "success": rate, "max_translation_m": error})
+        if (rate, -error) > (best["success"], -best["error"]):
+            save_best(model, rate, error, timesteps)
+            return True
+        return False
 
     class Curve(BaseCallback):
+        def _on_training_start(self) -> None:
+            if validating:  # the untrained policy: the anchor with a ~0 residual
+                run_validation(self.model, 0)
+
         def _on_rollout_end(self) -> None:
+            if validating:
+                if self.num_timesteps >= next_val[0]:
+                    next_val[0] += cfg.validation_every
+                    run_validation(self.model, int(self.num_timesteps))
+                return
             if not cfg.keep_best or len(rows) < cfg.best_window:
                 return
             rate = float(np.mean([r["success"] for r in rows[-cfg.best_window :]]))
             if rate > best["success"]:
-                best.update(success=rate, timesteps=int(self.num_timesteps))
-                best_dir.mkdir(parents=True, exist_ok=True)
-                self.model.save(best_dir / POLICY_FILE)
-                self.model.get_vec_normalize_env().save(str(best_dir / NORMALIZATION_FILE))
+                save_best(self.model, rate, np.inf, int(self.num_timesteps))
 
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
@@ -105,8 +159,10 @@ def train_policy(
         wall = time.perf_counter() - t0
         out_dir.mkdir(parents=True, exist_ok=True)
         final_rate = float(np.mean([r["success"] for r in rows[-cfg.best_window :]])) if rows else 0.0
+        # the final model is validated too; without validation it is best unless a checkpoint did better
+        final_is_best = run_validation(model, int(model.num_timesteps)) if validating else best["success"] <= final_rate
         kept = "final"
-        if cfg.keep_best and best["success"] > final_rate and (best_dir / POLICY_FILE).exists():
+        if cfg.keep_best and not final_is_best and (best_dir / POLICY_FILE).exists():
             import shutil
 
             shutil.move(best_dir / POLICY_FILE, out_dir / POLICY_FILE)
@@ -124,13 +180,24 @@ def train_policy(
         torch.set_num_threads(threads)
     curve = pd.DataFrame(rows, columns=["timesteps", "return", "length", "success"])
     curve.to_csv(out_dir / "learning_curve.csv", index=False)
-    marker = best["timesteps"] if kept == "best" else None
-    learning_curve_plot(curve, out_dir / "learning_curve.png", f"PPO ({cfg.mode}), seed {seed}", marker)
+    validation = pd.DataFrame(vals, columns=["timesteps", "success", "max_translation_m"])
+    if validating:
+        validation.to_csv(out_dir / "validation.csv", index=False)
+    kept_at = best["timesteps"] if kept == "best" else int(model.num_timesteps)
+    marker = kept_at if kept == "best" or validating else None
+    title = f"PPO ({cfg.mode}), seed {seed}"
+    learning_curve_plot(curve, out_dir / "learning_curve.png", title, marker, validation if validating else None)
     tail = curve.tail(max(1, len(curve) // 10))
+    if validating:
+        extra = {"kept_validation_success": round(best["success"], 4),
+                 "kept_validation_max_translation_m": round(best["error"], 5),
+                 "validation_trials": cfg.validation_trials, "validations": len(validation)}  # fmt: skip
+    else:
+        extra = {"kept_train_success": round(best["success"] if kept == "best" else final_rate, 4)}
     return {
         "kept": kept,
-        "kept_at_timesteps": best["timesteps"] if kept == "best" else int(model.num_timesteps),
-        "kept_train_success": round(best["success"] if kept == "best" else final_rate, 4),
+        "kept_at_timesteps": kept_at,
+        **extra,
         "wall_s": round(wall, 2),
         "timesteps": int(model.num_timesteps),
         "env_steps_per_s": round(model.num_timesteps / wall, 1),
@@ -149,7 +216,7 @@ def _schedule(cfg: PolicyConfig):
     return lambda remaining: lr1 + (lr0 - lr1) * remaining
 
 
-def learning_curve_plot(curve, path: Path, title: str, kept_at: int | None = None) -> None:
+def learning_curve_plot(curve, path: Path, title: str, kept_at: int | None = None, validation=None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -169,6 +236,10 @@ def learning_curve_plot(curve, path: Path, title: str, kept_at: int | None = Non
             if kept_at is not None:
                 a.axvline(kept_at, color="tab:red", ls="--", lw=1, label="checkpoint kept")
                 a.legend(loc="lower right", fontsize=8)
+    if validation is not None and len(validation):
+        ax[1].plot(validation["timesteps"], validation["success"], "o-", color="tab:green", ms=4,
+                   label="validation success (deterministic)")  # fmt: skip
+        ax[1].legend(loc="lower right", fontsize=8)
     ax[1].set_ylim(-0.05, 1.05)
     fig.suptitle(title)
     fig.savefig(path, dpi=90)
