@@ -69,6 +69,7 @@ def build_grasp_model(
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.noslip_iterations = cfg.noslip_iterations
     hand = mujoco.MjSpec.from_file(str(robot.model_path))
+    hand.option.timestep = spec.option.timestep  # the world's step rules; matching it avoids an attach warning
     frame = spec.worldbody.add_frame()
     frame.quat = mujoco_quat(base_R).tolist()
     spec.attach(hand, prefix=PREFIX, frame=frame)
