@@ -323,8 +323,10 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
     closer = _Closer(env, _Geometry(env), ref.actuated[k_g], robot, cfg, T_o)
     T_w0 = ref.T_world_wrist[k_g]
 
+    axes0 = closer.axes(T_w0) if cfg.search_candidates > 0 else None  # the frame every perturbation is in
+
     def build(perturbation):
-        grasp = closer.plan(_perturbed(closer, T_w0, perturbation, cfg))
+        grasp = closer.plan(_perturbed(axes0, T_w0, perturbation, cfg))
         return grasp, _trajectory(ref, grasp, closer.a_open, k_s, k_g, T_o, cfg, closer.full)
 
     grasp, out = build(np.zeros(3))
@@ -340,12 +342,12 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
     return out, report
 
 
-def _perturbed(closer: _Closer, T_w0: np.ndarray, p: np.ndarray, cfg: AnchorConfig) -> np.ndarray:
+def _perturbed(axes, T_w0: np.ndarray, p: np.ndarray, cfg: AnchorConfig) -> np.ndarray:
     """``T_w0`` moved by ``p`` = (along the fingers, across them, roll about the palm normal),
     each in [-1, 1] of ``search_offset_m`` / ``search_roll_deg``."""
     if not np.any(p):
         return T_w0.copy()
-    u, f = closer.axes(T_w0)
+    u, f = axes
     w = np.cross(u, f)
     T = T_w0.copy()
     T[:3, 3] += cfg.search_offset_m * (p[0] * f + p[1] * w)
