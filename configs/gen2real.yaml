@@ -53,6 +53,13 @@ scene:
     shadows: false
     reflections: false
     skybox: false
+  # Static background shapes on the far side of the table, drawn only (no collision): the 3-D
+  # structure a real scene has. Camera-motion estimation (stage 4) registers the background,
+  # and a bare table top is a plane along which registration slides. []: none.
+  props:
+    - {shape: box, xy: [-0.30, 0.20], size: [0.05, 0.04, 0.07], yaw_deg: 20.0, rgba: [0.25, 0.35, 0.6, 1.0]}
+    - {shape: cylinder, xy: [-0.32, -0.18], size: [0.04, 0.0, 0.09], yaw_deg: 0.0, rgba: [0.3, 0.5, 0.35, 1.0]}
+    - {shape: box, xy: [-0.15, 0.26], size: [0.06, 0.03, 0.03], yaw_deg: -35.0, rgba: [0.45, 0.4, 0.55, 1.0]}
 
 video:
   backend: synthetic        # synthetic (offline demonstrator) | kling (image-to-video API)

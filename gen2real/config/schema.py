@@ -101,6 +101,25 @@ class RenderConfig(_Config):
     skybox: bool = False
 
 
+class PropConfig(_Config):
+    """A static, visual-only shape standing on the table (no collision): the background
+    structure any real scene has, which camera-motion estimation needs (a bare table top is a
+    plane, along which registration slides)."""
+
+    shape: Literal["box", "cylinder"] = "box"
+    xy: tuple[float, float] = (-0.3, 0.2)  # m, centre on the table top
+    size: tuple[float, float, float] = (0.05, 0.04, 0.07)  # box: half extents; cylinder: (radius, -, half height)
+    yaw_deg: float = 0.0
+    rgba: tuple[float, float, float, float] = (0.25, 0.35, 0.6, 1.0)
+
+
+_DEFAULT_PROPS = (
+    PropConfig(shape="box", xy=(-0.30, 0.20), size=(0.05, 0.04, 0.07), yaw_deg=20.0, rgba=(0.25, 0.35, 0.6, 1.0)),
+    PropConfig(shape="cylinder", xy=(-0.32, -0.18), size=(0.04, 0.0, 0.09), rgba=(0.3, 0.5, 0.35, 1.0)),
+    PropConfig(shape="box", xy=(-0.15, 0.26), size=(0.06, 0.03, 0.03), yaw_deg=-35.0, rgba=(0.45, 0.4, 0.55, 1.0)),
+)
+
+
 class SceneConfig(_Config):
     """Stage 0: the object on a table and the first RGB-D frame."""
 
@@ -112,6 +131,7 @@ class SceneConfig(_Config):
     placement: PlacementConfig = PlacementConfig()
     camera: CameraConfig = CameraConfig()
     render: RenderConfig = RenderConfig()
+    props: tuple[PropConfig, ...] = _DEFAULT_PROPS
 
 
 class GraspConfig(_Config):

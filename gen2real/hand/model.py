@@ -312,6 +312,11 @@ class HandModel:
         kw = {"dtype": self.dtype, "device": self.device}
         return torch.zeros((*batch, 3), **kw), torch.zeros((*batch, 45), **kw), torch.zeros((*batch, 3), **kw)
 
+    def skin_normals(self, out: HandOutput) -> torch.Tensor:
+        """(..., N, 3) outward unit normals of the skin points of a posed hand (not for MANO)."""
+        Rf = out.rotations[..., self._cap_frame[self._pt_capsule], :, :]
+        return (Rf @ self._pt_dir[..., None])[..., 0]
+
     @property
     def point_capsule(self) -> torch.Tensor:
         """(N,) index of the capsule each skin point lies on."""

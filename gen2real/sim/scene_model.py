@@ -77,6 +77,19 @@ def table_world_spec(cfg: SceneConfig) -> mujoco.MjSpec:
         rgba=list(cfg.table.rgba),
         friction=list(cfg.table.friction),
     )
+    for k, prop in enumerate(cfg.props):  # static background structure, drawn only
+        sx, sy, sz = prop.size
+        box = prop.shape == "box"
+        world.add_geom(
+            name=f"prop_{k}",
+            type=mujoco.mjtGeom.mjGEOM_BOX if box else mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[sx, sy, sz] if box else [sx, sz, 0.0],
+            pos=[prop.xy[0], prop.xy[1], sz],
+            quat=[np.cos(np.radians(prop.yaw_deg) / 2), 0.0, 0.0, np.sin(np.radians(prop.yaw_deg) / 2)],
+            rgba=list(prop.rgba),
+            contype=0,
+            conaffinity=0,
+        )
     # A floor far below so the depth image has a background even past the table edge.
     world.add_geom(
         name="floor",

@@ -1,0 +1,136 @@
+"""Camera motion from the static background, with KISS-ICP (Vizzo et al., RA-L 2023).
+
+A generated video's camera drifts. The background (every valid pixel away from the hand and
+the object: table, props, floor) is static, so registering each frame's background cloud gives
+the pose of its camera in the first frame's camera, ``T_cam0_camt``. Two modes:
+
+* ``keyframe`` (default): KISS-ICP's voxel hash map holds the first frame's background and each
+  frame is registered to it with KISS-ICP's robust (Geman-McClure) point-to-point ICP, from the
+  previous frame's estimate, coarse to fine. A generated clip films one static scene with a
+  small drift, so registering to one keyframe accumulates no odometry drift.
+* ``odometry``: KISS-ICP's own pipeline (local map of the previous frames, adaptive threshold,
+  constant-velocity prior optional) for clips whose camera travels away from the first view.
+
+The registered points are a normal-space sample of the background: a table scene is mostly two
+parallel planes (table top, floor) along which ICP slides; the few points on props and edges
+that stop the sliding must not be drowned by them.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from gen2real.geometry.camera import backproject
+
+
+@dataclass(frozen=True)
+class CameraMotionSettings:
+    mode: str = "keyframe"  # keyframe | odometry
+    voxel_size: float = 0.005  # m, KISS-ICP's map voxel
+    max_range: float = 3.0  # m
+    min_range: float = 0.05
+    schedule: tuple[tuple[float, float], ...] = ((0.03, 0.01), (0.01, 0.003), (0.005, 0.0015))  # (max dist, kernel) m
+    max_iterations: int = 100
+    initial_threshold: float = 0.02  # odometry: the adaptive threshold's start (m)
+    min_motion_th: float = 0.001  # odometry (m)
+    constant_velocity: bool = False  # odometry: KISS-ICP's motion prior
+    max_points: int = 6000  # background points per frame (normal-space sample)
+    normal_bins: int = 4  # per axis of the normal's cube map
+    min_points: int = 200
+    seed: int = 0
+
+
+@dataclass
+class CameraMotion:
+    T_cam0_cam: np.ndarray  # (T, 4, 4) each frame's camera in the first frame's
+    points: np.ndarray  # (T,) background points registered per frame
+    seconds: float
+
+
+def normal_space_sample(points: np.ndarray, n: int, bins: int, rng: np.random.Generator) -> np.ndarray:
+    """At most ``n`` points drawn evenly over their normals' directions (Rusinkiewicz & Levoy,
+    "Efficient variants of the ICP algorithm", 2001)."""
+    if len(points) <= n:
+        return points
+    import open3d as o3d
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=0.02, max_nn=20))
+    normals = np.asarray(pcd.normals)
+    normals *= np.where((normals * points).sum(1) > 0, -1.0, 1.0)[:, None]  # toward the camera
+    key = np.floor((normals + 1.0) / 2.0 * bins).clip(0, bins - 1).astype(int) @ np.array([bins * bins, bins, 1])
+    order = rng.permutation(len(points))
+    key = key[order]
+    uniq, inv = np.unique(key, return_inverse=True)
+    per_bin = max(1, n // len(uniq))
+    sort = np.argsort(inv, kind="stable")
+    starts = np.searchsorted(inv[sort], np.arange(len(uniq)))
+    rank = np.zeros(len(key), int)  # each point's rank inside its bin, in the random order
+    rank[sort] = np.arange(len(key)) - starts[inv[sort]]
+    return points[order[rank < per_bin]]
+
+
+def _background_points(depth, K, mask, s: CameraMotionSettings, i: int) -> np.ndarray:
+    pts = backproject(depth, K, mask & (depth < s.max_range) & (depth > s.min_range))
+    if len(pts) < s.min_points:
+        raise ValueError(
+            f"frame {i}: only {len(pts)} static background points (need {s.min_points}); the camera motion "
+            "cannot be estimated (is the view filled by the hand or the object?)"
+        )
+    return pts
+
+
+def estimate_camera_motion(depth: np.ndarray, K: np.ndarray, background: list[np.ndarray],
+                           settings: CameraMotionSettings, progress=None) -> CameraMotion:  # fmt: skip
+    """Each frame's camera pose in the first frame's, from metric ``depth`` (T, H, W) and the
+    per-frame static ``background`` masks."""
+    t0 = time.perf_counter()
+    s = settings
+    rng = np.random.default_rng(s.seed)
+    poses, counts = [], []
+    if s.mode == "keyframe":
+        from kiss_icp.mapping import VoxelHashMap
+        from kiss_icp.registration import Registration
+
+        keyframe = VoxelHashMap(voxel_size=s.voxel_size, max_distance=10 * s.max_range, max_points_per_voxel=20)
+        keyframe.update(_background_points(depth[0], K, background[0], s, 0), np.eye(4))
+        reg = Registration(max_num_iterations=s.max_iterations, convergence_criterion=1e-5)
+        T = np.eye(4)
+        for i, d in enumerate(depth):
+            pts = normal_space_sample(_background_points(d, K, background[i], s, i), s.max_points, s.normal_bins, rng)
+            if i > 0:
+                for max_dist, kernel in s.schedule:
+                    T = reg.align_points_to_map(pts, keyframe, T, max_dist, kernel)
+            poses.append(T.copy())
+            counts.append(len(pts))
+            if progress is not None:
+                progress((i + 1) / len(depth))
+    elif s.mode == "odometry":
+        from kiss_icp.config import KISSConfig
+        from kiss_icp.config.config import AdaptiveThresholdConfig, DataConfig, MappingConfig
+        from kiss_icp.kiss_icp import KissICP
+
+        cfg = KISSConfig(
+            data=DataConfig(max_range=s.max_range, min_range=s.min_range, deskew=False),
+            mapping=MappingConfig(voxel_size=s.voxel_size),
+            adaptive_threshold=AdaptiveThresholdConfig(initial_threshold=s.initial_threshold,
+                                                       min_motion_th=s.min_motion_th),  # fmt: skip
+        )
+        odometry = KissICP(cfg)
+        for i, d in enumerate(depth):
+            pts = normal_space_sample(_background_points(d, K, background[i], s, i), s.max_points, s.normal_bins, rng)
+            if not s.constant_velocity:
+                odometry.last_delta = np.eye(4)
+            odometry.register_frame(pts, np.zeros(len(pts)))
+            poses.append(odometry.last_pose.copy())
+            counts.append(len(pts))
+            if progress is not None:
+                progress((i + 1) / len(depth))
+    else:
+        raise ValueError(f"camera motion mode {s.mode!r} is not known (keyframe | odometry)")
+    T = np.stack(poses)
+    T = np.linalg.inv(T[0]) @ T  # the first frame is the identity
+    return CameraMotion(T, np.asarray(counts), time.perf_counter() - t0)

@@ -1,0 +1,271 @@
+"""Hand parsing, default backend: fit the project's hand model to each frame's hand cloud.
+
+Per frame the parameters are the wrist rotation (axis-angle) and position and the 15 joints'
+anatomical angles (twist, flexion, abduction; :class:`~gen2real.hand.JointLimits`), i.e. the
+45-D MANO pose; the hand's global ``scale`` is fitted on the first frame and then held fixed
+over the sequence. Adam minimises, in torch:
+
+* **chamfer**: observed hand points (camera frame) to the nearest skin point, plus the skin
+  points facing the camera to the nearest observed point (robust: clipped at ``clip_m``, since
+  the object hides part of the hand);
+* **silhouette**: every skin point must project inside the hand mask, or onto an occluder (the
+  object) or past the image border: a bilinear lookup of the mask's distance transform;
+* **joint limits**: squared excursions outside the anatomical boxes;
+* **temporal prior**: squared change of the joint angles and the wrist from the previous frame.
+
+The first frame with a visible hand, and any frame whose tracked fit is poor, starts from
+``init_candidates`` wrist orientations (the 24 rotations of the cube's symmetry group, twice,
+the second set turned 45°) batched in one optimisation; the best few are refined. A frame is
+*valid* when it has ``min_pixels`` hand pixels and its mean observed-to-skin distance is under
+``max_residual_m``; confidence is ``exp(-residual / residual_scale_m)`` (0 when invalid).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import roma
+import torch
+from scipy import ndimage
+from scipy.spatial.transform import Rotation
+
+from gen2real.geometry.camera import backproject
+from gen2real.hand import HandModel, HandShape, JointLimits
+
+
+@dataclass(frozen=True)
+class HandFitSettings:
+    points: int = 300  # skin points of the fitted model
+    max_observed: int = 300  # observed points per frame (random subset)
+    init_candidates: int = 24
+    init_iterations: int = 60
+    init_keep: int = 4
+    refine_iterations: int = 100
+    track_iterations: int = 40
+    lr: float = 0.02
+    chamfer_weight: float = 1.0
+    reverse_weight: float = 0.3
+    silhouette_weight: float = 0.5
+    limit_weight: float = 1.0
+    temporal_weight: float = 0.05
+    wrist_temporal_weight: float = 1.0
+    clip_m: float = 0.02
+    min_pixels: int = 30
+    max_residual_m: float = 0.008
+    residual_scale_m: float = 0.004
+    refit_residual_m: float = 0.006
+    init_flexion: float = 0.1
+    fit_scale: bool = True
+    seed: int = 0
+
+
+@dataclass
+class HandFit:
+    """Per frame, camera frame: wrist ``global_orient`` (T, 3), ``transl`` (T, 3), ``pose`` (T, 45),
+    ``keypoints`` (T, 21, 3) MANO order; ``scale`` (the fixed shape), ``valid``, ``confidence``,
+    ``residual`` (m), the observed hand clouds, and how each frame started."""
+
+    global_orient: np.ndarray
+    transl: np.ndarray
+    pose: np.ndarray
+    keypoints: np.ndarray
+    scale: float
+    valid: np.ndarray
+    confidence: np.ndarray
+    residual: np.ndarray
+    clouds: list[np.ndarray]
+    method: list[str]
+    seconds: float = 0.0
+
+
+class _Frame:
+    """One frame's observations as tensors."""
+
+    def __init__(self, obs: np.ndarray, hand: np.ndarray, allowed: np.ndarray, K: np.ndarray, dtype):
+        self.obs = torch.as_tensor(obs, dtype=dtype)
+        dist = ndimage.distance_transform_edt(~allowed).astype(np.float32)  # px to the allowed region
+        self.dist = torch.as_tensor(dist, dtype=dtype)[None, None]
+        self.K = torch.as_tensor(K, dtype=dtype)
+        self.h, self.w = hand.shape
+
+
+def _observed(depth, K, hand_mask, n_max, rng, band_m: float = 0.12) -> np.ndarray:
+    """The hand's points: the mask eroded once (edge pixels blend hand and background depth),
+    within ``band_m`` of the median depth, statistical outliers removed, at most ``n_max``."""
+    inner = ndimage.binary_erosion(hand_mask, iterations=1)
+    pts = backproject(depth, K, inner if inner.sum() >= 0.3 * hand_mask.sum() else hand_mask)
+    if len(pts) == 0:
+        return pts
+    pts = pts[np.abs(pts[:, 2] - np.median(pts[:, 2])) < band_m]
+    if len(pts) > 20:
+        import open3d as o3d
+
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+        _, keep = pcd.remove_statistical_outlier(nb_neighbors=12, std_ratio=2.0)
+        pts = pts[np.asarray(keep, dtype=int)]
+    if len(pts) > n_max:
+        pts = pts[rng.choice(len(pts), n_max, replace=False)]
+    return pts
+
+
+class HandFitter:
+    """Fits the hand model to a segmented RGB-D video (see the module docstring)."""
+
+    def __init__(self, K: np.ndarray, settings: HandFitSettings, dtype=torch.float32):
+        self.s = settings
+        self.K = np.asarray(K, dtype=np.float64)
+        self.dtype = dtype
+        self.model = HandModel(n_points=settings.points, dtype=dtype)
+        self.limits = JointLimits(dtype=dtype)
+        # the skin point's outward direction in its capsule frame: a visibility test
+        self._rest_local = self.limits.to_local(self.limits.flexion_pose(settings.init_flexion))
+
+    # -- the loss ----------------------------------------------------------------------------
+    def _posed(self, orient, transl, local, scale):
+        pose = self.limits.from_local(local)
+        shape = HandShape(scale, torch.ones((*scale.shape, 5), dtype=self.dtype))
+        return self.model(orient, pose, transl, shape=shape), pose
+
+    def _loss(self, fr: _Frame, orient, transl, local, scale, prev=None):
+        """(B,) loss and (B,) mean observed-to-skin distance."""
+        out, _ = self._posed(orient, transl, local, scale)
+        P = out.points  # (B, N, 3)
+        shape = HandShape(scale, torch.ones((*scale.shape, 5), dtype=self.dtype))
+        A, Bc = self.model.capsule_segments(out, shape)  # (B, C, 3)
+        radius = self.model.capsule_radii * scale[:, None]  # (B, C)
+        x = fr.obs[None, :, None]  # (1, M, 1, 3)
+        ab = (Bc - A)[:, None]  # (B, 1, C, 3)
+        t = (((x - A[:, None]) * ab).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-12)).clamp(0, 1)
+        seg = torch.linalg.norm(x - (A[:, None] + t[..., None] * ab), dim=-1)  # (B, M, C)
+        fwd = (seg - radius[:, None]).min(dim=2).values.abs()  # observed point → capsule skin
+        residual = fwd.mean(1)
+        d = torch.cdist(fr.obs[None].expand(len(P), -1, -1), P)  # (B, M, N) for the reverse term
+        c = self.s.clip_m
+        fwd_l = torch.clamp(fwd, max=c).pow(2).mean(1)
+        # skin points facing the camera → observed (a skin point's normal ~ away from its bone)
+        facing = ((self.model.skin_normals(out) * P).sum(-1) < 0).to(self.dtype)
+        rev = torch.clamp(d.min(dim=1).values, max=c).pow(2)
+        rev_l = (rev * facing).sum(1) / facing.sum(1).clamp_min(1.0)
+        # silhouette: projected skin points must land on allowed pixels
+        z = P[..., 2].clamp_min(1e-3)
+        u = fr.K[0, 0] * P[..., 0] / z + fr.K[0, 2]
+        v = fr.K[1, 1] * P[..., 1] / z + fr.K[1, 2]
+        grid = torch.stack([2 * u / (fr.w - 1) - 1, 2 * v / (fr.h - 1) - 1], -1)[:, None]  # (B, 1, N, 2)
+        inside = (grid.abs() <= 1).all(-1)[:, 0].to(self.dtype)
+        px = torch.nn.functional.grid_sample(fr.dist.expand(len(P), -1, -1, -1), grid, align_corners=True)[:, 0, 0]
+        sil = ((px * z / fr.K[0, 0]).pow(2) * inside).mean(1)
+        lim = (self.limits.violation(self.limits.from_local(local)) ** 2).sum((-1, -2))
+        s = self.s
+        loss = s.chamfer_weight * fwd_l + s.reverse_weight * rev_l + s.silhouette_weight * sil + s.limit_weight * 1e-3 * lim
+        if prev is not None:
+            p_orient, p_transl, p_local = prev
+            rot = roma.rotvec_to_rotmat(orient) - roma.rotvec_to_rotmat(p_orient)[None]
+            loss = loss + 1e-3 * (s.temporal_weight * (local - p_local[None]).pow(2).sum((-1, -2))
+                                  + s.wrist_temporal_weight * (100 * (transl - p_transl[None]).pow(2).sum(-1)
+                                                               + 0.1 * rot.pow(2).sum((-1, -2))))  # fmt: skip
+        return loss, residual
+
+    def _optimize(self, fr, orient, transl, local, scale, iters, prev=None, fit_scale=False):
+        params = [orient, transl, local] + ([scale] if fit_scale else [])
+        for p in params:
+            p.requires_grad_(True)
+        opt = torch.optim.Adam(params, lr=self.s.lr)
+        for _ in range(iters):
+            opt.zero_grad()
+            loss, _ = self._loss(fr, orient, transl, local, scale, prev)
+            loss.sum().backward()
+            opt.step()
+            with torch.no_grad():
+                scale.clamp_(0.8, 1.25)
+        with torch.no_grad():
+            loss, residual = self._loss(fr, orient, transl, local, scale, prev)
+        for p in params:
+            p.requires_grad_(False)
+        return loss, residual
+
+    # -- initialisation ------------------------------------------------------------------------
+    def _candidates(self, obs: np.ndarray, n: int):
+        group = Rotation.create_group("O")
+        rots = group * Rotation.identity()
+        rots = Rotation.concatenate([rots, rots * Rotation.from_rotvec([np.pi / 4, np.pi / 4 * 0.5, 0.0])])
+        rots = rots[: max(1, n)]
+        centre = obs.mean(0)
+        # the skin's centroid sits ~6 cm along the wrist frame's x (toward the fingers)
+        offset = np.array([0.06, 0.0, 0.0])
+        transl = centre[None] - rots.apply(offset)
+        kw = {"dtype": self.dtype}
+        orient = torch.as_tensor(rots.as_rotvec(), **kw)
+        local = self._rest_local.expand(len(rots), -1, -1).clone()
+        return orient, torch.as_tensor(transl, **kw), local
+
+    def _initialise(self, fr: _Frame, obs: np.ndarray, scale0: float | None):
+        s = self.s
+        orient, transl, local = self._candidates(obs, s.init_candidates)
+        scale = torch.full((len(orient),), 1.0 if scale0 is None else scale0, dtype=self.dtype)
+        loss, _ = self._optimize(fr, orient, transl, local, scale, s.init_iterations)
+        keep = torch.argsort(loss)[: s.init_keep]
+        orient, transl, local, scale = (x[keep].clone() for x in (orient, transl, local, scale))
+        loss, residual = self._optimize(fr, orient, transl, local, scale, s.refine_iterations,
+                                        fit_scale=scale0 is None and s.fit_scale)  # fmt: skip
+        k = int(torch.argmin(loss))
+        return orient[k], transl[k], local[k], float(scale[k]), float(residual[k])
+
+    # -- the video -------------------------------------------------------------------------------
+    def fit(self, depth: np.ndarray, hand_masks, occluder_masks, progress=None) -> HandFit:
+        """Fit every frame of metric ``depth`` (T, H, W) given per-frame hand and occluder masks."""
+        t0 = time.perf_counter()
+        torch.manual_seed(self.s.seed)
+        rng = np.random.default_rng(self.s.seed)
+        s = self.s
+        n = len(depth)
+        orient_out, transl_out = np.zeros((n, 3)), np.zeros((n, 3))
+        local_out = np.repeat(self._rest_local.numpy()[None], n, 0).astype(np.float64)
+        valid, residual = np.zeros(n, bool), np.full(n, np.inf)
+        method = ["none"] * n
+        clouds: list[np.ndarray] = []
+        scale: float | None = None
+        prev = None
+        for i in range(n):
+            hand = hand_masks[i]
+            obs = _observed(depth[i], self.K, hand, s.max_observed, rng) if hand.sum() >= s.min_pixels else np.zeros((0, 3))
+            clouds.append(obs)
+            if len(obs) < s.min_pixels:
+                method[i] = "no_hand"
+            else:
+                h, w = hand.shape
+                allowed = hand | occluder_masks[i]
+                fr = _Frame(obs, hand, allowed, self.K, self.dtype)
+                res = np.inf
+                if prev is not None:
+                    o, t, loc = (x.clone()[None] for x in prev)
+                    sc = torch.tensor([scale], dtype=self.dtype)
+                    _, r = self._optimize(fr, o, t, loc, sc, s.track_iterations, prev=prev)
+                    res, method[i] = float(r[0]), "track"
+                    cand = (o[0], t[0], loc[0])
+                if prev is None or res > s.refit_residual_m:
+                    o, t, loc, sc_fit, r = self._initialise(fr, obs, scale)
+                    if r < res:
+                        cand, res, method[i] = (o, t, loc), r, "init"
+                        scale = sc_fit if scale is None else scale
+                residual[i] = res
+                if res <= s.max_residual_m:
+                    valid[i] = True
+                    prev = tuple(x.detach().clone() for x in cand)
+            if prev is not None:
+                orient_out[i], transl_out[i], local_out[i] = (x.numpy() for x in prev)
+            if progress is not None:
+                progress((i + 1) / n)
+        if valid.any():  # frames before the first valid one: its state, flagged invalid
+            first = int(np.argmax(valid))
+            orient_out[:first], transl_out[:first], local_out[:first] = orient_out[first], transl_out[first], local_out[first]
+        scale = 1.0 if scale is None else scale
+        with torch.no_grad():
+            pose = self.limits.clamp(self.limits.from_local(torch.as_tensor(local_out, dtype=self.dtype)))
+            sh = HandShape(torch.full((n,), scale, dtype=self.dtype), torch.ones((n, 5), dtype=self.dtype))
+            out = self.model(torch.as_tensor(orient_out, dtype=self.dtype), pose,
+                             torch.as_tensor(transl_out, dtype=self.dtype), shape=sh, with_points=False)  # fmt: skip
+        conf = np.where(valid, np.exp(-np.where(np.isfinite(residual), residual, 1.0) / s.residual_scale_m), 0.0)
+        return HandFit(orient_out, transl_out, pose.numpy().astype(np.float64), out.keypoints.numpy().astype(np.float64),
+                       scale, valid, conf, residual, clouds, method, time.perf_counter() - t0)  # fmt: skip

@@ -1,0 +1,283 @@
+"""Object parsing, default backend: register the known mesh to the first frame's object cloud
+and track it frame to frame.
+
+1. **Model:** ``model_points`` points sampled on the mesh surface (object frame) with normals.
+2. **First frame** (the first one whose segmented object cloud has ``min_points`` points):
+   global registration, open3d FPFH features + RANSAC on ``voxel``-downsampled clouds, tried
+   with ``global_restarts`` seeds, each refined by point-to-plane ICP; the candidate with the best
+   *score* wins: ICP fitness (the share of observed points within ``inlier_m`` of the model)
+   minus the share of model points that would float in free space (projected in front of the
+   observed depth by more than ``free_space_m``). Without the free-space term a mirrored pose
+   explains the visible side as well as the right one.
+3. **Tracking:** each next frame is segmented with the previous pose's silhouette as prior, its
+   object cloud gated to ``gate_m`` of the posed model (this removes hand pixels the colour test
+   missed), and ICP runs from the previous pose. When the fitness drops under ``refit_fitness``
+   the frame is globally re-registered and the better candidate kept.
+4. **Validity:** a frame is invalid (its pose is the last valid one, flagged) when it has too few
+   object points, its best fitness is under ``min_fitness``, or its pose jumps more than
+   ``max_jump_m`` / ``max_jump_deg`` from the last valid pose in one frame. A video whose object
+   is never found raises :class:`ObjectNotFoundError`.
+
+Poses are ``T_camera_object`` of each frame's own camera; the align stage puts them in the world.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from gen2real.geometry.camera import backproject
+from gen2real.perception.segment import FrameMasks, Plane, segment_frame
+
+
+class ObjectNotFoundError(ValueError):
+    """No frame of the video shows enough of the object to register its mesh."""
+
+
+@dataclass(frozen=True)
+class ObjectTrackSettings:
+    model_points: int = 3000
+    voxel: float = 0.005
+    inlier_m: float = 0.005
+    free_space_m: float = 0.01
+    free_space_weight: float = 2.0
+    global_restarts: int = 6
+    ransac_iterations: int = 100000
+    icp_thresholds: tuple[float, ...] = (0.02, 0.01, 0.005)
+    gate_m: float = 0.02
+    refit_fitness: float = 0.7
+    min_fitness: float = 0.5
+    min_points: int = 40
+    max_jump_m: float = 0.05
+    max_jump_deg: float = 30.0
+    min_height: float = 0.008
+    seed: int = 0
+
+
+@dataclass
+class ObjectTrack:
+    """Per frame: ``T_camera_object`` (T, 4, 4), ``valid`` (T,), ICP ``fitness`` and ``rmse``,
+    ``free_space`` share, the observed object cloud (camera frame) and how each pose was found."""
+
+    T_camera_object: np.ndarray
+    valid: np.ndarray
+    fitness: np.ndarray
+    rmse: np.ndarray
+    free_space: np.ndarray
+    method: list[str]
+    clouds: list[np.ndarray]
+    masks: list[FrameMasks] = field(repr=False, default_factory=list)
+    seconds: float = 0.0
+
+
+def sample_model(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(points (n, 3), normals (n, 3))`` on the mesh surface, object frame."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    pts, fi = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    return np.asarray(pts), np.asarray(mesh.face_normals[fi])
+
+
+def _pcd(points: np.ndarray, normals: np.ndarray | None = None):
+    import open3d as o3d
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
+    if normals is not None:
+        pcd.normals = o3d.utility.Vector3dVector(np.asarray(normals, dtype=np.float64))
+    return pcd
+
+
+def _fpfh(pcd, voxel: float):
+    import open3d as o3d
+
+    if not pcd.has_normals():
+        pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2.5 * voxel, max_nn=30))
+        pcd.orient_normals_towards_camera_location(np.zeros(3))
+    return o3d.pipelines.registration.compute_fpfh_feature(
+        pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel, max_nn=100)
+    )
+
+
+class ObjectTracker:
+    """Tracks one known mesh through an RGB-D video (see the module docstring)."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, K: np.ndarray, settings: ObjectTrackSettings):
+        self.s = settings
+        self.K = np.asarray(K, dtype=np.float64)
+        self.model, self.model_normals = sample_model(vertices, faces, settings.model_points, settings.seed)
+        self._model_pcd = _pcd(self.model, self.model_normals)
+        self._model_tree = cKDTree(self.model)
+        self._model_down = self._model_pcd.voxel_down_sample(settings.voxel)
+        self._model_fpfh = _fpfh(self._model_down, settings.voxel)
+
+    # -- scoring ----------------------------------------------------------------------------
+    def fitness(self, obs: np.ndarray, T_co: np.ndarray) -> tuple[float, float]:
+        """Share of observed points within ``inlier_m`` of the posed model, and their RMSE."""
+        local = (obs - T_co[:3, 3]) @ T_co[:3, :3]
+        d, _ = self._model_tree.query(local, distance_upper_bound=10 * self.s.inlier_m)
+        inl = d < self.s.inlier_m
+        return float(inl.mean()) if len(d) else 0.0, float(np.sqrt(np.mean(d[inl] ** 2))) if inl.any() else np.inf
+
+    def free_space(self, depth: np.ndarray, T_co: np.ndarray) -> float:
+        """Share of the posed model's points that project in front of the observed depth."""
+        p = self.model @ T_co[:3, :3].T + T_co[:3, 3]
+        z = p[:, 2]
+        ok = z > 1e-3
+        u = np.round(self.K[0, 0] * p[ok, 0] / z[ok] + self.K[0, 2]).astype(int)
+        v = np.round(self.K[1, 1] * p[ok, 1] / z[ok] + self.K[1, 2]).astype(int)
+        h, w = depth.shape
+        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        if not inside.any():
+            return 1.0
+        d = depth[v[inside], u[inside]]
+        seen = d > 0
+        return float(np.mean(z[ok][inside][seen] < d[seen] - self.s.free_space_m)) if seen.any() else 0.0
+
+    def silhouette(self, T_co: np.ndarray, shape: tuple[int, int], dilate: int = 4) -> np.ndarray:
+        """Mask of the pixels the posed model projects to, dilated: the next frame's prior."""
+        from scipy import ndimage
+
+        p = self.model @ T_co[:3, :3].T + T_co[:3, 3]
+        ok = p[:, 2] > 1e-3
+        u = np.round(self.K[0, 0] * p[ok, 0] / p[ok, 2] + self.K[0, 2]).astype(int)
+        v = np.round(self.K[1, 1] * p[ok, 1] / p[ok, 2] + self.K[1, 2]).astype(int)
+        m = np.zeros(shape, bool)
+        inside = (u >= 0) & (u < shape[1]) & (v >= 0) & (v < shape[0])
+        m[v[inside], u[inside]] = True
+        return ndimage.binary_dilation(m, iterations=dilate)
+
+    # -- registration -----------------------------------------------------------------------
+    def icp(self, obs: np.ndarray, T_co: np.ndarray) -> np.ndarray:
+        """Point-to-plane ICP of the observed cloud onto the model, from ``T_co``; coarse to fine."""
+        import open3d as o3d
+
+        reg = o3d.pipelines.registration
+        src = _pcd(obs)
+        T_oc = np.linalg.inv(T_co)
+        for thr in self.s.icp_thresholds:
+            res = reg.registration_icp(src, self._model_pcd, thr, T_oc, reg.TransformationEstimationPointToPlane(),
+                                       reg.ICPConvergenceCriteria(max_iteration=30))  # fmt: skip
+            T_oc = res.transformation
+        return np.linalg.inv(T_oc)
+
+    def register(self, obs: np.ndarray, depth: np.ndarray, seed: int) -> tuple[np.ndarray, float]:
+        """Global registration (FPFH + RANSAC, several seeds) refined by ICP; ``(T_co, score)``."""
+        import open3d as o3d
+
+        reg = o3d.pipelines.registration
+        s = self.s
+        src = _pcd(obs).voxel_down_sample(s.voxel)
+        if len(src.points) < 10:
+            return np.eye(4), -np.inf
+        src_fpfh = _fpfh(src, s.voxel)
+        best, best_score = np.eye(4), -np.inf
+        for k in range(s.global_restarts):
+            o3d.utility.random.seed(seed * 1000 + k)
+            res = reg.registration_ransac_based_on_feature_matching(
+                src, self._model_down, src_fpfh, self._model_fpfh, True, 1.5 * s.voxel,
+                reg.TransformationEstimationPointToPoint(False), 3,
+                [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(1.5 * s.voxel)],
+                reg.RANSACConvergenceCriteria(s.ransac_iterations, 0.999),
+            )  # fmt: skip
+            T_co = self.icp(obs, np.linalg.inv(res.transformation))
+            score = self.score(obs, depth, T_co)
+            if score > best_score:
+                best, best_score = T_co, score
+        return best, best_score
+
+    def score(self, obs: np.ndarray, depth: np.ndarray, T_co: np.ndarray) -> float:
+        return self.fitness(obs, T_co)[0] - self.s.free_space_weight * self.free_space(depth, T_co)
+
+    # -- the video --------------------------------------------------------------------------
+    def _observe(self, rgb, depth, prior_mask, T_prev, plane: Plane | None, seed: int):
+        masks = segment_frame(rgb, depth, self.K, min_height=self.s.min_height, object_prior=prior_mask,
+                              plane=plane, seed=seed)  # fmt: skip
+        obs = backproject(depth, self.K, masks.object)
+        if T_prev is not None and len(obs):
+            posed = cKDTree(self.model @ T_prev[:3, :3].T + T_prev[:3, 3])
+            d, _ = posed.query(obs, distance_upper_bound=self.s.gate_m)
+            obs = obs[np.isfinite(d)]
+        if len(obs):
+            obs = np.asarray(_pcd(obs).voxel_down_sample(0.5 * self.s.voxel).points)
+        return masks, obs
+
+    def _choose(self, masks: FrameMasks, depth: np.ndarray, seed: int):
+        """The candidate component the mesh registers to best (props stand on the table too)."""
+        from dataclasses import replace
+
+        best = (-np.inf, masks, np.zeros((0, 3)))
+        for comp in masks.candidates:
+            obs = backproject(depth, self.K, comp)
+            if len(obs) < self.s.min_points:
+                continue
+            obs = np.asarray(_pcd(obs).voxel_down_sample(0.5 * self.s.voxel).points)
+            _, score = self.register(obs, depth, seed)
+            if score > best[0]:
+                best = (score, replace(masks, object=comp), obs)
+        return best[1], best[2]
+
+    def track(self, rgb: np.ndarray, depth: np.ndarray, progress=None) -> ObjectTrack:
+        """Track the object through ``rgb`` (T, H, W, 3) uint8 and metric ``depth`` (T, H, W)."""
+        import time
+
+        t0 = time.perf_counter()
+        s = self.s
+        n = len(rgb)
+        T = np.repeat(np.eye(4)[None], n, 0)
+        valid = np.zeros(n, bool)
+        fit, rmse, free = np.zeros(n), np.full(n, np.inf), np.ones(n)
+        method = ["none"] * n
+        clouds: list[np.ndarray] = [np.zeros((0, 3))] * n
+        masks_out: list[FrameMasks] = []
+        T_last: np.ndarray | None = None
+        for i in range(n):
+            prior = None if T_last is None else self.silhouette(T_last, depth[i].shape)
+            masks, obs = self._observe(rgb[i], depth[i], prior, T_last, None, s.seed + i)
+            masks_out.append(masks)
+            clouds[i] = obs
+            if T_last is None and masks.candidates:  # which above-table component is the object?
+                masks, obs = self._choose(masks, depth[i], s.seed + i)
+                masks_out[-1] = masks
+                clouds[i] = obs
+            if len(obs) < s.min_points:
+                method[i] = "too_few_points"
+            else:
+                if T_last is None:
+                    cand, method[i] = self.register(obs, depth[i], s.seed + i)[0], "global"
+                else:
+                    cand, method[i] = self.icp(obs, T_last), "icp"
+                    if self.fitness(obs, cand)[0] < s.refit_fitness:
+                        glob, g_score = self.register(obs, depth[i], s.seed + i)
+                        if g_score > self.score(obs, depth[i], cand):
+                            cand, method[i] = glob, "reregistered"
+                f, r = self.fitness(obs, cand)
+                fs = self.free_space(depth[i], cand)
+                jump_ok = T_last is None or _jump_ok(T_last, cand, s.max_jump_m, s.max_jump_deg)
+                fit[i], rmse[i], free[i] = f, r, fs
+                if f >= s.min_fitness and fs < 0.5 and jump_ok:
+                    T[i], valid[i], T_last = cand, True, cand
+                elif not jump_ok:
+                    method[i] += "+jump"
+            if not valid[i] and T_last is not None:
+                T[i] = T_last
+            if progress is not None:
+                progress((i + 1) / n)
+        if not valid.any():
+            raise ObjectNotFoundError(
+                f"the object was never found in the {n} frames (segmented object points per frame: max "
+                f"{max(len(c) for c in clouds)}, need {s.min_points}; best fitness {fit.max():.2f}, need "
+                f"{s.min_fitness}): does the video show the object named, on a table, in view?"
+            )
+        first = int(np.argmax(valid))
+        T[:first] = T[first]  # frames before the object was found: its first pose, flagged invalid
+        return ObjectTrack(T, valid, fit, rmse, free, method, clouds, masks_out, time.perf_counter() - t0)
+
+
+def _jump_ok(T_a: np.ndarray, T_b: np.ndarray, max_m: float, max_deg: float) -> bool:
+    dt = np.linalg.norm(T_a[:3, 3] - T_b[:3, 3])
+    dr = np.degrees(Rotation.from_matrix(T_a[:3, :3].T @ T_b[:3, :3]).magnitude())
+    return bool(dt <= max_m and dr <= max_deg)
