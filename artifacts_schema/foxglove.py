@@ -208,3 +208,23 @@ def skeleton_update(
     entity = SceneEntity(timestamp=timestamp(t_ns), frame_id=frame_id, id=entity_id, frame_locked=False)
     entity.lines.append(line)
     return SceneUpdate(entities=[entity])
+
+
+def point_cloud(points: np.ndarray, frame_id: str, t_ns: int) -> "PointCloud":  # noqa: UP037
+    """A ``foxglove.PointCloud`` of (N, 3) points in ``frame_id``, float32 x/y/z."""
+    from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
+    from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
+
+    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float32).reshape(-1, 3))
+    f32 = PackedElementField.FLOAT32
+    fields = [PackedElementField(name=n, offset=4 * k, type=f32) for k, n in enumerate("xyz")]
+    return PointCloud(timestamp=timestamp(t_ns), frame_id=frame_id, pose=_pose(np.eye(4)), point_stride=12,
+                      fields=fields, data=pts.tobytes())  # fmt: skip
+
+
+def decode_point_cloud(msg) -> np.ndarray:
+    """(N, 3) float32 points of a ``foxglove.PointCloud`` written by :func:`point_cloud`."""
+    names = [f.name for f in msg.fields]
+    if names[:3] != ["x", "y", "z"] or msg.point_stride != 12:
+        raise SchemaError(f"point cloud layout {names} stride {msg.point_stride} is not x/y/z float32")
+    return np.frombuffer(msg.data, dtype=np.float32).reshape(-1, 3).copy()

@@ -4,7 +4,7 @@
 # Where retargeting takes the human hand trajectory from: ground_truth (the synthetic
 # demonstrator's GroundTruth hand as rendered: an evaluation mode, recorded in every
 # downstream manifest), ground_truth_clean (its plan before defects), parsed (stages 3-5).
-demo_source: ground_truth
+demo_source: parsed
 
 store:
   # fsspec URL of the artifact store; null means <GEN2REAL_HOME>/store.

@@ -63,6 +63,7 @@ def run(
     seed: Annotated[int, typer.Option(help="run seed")] = 0,
     set_: Annotated[list[str] | None, typer.Option("--set", help="config override key.sub=value")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print only one JSON object")] = False,
+    until: Annotated[str | None, typer.Option(help="stop after this stage, e.g. perception_quality")] = None,
 ) -> None:
     """Run the per-object flow; print each stage's state, artifact and seconds."""
     from gen2real.config import load_config
@@ -78,7 +79,10 @@ def run(
     except Gen2RealError as exc:
         _fail(str(exc))
     _prepare_env(quiet=as_json)
-    from flows.per_object import StageFailedError, object_flow
+    from flows.per_object import STAGES, StageFailedError, object_flow
+
+    if until is not None and until not in STAGES:
+        _fail(f"--until {until!r} is not a stage; stages: {', '.join(STAGES)}")
 
     state = object_flow(
         object_id=object_id,
@@ -86,6 +90,7 @@ def run(
         profile=profile,
         seed=seed,
         overrides=overrides,
+        until=until,
         return_state=True,
     )
     result = state.result(raise_on_failure=False)

@@ -1,6 +1,7 @@
 """The per-object flow: image + instruction → ... → evaluation. Today: collision, scene, video, depth,
-retarget (from the human trajectory named by config ``demo_source``), policy (one per trained
-variant) and evaluate.
+parse, align (and, where the video has GroundTruth, the perception-quality evaluation), retarget
+(from the human trajectory named by config ``demo_source``: the parsed one by default), policy
+(one per trained variant) and evaluate.
 
 Each stage is a cached task; the flow only wires artifact references between them and
 records, per stage, its final state (``Completed``, ``Cached`` or ``Failed``), artifact id
@@ -25,6 +26,7 @@ from gen2real.robot.config import RobotConfig
 from tasks import Runtime, bind
 from tasks.control import evaluate_task, policy_task
 from tasks.depth import depth_task
+from tasks.perception import align_task, parse_task, perception_quality_task
 from tasks.retarget import GROUND_TRUTH_TRACKS, retarget_task
 from tasks.runtime import result_storage
 from tasks.scene import collision_task, scene_task
@@ -37,6 +39,20 @@ class StageFailedError(RuntimeError):
     def __init__(self, message: str, summary: dict[str, Any]):
         super().__init__(message)
         self.summary = summary
+
+
+STAGES = ("collision", "scene", "video", "depth", "parse", "align", "perception_quality", "retarget", "policy",
+          "policy_absolute", "evaluate")  # fmt: skip
+
+
+class _Until(Exception):
+    """Raised after the stage named by ``until`` to end the flow there."""
+
+
+class _Rows(list):
+    """The summary rows, and the stage after which the flow stops (``until``)."""
+
+    until: str | None = None
 
 
 def _run_stage(name: str, task, rows: list[dict[str, Any]], **kwargs: Any):
@@ -58,6 +74,8 @@ def _run_stage(name: str, task, rows: list[dict[str, Any]], **kwargs: Any):
         row["artifact_id"] = ref.id
     if row["state"] not in ("Completed", "Cached"):
         row["state"] = "Completed"
+    if getattr(rows, "until", None) == name:
+        raise _Until
     return ref
 
 
@@ -68,6 +86,7 @@ def object_flow(
     profile: str = "default",
     seed: int = 0,
     overrides: list[str] | None = None,
+    until: str | None = None,
 ) -> dict[str, Any]:
     """Run every stage for one object; returns the run summary.
 
@@ -77,25 +96,21 @@ def object_flow(
         profile: ``quick``, ``default`` or ``paper``.
         seed: the run's seed (scene placement, later the demonstrator and PPO).
         overrides: dotted-key config overrides, ``["scene.camera.width=640"]``.
+        until: stop after this stage (e.g. ``perception_quality`` to look at the parse before training).
     """
     t0 = time.perf_counter()
     cfg = load_config(profile, overrides or [])
     info = ObjectCatalog().get(object_id)  # unknown id: a clear error before any stage runs
     strategy = StrategyBook().choose(object_id, instruction, info.name)  # so is an unfit instruction
     robot = RobotConfig.load(cfg.retarget.robot)  # and an unknown or broken robot config
-    if cfg.demo_source not in GROUND_TRUTH_TRACKS:
-        raise ConfigError(
-            f"demo_source={cfg.demo_source!r} needs the parse and align stages, which are not built yet; "
-            "use demo_source=ground_truth"
-        )
-    if cfg.video.backend != "synthetic":
+    if cfg.demo_source in GROUND_TRUTH_TRACKS and cfg.video.backend != "synthetic":
         raise ConfigError(
             f"demo_source={cfg.demo_source} reads the synthetic demonstrator's GroundTruth, which "
-            f"video.backend={cfg.video.backend} does not make; until the parsing stages land, "
-            "use video.backend=synthetic"
+            f"video.backend={cfg.video.backend} does not make; use demo_source=parsed"
         )
     runtime = Runtime.create(Home.from_env(), cfg.store.root)
-    rows: list[dict[str, Any]] = []
+    rows = _Rows()
+    rows.until = until
     summary: dict[str, Any] = {
         "flow_run_id": str(flow_run.get_id()),
         "object": object_id,
@@ -107,6 +122,9 @@ def object_flow(
         "stages": rows,
     }
 
+    if until is not None and until not in STAGES:
+        raise ConfigError(f"until={until!r} is not a stage; stages: {', '.join(STAGES)}")
+
     def finish() -> dict[str, Any]:
         summary["seconds"] = round(time.perf_counter() - t0, 3)
         failed = [r for r in rows if r["state"] == "Failed"]
@@ -114,86 +132,107 @@ def object_flow(
             raise StageFailedError(f"stage {failed[0]['name']} failed: {failed[0].get('error')}", summary)
         return summary
 
-    storage = result_storage(runtime)
-    collision = _run_stage(
-        "collision",
-        bind(collision_task, runtime, storage),
-        rows,
-        object_id=object_id,
-        config=cfg.collision,
-        runtime=runtime,
-    )
-    if collision is None:
-        return finish()
-    scene = _run_stage(
-        "scene",
-        bind(scene_task, runtime, storage),
-        rows,
-        object_id=object_id,
-        collision=collision,
-        config=cfg.scene,
-        seed=seed,
-        runtime=runtime,
-    )
-    if scene is None:
-        return finish()
-    video = _run_stage(
-        "video",
-        bind(video_task, runtime, storage),
-        rows,
-        object_id=object_id,
-        instruction=instruction,
-        strategy=strategy.as_dict(),
-        scene=scene,
-        config=cfg.video,
-        scene_config=cfg.scene,
-        seed=seed,
-        runtime=runtime,
-    )
-    if video is None:
-        return finish()
-    depth = _run_stage(
-        "depth",
-        bind(depth_task, runtime, storage),
-        rows,
-        video=video["video"],
-        scene=scene,
-        ground_truth=video.get("ground_truth"),
-        config=cfg.depth,
-        seed=seed,
-        runtime=runtime,
-    )
-    if depth is None:
-        return finish()
-    robot_trajectory = _run_stage(
-        "retarget",
-        bind(retarget_task, runtime, storage),
-        rows,
-        object_id=object_id,
-        demo_source=cfg.demo_source,
-        source=video["ground_truth"],
-        scene=scene,
-        config=cfg.retarget,
-        robot_digest=robot.digest(),
-        scene_config=cfg.scene,
-        runtime=runtime,
-    )
-    if robot_trajectory is None:
-        return finish()
-    common = dict(object_id=object_id, demo_source=cfg.demo_source, robot_trajectory=robot_trajectory,
-                  scene=scene, control=cfg.control, retarget=cfg.retarget, scene_config=cfg.scene, seed=seed,
-                  runtime=runtime)  # fmt: skip
-    policies = {}
-    for mode in ("residual", "absolute"):  # one policy per trained variant the evaluation compares
-        if mode not in cfg.evaluate.variants:
-            continue
-        name = "policy" if mode == "residual" else "policy_absolute"
-        ref = _run_stage(name, bind(policy_task, runtime, storage), rows,
-                         config=cfg.policy.model_copy(update={"mode": mode}), **common)  # fmt: skip
-        if ref is None:
+    def stages() -> dict[str, Any]:
+        storage = result_storage(runtime)
+        collision = _run_stage(
+            "collision",
+            bind(collision_task, runtime, storage),
+            rows,
+            object_id=object_id,
+            config=cfg.collision,
+            runtime=runtime,
+        )
+        if collision is None:
             return finish()
-        policies[mode] = ref
-    _run_stage("evaluate", bind(evaluate_task, runtime, storage), rows, config=cfg.evaluate,
-               residual_policy=policies.get("residual"), absolute_policy=policies.get("absolute"),
-               **common)  # fmt: skip
-    return finish()
+        scene = _run_stage(
+            "scene",
+            bind(scene_task, runtime, storage),
+            rows,
+            object_id=object_id,
+            collision=collision,
+            config=cfg.scene,
+            seed=seed,
+            runtime=runtime,
+        )
+        if scene is None:
+            return finish()
+        video = _run_stage(
+            "video",
+            bind(video_task, runtime, storage),
+            rows,
+            object_id=object_id,
+            instruction=instruction,
+            strategy=strategy.as_dict(),
+            scene=scene,
+            config=cfg.video,
+            scene_config=cfg.scene,
+            seed=seed,
+            runtime=runtime,
+        )
+        if video is None:
+            return finish()
+        depth = _run_stage(
+            "depth",
+            bind(depth_task, runtime, storage),
+            rows,
+            video=video["video"],
+            scene=scene,
+            ground_truth=video.get("ground_truth"),
+            config=cfg.depth,
+            seed=seed,
+            runtime=runtime,
+        )
+        if depth is None:
+            return finish()
+        source = video.get("ground_truth")
+        if cfg.demo_source == "parsed":
+            parsed = _run_stage("parse", bind(parse_task, runtime, storage), rows, object_id=object_id,
+                                video=video["video"], depth=depth, config=cfg.parse, seed=seed, runtime=runtime)  # fmt: skip
+            if parsed is None:
+                return finish()
+            source = _run_stage("align", bind(align_task, runtime, storage), rows, object_id=object_id,
+                                video=video["video"], depth=depth, scene=scene, hand_trajectory=parsed["hand"],
+                                object_trajectory=parsed["object"], config=cfg.align, seed=seed, runtime=runtime)  # fmt: skip
+            if source is None:
+                return finish()
+            if video.get("ground_truth") is not None:  # evaluation only: nothing downstream reads it
+                _run_stage("perception_quality", bind(perception_quality_task, runtime, storage), rows,
+                           object_id=object_id, interaction=source, ground_truth=video["ground_truth"], seed=seed,
+                           runtime=runtime)  # fmt: skip
+        robot_trajectory = _run_stage(
+            "retarget",
+            bind(retarget_task, runtime, storage),
+            rows,
+            object_id=object_id,
+            demo_source=cfg.demo_source,
+            source=source,
+            scene=scene,
+            config=cfg.retarget,
+            robot_digest=robot.digest(),
+            scene_config=cfg.scene,
+            runtime=runtime,
+        )
+        if robot_trajectory is None:
+            return finish()
+        common = dict(object_id=object_id, demo_source=cfg.demo_source, robot_trajectory=robot_trajectory,
+                      scene=scene, control=cfg.control, retarget=cfg.retarget, scene_config=cfg.scene, seed=seed,
+                      runtime=runtime)  # fmt: skip
+        policies = {}
+        for mode in ("residual", "absolute"):  # one policy per trained variant the evaluation compares
+            if mode not in cfg.evaluate.variants:
+                continue
+            name = "policy" if mode == "residual" else "policy_absolute"
+            ref = _run_stage(name, bind(policy_task, runtime, storage), rows,
+                             config=cfg.policy.model_copy(update={"mode": mode}), **common)  # fmt: skip
+            if ref is None:
+                return finish()
+            policies[mode] = ref
+        _run_stage("evaluate", bind(evaluate_task, runtime, storage), rows, config=cfg.evaluate,
+                   residual_policy=policies.get("residual"), absolute_policy=policies.get("absolute"),
+                   **common)  # fmt: skip
+        return finish()
+
+    try:
+        return stages()
+    except _Until:
+        return finish()

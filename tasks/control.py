@@ -27,15 +27,20 @@ def load_task(store, demo_source: str, robot_trajectory: ArtifactRef, scene: Art
               control: ControlConfig, scene_config: SceneConfig):  # fmt: skip
     """The grasping task of one object: anchor, object reference, object and its rest pose."""
     rt = RobotTrajectoryRecord.read_mcap(store.get(robot_trajectory.id).path("robot_trajectory.mcap"))
-    _, _, T_obj_ref = _human_track(
-        store, demo_source, ArtifactRef(id=rt.source_id, type="GroundTruth", schema_version=1)
-    )
+    source = ArtifactRef(id=rt.source_id, type=store.manifest(rt.source_id).type, schema_version=1)
+    _, _, T_obj_ref = _human_track(store, demo_source, source)
     sc = SceneRecord.read_mcap(store.get(scene.id).path("scene.mcap"))
     col = CollisionAssetRecord.read_mcap(store.get(sc.collision_asset_id).path("collision.mcap"))
     mesh = ObjectCatalog().get(rt.object_id).load_mesh()
     obj = ObjectBody((mesh.vertices, mesh.faces), col.parts, col.mass)
     robot = RobotConfig.load(robot_name)
-    return grasp_task(robot, rt, T_obj_ref, obj, scene_config, sc.T_world_object, control), rt
+    if demo_source == "parsed":  # the Scene's true pose is GroundTruth: place the object where perception found it
+        from gen2real.scene.stage import settle_on_table
+
+        T_rest = settle_on_table(obj, scene_config, T_obj_ref[0])
+    else:
+        T_rest = sc.T_world_object
+    return grasp_task(robot, rt, T_obj_ref, obj, scene_config, T_rest, control), rt
 
 
 @task(

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from prefect import task
 
-from artifacts_schema import ArtifactRef, GroundTruthRecord, SceneRecord, current_version
+from artifacts_schema import ArtifactRef, GroundTruthRecord, HandTrack, SceneRecord, current_version
+from artifacts_schema.perception import InteractionTrajectoryRecord
 from artifacts_schema.robot import WRIST, RobotTrajectoryRecord, link_frame
 from gen2real import __version__
 from gen2real.config.schema import RetargetConfig, SceneConfig
@@ -25,13 +27,21 @@ from tasks.ui import publish
 GROUND_TRUTH_TRACKS = {"ground_truth": "hand_rendered", "ground_truth_clean": "hand_clean"}
 
 
+@dataclass(frozen=True)
+class _Timing:
+    times: np.ndarray
+    fps: float
+
+
 def _human_track(store, demo_source: str, source: ArtifactRef):
-    """The human hand trajectory and the object poses that go with it."""
+    """The human hand trajectory (its timing, the hand, the object poses that go with it):
+    the parsed InteractionTrajectory, or one of the GroundTruth tracks (evaluation modes)."""
+    if demo_source == "parsed":
+        it = InteractionTrajectoryRecord.read_mcap(store.get(source.id).path("interaction.mcap"))
+        h = it.hand
+        return _Timing(it.times, it.fps), HandTrack(h.global_orient, h.transl, h.pose, h.keypoints), it.T_world_object
     if demo_source not in GROUND_TRUTH_TRACKS:
-        raise MissingResourceError(
-            f"demo_source={demo_source!r} needs the parse and align stages, which are not built yet; "
-            "use demo_source=ground_truth (the synthetic demonstrator's GroundTruth)"
-        )
+        raise MissingResourceError(f"demo_source={demo_source!r} is not known (parsed | {' | '.join(GROUND_TRUTH_TRACKS)})")
     gt = GroundTruthRecord.read_mcap(store.get(source.id).path("ground_truth.mcap"))
     track = getattr(gt, GROUND_TRUTH_TRACKS[demo_source])
     T_obj = gt.T_world_object_rendered if demo_source == "ground_truth" else gt.T_world_object_clean

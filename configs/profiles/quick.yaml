@@ -7,9 +7,6 @@ collision:
   mcts_iterations: 60
 scene:
   settle_seconds: 0.3
-  camera:
-    width: 160
-    height: 120
 video:
   fps: 8.0
   duration: 3.0

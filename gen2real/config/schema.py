@@ -219,6 +219,103 @@ class DepthConfig(_Config):
     align: DepthAlignConfig = DepthAlignConfig()
 
 
+class AdapterConfig(_Config):
+    """Where a network backend runs: a local HTTP service (``service_url``) or a local checkout
+    with its weights (``weights_path``). Neither set: the backend fails at once, saying so."""
+
+    service_url: str | None = None
+    weights_path: str | None = None
+    timeout: float = Field(60.0, gt=0.0)  # s per request
+
+
+class ObjectParseConfig(_Config):
+    """Object parsing (gen2real/perception/object_track.py): mesh registration and tracking."""
+
+    backend: Literal["register", "foundationpose"] = "register"
+    model_points: int = Field(3000, ge=100)  # mesh surface samples
+    voxel: float = Field(0.005, gt=0.0)  # m, FPFH / RANSAC resolution
+    inlier_m: float = Field(0.005, gt=0.0)  # an observed point this close to the mesh is explained
+    free_space_m: float = Field(0.01, gt=0.0)  # a mesh point this far in front of the depth floats in free space
+    free_space_weight: float = Field(2.0, ge=0.0)
+    global_restarts: int = Field(6, ge=1)  # RANSAC seeds of a global registration
+    ransac_iterations: int = Field(100_000, ge=100)
+    icp_thresholds: tuple[float, ...] = (0.02, 0.01, 0.005)  # m, coarse to fine
+    gate_m: float = Field(0.02, gt=0.0)  # observed points farther from the last pose's mesh are dropped
+    refit_fitness: float = Field(0.7, ge=0.0, le=1.0)  # below: re-register globally
+    min_fitness: float = Field(0.5, ge=0.0, le=1.0)  # below: the frame is invalid
+    min_points: int = Field(40, ge=3)
+    max_jump_m: float = Field(0.05, gt=0.0)  # per frame, else invalid
+    max_jump_deg: float = Field(30.0, gt=0.0)
+    min_height: float = Field(0.008, ge=0.0)  # m above the table to be an object pixel
+    foundationpose: AdapterConfig = AdapterConfig()
+
+
+class HandParseConfig(_Config):
+    """Hand parsing (gen2real/perception/hand_fit.py): the hand model fitted to the depth."""
+
+    backend: Literal["fit", "hamer"] = "fit"
+    points: int = Field(300, ge=50)  # skin points of the fitted model
+    max_observed: int = Field(600, ge=50)  # observed hand points per frame
+    init_candidates: int = Field(24, ge=1, le=48)
+    init_iterations: int = Field(60, ge=1)
+    init_keep: int = Field(4, ge=1)
+    refine_iterations: int = Field(300, ge=1)
+    track_iterations: int = Field(100, ge=1)
+    lr: float = Field(0.02, gt=0.0)
+    chamfer_weight: float = Field(1.0, ge=0.0)
+    reverse_weight: float = Field(0.3, ge=0.0)
+    silhouette_weight: float = Field(0.5, ge=0.0)
+    limit_weight: float = Field(1.0, ge=0.0)
+    temporal_weight: float = Field(0.05, ge=0.0)
+    wrist_temporal_weight: float = Field(1.0, ge=0.0)
+    clip_m: float = Field(0.02, gt=0.0)
+    min_pixels: int = Field(30, ge=1)  # fewer hand pixels: no hand in the frame
+    max_residual_m: float = Field(0.012, gt=0.0)  # mean observed-to-skin distance of a valid fit
+    residual_scale_m: float = Field(0.004, gt=0.0)  # confidence = exp(-residual / this)
+    refit_residual_m: float = Field(0.008, gt=0.0)  # a tracked fit worse than this restarts
+    init_flexion: float = Field(0.1, ge=0.0, le=1.0)
+    fit_scale: bool = False  # fit the hand's scale on the first frame (biased from one view: 0.92 on a unit hand)
+    hamer: AdapterConfig = AdapterConfig()
+
+
+class ParseConfig(_Config):
+    """Stage 3: the hand and the object parsed from the video and its depth."""
+
+    hand: HandParseConfig = HandParseConfig()
+    object: ObjectParseConfig = ObjectParseConfig()
+
+
+class CameraMotionConfig(_Config):
+    """KISS-ICP on the static background (gen2real/perception/camera_motion.py)."""
+
+    mode: Literal["keyframe", "odometry"] = "keyframe"
+    voxel_size: float = Field(0.005, gt=0.0)
+    max_range: float = Field(3.0, gt=0.0)
+    min_range: float = Field(0.05, ge=0.0)
+    schedule: tuple[tuple[float, float], ...] = ((0.03, 0.01), (0.01, 0.003), (0.005, 0.0015))
+    max_iterations: int = Field(100, ge=1)
+    initial_threshold: float = Field(0.02, gt=0.0)
+    min_motion_th: float = Field(0.001, ge=0.0)
+    constant_velocity: bool = False
+    max_points: int = Field(6000, ge=100)
+    normal_bins: int = Field(4, ge=1)
+    min_points: int = Field(200, ge=10)
+    mask_dilation_px: int = Field(4, ge=0)  # hand and object masks grown by this before they are cut out
+    refine: Literal["gicp", "none"] = "gicp"  # generalized ICP of each frame onto the first (open3d)
+    refine_voxel: float = Field(0.006, gt=0.0)
+    refine_thresholds: tuple[float, ...] = (0.01, 0.005)
+    refine_points: int = Field(4000, ge=100)  # source points per GICP refinement (random subset)
+
+
+class AlignConfig(_Config):
+    """Stage 4: hand ICP refinement, camera motion removed, everything in the world frame."""
+
+    hand_icp: bool = True  # rigid ICP of the fitted hand onto its depth cloud (the paper's step)
+    hand_icp_threshold: float = Field(0.01, gt=0.0)  # m, correspondence distance
+    camera: CameraMotionConfig = CameraMotionConfig()
+    cloud_points: int = Field(1500, ge=10)  # points per frame kept for the hand and object clouds
+
+
 class RetargetConfig(_Config):
     """Stage 6: kinematic retargeting of the human hand trajectory to the robot hand
     (objective and solver: :mod:`gen2real.retarget.optimizer`)."""
@@ -365,16 +462,19 @@ class EvaluateConfig(_Config):
 class Gen2RealConfig(_Config):
     """The whole configuration of one per-object run."""
 
-    demo_source: Literal["ground_truth", "ground_truth_clean", "parsed"] = "ground_truth"
-    """Where retargeting takes the human trajectory from: ``ground_truth`` (the GroundTruth hand
-    as rendered, defects included; an explicit evaluation mode), ``ground_truth_clean`` (the
-    demonstrator's plan, before defects) or ``parsed`` (stages 3-5; not built yet)."""
+    demo_source: Literal["ground_truth", "ground_truth_clean", "parsed"] = "parsed"
+    """Where retargeting takes the human trajectory from: ``parsed`` (stages 3-4: the hand and
+    object parsed from the video and aligned in the world), ``ground_truth`` (the GroundTruth hand
+    as rendered, defects included; an evaluation mode) or ``ground_truth_clean`` (the
+    demonstrator's plan, before defects)."""
 
     store: StoreConfig = StoreConfig()
     collision: CollisionConfig = CollisionConfig()
     scene: SceneConfig = SceneConfig()
     video: VideoConfig = VideoConfig()
     depth: DepthConfig = DepthConfig()
+    parse: ParseConfig = ParseConfig()
+    align: AlignConfig = AlignConfig()
     retarget: RetargetConfig = RetargetConfig()
     control: ControlConfig = ControlConfig()
     policy: PolicyConfig = PolicyConfig()

@@ -11,7 +11,12 @@ the pose of its camera in the first frame's camera, ``T_cam0_camt``. Two modes:
 * ``odometry``: KISS-ICP's own pipeline (local map of the previous frames, adaptive threshold,
   constant-velocity prior optional) for clips whose camera travels away from the first view.
 
-The registered points are a normal-space sample of the background: a table scene is mostly two
+Each KISS-ICP estimate is then refined against the first frame's full background by generalized
+ICP (Segal et al., RSS 2009; open3d), which fits local plane covariances and so pins the
+sliding directions that point-to-point ICP leaves loose (``refine: gicp``; measured on a clean
+render with a 1 cm / 1° drift: KISS-ICP alone 0.2-5 mm off, refined 0.03-0.2 mm).
+
+The points KISS-ICP registers are a normal-space sample of the background: a table scene is mostly two
 parallel planes (table top, floor) along which ICP slides; the few points on props and edges
 that stop the sliding must not be drowned by them.
 """
@@ -23,24 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gen2real.config.schema import CameraMotionConfig
 from gen2real.geometry.camera import backproject
-
-
-@dataclass(frozen=True)
-class CameraMotionSettings:
-    mode: str = "keyframe"  # keyframe | odometry
-    voxel_size: float = 0.005  # m, KISS-ICP's map voxel
-    max_range: float = 3.0  # m
-    min_range: float = 0.05
-    schedule: tuple[tuple[float, float], ...] = ((0.03, 0.01), (0.01, 0.003), (0.005, 0.0015))  # (max dist, kernel) m
-    max_iterations: int = 100
-    initial_threshold: float = 0.02  # odometry: the adaptive threshold's start (m)
-    min_motion_th: float = 0.001  # odometry (m)
-    constant_velocity: bool = False  # odometry: KISS-ICP's motion prior
-    max_points: int = 6000  # background points per frame (normal-space sample)
-    normal_bins: int = 4  # per axis of the normal's cube map
-    min_points: int = 200
-    seed: int = 0
 
 
 @dataclass
@@ -57,7 +46,10 @@ def normal_space_sample(points: np.ndarray, n: int, bins: int, rng: np.random.Ge
         return points
     import open3d as o3d
 
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points)).voxel_down_sample(0.006)
+    points = np.asarray(pcd.points)
+    if len(points) <= n:
+        return points
     pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=0.02, max_nn=20))
     normals = np.asarray(pcd.normals)
     normals *= np.where((normals * points).sum(1) > 0, -1.0, 1.0)[:, None]  # toward the camera
@@ -73,7 +65,7 @@ def normal_space_sample(points: np.ndarray, n: int, bins: int, rng: np.random.Ge
     return points[order[rank < per_bin]]
 
 
-def _background_points(depth, K, mask, s: CameraMotionSettings, i: int) -> np.ndarray:
+def _background_points(depth, K, mask, s: CameraMotionConfig, i: int) -> np.ndarray:
     pts = backproject(depth, K, mask & (depth < s.max_range) & (depth > s.min_range))
     if len(pts) < s.min_points:
         raise ValueError(
@@ -83,13 +75,45 @@ def _background_points(depth, K, mask, s: CameraMotionSettings, i: int) -> np.nd
     return pts
 
 
+def _refine_gicp(depth, K, background, T, s: CameraMotionConfig) -> np.ndarray:
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+
+    def cloud(i):
+        pts = _background_points(depth[i], K, background[i], s, i)
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).voxel_down_sample(s.refine_voxel)
+        # plane-like covariances (GICP's own regularisation), computed once per cloud, not per call
+        pcd.estimate_covariances(o3d.geometry.KDTreeSearchParamKNN(20))
+        C = np.asarray(pcd.covariances)
+        w, V = np.linalg.eigh(C)
+        C = (V * np.array([1e-3, 1.0, 1.0])) @ V.transpose(0, 2, 1)
+        pcd.covariances = o3d.utility.Matrix3dVector(C)
+        return pcd
+
+    target = cloud(0)
+    out = T.copy()
+    rng = np.random.default_rng(0)
+    for i in range(1, len(depth)):
+        src = cloud(i)
+        if len(src.points) > s.refine_points:  # the queries cost per source point; the target stays whole
+            src = src.select_by_index(np.sort(rng.choice(len(src.points), s.refine_points, replace=False)).tolist())
+        Ti = T[i]
+        for thr in s.refine_thresholds:
+            Ti = reg.registration_generalized_icp(src, target, thr, Ti, reg.TransformationEstimationForGeneralizedICP(),
+                                                  reg.ICPConvergenceCriteria(max_iteration=30)).transformation  # fmt: skip
+        if np.all(np.isfinite(Ti)):  # else keep KISS-ICP's estimate
+            out[i] = Ti
+    return out
+
+
 def estimate_camera_motion(depth: np.ndarray, K: np.ndarray, background: list[np.ndarray],
-                           settings: CameraMotionSettings, progress=None) -> CameraMotion:  # fmt: skip
+                           settings: CameraMotionConfig, seed: int = 0, progress=None) -> CameraMotion:  # fmt: skip
     """Each frame's camera pose in the first frame's, from metric ``depth`` (T, H, W) and the
     per-frame static ``background`` masks."""
     t0 = time.perf_counter()
     s = settings
-    rng = np.random.default_rng(s.seed)
+    rng = np.random.default_rng(seed)
     poses, counts = [], []
     if s.mode == "keyframe":
         from kiss_icp.mapping import VoxelHashMap
@@ -116,8 +140,9 @@ def estimate_camera_motion(depth: np.ndarray, K: np.ndarray, background: list[np
         cfg = KISSConfig(
             data=DataConfig(max_range=s.max_range, min_range=s.min_range, deskew=False),
             mapping=MappingConfig(voxel_size=s.voxel_size),
-            adaptive_threshold=AdaptiveThresholdConfig(initial_threshold=s.initial_threshold,
-                                                       min_motion_th=s.min_motion_th),  # fmt: skip
+            adaptive_threshold=AdaptiveThresholdConfig(
+                initial_threshold=s.initial_threshold, min_motion_th=s.min_motion_th
+            ),  # fmt: skip
         )
         odometry = KissICP(cfg)
         for i, d in enumerate(depth):
@@ -133,4 +158,6 @@ def estimate_camera_motion(depth: np.ndarray, K: np.ndarray, background: list[np
         raise ValueError(f"camera motion mode {s.mode!r} is not known (keyframe | odometry)")
     T = np.stack(poses)
     T = np.linalg.inv(T[0]) @ T  # the first frame is the identity
+    if s.refine == "gicp":
+        T = _refine_gicp(depth, K, background, T, s)
     return CameraMotion(T, np.asarray(counts), time.perf_counter() - t0)

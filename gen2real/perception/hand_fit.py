@@ -31,34 +31,9 @@ import torch
 from scipy import ndimage
 from scipy.spatial.transform import Rotation
 
+from gen2real.config.schema import HandParseConfig
 from gen2real.geometry.camera import backproject
 from gen2real.hand import HandModel, HandShape, JointLimits
-
-
-@dataclass(frozen=True)
-class HandFitSettings:
-    points: int = 300  # skin points of the fitted model
-    max_observed: int = 300  # observed points per frame (random subset)
-    init_candidates: int = 24
-    init_iterations: int = 60
-    init_keep: int = 4
-    refine_iterations: int = 100
-    track_iterations: int = 40
-    lr: float = 0.02
-    chamfer_weight: float = 1.0
-    reverse_weight: float = 0.3
-    silhouette_weight: float = 0.5
-    limit_weight: float = 1.0
-    temporal_weight: float = 0.05
-    wrist_temporal_weight: float = 1.0
-    clip_m: float = 0.02
-    min_pixels: int = 30
-    max_residual_m: float = 0.008
-    residual_scale_m: float = 0.004
-    refit_residual_m: float = 0.006
-    init_flexion: float = 0.1
-    fit_scale: bool = True
-    seed: int = 0
 
 
 @dataclass
@@ -113,8 +88,10 @@ def _observed(depth, K, hand_mask, n_max, rng, band_m: float = 0.12) -> np.ndarr
 class HandFitter:
     """Fits the hand model to a segmented RGB-D video (see the module docstring)."""
 
-    def __init__(self, K: np.ndarray, settings: HandFitSettings, dtype=torch.float32):
-        self.s = settings
+    def __init__(self, K: np.ndarray, config: HandParseConfig, seed: int = 0, dtype=torch.float32):
+        self.s = config
+        self.seed = seed
+        settings = config
         self.K = np.asarray(K, dtype=np.float64)
         self.dtype = dtype
         self.model = HandModel(n_points=settings.points, dtype=dtype)
@@ -158,7 +135,12 @@ class HandFitter:
         sil = ((px * z / fr.K[0, 0]).pow(2) * inside).mean(1)
         lim = (self.limits.violation(self.limits.from_local(local)) ** 2).sum((-1, -2))
         s = self.s
-        loss = s.chamfer_weight * fwd_l + s.reverse_weight * rev_l + s.silhouette_weight * sil + s.limit_weight * 1e-3 * lim
+        loss = (
+            s.chamfer_weight * fwd_l
+            + s.reverse_weight * rev_l
+            + s.silhouette_weight * sil
+            + s.limit_weight * 1e-3 * lim
+        )
         if prev is not None:
             p_orient, p_transl, p_local = prev
             rot = roma.rotvec_to_rotmat(orient) - roma.rotvec_to_rotmat(p_orient)[None]
@@ -213,11 +195,11 @@ class HandFitter:
         return orient[k], transl[k], local[k], float(scale[k]), float(residual[k])
 
     # -- the video -------------------------------------------------------------------------------
-    def fit(self, depth: np.ndarray, hand_masks, occluder_masks, progress=None) -> HandFit:
+    def fit(self, depth: np.ndarray, hand_masks, occluder_masks, progress=None) -> HandFit:  # noqa: C901
         """Fit every frame of metric ``depth`` (T, H, W) given per-frame hand and occluder masks."""
         t0 = time.perf_counter()
-        torch.manual_seed(self.s.seed)
-        rng = np.random.default_rng(self.s.seed)
+        torch.manual_seed(self.seed)
+        rng = np.random.default_rng(self.seed)
         s = self.s
         n = len(depth)
         orient_out, transl_out = np.zeros((n, 3)), np.zeros((n, 3))
@@ -229,7 +211,11 @@ class HandFitter:
         prev = None
         for i in range(n):
             hand = hand_masks[i]
-            obs = _observed(depth[i], self.K, hand, s.max_observed, rng) if hand.sum() >= s.min_pixels else np.zeros((0, 3))
+            obs = (
+                _observed(depth[i], self.K, hand, s.max_observed, rng)
+                if hand.sum() >= s.min_pixels
+                else np.zeros((0, 3))
+            )
             clouds.append(obs)
             if len(obs) < s.min_pixels:
                 method[i] = "no_hand"
@@ -259,7 +245,11 @@ class HandFitter:
                 progress((i + 1) / n)
         if valid.any():  # frames before the first valid one: its state, flagged invalid
             first = int(np.argmax(valid))
-            orient_out[:first], transl_out[:first], local_out[:first] = orient_out[first], transl_out[first], local_out[first]
+            orient_out[:first], transl_out[:first], local_out[:first] = (
+                orient_out[first],
+                transl_out[first],
+                local_out[first],
+            )
         scale = 1.0 if scale is None else scale
         with torch.no_grad():
             pose = self.limits.clamp(self.limits.from_local(torch.as_tensor(local_out, dtype=self.dtype)))

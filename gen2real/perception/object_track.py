@@ -29,32 +29,13 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from gen2real.config.schema import ObjectParseConfig
 from gen2real.geometry.camera import backproject
 from gen2real.perception.segment import FrameMasks, Plane, segment_frame
 
 
 class ObjectNotFoundError(ValueError):
     """No frame of the video shows enough of the object to register its mesh."""
-
-
-@dataclass(frozen=True)
-class ObjectTrackSettings:
-    model_points: int = 3000
-    voxel: float = 0.005
-    inlier_m: float = 0.005
-    free_space_m: float = 0.01
-    free_space_weight: float = 2.0
-    global_restarts: int = 6
-    ransac_iterations: int = 100000
-    icp_thresholds: tuple[float, ...] = (0.02, 0.01, 0.005)
-    gate_m: float = 0.02
-    refit_fitness: float = 0.7
-    min_fitness: float = 0.5
-    min_points: int = 40
-    max_jump_m: float = 0.05
-    max_jump_deg: float = 30.0
-    min_height: float = 0.008
-    seed: int = 0
 
 
 @dataclass
@@ -105,14 +86,17 @@ def _fpfh(pcd, voxel: float):
 class ObjectTracker:
     """Tracks one known mesh through an RGB-D video (see the module docstring)."""
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, K: np.ndarray, settings: ObjectTrackSettings):
-        self.s = settings
+    def __init__(
+        self, vertices: np.ndarray, faces: np.ndarray, K: np.ndarray, config: ObjectParseConfig, seed: int = 0
+    ):
+        self.s = config
+        self.seed = seed
         self.K = np.asarray(K, dtype=np.float64)
-        self.model, self.model_normals = sample_model(vertices, faces, settings.model_points, settings.seed)
+        self.model, self.model_normals = sample_model(vertices, faces, config.model_points, seed)
         self._model_pcd = _pcd(self.model, self.model_normals)
         self._model_tree = cKDTree(self.model)
-        self._model_down = self._model_pcd.voxel_down_sample(settings.voxel)
-        self._model_fpfh = _fpfh(self._model_down, settings.voxel)
+        self._model_down = self._model_pcd.voxel_down_sample(config.voxel)
+        self._model_fpfh = _fpfh(self._model_down, config.voxel)
 
     # -- scoring ----------------------------------------------------------------------------
     def fitness(self, obs: np.ndarray, T_co: np.ndarray) -> tuple[float, float]:
@@ -169,6 +153,7 @@ class ObjectTracker:
         import open3d as o3d
 
         reg = o3d.pipelines.registration
+        o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
         s = self.s
         src = _pcd(obs).voxel_down_sample(s.voxel)
         if len(src.points) < 10:
@@ -189,8 +174,33 @@ class ObjectTracker:
                 best, best_score = T_co, score
         return best, best_score
 
+    def coverage(self, obs: np.ndarray, depth: np.ndarray, T_co: np.ndarray) -> float:
+        """Share of the posed model's visible points (facing the camera, not hidden behind the
+        observed depth) that have an observed point within ``2 inlier_m``: the reverse of the
+        fitness. A mesh registered onto a patch of something else explains that patch but leaves
+        most of its own visible surface unobserved."""
+        p = self.model @ T_co[:3, :3].T + T_co[:3, 3]
+        n = self.model_normals @ T_co[:3, :3].T
+        z = p[:, 2]
+        ok = (z > 1e-3) & ((n * p).sum(1) < 0)
+        if not ok.any() or len(obs) == 0:
+            return 0.0
+        u = np.round(self.K[0, 0] * p[ok, 0] / z[ok] + self.K[0, 2]).astype(int)
+        v = np.round(self.K[1, 1] * p[ok, 1] / z[ok] + self.K[1, 2]).astype(int)
+        h, w = depth.shape
+        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        d = np.zeros(len(u))
+        d[inside] = depth[v[inside], u[inside]]
+        visible = inside & (d > 0) & (z[ok] <= d + self.s.free_space_m)  # not behind an occluder
+        if not visible.any():
+            return 0.0
+        dist, _ = cKDTree(obs).query(p[ok][visible], distance_upper_bound=2 * self.s.inlier_m)
+        return float(np.isfinite(dist).mean())
+
     def score(self, obs: np.ndarray, depth: np.ndarray, T_co: np.ndarray) -> float:
-        return self.fitness(obs, T_co)[0] - self.s.free_space_weight * self.free_space(depth, T_co)
+        """Fitness + coverage − ``free_space_weight`` × free-space share."""
+        return (self.fitness(obs, T_co)[0] + self.coverage(obs, depth, T_co)
+                - self.s.free_space_weight * self.free_space(depth, T_co))  # fmt: skip
 
     # -- the video --------------------------------------------------------------------------
     def _observe(self, rgb, depth, prior_mask, T_prev, plane: Plane | None, seed: int):
@@ -236,22 +246,22 @@ class ObjectTracker:
         T_last: np.ndarray | None = None
         for i in range(n):
             prior = None if T_last is None else self.silhouette(T_last, depth[i].shape)
-            masks, obs = self._observe(rgb[i], depth[i], prior, T_last, None, s.seed + i)
+            masks, obs = self._observe(rgb[i], depth[i], prior, T_last, None, self.seed + i)
             masks_out.append(masks)
             clouds[i] = obs
             if T_last is None and masks.candidates:  # which above-table component is the object?
-                masks, obs = self._choose(masks, depth[i], s.seed + i)
+                masks, obs = self._choose(masks, depth[i], self.seed + i)
                 masks_out[-1] = masks
                 clouds[i] = obs
             if len(obs) < s.min_points:
                 method[i] = "too_few_points"
             else:
                 if T_last is None:
-                    cand, method[i] = self.register(obs, depth[i], s.seed + i)[0], "global"
+                    cand, method[i] = self.register(obs, depth[i], self.seed + i)[0], "global"
                 else:
                     cand, method[i] = self.icp(obs, T_last), "icp"
                     if self.fitness(obs, cand)[0] < s.refit_fitness:
-                        glob, g_score = self.register(obs, depth[i], s.seed + i)
+                        glob, g_score = self.register(obs, depth[i], self.seed + i)
                         if g_score > self.score(obs, depth[i], cand):
                             cand, method[i] = glob, "reregistered"
                 f, r = self.fitness(obs, cand)

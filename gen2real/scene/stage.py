@@ -47,6 +47,26 @@ def sample_placement(parts, cfg: SceneConfig, seed: int) -> np.ndarray:
     return T
 
 
+def settle_on_table(obj: ObjectBody, cfg: SceneConfig, T_start: np.ndarray) -> np.ndarray:
+    """Where an object put at ``T_start`` comes to rest: raised (or lowered) so its lowest part
+    point is ``drop_height`` above the table, then settled by MuJoCo for ``settle_seconds``. A
+    pose perception estimated sits a few millimetres in or above the table; the simulation
+    needs one it holds at rest."""
+    T = np.asarray(T_start, dtype=np.float64).copy()
+    z_min = min(transform_points(T, v)[:, 2].min() for v, _ in obj.parts)
+    T[2, 3] += cfg.placement.drop_height - z_min
+    model = build_table_scene(obj, cfg).compile()
+    data = mujoco.MjData(model)
+    qadr = model.jnt_qposadr[model.body(OBJECT_BODY).jntadr[0]]
+    data.qpos[qadr : qadr + 3] = T[:3, 3]
+    data.qpos[qadr + 3 : qadr + 7] = mujoco_quat(T[:3, :3])
+    mujoco.mj_forward(model, data)
+    for _ in range(round(cfg.settle_seconds / cfg.timestep)):
+        mujoco.mj_step(model, data)
+    quat = data.qpos[qadr + 3 : qadr + 7].copy()
+    return from_mujoco_pose(data.qpos[qadr : qadr + 3].copy(), quat / np.linalg.norm(quat))
+
+
 def camera_pose(cfg: SceneConfig) -> np.ndarray:
     """``T_world_camera`` of the optical frame from the spherical camera settings."""
     c = cfg.camera

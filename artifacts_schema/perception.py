@@ -1,0 +1,294 @@
+"""HandTrajectory, ObjectTrajectory (stage 3, parse) and InteractionTrajectory (stage 4, align)
+records, and their MCAP layout.
+
+Every file starts with ``/<ns>/info`` (gen2real.PerceptionInfo, t=0) and the exact arrays on
+``/<ns>/arrays`` (gen2real.NDArray, one message per array, t=0); per-frame views follow at
+t = frame / fps:
+
+* HandTrajectory (``hand_trajectory.mcap``, ns ``hand``): ``/hand/state`` (gen2real.HandState:
+  wrist, 45-D pose, 21 MANO-order keypoints, ``valid``, ``confidence``), ``/hand/skeleton``
+  (foxglove.SceneUpdate lines), ``/tf`` (frame → ``wrist``).
+* ObjectTrajectory (``object_trajectory.mcap``, ns ``object``): ``/object/pose``
+  (foxglove.PoseInFrame), ``/tf`` (frame → ``object``).
+* InteractionTrajectory (``interaction.mcap``, ns ``interaction``): everything of both in the
+  world frame, plus ``/tf`` world → ``camera`` (the estimated camera of each frame), and the
+  observed clouds, world frame, on ``/hand/points`` and ``/object/points`` (foxglove.PointCloud).
+
+``frame`` is ``camera`` (each frame's own camera, optical axes) or ``world``. A frame whose
+``valid`` is false holds the last valid estimate (or the first valid one before it); readers
+must mask with ``valid``. Non-finite values are refused: a NaN pose is an error, not data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from artifacts_schema import foxglove as fx
+from artifacts_schema.errors import NonFiniteValueError, SchemaError
+from artifacts_schema.mcap_io import McapReader, McapWriter, decode_ndarray, encode_ndarray
+from artifacts_schema.scene import CAMERA, OBJECT, WORLD, _read_version, _write_provenance
+from artifacts_schema.video import HAND_EDGES
+
+PERCEPTION_SCHEMA_VERSION = 1
+FRAMES = ("camera", "world")
+
+
+def _ns(i: int, fps: float) -> int:
+    return round(i * 1e9 / fps)
+
+
+def _finite(name: str, arr: np.ndarray) -> None:
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0].tolist()
+        raise NonFiniteValueError(f"{name} holds a non-finite value at {bad}: mark the frame invalid instead")
+
+
+def _info(w: McapWriter, ns: str, kind: str, rec, frames: int, extra: dict[str, Any]) -> None:
+    w.add_json(f"/{ns}/info", "gen2real.PerceptionInfo", {
+        "schema_version": PERCEPTION_SCHEMA_VERSION, "kind": kind, "object_id": rec.object_id,
+        "video_id": rec.video_id, "backend": rec.backend, "fps": rec.fps, "frames": frames,
+        "frame": rec.frame, "keypoint_order": "mano", "extra": extra}, 0)  # fmt: skip
+
+
+def _arrays(w: McapWriter, ns: str, arrays: dict[str, np.ndarray]) -> None:
+    for name, arr in arrays.items():
+        arr = np.asarray(arr)
+        w.add_json(f"/{ns}/arrays", "gen2real.NDArray", encode_ndarray(name, arr), 0)
+
+
+def _read_arrays(r: McapReader, ns: str) -> dict[str, np.ndarray]:
+    return {m.value["name"]: decode_ndarray(m.value) for m in r.messages([f"/{ns}/arrays"])}
+
+
+def _wrist(global_orient: np.ndarray, transl: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec(global_orient).as_matrix()
+    T[:3, 3] = transl
+    return T
+
+
+@dataclass(frozen=True)
+class HandTrajectoryRecord:
+    """A parsed human hand: per frame wrist axis-angle ``global_orient`` (T, 3) and position
+    ``transl`` (T, 3), MANO ``pose`` (T, 45), ``keypoints`` (T, 21, 3) MANO order, in ``frame``;
+    the hand ``scale`` held fixed over the sequence; ``valid`` and ``confidence`` (0..1)."""
+
+    object_id: str
+    video_id: str
+    backend: str
+    fps: float
+    frame: str
+    global_orient: np.ndarray
+    transl: np.ndarray
+    pose: np.ndarray
+    keypoints: np.ndarray
+    scale: float
+    valid: np.ndarray
+    confidence: np.ndarray
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    _ARRAYS = ("global_orient", "transl", "pose", "keypoints", "valid", "confidence")
+
+    def __post_init__(self) -> None:
+        n = len(self.transl)
+        shapes = {"global_orient": (n, 3), "transl": (n, 3), "pose": (n, 45), "keypoints": (n, 21, 3),
+                  "valid": (n,), "confidence": (n,)}  # fmt: skip
+        for name, shape in shapes.items():
+            arr = np.asarray(getattr(self, name))
+            if arr.shape != shape:
+                raise SchemaError(f"HandTrajectory.{name} must have shape {shape}, got {arr.shape}")
+            if name != "valid":
+                _finite(f"HandTrajectory.{name}", arr)
+        if n == 0 or self.frame not in FRAMES:
+            raise SchemaError(f"HandTrajectory needs >= 1 frame and frame in {FRAMES} (got {n}, {self.frame!r})")
+
+    @property
+    def frames(self) -> int:
+        return len(self.transl)
+
+    def _arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(getattr(self, k)) for k in self._ARRAYS}
+
+    def write_channels(self, w: McapWriter, parent: str) -> None:
+        for i in range(self.frames):
+            t = _ns(i, self.fps)
+            w.add_json("/hand/state", "gen2real.HandState", {
+                "frame": i, "valid": bool(self.valid[i]), "global_orient": self.global_orient[i],
+                "transl": self.transl[i], "pose": self.pose[i], "keypoints": self.keypoints[i],
+                "keypoint_order": "mano", "confidence": float(self.confidence[i])}, t)  # fmt: skip
+            if self.valid[i]:
+                w.add_protobuf(
+                    "/hand/skeleton", fx.skeleton_update("hand", parent, t, self.keypoints[i], HAND_EDGES), t
+                )
+
+    def write_mcap(self, path: Path, provenance: dict[str, Any], config: dict[str, Any]) -> None:
+        prov = {**provenance, "artifact_type": "HandTrajectory", "schema_version": PERCEPTION_SCHEMA_VERSION}
+        with McapWriter(path) as w:
+            _write_provenance(w, prov, config)
+            _info(w, "hand", "HandTrajectory", self, self.frames, {"scale": self.scale, **self.extra})
+            _arrays(w, "hand", self._arrays())
+            parent = CAMERA if self.frame == "camera" else WORLD
+            self.write_channels(w, parent)
+            for i in range(self.frames):
+                t = _ns(i, self.fps)
+                w.add_protobuf(
+                    "/tf", fx.frame_transforms([(parent, "wrist", _wrist(self.global_orient[i], self.transl[i]))], t), t
+                )
+
+    @classmethod
+    def from_parts(cls, info: dict[str, Any], arrays: dict[str, np.ndarray]) -> HandTrajectoryRecord:
+        extra = dict(info.get("extra", {}))
+        scale = float(extra.pop("scale", 1.0))
+        return cls(object_id=info["object_id"], video_id=info["video_id"], backend=info["backend"],
+                   fps=float(info["fps"]), frame=info["frame"], global_orient=arrays["global_orient"],
+                   transl=arrays["transl"], pose=arrays["pose"], keypoints=arrays["keypoints"], scale=scale,
+                   valid=arrays["valid"].astype(bool), confidence=arrays["confidence"], extra=extra)  # fmt: skip
+
+    @classmethod
+    def read_mcap(cls, path: Path) -> HandTrajectoryRecord:
+        with McapReader(path) as r:
+            _read_version(r, "HandTrajectory")
+            return cls.from_parts(r.one("/hand/info").value, _read_arrays(r, "hand"))
+
+
+@dataclass(frozen=True)
+class ObjectTrajectoryRecord:
+    """A parsed object: ``T_object`` (T, 4, 4) the object's pose in ``frame`` per frame,
+    ``valid`` and the registration ``fitness`` (share of observed points the mesh explains)."""
+
+    object_id: str
+    video_id: str
+    backend: str
+    fps: float
+    frame: str
+    T_object: np.ndarray
+    valid: np.ndarray
+    fitness: np.ndarray
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.T_object)
+        if n == 0 or np.asarray(self.T_object).shape != (n, 4, 4) or self.frame not in FRAMES:
+            raise SchemaError(f"ObjectTrajectory needs (T, 4, 4) poses, T >= 1, frame in {FRAMES}")
+        for name in ("valid", "fitness"):
+            if np.asarray(getattr(self, name)).shape != (n,):
+                raise SchemaError(f"ObjectTrajectory.{name} must have shape ({n},)")
+        _finite("ObjectTrajectory.T_object", np.asarray(self.T_object))
+        _finite("ObjectTrajectory.fitness", np.asarray(self.fitness))
+
+    @property
+    def frames(self) -> int:
+        return len(self.T_object)
+
+    def write_channels(self, w: McapWriter, parent: str) -> None:
+        for i in range(self.frames):
+            t = _ns(i, self.fps)
+            w.add_protobuf("/object/pose", fx.pose_in_frame(self.T_object[i], parent, t), t)
+
+    def write_mcap(self, path: Path, provenance: dict[str, Any], config: dict[str, Any]) -> None:
+        prov = {**provenance, "artifact_type": "ObjectTrajectory", "schema_version": PERCEPTION_SCHEMA_VERSION}
+        with McapWriter(path) as w:
+            _write_provenance(w, prov, config)
+            _info(w, "object", "ObjectTrajectory", self, self.frames, self.extra)
+            _arrays(w, "object", {"T_object": self.T_object, "valid": self.valid, "fitness": self.fitness})
+            parent = CAMERA if self.frame == "camera" else WORLD
+            self.write_channels(w, parent)
+            for i in range(self.frames):
+                t = _ns(i, self.fps)
+                w.add_protobuf("/tf", fx.frame_transforms([(parent, OBJECT, self.T_object[i])], t), t)
+
+    @classmethod
+    def from_parts(cls, info: dict[str, Any], arrays: dict[str, np.ndarray]) -> ObjectTrajectoryRecord:
+        return cls(object_id=info["object_id"], video_id=info["video_id"], backend=info["backend"],
+                   fps=float(info["fps"]), frame=info["frame"], T_object=arrays["T_object"],
+                   valid=arrays["valid"].astype(bool), fitness=arrays["fitness"], extra=dict(info.get("extra", {})))  # fmt: skip
+
+    @classmethod
+    def read_mcap(cls, path: Path) -> ObjectTrajectoryRecord:
+        with McapReader(path) as r:
+            _read_version(r, "ObjectTrajectory")
+            return cls.from_parts(r.one("/object/info").value, _read_arrays(r, "object"))
+
+
+@dataclass(frozen=True)
+class InteractionTrajectoryRecord:
+    """Hand and object in the Scene's world frame, per frame, with validity masks, the
+    estimated camera of each frame and the observed clouds (world frame, float32)."""
+
+    object_id: str
+    video_id: str
+    backend: str
+    fps: float
+    times: np.ndarray  # (T,)
+    hand: HandTrajectoryRecord  # frame "world"
+    object: ObjectTrajectoryRecord  # frame "world"
+    T_world_camera: np.ndarray  # (T, 4, 4)
+    hand_points: tuple[np.ndarray, ...]
+    object_points: tuple[np.ndarray, ...]
+    alignment: dict[str, Any] = field(default_factory=dict)
+    frame: str = "world"
+
+    def __post_init__(self) -> None:
+        n = len(self.times)
+        if self.hand.frames != n or self.object.frames != n or np.asarray(self.T_world_camera).shape != (n, 4, 4):
+            raise SchemaError(f"InteractionTrajectory parts disagree on the frame count ({n})")
+        if self.hand.frame != "world" or self.object.frame != "world":
+            raise SchemaError("InteractionTrajectory holds world-frame hand and object trajectories")
+        if len(self.hand_points) != n or len(self.object_points) != n:
+            raise SchemaError("InteractionTrajectory needs one hand and one object cloud per frame")
+        _finite("InteractionTrajectory.T_world_camera", np.asarray(self.T_world_camera))
+
+    @property
+    def T_world_object(self) -> np.ndarray:
+        return self.object.T_object
+
+    def write_mcap(self, path: Path, provenance: dict[str, Any], config: dict[str, Any]) -> None:
+        prov = {**provenance, "artifact_type": "InteractionTrajectory", "schema_version": PERCEPTION_SCHEMA_VERSION}
+        n = len(self.times)
+        with McapWriter(path) as w:
+            _write_provenance(w, prov, config)
+            _info(w, "interaction", "InteractionTrajectory", self, n, {
+                "alignment": self.alignment, "scale": self.hand.scale, "hand_backend": self.hand.backend,
+                "object_backend": self.object.backend, "hand_extra": self.hand.extra,
+                "object_extra": self.object.extra})  # fmt: skip
+            _arrays(w, "interaction", {"times": self.times, "T_world_camera": self.T_world_camera,
+                                       **{f"hand.{k}": v for k, v in self.hand._arrays().items()},
+                                       "object.T_object": self.object.T_object, "object.valid": self.object.valid,
+                                       "object.fitness": self.object.fitness})  # fmt: skip
+            self.hand.write_channels(w, WORLD)
+            self.object.write_channels(w, WORLD)
+            for i in range(n):
+                t = _ns(i, self.fps)
+                w.add_protobuf("/tf", fx.frame_transforms([
+                    (WORLD, CAMERA, self.T_world_camera[i]), (WORLD, OBJECT, self.object.T_object[i]),
+                    (WORLD, "wrist", _wrist(self.hand.global_orient[i], self.hand.transl[i]))], t), t)  # fmt: skip
+                w.add_protobuf("/hand/points", fx.point_cloud(self.hand_points[i], WORLD, t), t)
+                w.add_protobuf("/object/points", fx.point_cloud(self.object_points[i], WORLD, t), t)
+
+    @classmethod
+    def read_mcap(cls, path: Path) -> InteractionTrajectoryRecord:
+        with McapReader(path) as r:
+            _read_version(r, "InteractionTrajectory")
+            info = r.one("/interaction/info").value
+            arrays = _read_arrays(r, "interaction")
+            hand_pts = tuple(fx.decode_point_cloud(m.value) for m in r.messages(["/hand/points"]))
+            obj_pts = tuple(fx.decode_point_cloud(m.value) for m in r.messages(["/object/points"]))
+        extra = info["extra"]
+        base = {k: info[k] for k in ("object_id", "video_id", "fps")}
+        hand = HandTrajectoryRecord.from_parts(
+            {**base, "backend": extra["hand_backend"], "frame": "world", "extra": {"scale": extra["scale"], **extra["hand_extra"]}},
+            {k.split(".", 1)[1]: v for k, v in arrays.items() if k.startswith("hand.")},
+        )  # fmt: skip
+        obj = ObjectTrajectoryRecord.from_parts(
+            {**base, "backend": extra["object_backend"], "frame": "world", "extra": extra["object_extra"]},
+            {k.split(".", 1)[1]: v for k, v in arrays.items() if k.startswith("object.")},
+        )
+        return cls(object_id=info["object_id"], video_id=info["video_id"], backend=info["backend"],
+                   fps=float(info["fps"]), times=arrays["times"], hand=hand, object=obj,
+                   T_world_camera=arrays["T_world_camera"], hand_points=hand_pts, object_points=obj_pts,
+                   alignment=extra["alignment"])  # fmt: skip

@@ -1,0 +1,151 @@
+"""Stage 4, align: hand poses refined against the depth with ICP, camera motion removed, and
+hand and object expressed in the Scene's world frame.
+
+1. **Hand ICP** (the paper's refinement of HaMeR's RGB-only poses): the fitted hand's skin points
+   that face the camera are registered to the frame's hand cloud by point-to-point ICP (open3d);
+   the rigid correction is applied to the wrist and keypoints when it lowers the mean distance
+   and stays under ``2 hand_icp_threshold`` / 10°.
+2. **Camera motion** (:mod:`gen2real.perception.camera_motion`, KISS-ICP) on the static
+   background: every valid pixel off the hand's skin mask and the object's projected mesh.
+3. **World frame:** ``T_world_cam(t) = T_world_cam0 · T_cam0_cam(t)``, the first frame's camera
+   being the Scene's (the video starts from the Scene image).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from scipy import ndimage
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from gen2real.config.schema import AlignConfig
+from gen2real.geometry.camera import backproject
+from gen2real.hand import HandModel, HandShape
+from gen2real.perception.camera_motion import CameraMotion, estimate_camera_motion
+from gen2real.perception.hand_fit import _observed
+from gen2real.perception.object_track import sample_model
+from gen2real.perception.segment import skin_mask
+
+
+@dataclass
+class Aligned:
+    """World-frame hand (wrist rotation vectors, positions, keypoints) and object poses."""
+
+    T_world_camera: np.ndarray  # (T, 4, 4)
+    hand_orient: np.ndarray  # (T, 3)
+    hand_transl: np.ndarray  # (T, 3)
+    hand_keypoints: np.ndarray  # (T, 21, 3)
+    T_world_object: np.ndarray  # (T, 4, 4)
+    hand_points: list[np.ndarray]
+    object_points: list[np.ndarray]
+    icp: dict
+    camera: CameraMotion
+    seconds: dict
+
+
+def project_mask(points_cam: np.ndarray, K: np.ndarray, shape: tuple[int, int], dilate: int) -> np.ndarray:
+    """Pixels that camera-frame points project to, dilated."""
+    z = points_cam[:, 2]
+    ok = z > 1e-3
+    u = np.round(K[0, 0] * points_cam[ok, 0] / z[ok] + K[0, 2]).astype(int)
+    v = np.round(K[1, 1] * points_cam[ok, 1] / z[ok] + K[1, 2]).astype(int)
+    m = np.zeros(shape, bool)
+    inside = (u >= 0) & (u < shape[1]) & (v >= 0) & (v < shape[0])
+    m[v[inside], u[inside]] = True
+    return ndimage.binary_dilation(m, iterations=dilate) if dilate else m
+
+
+def _rigid(T: np.ndarray, p: np.ndarray) -> np.ndarray:
+    return p @ T[:3, :3].T + T[:3, 3]
+
+
+def _hand_icp(skin: np.ndarray, normals: np.ndarray, obs: np.ndarray, thr: float) -> tuple[np.ndarray, float, float]:
+    """Rigid correction of the camera-facing skin points onto the observed cloud; (T, before, after)."""
+    import open3d as o3d
+
+    facing = (normals * skin).sum(1) < 0
+    src_pts = skin[facing] if facing.sum() >= 20 else skin
+    reg = o3d.pipelines.registration
+    src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(src_pts))
+    tgt = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(obs))
+    tree = cKDTree(src_pts)
+    before = float(np.mean(np.minimum(tree.query(obs)[0], thr)))
+    res = reg.registration_icp(src, tgt, thr, np.eye(4), reg.TransformationEstimationPointToPoint(),
+                               reg.ICPConvergenceCriteria(max_iteration=30))  # fmt: skip
+    T = res.transformation
+    after = float(np.mean(np.minimum(cKDTree(_rigid(T, src_pts)).query(obs)[0], thr)))
+    return T, before, after
+
+
+def align_interaction(rgb, depth, K, T_world_cam0, hand, obj, mesh, cfg: AlignConfig, seed: int = 0,
+                      progress=None) -> Aligned:  # fmt: skip
+    """Align a parsed hand (camera-frame :class:`HandTrajectoryRecord`) and object
+    (camera-frame :class:`ObjectTrajectoryRecord`) into the world (see the module docstring)."""
+    n = len(depth)
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    K = np.asarray(K, dtype=np.float64)
+    model_pts, _ = sample_model(*mesh, 1500, seed)
+    hm = HandModel(n_points=300, dtype=torch.float64)
+    with torch.no_grad():
+        sh = HandShape(
+            torch.full((n,), float(hand.scale), dtype=torch.float64), torch.ones((n, 5), dtype=torch.float64)
+        )
+        out = hm(
+            torch.as_tensor(hand.global_orient), torch.as_tensor(hand.pose), torch.as_tensor(hand.transl), shape=sh
+        )
+        skin, normals = out.points.numpy(), hm.skin_normals(out).numpy()
+    orient = np.asarray(hand.global_orient, dtype=np.float64).copy()
+    transl = np.asarray(hand.transl, dtype=np.float64).copy()
+    kp = np.asarray(hand.keypoints, dtype=np.float64).copy()
+    hand_clouds, obj_clouds, background = [], [], []
+    applied, gain = 0, []
+    for i in range(n):
+        skin_i = ndimage.binary_opening(skin_mask(rgb[i]) & (depth[i] > 0), iterations=1)
+        obj_mask = project_mask(_rigid(obj.T_object[i], model_pts), K, depth[i].shape, 1)
+        hand_obs = _observed(depth[i], K, skin_i & ~obj_mask, 2000, rng) if skin_i.sum() >= 10 else np.zeros((0, 3))
+        if cfg.hand_icp and hand.valid[i] and len(hand_obs) >= 30:
+            T, before, after = _hand_icp(skin[i], normals[i], hand_obs, cfg.hand_icp_threshold)
+            ang = np.degrees(Rotation.from_matrix(T[:3, :3]).magnitude())
+            if after < before and np.linalg.norm(T[:3, 3]) < 2 * cfg.hand_icp_threshold and ang < 10.0:
+                R = Rotation.from_matrix(T[:3, :3])
+                orient[i] = (R * Rotation.from_rotvec(orient[i])).as_rotvec()
+                transl[i] = _rigid(T, transl[i][None])[0]
+                kp[i] = _rigid(T, kp[i])
+                applied += 1
+                gain.append(before - after)
+        obj_obs = backproject(depth[i], K, project_mask(_rigid(obj.T_object[i], model_pts), K, depth[i].shape, 0))
+        if len(obj_obs):
+            d = cKDTree(_rigid(obj.T_object[i], model_pts)).query(obj_obs)[0]
+            obj_obs = obj_obs[d < 0.01]
+        hand_clouds.append(hand_obs)
+        obj_clouds.append(obj_obs)
+        cut = ndimage.binary_dilation(skin_i | obj_mask, iterations=cfg.camera.mask_dilation_px)
+        background.append((depth[i] > 0) & ~cut)
+        if progress is not None:
+            progress(0.3 * (i + 1) / n)
+    t_hand = time.perf_counter() - t0
+    cam = estimate_camera_motion(depth, K, background, cfg.camera, seed,
+                                 progress=None if progress is None else (lambda f: progress(0.3 + 0.7 * f)))  # fmt: skip
+    T_wc = np.asarray(T_world_cam0, dtype=np.float64) @ cam.T_cam0_cam
+    R_wc = Rotation.from_matrix(T_wc[:, :3, :3])
+    w_orient = (R_wc * Rotation.from_rotvec(orient)).as_rotvec()
+    w_transl = np.einsum("tij,tj->ti", T_wc[:, :3, :3], transl) + T_wc[:, :3, 3]
+    w_kp = np.einsum("tij,tkj->tki", T_wc[:, :3, :3], kp) + T_wc[:, None, :3, 3]
+    T_wo = T_wc @ np.asarray(obj.T_object, dtype=np.float64)
+
+    def world(clouds):
+        out = []
+        for i, c in enumerate(clouds):
+            if len(c) > cfg.cloud_points:
+                c = c[rng.choice(len(c), cfg.cloud_points, replace=False)]
+            out.append(_rigid(T_wc[i], c).astype(np.float32))
+        return out
+
+    icp = {"frames_corrected": applied, "mean_gain_mm": float(np.mean(gain) * 1000) if gain else 0.0}
+    return Aligned(T_wc, w_orient, w_transl, w_kp, T_wo, world(hand_clouds), world(obj_clouds), icp, cam,
+                   {"hand_icp": t_hand, "camera_motion": cam.seconds, "total": time.perf_counter() - t0})  # fmt: skip

@@ -1,0 +1,66 @@
+"""Stage 3, parse: the object and the hand of a video, each in its frame's camera.
+
+The object goes first: its tracker segments every frame (hand, object, background masks); the
+hand fitter then uses those hand masks, with the object's as occluders (a skin point hidden
+behind the object is not a silhouette error). Either backend can be swapped for a network
+adapter (:mod:`gen2real.perception.adapters`) with the same outputs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gen2real.config.schema import ParseConfig
+from gen2real.perception.hand_fit import HandFit, HandFitter
+from gen2real.perception.object_track import ObjectTrack, ObjectTracker
+from gen2real.perception.segment import segment_frame
+
+
+@dataclass
+class ParseResult:
+    object: ObjectTrack
+    hand: HandFit
+    hand_masks: list[np.ndarray]
+    object_masks: list[np.ndarray]
+
+
+def _check_inputs(rgb: np.ndarray, depth: np.ndarray) -> None:
+    if rgb.ndim != 4 or rgb.shape[-1] != 3 or depth.shape != rgb.shape[:3]:
+        raise ValueError(f"rgb (T, H, W, 3) and depth (T, H, W) must agree, got {rgb.shape} and {depth.shape}")
+    if not np.all(np.isfinite(depth)):
+        raise ValueError("the depth video holds NaN or Inf")
+    empty = [i for i, d in enumerate(depth) if (d > 0).sum() < 100]
+    if empty:
+        raise ValueError(f"the depth map is empty in frame(s) {empty[:5]}{'...' if len(empty) > 5 else ''}")
+
+
+def parse_video(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, mesh: tuple[np.ndarray, np.ndarray],
+                cfg: ParseConfig, seed: int = 0, progress=None) -> ParseResult:  # fmt: skip
+    """Parse the object (mesh ``(vertices, faces)``) and the hand from RGB-D frames."""
+    _check_inputs(rgb, depth)
+
+    def part(lo, hi):
+        return None if progress is None else (lambda f: progress(lo + (hi - lo) * f))
+
+    if cfg.object.backend == "foundationpose":
+        from gen2real.perception.adapters import FoundationPoseAdapter
+
+        obj = FoundationPoseAdapter(cfg.object.foundationpose).track(rgb, depth, K, mesh, progress=part(0.0, 0.4))
+        masks = [segment_frame(rgb[i], depth[i], K, object_prior=None) for i in range(len(rgb))]
+        hand_masks = [m.hand for m in masks]
+        object_masks = [ObjectTracker(*mesh, K, cfg.object, seed).silhouette(T, depth[i].shape, dilate=1)
+                        for i, T in enumerate(obj.T_camera_object)]  # fmt: skip
+    else:
+        tracker = ObjectTracker(*mesh, K, cfg.object, seed)
+        obj = tracker.track(rgb, depth, progress=part(0.0, 0.4))
+        hand_masks = [m.hand for m in obj.masks]
+        object_masks = [m.object for m in obj.masks]
+    if cfg.hand.backend == "hamer":
+        from gen2real.perception.adapters import HamerAdapter
+
+        hand = HamerAdapter(cfg.hand.hamer).parse(rgb, depth, K, hand_masks, progress=part(0.4, 1.0))
+    else:
+        hand = HandFitter(K, cfg.hand, seed).fit(depth, hand_masks, object_masks, progress=part(0.4, 1.0))
+    return ParseResult(obj, hand, hand_masks, object_masks)
