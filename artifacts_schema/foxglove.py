@@ -210,7 +210,7 @@ def skeleton_update(
     return SceneUpdate(entities=[entity])
 
 
-def point_cloud(points: np.ndarray, frame_id: str, t_ns: int) -> "PointCloud":  # noqa: UP037
+def point_cloud(points: np.ndarray, frame_id: str, t_ns: int):
     """A ``foxglove.PointCloud`` of (N, 3) points in ``frame_id``, float32 x/y/z."""
     from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
     from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud

@@ -206,7 +206,7 @@ class ObjectTrajectoryRecord:
     def from_parts(cls, info: dict[str, Any], arrays: dict[str, np.ndarray]) -> ObjectTrajectoryRecord:
         return cls(object_id=info["object_id"], video_id=info["video_id"], backend=info["backend"],
                    fps=float(info["fps"]), frame=info["frame"], T_object=arrays["T_object"],
-                   valid=arrays["valid"].astype(bool), fitness=arrays["fitness"], extra=dict(info.get("extra", {})))  # fmt: skip
+                   valid=arrays["valid"].astype(bool), fitness=arrays["fitness"], extra=dict(info.get("extra", {})))  # fmt: skip  # noqa: E501
 
     @classmethod
     def read_mcap(cls, path: Path) -> ObjectTrajectoryRecord:
@@ -281,7 +281,7 @@ class InteractionTrajectoryRecord:
         extra = info["extra"]
         base = {k: info[k] for k in ("object_id", "video_id", "fps")}
         hand = HandTrajectoryRecord.from_parts(
-            {**base, "backend": extra["hand_backend"], "frame": "world", "extra": {"scale": extra["scale"], **extra["hand_extra"]}},
+            {**base, "backend": extra["hand_backend"], "frame": "world", "extra": {"scale": extra["scale"], **extra["hand_extra"]}},  # noqa: E501
             {k.split(".", 1)[1]: v for k, v in arrays.items() if k.startswith("hand.")},
         )  # fmt: skip
         obj = ObjectTrajectoryRecord.from_parts(

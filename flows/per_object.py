@@ -187,12 +187,12 @@ def object_flow(
         source = video.get("ground_truth")
         if cfg.demo_source == "parsed":
             parsed = _run_stage("parse", bind(parse_task, runtime, storage), rows, object_id=object_id,
-                                video=video["video"], depth=depth, config=cfg.parse, seed=seed, runtime=runtime)  # fmt: skip
+                                video=video["video"], depth=depth, config=cfg.parse, seed=seed, runtime=runtime)  # fmt: skip  # noqa: E501
             if parsed is None:
                 return finish()
             source = _run_stage("align", bind(align_task, runtime, storage), rows, object_id=object_id,
                                 video=video["video"], depth=depth, scene=scene, hand_trajectory=parsed["hand"],
-                                object_trajectory=parsed["object"], config=cfg.align, seed=seed, runtime=runtime)  # fmt: skip
+                                object_trajectory=parsed["object"], config=cfg.align, seed=seed, runtime=runtime)  # fmt: skip  # noqa: E501
             if source is None:
                 return finish()
             if video.get("ground_truth") is not None:  # evaluation only: nothing downstream reads it

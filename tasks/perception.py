@@ -121,9 +121,9 @@ def parse_task(
         stored_obj = store.put(draft)
     progress.update(100.0)
     publish("parse-hand", object_id, stored_hand,
-            f"{config.hand.backend}: {hand.valid.mean():.0%} of {n} frames valid, {hand.seconds / n:.2f} s/frame")  # fmt: skip
+            f"{config.hand.backend}: {hand.valid.mean():.0%} of {n} frames valid, {hand.seconds / n:.2f} s/frame")  # fmt: skip  # noqa: E501
     publish("parse-object", object_id, stored_obj,
-            f"{config.object.backend}: {obj.valid.mean():.0%} of {n} frames valid, {obj.seconds / n:.2f} s/frame")  # fmt: skip
+            f"{config.object.backend}: {obj.valid.mean():.0%} of {n} frames valid, {obj.seconds / n:.2f} s/frame")  # fmt: skip  # noqa: E501
     return {"hand": stored_hand.ref, "object": stored_obj.ref}
 
 
@@ -179,7 +179,7 @@ def align_task(
         scale=h.scale, valid=h.valid, confidence=h.confidence, extra={},
     )  # fmt: skip
     obj_w = ObjectTrajectoryRecord(object_id=object_id, video_id=video.id, backend=o.backend, fps=vid.fps,
-                                   frame="world", T_object=al.T_world_object, valid=o.valid, fitness=o.fitness)  # fmt: skip
+                                   frame="world", T_object=al.T_world_object, valid=o.valid, fitness=o.fitness)  # fmt: skip  # noqa: E501
     cam_t = np.linalg.norm(al.camera.T_cam0_cam[:, :3, 3], axis=1)
     alignment = {"hand_icp": al.icp, "camera_translation_mm_final": float(cam_t[-1] * 1000),
                  "camera_mode": config.camera.mode}  # fmt: skip
@@ -198,14 +198,14 @@ def align_task(
         "hand_icp_frames": al.icp["frames_corrected"],
         "hand_icp_mean_gain_mm": al.icp["mean_gain_mm"],
         "camera_translation_mm_max": float(cam_t.max() * 1000),
-        "camera_rotation_deg_max": float(np.degrees(Rotation.from_matrix(al.camera.T_cam0_cam[:, :3, :3]).magnitude()).max()),
+        "camera_rotation_deg_max": float(np.degrees(Rotation.from_matrix(al.camera.T_cam0_cam[:, :3, :3]).magnitude()).max()),  # noqa: E501
         "seconds_per_frame": al.seconds["total"] / n,
     }  # fmt: skip
     with ArtifactDraft(
         type="InteractionTrajectory", schema_version=current_version("InteractionTrajectory"), stage="align",
         stage_version=ALIGN_STAGE_VERSION, backend=f"kiss-icp-{config.camera.mode}",
         config=config.model_dump(mode="json"),
-        parents={"video": video.id, "depth": depth.id, "scene": scene.id, "hand": hand_trajectory.id, "object": object_trajectory.id},
+        parents={"video": video.id, "depth": depth.id, "scene": scene.id, "hand": hand_trajectory.id, "object": object_trajectory.id},  # noqa: E501
         seed=seed, metrics=metrics, provenance={"gen2real": __version__, "object_id": object_id},
     ) as draft:  # fmt: skip
         record.write_mcap(draft.path("interaction.mcap"), draft.provenance_fields(), draft.config)
@@ -263,5 +263,5 @@ def perception_quality_task(
         stored = store.put(draft)
     publish("perception-quality", object_id, stored,
             f"MPJPE {metrics['mpjpe_world_mm']} mm (root-relative {metrics['mpjpe_root_relative_mm']}), "
-            f"ADD-S {metrics['add_s_mm']} mm, FD hand / object {metrics['fd_hand_mm']} / {metrics['fd_object_mm']} mm")  # fmt: skip
+            f"ADD-S {metrics['add_s_mm']} mm, FD hand / object {metrics['fd_hand_mm']} / {metrics['fd_object_mm']} mm")  # fmt: skip  # noqa: E501
     return stored.ref

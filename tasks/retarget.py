@@ -41,7 +41,9 @@ def _human_track(store, demo_source: str, source: ArtifactRef):
         h = it.hand
         return _Timing(it.times, it.fps), HandTrack(h.global_orient, h.transl, h.pose, h.keypoints), it.T_world_object
     if demo_source not in GROUND_TRUTH_TRACKS:
-        raise MissingResourceError(f"demo_source={demo_source!r} is not known (parsed | {' | '.join(GROUND_TRUTH_TRACKS)})")
+        raise MissingResourceError(
+            f"demo_source={demo_source!r} is not known (parsed | {' | '.join(GROUND_TRUTH_TRACKS)})"
+        )
     gt = GroundTruthRecord.read_mcap(store.get(source.id).path("ground_truth.mcap"))
     track = getattr(gt, GROUND_TRUTH_TRACKS[demo_source])
     T_obj = gt.T_world_object_rendered if demo_source == "ground_truth" else gt.T_world_object_clean

@@ -27,3 +27,11 @@ evaluate:
   trials: 4
   n_envs: 1
   record_rollouts: 1
+parse:
+  hand:
+    init_candidates: 12
+    refine_iterations: 120
+    track_iterations: 40
+align:
+  camera:
+    refine_points: 2000

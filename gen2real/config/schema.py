@@ -247,6 +247,8 @@ class ObjectParseConfig(_Config):
     max_jump_m: float = Field(0.05, gt=0.0)  # per frame, else invalid
     max_jump_deg: float = Field(30.0, gt=0.0)
     min_height: float = Field(0.008, ge=0.0)  # m above the table to be an object pixel
+    min_iou: float = Field(0.75, ge=0.0, le=1.0)  # first frame: segment vs posed-mesh silhouette overlap
+    off_centre_weight: float = Field(1.0, ge=0.0)  # first frame: prefer the component the view is framed on
     foundationpose: AdapterConfig = AdapterConfig()
 
 

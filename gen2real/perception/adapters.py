@@ -80,10 +80,11 @@ def fit_to_keypoints(keypoints: np.ndarray, valid: np.ndarray, iterations: int =
     kp = torch.as_tensor(keypoints, dtype=torch.float32)
     n = len(kp)
     model, limits = HandModel(n_points=50), JointLimits()
-    # wrist frame from the keypoints: x toward the middle MCP, z the palm's back normal
-    wrist, mid, idx, lit = kp[:, 0], kp[:, 4], kp[:, 1], kp[:, 10]
+    # wrist frame from the keypoints (MANO order): x toward the middle MCP, z out of the back of the hand
+    wrist, mid, idx, lit = kp[:, 0], kp[:, 4], kp[:, 1], kp[:, 7]
     x = torch.nn.functional.normalize(mid - wrist, dim=-1)
-    z = torch.nn.functional.normalize(torch.cross(idx - wrist, lit - wrist, dim=-1), dim=-1)
+    z = torch.cross(lit - wrist, idx - wrist, dim=-1)
+    z = torch.nn.functional.normalize(z - (z * x).sum(-1, keepdim=True) * x, dim=-1)
     y = torch.cross(z, x, dim=-1)
     import roma
 
@@ -136,7 +137,7 @@ class HamerAdapter:
 
     def _predict_service(self, image: np.ndarray, box: list[float], fx: float) -> dict:
         return _post(self.cfg.service_url.rstrip("/") + "/predict",
-                     {"image": _png(image), "bbox": box, "right": True, "focal_length": fx}, self.cfg.timeout)  # fmt: skip
+                     {"image": _png(image), "bbox": box, "right": True, "focal_length": fx}, self.cfg.timeout)  # fmt: skip  # noqa: E501
 
     def _predict_local(
         self, image: np.ndarray, box: list[float], fx: float
@@ -167,7 +168,7 @@ class HamerAdapter:
         cam_t = cam_crop_to_full(
             out["pred_cam"], batch["box_center"].float(), batch["box_size"].float(), img_size, focal
         )
-        return {"pred_keypoints_3d": out["pred_keypoints_3d"].numpy().tolist(), "pred_cam_t_full": cam_t.numpy().tolist(),
+        return {"pred_keypoints_3d": out["pred_keypoints_3d"].numpy().tolist(), "pred_cam_t_full": cam_t.numpy().tolist(),  # noqa: E501
                 "focal_length": float(focal)}  # fmt: skip
 
     def parse(self, rgb, depth, K, hand_masks, progress=None, min_pixels: int = 30) -> HandFit:
@@ -198,7 +199,7 @@ class HamerAdapter:
         if progress is not None:
             progress(1.0)
         return HandFit(orient, transl, pose, fitted, 1.0, valid, conf, np.where(seen, residual, np.inf),
-                       [np.zeros((0, 3))] * n, ["hamer" if s else "no_hand" for s in seen], time.perf_counter() - t0)  # fmt: skip
+                       [np.zeros((0, 3))] * n, ["hamer" if s else "no_hand" for s in seen], time.perf_counter() - t0)  # fmt: skip  # noqa: E501
 
 
 class FoundationPoseAdapter:

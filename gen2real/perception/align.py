@@ -130,7 +130,7 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand, obj, mesh, cfg: AlignCo
             progress(0.3 * (i + 1) / n)
     t_hand = time.perf_counter() - t0
     cam = estimate_camera_motion(depth, K, background, cfg.camera, seed,
-                                 progress=None if progress is None else (lambda f: progress(0.3 + 0.7 * f)))  # fmt: skip
+                                 progress=None if progress is None else (lambda f: progress(0.3 + 0.7 * f)))  # fmt: skip  # noqa: E501
     T_wc = np.asarray(T_world_cam0, dtype=np.float64) @ cam.T_cam0_cam
     R_wc = Rotation.from_matrix(T_wc[:, :3, :3])
     w_orient = (R_wc * Rotation.from_rotvec(orient)).as_rotvec()

@@ -86,7 +86,7 @@ def _refine_gicp(depth, K, background, T, s: CameraMotionConfig) -> np.ndarray:
         # plane-like covariances (GICP's own regularisation), computed once per cloud, not per call
         pcd.estimate_covariances(o3d.geometry.KDTreeSearchParamKNN(20))
         C = np.asarray(pcd.covariances)
-        w, V = np.linalg.eigh(C)
+        _, V = np.linalg.eigh(C)
         C = (V * np.array([1e-3, 1.0, 1.0])) @ V.transpose(0, 2, 1)
         pcd.covariances = o3d.utility.Matrix3dVector(C)
         return pcd
@@ -101,7 +101,7 @@ def _refine_gicp(depth, K, background, T, s: CameraMotionConfig) -> np.ndarray:
         Ti = T[i]
         for thr in s.refine_thresholds:
             Ti = reg.registration_generalized_icp(src, target, thr, Ti, reg.TransformationEstimationForGeneralizedICP(),
-                                                  reg.ICPConvergenceCriteria(max_iteration=30)).transformation  # fmt: skip
+                                                  reg.ICPConvergenceCriteria(max_iteration=30)).transformation  # fmt: skip  # noqa: E501
         if np.all(np.isfinite(Ti)):  # else keep KISS-ICP's estimate
             out[i] = Ti
     return out
@@ -142,7 +142,7 @@ def estimate_camera_motion(depth: np.ndarray, K: np.ndarray, background: list[np
             mapping=MappingConfig(voxel_size=s.voxel_size),
             adaptive_threshold=AdaptiveThresholdConfig(
                 initial_threshold=s.initial_threshold, min_motion_th=s.min_motion_th
-            ),  # fmt: skip
+            ),
         )
         odometry = KissICP(cfg)
         for i, d in enumerate(depth):

@@ -195,7 +195,7 @@ class HandFitter:
         return orient[k], transl[k], local[k], float(scale[k]), float(residual[k])
 
     # -- the video -------------------------------------------------------------------------------
-    def fit(self, depth: np.ndarray, hand_masks, occluder_masks, progress=None) -> HandFit:  # noqa: C901
+    def fit(self, depth: np.ndarray, hand_masks, occluder_masks, progress=None) -> HandFit:
         """Fit every frame of metric ``depth`` (T, H, W) given per-frame hand and occluder masks."""
         t0 = time.perf_counter()
         torch.manual_seed(self.seed)
@@ -220,7 +220,6 @@ class HandFitter:
             if len(obs) < s.min_pixels:
                 method[i] = "no_hand"
             else:
-                h, w = hand.shape
                 allowed = hand | occluder_masks[i]
                 fr = _Frame(obs, hand, allowed, self.K, self.dtype)
                 res = np.inf
@@ -257,5 +256,5 @@ class HandFitter:
             out = self.model(torch.as_tensor(orient_out, dtype=self.dtype), pose,
                              torch.as_tensor(transl_out, dtype=self.dtype), shape=sh, with_points=False)  # fmt: skip
         conf = np.where(valid, np.exp(-np.where(np.isfinite(residual), residual, 1.0) / s.residual_scale_m), 0.0)
-        return HandFit(orient_out, transl_out, pose.numpy().astype(np.float64), out.keypoints.numpy().astype(np.float64),
+        return HandFit(orient_out, transl_out, pose.numpy().astype(np.float64), out.keypoints.numpy().astype(np.float64),  # noqa: E501
                        scale, valid, conf, residual, clouds, method, time.perf_counter() - t0)  # fmt: skip

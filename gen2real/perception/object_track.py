@@ -165,7 +165,7 @@ class ObjectTracker:
             res = reg.registration_ransac_based_on_feature_matching(
                 src, self._model_down, src_fpfh, self._model_fpfh, True, 1.5 * s.voxel,
                 reg.TransformationEstimationPointToPoint(False), 3,
-                [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(1.5 * s.voxel)],
+                [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(1.5 * s.voxel)],  # noqa: E501
                 reg.RANSACConvergenceCriteria(s.ransac_iterations, 0.999),
             )  # fmt: skip
             T_co = self.icp(obs, np.linalg.inv(res.transformation))
@@ -197,6 +197,16 @@ class ObjectTracker:
         dist, _ = cKDTree(obs).query(p[ok][visible], distance_upper_bound=2 * self.s.inlier_m)
         return float(np.isfinite(dist).mean())
 
+    def iou(self, mask: np.ndarray, T_co: np.ndarray, hidden: np.ndarray | None = None) -> float:
+        """Intersection over union of a segmented component and the posed model's silhouette
+        (pixels ``hidden`` by the hand left out): a mesh registered onto something else of a
+        similar size, a prop, leaves part of either outline unexplained."""
+        sil = self.silhouette(T_co, mask.shape, dilate=1)
+        if hidden is not None:
+            sil &= ~hidden
+        union = (sil | mask).sum()
+        return float((sil & mask).sum() / union) if union else 0.0
+
     def score(self, obs: np.ndarray, depth: np.ndarray, T_co: np.ndarray) -> float:
         """Fitness + coverage − ``free_space_weight`` × free-space share."""
         return (self.fitness(obs, T_co)[0] + self.coverage(obs, depth, T_co)
@@ -219,15 +229,24 @@ class ObjectTracker:
         """The candidate component the mesh registers to best (props stand on the table too)."""
         from dataclasses import replace
 
+        from scipy import ndimage
+
         best = (-np.inf, masks, np.zeros((0, 3)))
+        hidden = ndimage.binary_dilation(masks.hand, iterations=3) if masks.hand.any() else None
         for comp in masks.candidates:
             obs = backproject(depth, self.K, comp)
             if len(obs) < self.s.min_points:
                 continue
             obs = np.asarray(_pcd(obs).voxel_down_sample(0.5 * self.s.voxel).points)
-            _, score = self.register(obs, depth, seed)
+            T, score = self.register(obs, depth, seed)
+            iou = self.iou(comp, T, hidden)
+            if iou < self.s.min_iou:  # the mesh does not match this component's outline
+                continue
+            score += iou - self.s.off_centre_weight * _off_centre(comp)
             if score > best[0]:
                 best = (score, replace(masks, object=comp), obs)
+        if best[0] == -np.inf:  # no component looks like the object
+            return replace(masks, object=np.zeros_like(masks.object)), np.zeros((0, 3))
         return best[1], best[2]
 
     def track(self, rgb: np.ndarray, depth: np.ndarray, progress=None) -> ObjectTrack:
@@ -285,6 +304,16 @@ class ObjectTracker:
         first = int(np.argmax(valid))
         T[:first] = T[first]  # frames before the object was found: its first pose, flagged invalid
         return ObjectTrack(T, valid, fit, rmse, free, method, clouds, masks_out, time.perf_counter() - t0)
+
+
+def _off_centre(mask: np.ndarray) -> float:
+    """0 for a component centred in the image, 1 at a corner; +1 if it touches the border (cut
+    off, as background props at the edge of a view are; the video is framed on its object)."""
+    h, w = mask.shape
+    v, u = np.nonzero(mask)
+    d = np.hypot((u.mean() - (w - 1) / 2) / (w / 2), (v.mean() - (h - 1) / 2) / (h / 2)) / np.sqrt(2)
+    border = u.min() == 0 or v.min() == 0 or u.max() == w - 1 or v.max() == h - 1
+    return float(d + border)
 
 
 def _jump_ok(T_a: np.ndarray, T_b: np.ndarray, max_m: float, max_deg: float) -> bool:

@@ -48,7 +48,7 @@ def _jerk(x: np.ndarray) -> np.ndarray:
 
 
 def perception_quality(keypoints: np.ndarray, hand_valid: np.ndarray, T_object: np.ndarray, object_valid: np.ndarray,
-                       gt_keypoints: np.ndarray, gt_T_object: np.ndarray, model_points: np.ndarray) -> dict:  # fmt: skip
+                       gt_keypoints: np.ndarray, gt_T_object: np.ndarray, model_points: np.ndarray) -> dict:  # fmt: skip  # noqa: E501
     """Metrics (mm) and per-frame errors of a parsed hand + object against GroundTruth."""
     hv, ov = np.asarray(hand_valid, bool), np.asarray(object_valid, bool)
     kp, gk = np.asarray(keypoints), np.asarray(gt_keypoints)

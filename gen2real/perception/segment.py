@@ -3,7 +3,8 @@
 * **Table plane:** the dominant plane of the frame's cloud (open3d RANSAC), oriented so its
   normal points toward the camera; heights are signed distances above it.
 * **Hand:** skin-coloured pixels (red > green > blue with a warm chroma, bright enough) with valid
-  depth, cleaned by a morphological opening and kept as the largest connected component plus any piece a tenth its size or more.
+  depth, cleaned by a morphological opening and kept as the largest connected component plus
+  any piece a tenth its size or more.
 * **Object:** pixels standing ``min_height`` above the table, not skin and not within
   ``skin_margin_px`` of skin (depth edges between hand and table blur into "flying" pixels),
   eroded once; the connected components overlapping a prior (the previous frame's projected

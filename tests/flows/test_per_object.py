@@ -7,10 +7,12 @@ from pathlib import Path
 import pytest
 
 from artifacts_schema import CollisionAssetRecord, RobotTrajectoryRecord, SceneRecord
-from gen2real.errors import ConfigError, UnknownObjectError
+from gen2real.errors import UnknownObjectError
 from gen2real.store import ArtifactStore
 
-FAST = ["collision.method=convex_hull", "policy.total_timesteps=1024"]  # real, fast settings
+# real, fast settings; these tests are about the flow's wiring, caching and control stages, so
+# they read the GroundTruth hand (the parsed path has its own test below)
+FAST = ["collision.method=convex_hull", "policy.total_timesteps=1024", "demo_source=ground_truth"]
 
 
 def _run(**kw):
@@ -201,10 +203,35 @@ def test_retarget_stage_records_its_demo_source_and_reruns_alone(prefect_harness
     assert store.get(_ids(clean)["retarget"]).manifest.metrics["demo_source"] == "ground_truth_clean"
 
 
-def test_demo_source_parsed_is_refused_before_any_stage(prefect_harness, home):
-    with pytest.raises(ConfigError, match="parse and align stages"):
-        _run(overrides=[*FAST, "demo_source=parsed"])
-    assert not any(home.store.glob("??/*"))
+def test_parsed_demo_source_runs_perception_and_feeds_retargeting(prefect_harness, home):
+    from artifacts_schema import McapReader
+    from artifacts_schema.perception import InteractionTrajectoryRecord
+
+    overrides = ["collision.method=convex_hull"]  # demo_source defaults to parsed
+    summary = _run(overrides=overrides, until="retarget")
+    names = ["collision", "scene", "video", "depth", "parse", "align", "perception_quality", "retarget"]
+    assert [s["name"] for s in summary["stages"]] == names and summary["demo_source"] == "parsed"
+    assert set(_states(summary).values()) == {"Completed"}
+    ids, store = _ids(summary), ArtifactStore(home.store)
+    parse_row = next(s for s in summary["stages"] if s["name"] == "parse")
+    hand, obj = (store.get(parse_row["artifacts"][k]).manifest for k in ("hand", "object"))
+    assert hand.type == "HandTrajectory" and obj.type == "ObjectTrajectory" and "parse.png" in hand.files
+    assert obj.metrics["valid_fraction"] > 0.9 and hand.metrics["valid_fraction"] > 0.9
+    align = store.get(ids["align"])
+    assert align.manifest.type == "InteractionTrajectory"
+    assert align.manifest.parents["hand"] == hand.id and align.manifest.parents["object"] == obj.id
+    it = InteractionTrajectoryRecord.read_mcap(align.path("interaction.mcap"))
+    assert it.hand.frame == it.object.frame == "world" and len(it.object_points) == len(it.times)
+    with McapReader(align.path("interaction.mcap")) as r:
+        topics = r.topics()
+    assert {"/tf", "/hand/state", "/hand/points", "/object/points", "/object/pose"} <= set(topics)
+    quality = store.get(ids["perception_quality"]).manifest
+    assert quality.type == "PerceptionReport" and quality.parents["interaction"] == ids["align"]
+    assert quality.metrics["add_s_mm"] < 15.0 and quality.metrics["mpjpe_world_mm"] < 60.0  # quick profile
+    rt = store.get(ids["retarget"]).manifest
+    assert rt.metrics["demo_source"] == "parsed" and rt.parents["source"] == ids["align"]
+    again = _run(overrides=overrides, until="retarget")
+    assert set(_states(again).values()) == {"Cached"}
 
 
 def test_policy_and_evaluation_stages(prefect_harness, home):
