@@ -4,6 +4,8 @@
   of no-op tasks (the ratio is the price of content-keyed caching and artifact checks).
 * MCAP write and read throughput (MB/s of payload) for RGB + depth frames and JSON arrays.
 * The demonstrator and depth stages, seconds per frame.
+* Perception: object tracking, hand fitting and alignment, seconds per frame; camera motion by
+  KISS-ICP alone beside KISS-ICP + GICP, with errors (``flows/bench_perception.py``).
 * Retargeting, ms per frame, beside dex-retargeting when installed (``flows/bench_retarget.py``).
 * The grasping environment against bare ``mj_step``, and PPO with 1 and 2 workers (``flows/bench_control.py``).
 """
@@ -148,7 +150,7 @@ def bench_demo(profile: str, object_id: str) -> dict[str, float]:
     t_depth = time.perf_counter() - t0
     h, w = demo.rgb.shape[1:3]
     return {"frames": n, "size": f"{w}x{h}", "demo_s": t_demo, "demo_s_per_frame": t_demo / n,
-            "depth_s": t_depth, "depth_s_per_frame": t_depth / n}  # fmt: skip
+            "depth_s": t_depth, "depth_s_per_frame": t_depth / n, "_demo": (demo, scene)}  # fmt: skip
 
 
 def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console | None = None) -> dict:
@@ -185,11 +187,25 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
     )
     console.print(t)
     d = bench_demo(profile, object_id)
+    demo_scene = d.pop("_demo")
     t = Table(title=f"demonstrator and depth ({d['frames']} frames, {d['size']})")
     for c in ("stage", "total s", "s / frame"):
         t.add_column(c, justify="right")
     t.add_row("video: synthetic demonstrator", f"{d['demo_s']:.2f}", f"{d['demo_s_per_frame']:.3f}")
     t.add_row("depth: mono-sim + alignment", f"{d['depth_s']:.2f}", f"{d['depth_s_per_frame']:.4f}")
+    console.print(t)
+    from flows.bench_perception import bench_perception
+
+    p = bench_perception(profile, object_id, *demo_scene)
+    t = Table(title=f"perception on the demonstrator's clip ({p['frames']} frames, depth via mono-sim + alignment)")
+    for c in ("step", "s / frame", "camera error vs truth mm", "ratio"):
+        t.add_column(c, justify="right")
+    t.add_row("parse: object registration + tracking", f"{p['object_s_per_frame']:.3f}", "", "")
+    t.add_row("parse: hand-model fitting", f"{p['hand_s_per_frame']:.3f}", "", "")
+    for refine, label in (("none", "KISS-ICP alone"), ("gicp", "KISS-ICP + GICP refinement (default)")):
+        x = p[refine]
+        ratio = x["s_per_frame"] / p["none"]["s_per_frame"]
+        t.add_row(f"align ({label})", f"{x['s_per_frame']:.3f}", f"{x['camera_error_mm']:.2f}", f"{ratio:.2f}x")
     console.print(t)
     from flows.bench_retarget import bench_retarget
 
@@ -231,4 +247,4 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
         "PPO training, 2 worker processes", f"{c['ppo_2_workers_steps_per_s']:.0f}", f"{c['ppo_2_vs_1']:.2f}x vs 1"
     )
     console.print(t)
-    return {"flow": f, "mcap": m, "demo": d, "retarget": r, "control": c}
+    return {"flow": f, "mcap": m, "demo": d, "perception": p, "retarget": r, "control": c}

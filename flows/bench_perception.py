@@ -1,0 +1,50 @@
+"""``gen2real bench`` perception rows: seconds per frame of object tracking, hand fitting and
+alignment on the demonstrator's clip (defects of the profile on, depth through the depth
+stage's path), and camera motion by KISS-ICP alone beside KISS-ICP + GICP refinement, with
+their errors against the true camera drift."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def bench_perception(profile: str, object_id: str, demo, scene) -> dict:
+    from artifacts_schema.perception import HandTrajectoryRecord, ObjectTrajectoryRecord
+    from gen2real.config import load_config
+    from gen2real.depth.align import align_depth
+    from gen2real.depth.mono_sim import emulate_network_depth
+    from gen2real.objects import ObjectCatalog
+    from gen2real.perception.align import align_interaction
+    from gen2real.perception.hand_fit import HandFitter
+    from gen2real.perception.object_track import ObjectTracker
+
+    cfg = load_config(profile)
+    mesh = ObjectCatalog().get(object_id).load_mesh()
+    m = (mesh.vertices, mesh.faces)
+    rel, _ = emulate_network_depth(demo.depth, cfg.depth.mono_sim, 0)
+    depth, _ = align_depth(rel, scene.depth, cfg.depth.align, 0)
+    K, n = scene.camera.K, len(demo.rgb)
+    t0 = time.perf_counter()
+    track = ObjectTracker(*m, K, cfg.parse.object, 0).track(demo.rgb, depth)
+    t_obj = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    fit = HandFitter(K, cfg.parse.hand, 0).fit(depth, [x.hand for x in track.masks], [x.object for x in track.masks])
+    t_hand = time.perf_counter() - t0
+    hand = HandTrajectoryRecord(object_id=object_id, video_id="bench", backend="fit", fps=cfg.video.fps, frame="camera",
+                                global_orient=fit.global_orient, transl=fit.transl, pose=fit.pose,
+                                keypoints=fit.keypoints, scale=fit.scale, valid=fit.valid, confidence=fit.confidence)  # fmt: skip  # noqa: E501
+    obj = ObjectTrajectoryRecord(object_id=object_id, video_id="bench", backend="register", fps=cfg.video.fps,
+                                 frame="camera", T_object=track.T_camera_object, valid=track.valid,
+                                 fitness=track.fitness)  # fmt: skip
+    truth = np.linalg.inv(demo.camera_poses[0]) @ demo.camera_poses
+    out = {"frames": n, "object_s_per_frame": t_obj / n, "hand_s_per_frame": t_hand / n}
+    for refine in ("none", "gicp"):
+        acfg = cfg.align.model_copy(update={"camera": cfg.align.camera.model_copy(update={"refine": refine})})
+        t0 = time.perf_counter()
+        al = align_interaction(demo.rgb, depth, K, scene.T_world_camera, hand, obj, m, acfg, 0)
+        err = np.linalg.norm(al.camera.T_cam0_cam[:, :3, 3] - truth[:, :3, 3], axis=1)
+        out[refine] = {"s_per_frame": (time.perf_counter() - t0) / n, "camera_s_per_frame": al.seconds["camera_motion"] / n,  # noqa: E501
+                       "camera_error_mm": float(err.mean() * 1000)}  # fmt: skip
+    return out
