@@ -240,6 +240,7 @@ class ObjectTracker:
             obs = np.asarray(_pcd(obs).voxel_down_sample(0.5 * self.s.voxel).points)
             T, score = self.register(obs, depth, seed)
             iou = self.iou(comp, T, hidden)
+            self._best_iou = max(getattr(self, "_best_iou", 0.0), iou)
             if iou < self.s.min_iou:  # the mesh does not match this component's outline
                 continue
             score += iou - self.s.off_centre_weight * _off_centre(comp)
@@ -299,7 +300,9 @@ class ObjectTracker:
             raise ObjectNotFoundError(
                 f"the object was never found in the {n} frames (segmented object points per frame: max "
                 f"{max(len(c) for c in clouds)}, need {s.min_points}; best fitness {fit.max():.2f}, need "
-                f"{s.min_fitness}): does the video show the object named, on a table, in view?"
+                f"{s.min_fitness}; best outline IoU of an above-table component with the registered mesh "
+                f"{getattr(self, '_best_iou', 0.0):.2f}, need parse.object.min_iou={s.min_iou}): does the video "
+                "show the object named, on a table, in view?"
             )
         first = int(np.argmax(valid))
         T[:first] = T[first]  # frames before the object was found: its first pose, flagged invalid
