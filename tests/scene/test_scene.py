@@ -30,7 +30,8 @@ def _scene(catalog, record, cfg, seed, object_id="025_mug"):
 
 def test_depth_back_projects_onto_the_posed_mesh_and_the_table(catalog, mug_collision, quick_config):
     """pose → pixels → points → same surface: intrinsics, extrinsics and depth agree."""
-    res, mesh = _scene(catalog, mug_collision[0], quick_config, seed=3)
+    bare = quick_config.model_copy(update={"scene": quick_config.scene.model_copy(update={"props": ()})})
+    res, mesh = _scene(catalog, mug_collision[0], bare, seed=3)  # no props: every point is table or mug
     rec = res.record
     pts = transform_points(rec.T_world_camera, backproject(rec.depth, rec.camera.K))
     on_table = np.abs(pts[:, 0]) < 0.3
