@@ -35,7 +35,7 @@ def test_dotted_override_sets_a_nested_key():
     cfg = load_config("quick", ["scene.camera.width=200", "collision.threshold=0.2"])
     assert cfg.scene.camera.width == 200
     assert cfg.collision.threshold == 0.2
-    assert load_config("quick").scene.camera.width == 160  # profile value untouched
+    assert load_config("quick").collision.threshold == 0.1  # profile value untouched
 
 
 def test_override_parses_yaml_values():
