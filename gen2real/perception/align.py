@@ -106,7 +106,9 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand, obj, mesh, cfg: AlignCo
     applied, gain = 0, []
     for i in range(n):
         skin_i = ndimage.binary_opening(skin_mask(rgb[i]) & (depth[i] > 0), iterations=1)
-        obj_mask = project_mask(_rigid(obj.T_object[i], model_pts), K, depth[i].shape, 1)
+        posed = _rigid(obj.T_object[i], model_pts)  # the object's mesh samples, this frame's camera
+        footprint = project_mask(posed, K, depth[i].shape, 0)
+        obj_mask = ndimage.binary_dilation(footprint, iterations=1)
         hand_obs = _observed(depth[i], K, skin_i & ~obj_mask, 2000, rng) if skin_i.sum() >= 10 else np.zeros((0, 3))
         if cfg.hand_icp and hand.valid[i] and len(hand_obs) >= 30:
             T, before, after = _hand_icp(skin[i], normals[i], hand_obs, cfg.hand_icp_threshold)
@@ -118,9 +120,9 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand, obj, mesh, cfg: AlignCo
                 kp[i] = _rigid(T, kp[i])
                 applied += 1
                 gain.append(before - after)
-        obj_obs = backproject(depth[i], K, project_mask(_rigid(obj.T_object[i], model_pts), K, depth[i].shape, 0))
+        obj_obs = backproject(depth[i], K, footprint)
         if len(obj_obs):
-            d = cKDTree(_rigid(obj.T_object[i], model_pts)).query(obj_obs)[0]
+            d = cKDTree(posed).query(obj_obs)[0]
             obj_obs = obj_obs[d < 0.01]
         hand_clouds.append(hand_obs)
         obj_clouds.append(obj_obs)
