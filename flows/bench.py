@@ -146,7 +146,7 @@ def bench_demo(profile: str, object_id: str) -> dict[str, float]:
     n = len(demo.rgb)
     t0 = time.perf_counter()
     rel, _ = emulate_network_depth(demo.depth, cfg.depth.mono_sim, 0)
-    align_depth(rel, scene.depth, cfg.depth.align, 0)
+    align_depth(rel, scene.depth, cfg.depth.align, 0, K=scene.camera.K)
     t_depth = time.perf_counter() - t0
     h, w = demo.rgb.shape[1:3]
     return {"frames": n, "size": f"{w}x{h}", "demo_s": t_demo, "demo_s_per_frame": t_demo / n,

@@ -24,8 +24,8 @@ def bench_perception(profile: str, object_id: str, demo, scene) -> dict:
     mesh = ObjectCatalog().get(object_id).load_mesh()
     m = (mesh.vertices, mesh.faces)
     rel, _ = emulate_network_depth(demo.depth, cfg.depth.mono_sim, 0)
-    depth, _ = align_depth(rel, scene.depth, cfg.depth.align, 0)
     K, n = scene.camera.K, len(demo.rgb)
+    depth, _ = align_depth(rel, scene.depth, cfg.depth.align, 0, K=K)
     t0 = time.perf_counter()
     track = ObjectTracker(*m, K, cfg.parse.object, 0).track(demo.rgb, depth)
     t_obj = time.perf_counter() - t0

@@ -59,7 +59,7 @@ def depth_task(
         from gen2real.depth.network import DepthNetwork
 
         relative, planted = DepthNetwork(config.weights_path).predict(vid.rgb), {}
-    depth, alignment = align_depth(relative, sc.depth, config.align, seed)
+    depth, alignment = align_depth(relative, sc.depth, config.align, seed, K=vid.camera.K)
     metrics: dict = {
         "frames": len(depth),
         "alignment_scale": alignment["scale"],

@@ -15,6 +15,9 @@ os.environ["PREFECT_SERVER_ANALYTICS_ENABLED"] = "false"
 os.environ["PREFECT_UI_ENABLED"] = "false"
 os.environ["GEN2REAL_HOME"] = str(_SESSION_DIR / "gen2real-home")
 os.environ.setdefault("MUJOCO_GL", "egl")
+# open3d's RANSAC (global registration) differs from run to run when OpenMP runs it on several
+# threads, whatever the seed (isl-org/Open3D#7475): one thread makes the perception tests repeatable
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import pytest  # noqa: E402
 

@@ -208,6 +208,11 @@ class DepthAlignConfig(_Config):
     f_scale: float = Field(0.01, gt=0.0)
     per_frame: bool = True
     max_pixels: int = Field(20000, ge=100)
+    motion_aware: bool = True  # per-frame fit with the camera's motion (needs the intrinsics), else pixelwise
+    motion_pixels: int = Field(6000, ge=100)
+    motion_smooth_px: float = Field(2.0, ge=0.0)  # Gaussian sigma on both depths before the motion-aware fit
+    motion_rounds: int = Field(6, ge=1)  # association rounds of the motion-aware fit
+    motion_gate_m: Range = (0.05, 0.01)  # its point-to-plane gate, first round to last
 
 
 class DepthConfig(_Config):
@@ -275,6 +280,7 @@ class HandParseConfig(_Config):
     max_residual_m: float = Field(0.012, gt=0.0)  # mean observed-to-skin distance of a valid fit
     residual_scale_m: float = Field(0.004, gt=0.0)  # confidence = exp(-residual / this)
     refit_residual_m: float = Field(0.008, gt=0.0)  # a tracked fit worse than this restarts
+    backward_pass: bool = True  # also track each frame backward from its successor; keep the better fit
     init_flexion: float = Field(0.1, ge=0.0, le=1.0)
     fit_scale: bool = False  # fit the hand's scale on the first frame (biased from one view: 0.92 on a unit hand)
     hamer: AdapterConfig = AdapterConfig()
@@ -303,6 +309,7 @@ class CameraMotionConfig(_Config):
     normal_bins: int = Field(4, ge=1)
     min_points: int = Field(200, ge=10)
     mask_dilation_px: int = Field(4, ge=0)  # hand and object masks grown by this before they are cut out
+    smooth_px: float = Field(1.0, ge=0.0)  # Gaussian sigma on the background depth (a network's pixel noise)
     refine: Literal["gicp", "none"] = "gicp"  # generalized ICP of each frame onto the first (open3d)
     refine_voxel: float = Field(0.006, gt=0.0)
     refine_thresholds: tuple[float, ...] = (0.01, 0.005)

@@ -3,18 +3,26 @@
 1. One scale and shift for the whole sequence, fitted by robust least squares between the
    first predicted frame and the Scene's metric first depth frame. The robust loss discards
    what differs between the two (a hand already in view, blur at edges).
-2. Optionally each frame's own scale and shift against the aligned first frame, on the
-   pixels that stay static (robust again: the moving hand and object are outliers), which
-   removes the network's frame-to-frame flicker.
+2. Optionally each frame's own scale and shift against the aligned first frame, which
+   removes the network's frame-to-frame flicker. Given the intrinsics ``K`` (the flow gives
+   them), the fit is *motion-aware*: each frame's scale, shift and the camera's rigid motion
+   since the first frame are fitted together, so that the frame's back-projected depth,
+   moved into the first camera, lands on the first frame's depth (robust: the moving hand and
+   object are outliers). Without ``K`` it is *pixelwise* (frame t's depth at a pixel against
+   the first frame's at the same pixel), which assumes a static camera: a drifting camera is
+   then partly absorbed into the depth (measured: a 1 cm / 1° drift left the object 60 % worse
+   in the world after the align stage).
 """
 
 from __future__ import annotations
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
 
 from gen2real.config.schema import DepthAlignConfig
 from gen2real.errors import Gen2RealError
+from gen2real.geometry.camera import smooth_depth
 
 
 class DepthAlignmentError(Gen2RealError, ValueError):
@@ -35,10 +43,87 @@ def robust_affine(pred: np.ndarray, target: np.ndarray, cfg: DepthAlignConfig, r
     return float(res.x[0]), float(res.x[1]), float((r < 3 * cfg.f_scale).mean())
 
 
-def align_depth(relative: np.ndarray, reference: np.ndarray, cfg: DepthAlignConfig, seed: int = 0):
+def _organized_normals(points: np.ndarray, valid: np.ndarray, max_jump: float) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normals of an organised (H, W, 3) point map from its image-space neighbours, and
+    where they are trustworthy (valid, no depth jump over ``max_jump`` to a neighbour)."""
+    du = np.zeros_like(points)
+    dv = np.zeros_like(points)
+    du[:, 1:-1] = points[:, 2:] - points[:, :-2]
+    dv[1:-1] = points[2:] - points[:-2]
+    n = np.cross(du, dv)
+    norm = np.linalg.norm(n, axis=-1)
+    ok = valid & (norm > 0)
+    for d in (du, dv):
+        ok &= np.abs(d[..., 2]) < 2 * max_jump
+    ok[[0, -1]] = False
+    ok[:, [0, -1]] = False
+    n = n / np.maximum(norm, 1e-12)[..., None]
+    n *= -np.sign((n * points).sum(-1, keepdims=True) + 1e-12)  # toward the camera
+    return n, ok
+
+
+def _plane_residual(x, d, rays, q, n):
+    """Point-to-plane distances of ``(x[0] d + x[1]) rays`` moved by ``x[2:8]`` to ``q``, ``n``."""
+    Y = (x[0] * d + x[1])[:, None] * rays
+    return ((Y @ Rotation.from_rotvec(x[2:5]).as_matrix().T + x[5:8] - q) * n).sum(1)
+
+
+def _plane_jacobian(x, d, rays, q, n):
+    R = Rotation.from_rotvec(x[2:5]).as_matrix()
+    RY = ((x[0] * d + x[1])[:, None] * rays) @ R.T
+    # the rotation's columns: the small-angle derivative about the current rotation, δ(R·Y) = δω × R·Y
+    return np.concatenate([((d[:, None] * rays) @ R.T * n).sum(1, keepdims=True),
+                           (rays @ R.T * n).sum(1, keepdims=True), np.cross(RY, n), n], axis=1)  # fmt: skip
+
+
+def motion_aware_affine(depth: np.ndarray, anchor: np.ndarray, K: np.ndarray, cfg: DepthAlignConfig, rng,
+                        x0: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+    """``[scale, shift, rotvec (3), translation (3)]`` such that ``scale * depth + shift``,
+    back-projected through ``K`` and moved by the rigid motion into the anchor's camera, lies on
+    the anchor's surface (the first frame's metric depth). Projective point-to-plane ICP: each
+    round associates every point with the anchor pixel it projects to, then solves the robust
+    least squares of the point-to-plane distances (the moving hand and object are outliers)."""
+    depth, anchor = (smooth_depth(x, cfg.motion_smooth_px) for x in (depth, anchor))  # a network's per-pixel noise
+    v, u = np.nonzero(depth > 0)
+    if len(v) < 50:
+        raise DepthAlignmentError(f"only {len(v)} valid pixels to align on (need 50)")
+    if len(v) > cfg.motion_pixels:
+        idx = rng.choice(len(v), cfg.motion_pixels, replace=False)
+        v, u = v[idx], u[idx]
+    d = depth[v, u].astype(np.float64)
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    rays = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(d)], axis=1)
+    h, w = anchor.shape
+    av, au = np.mgrid[0:h, 0:w]
+    a = anchor.astype(np.float64)
+    Q = np.stack([(au - cx) / fx * a, (av - cy) / fy * a, a], axis=-1)
+    N, good = _organized_normals(Q, a > 0, cfg.f_scale)
+    x = np.array([1.0, 0, 0, 0, 0, 0, 0, 0]) if x0 is None else np.asarray(x0, float).copy()
+    for gate in np.geomspace(cfg.motion_gate_m[0], cfg.motion_gate_m[1], cfg.motion_rounds):
+        R = Rotation.from_rotvec(x[2:5]).as_matrix()
+        X = ((x[0] * d + x[1])[:, None] * rays) @ R.T + x[5:8]
+        z = np.maximum(X[:, 2], 1e-6)
+        pu = np.rint(fx * X[:, 0] / z + cx).astype(int)
+        pv = np.rint(fy * X[:, 1] / z + cy).astype(int)
+        inb = (pu >= 0) & (pu < w) & (pv >= 0) & (pv < h)
+        sel = np.flatnonzero(inb)
+        sel = sel[good[pv[sel], pu[sel]]]
+        q, n = Q[pv[sel], pu[sel]], N[pv[sel], pu[sel]]
+        sel_ok = np.abs(((X[sel] - q) * n).sum(1)) < gate
+        sel, q, n = sel[sel_ok], q[sel_ok], n[sel_ok]
+        if len(sel) < 50:
+            raise DepthAlignmentError(f"only {len(sel)} pixels of a frame overlap the first frame's surface")
+        x = least_squares(_plane_residual, x, jac=_plane_jacobian, loss=cfg.robust_loss, max_nfev=20,
+                          f_scale=min(cfg.f_scale, gate / 3), args=(d[sel], rays[sel], q, n)).x  # fmt: skip
+    return x
+
+
+def align_depth(relative: np.ndarray, reference: np.ndarray, cfg: DepthAlignConfig, seed: int = 0,
+                K: np.ndarray | None = None):  # fmt: skip
     """Metric depth (T, H, W) float32 from relative depth and the metric reference frame (H, W).
 
-    Returns ``(depth, info)`` with the global and per-frame scales and shifts.
+    Returns ``(depth, info)`` with the global and per-frame scales and shifts (and, when the
+    fit was motion-aware, each frame's camera motion ``T_cam0_cam`` it found).
     """
     ref_valid = reference > 0
     if not ref_valid.any():
@@ -50,16 +135,26 @@ def align_depth(relative: np.ndarray, reference: np.ndarray, cfg: DepthAlignConf
                                   cfg, rng)  # fmt: skip
     depth = (s * relative.astype(np.float64) + b).astype(np.float32)
     frame_scale, frame_shift = np.ones(len(depth)), np.zeros(len(depth))
+    motion = np.repeat(np.eye(4)[None], len(depth), 0)
+    aware = K is not None and cfg.motion_aware
     if cfg.per_frame and len(depth) > 1:
-        anchor = depth[0]
+        anchor = np.where(ref_valid, depth[0], 0.0)
+        x = None
         for t in range(1, len(depth)):
-            m = ref_valid & (anchor > 0)
-            st, bt, _ = robust_affine(depth[t][m].astype(np.float64), anchor[m].astype(np.float64), cfg, rng)
+            if aware:
+                x = motion_aware_affine(np.where(ref_valid, depth[t], 0.0), anchor, np.asarray(K, float), cfg, rng, x)
+                st, bt = float(x[0]), float(x[1])
+                motion[t, :3, :3], motion[t, :3, 3] = Rotation.from_rotvec(x[2:5]).as_matrix(), x[5:8]
+            else:
+                m = ref_valid & (anchor > 0)
+                st, bt, _ = robust_affine(depth[t][m].astype(np.float64), anchor[m].astype(np.float64), cfg, rng)
             depth[t] = st * depth[t] + bt
             frame_scale[t], frame_shift[t] = st, bt
     depth[~np.isfinite(depth) | (depth <= 0)] = 0.0
-    info = {"scale": s, "shift": b, "inlier_fraction": inliers,
+    info = {"scale": s, "shift": b, "inlier_fraction": inliers, "per_frame": "motion" if aware else "pixel",
             "frame_scale": frame_scale.tolist(), "frame_shift": frame_shift.tolist()}  # fmt: skip
+    if aware:
+        info["T_cam0_cam"] = motion.tolist()
     return depth, info
 
 

@@ -49,3 +49,17 @@ def backproject(depth: np.ndarray, K: np.ndarray, mask: np.ndarray | None = None
     x = (u[valid] - K[0, 2]) * z / K[0, 0]
     y = (v[valid] - K[1, 2]) * z / K[1, 1]
     return np.stack([x, y, z], axis=1)
+
+
+def smooth_depth(depth: np.ndarray, sigma: float, mask: np.ndarray | None = None) -> np.ndarray:
+    """Gaussian smoothing (``sigma`` px) of a depth map over its valid pixels (``depth > 0``, and
+    ``mask`` where given) only, by normalised convolution: nothing outside bleeds in; pixels
+    with less than half their weight valid become 0 (no depth)."""
+    from scipy.ndimage import gaussian_filter
+
+    valid = depth > 0 if mask is None else (depth > 0) & mask
+    if sigma <= 0:
+        return np.where(valid, depth, 0.0)
+    num = gaussian_filter(np.where(valid, depth, 0.0).astype(np.float64), sigma)
+    den = gaussian_filter(valid.astype(np.float64), sigma)
+    return np.where(valid & (den > 0.5), num / np.maximum(den, 1e-12), 0.0)

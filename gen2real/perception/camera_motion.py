@@ -18,7 +18,11 @@ render with a 1 cm / 1° drift: KISS-ICP alone 0.2-5 mm off, refined 0.03-0.2 mm
 
 The points KISS-ICP registers are a normal-space sample of the background: a table scene is mostly two
 parallel planes (table top, floor) along which ICP slides; the few points on props and edges
-that stop the sliding must not be drowned by them.
+that stop the sliding must not be drowned by them. The background depth is first smoothed
+(``smooth_px``, over background pixels only): a depth network's per-pixel noise (1 % of the depth,
+~1 cm at the table) otherwise corrupts GICP's local planes (measured, emulated network depth, a
+1 cm / 1° drift: camera error 3.2 mm unsmoothed, 1.8 mm at σ = 1 px; on clean rendered depth
+σ = 1 px costs 0.19 → 0.75 mm).
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gen2real.config.schema import CameraMotionConfig
-from gen2real.geometry.camera import backproject
+from gen2real.geometry.camera import backproject, smooth_depth
 
 
 @dataclass
@@ -66,6 +70,7 @@ def normal_space_sample(points: np.ndarray, n: int, bins: int, rng: np.random.Ge
 
 
 def _background_points(depth, K, mask, s: CameraMotionConfig, i: int) -> np.ndarray:
+    depth = smooth_depth(depth, s.smooth_px, mask)  # a depth network's per-pixel noise, background only
     pts = backproject(depth, K, mask & (depth < s.max_range) & (depth > s.min_range))
     if len(pts) < s.min_points:
         raise ValueError(

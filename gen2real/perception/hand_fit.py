@@ -121,11 +121,7 @@ class HandFitter:
         d = torch.cdist(fr.obs[None].expand(len(P), -1, -1), P)  # (B, M, N) for the reverse term
         c = self.s.clip_m
         fwd_l = torch.clamp(fwd, max=c).pow(2).mean(1)
-        # skin points facing the camera → observed (a skin point's normal ~ away from its bone)
-        facing = ((self.model.skin_normals(out) * P).sum(-1) < 0).to(self.dtype)
-        rev = torch.clamp(d.min(dim=1).values, max=c).pow(2)
-        rev_l = (rev * facing).sum(1) / facing.sum(1).clamp_min(1.0)
-        # silhouette: projected skin points must land on allowed pixels
+        # project the skin: silhouette, and which skin points are inside the image
         z = P[..., 2].clamp_min(1e-3)
         u = fr.K[0, 0] * P[..., 0] / z + fr.K[0, 2]
         v = fr.K[1, 1] * P[..., 1] / z + fr.K[1, 2]
@@ -133,6 +129,12 @@ class HandFitter:
         inside = (grid.abs() <= 1).all(-1)[:, 0].to(self.dtype)
         px = torch.nn.functional.grid_sample(fr.dist.expand(len(P), -1, -1, -1), grid, align_corners=True)[:, 0, 0]
         sil = ((px * z / fr.K[0, 0]).pow(2) * inside).mean(1)
+        # reverse chamfer over the skin points that could be seen: facing the camera (a skin
+        # point's normal ~ away from its bone) and inside the image (a hand entering the view)
+        facing = (self.model.skin_normals(out) * P).sum(-1) < 0
+        seen = (facing & (inside > 0)).to(self.dtype).detach()
+        rev = torch.clamp(d.min(dim=1).values, max=c).pow(2)
+        rev_l = (rev * seen).sum(1) / seen.sum(1).clamp_min(1.0)
         lim = (self.limits.violation(self.limits.from_local(local)) ** 2).sum((-1, -2))
         s = self.s
         loss = (
@@ -207,6 +209,9 @@ class HandFitter:
         valid, residual = np.zeros(n, bool), np.full(n, np.inf)
         method = ["none"] * n
         clouds: list[np.ndarray] = []
+        frames: list[_Frame | None] = [None] * n
+        states: list[tuple | None] = [None] * n  # each valid frame's fitted (orient, transl, local)
+        share = 0.7 if s.backward_pass else 1.0
         scale: float | None = None
         prev = None
         for i in range(n):
@@ -221,7 +226,7 @@ class HandFitter:
                 method[i] = "no_hand"
             else:
                 allowed = hand | occluder_masks[i]
-                fr = _Frame(obs, hand, allowed, self.K, self.dtype)
+                fr = frames[i] = _Frame(obs, hand, allowed, self.K, self.dtype)
                 res = np.inf
                 if prev is not None:
                     o, t, loc = (x.clone()[None] for x in prev)
@@ -237,11 +242,30 @@ class HandFitter:
                 residual[i] = res
                 if res <= s.max_residual_m:
                     valid[i] = True
-                    prev = tuple(x.detach().clone() for x in cand)
+                    prev = states[i] = tuple(x.detach().clone() for x in cand)
             if prev is not None:
                 orient_out[i], transl_out[i], local_out[i] = (x.numpy() for x in prev)
             if progress is not None:
-                progress((i + 1) / n)
+                progress(share * (i + 1) / n)
+        if s.backward_pass and scale is not None:
+            # tracked backward from each frame's successor: a frame fitted before the tracker had
+            # a good state (the hand entering the view) or after it slipped takes the backward
+            # fit where that explains its observation better (data terms, no prior)
+            sc = torch.tensor([scale], dtype=self.dtype)
+            for i in range(n - 2, -1, -1):
+                nxt = states[i + 1]
+                if frames[i] is not None and nxt is not None:
+                    o, t, loc = (x.clone()[None] for x in nxt)
+                    _, r = self._optimize(frames[i], o, t, loc, sc, s.track_iterations, prev=nxt)
+                    with torch.no_grad():
+                        back = float(self._loss(frames[i], o, t, loc, sc)[0][0])
+                        fwd = (np.inf if states[i] is None
+                               else float(self._loss(frames[i], *(x[None] for x in states[i]), sc)[0][0]))  # fmt: skip
+                    if back < fwd and float(r[0]) <= s.max_residual_m:
+                        states[i], residual[i], valid[i], method[i] = (o[0], t[0], loc[0]), float(r[0]), True, "back"
+                        orient_out[i], transl_out[i], local_out[i] = (x.numpy() for x in states[i])
+                if progress is not None:
+                    progress(share + (1 - share) * (n - 1 - i) / max(n - 1, 1))
         if valid.any():  # frames before the first valid one: its state, flagged invalid
             first = int(np.argmax(valid))
             orient_out[:first], transl_out[:first], local_out[:first] = (

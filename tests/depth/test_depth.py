@@ -73,3 +73,27 @@ def test_network_backend_without_weights_says_what_to_supply(tmp_path):
 def test_default_depth_settings_are_the_documented_ones():
     cfg = load_config("default").depth
     assert cfg.backend == "mono-sim" and cfg.align.per_frame
+
+
+def test_motion_aware_per_frame_alignment_keeps_a_drifting_camera_out_of_the_depth():
+    """A rendered clip whose camera drifts 1 cm / 1°, through the emulated network (3 % scale
+    flicker): the motion-aware fit recovers each frame's scale (the depth stays metric) and the
+    camera's motion; the pixelwise fit, which assumes a static camera, bends the depth instead.
+    Measured: median depth ratio within 0.11 % of 1 in every frame (pixelwise: 2.2 % off by the
+    last frame), camera motion within 1.4 mm of the true one."""
+    from tests.perception.conftest import render
+
+    c = render(8, lift=0.05, drift_m=0.01, drift_deg=1.0, hand=False)
+    rel, _ = emulate_network_depth(c.depth, MonoSimConfig(), seed=0)
+    aware, info = align_depth(rel, c.depth[0], DepthAlignConfig(), seed=0, K=c.K)
+    pixel, pinfo = align_depth(rel, c.depth[0], DepthAlignConfig(), seed=0)
+    assert info["per_frame"] == "motion" and pinfo["per_frame"] == "pixel" and "T_cam0_cam" not in pinfo
+
+    def worst_ratio(depth):
+        return max(abs(np.median(depth[i][c.depth[i] > 0] / c.depth[i][c.depth[i] > 0]) - 1) for i in range(8))
+
+    assert worst_ratio(aware) < 0.005 < worst_ratio(pixel)
+    G = np.linalg.inv(c.T_world_camera[0]) @ c.T_world_camera
+    M = np.asarray(info["T_cam0_cam"])
+    err = np.linalg.norm(M[:, :3, 3] - G[:, :3, 3], axis=1)
+    assert err.max() < 0.004 and err[-1] < 0.5 * np.linalg.norm(G[-1, :3, 3]), np.round(err * 1000, 2)

@@ -13,6 +13,7 @@ import pytest
 from mcap.reader import make_reader
 
 from artifacts_schema import foxglove as fx
+from flows.per_object import STAGES
 from gen2real.store import ArtifactStore, sha256_file
 
 GEN2REAL = [sys.executable, "-m", "flows.cli"]
@@ -58,17 +59,8 @@ def two_runs(cli_home):
 def test_run_json_twice_completed_then_cached(two_runs):
     first, second = two_runs
     assert set(first) == {"flow_run_id", "object", "demo_source", "stages", "seconds"}
-    assert first["object"] == "025_mug" and first["demo_source"] == "ground_truth"
-    assert [s["name"] for s in first["stages"]] == [
-        "collision",
-        "scene",
-        "video",
-        "depth",
-        "retarget",
-        "policy",
-        "policy_absolute",
-        "evaluate",
-    ]
+    assert first["object"] == "025_mug" and first["demo_source"] == "parsed"  # the default: from the video alone
+    assert [s["name"] for s in first["stages"]] == list(STAGES)
     assert all(s["state"] == "Completed" for s in first["stages"])
     assert all(s["state"] == "Cached" for s in second["stages"])
     assert [s["artifact_id"] for s in first["stages"]] == [s["artifact_id"] for s in second["stages"]]

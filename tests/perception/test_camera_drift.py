@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from artifacts_schema.perception import HandTrajectoryRecord, ObjectTrajectoryRecord
 from gen2real.config.schema import AlignConfig, DepthAlignConfig, MonoSimConfig, ObjectParseConfig
@@ -21,7 +20,7 @@ def _world_error(drift_m: float, drift_deg: float, network_depth: bool) -> tuple
     depth = c.depth
     if network_depth:  # the depth stage's path: an emulated network's relative depth, made metric
         rel, _ = emulate_network_depth(c.depth, MonoSimConfig(flicker=0.01), seed=0)
-        depth, _ = align_depth(rel, c.depth[0], DepthAlignConfig(), seed=0)
+        depth, _ = align_depth(rel, c.depth[0], DepthAlignConfig(), seed=0, K=c.K)
     track = ObjectTracker(*c.mesh, c.K, ObjectParseConfig(), seed=0).track(c.rgb, depth)
     n = len(c.rgb)
     z3, z45 = np.zeros((n, 3)), np.zeros((n, 45))
@@ -58,22 +57,17 @@ def _check(off: float, on: float, on_raw: float, cam: float) -> None:
     assert on <= 1.2 * off, msg
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "known limitation: the depth stage's per-frame alignment fits each frame's scale and shift to the first "
-        "frame pixel by pixel, which assumes a static camera and absorbs part of the drift into the depth; measured "
-        "3.25 mm vs 2.02 mm ADD-S (camera error 7.8 mm). A motion-aware (Sim(3)) per-frame alignment is the fix."
-    ),
-)
 def test_planted_camera_drift_is_removed_through_the_depth_stage():
-    """The default defect (1 cm, 1°), depth from the emulated network as the flow makes it."""
+    """The default defect (1 cm, 1°), depth from the emulated network made metric by the depth
+    stage (global alignment, then the motion-aware per-frame fit): measured 1.95 mm ADD-S vs
+    2.00 mm without drift (4.04 mm uncorrected), camera error 1.8 mm."""
     off, _, _ = _world_error(0.0, 0.0, network_depth=True)
     _check(off, *_world_error(0.01, 1.0, network_depth=True))
 
 
 def test_large_camera_drift_is_removed_on_metric_depth():
-    """2 cm and 2° on the rendered depth: measured 0.61 mm vs 0.57 mm ADD-S (6.3 mm uncorrected)."""
+    """2 cm and 2° on the rendered depth: measured 0.55 mm vs 0.57 mm ADD-S (6.3 mm uncorrected), camera
+    error 0.75 mm."""
     off, _, _ = _world_error(0.0, 0.0, network_depth=False)
     on, on_raw, cam = _world_error(0.02, 2.0, network_depth=False)
     _check(off, on, on_raw, cam)
