@@ -63,3 +63,24 @@ def smooth_depth(depth: np.ndarray, sigma: float, mask: np.ndarray | None = None
     num = gaussian_filter(np.where(valid, depth, 0.0).astype(np.float64), sigma)
     den = gaussian_filter(valid.astype(np.float64), sigma)
     return np.where(valid & (den > 0.5), num / np.maximum(den, 1e-12), 0.0)
+
+
+def project_mask(points_cam: np.ndarray, K: np.ndarray, shape: tuple[int, int], dilate: int = 0,
+                 spacing_m: float = 0.0) -> np.ndarray:  # fmt: skip
+    """Pixels that camera-frame surface samples project to. ``spacing_m`` (the samples' typical
+    spacing on the surface) closes the gaps between them: a large object near the camera spans
+    more pixels than it has samples. Then dilated by ``dilate`` px."""
+    from scipy import ndimage
+
+    z = points_cam[:, 2]
+    ok = z > 1e-3
+    u = np.round(K[0, 0] * points_cam[ok, 0] / z[ok] + K[0, 2]).astype(int)
+    v = np.round(K[1, 1] * points_cam[ok, 1] / z[ok] + K[1, 2]).astype(int)
+    m = np.zeros(shape, bool)
+    inside = (u >= 0) & (u < shape[1]) & (v >= 0) & (v < shape[0])
+    m[v[inside], u[inside]] = True
+    if spacing_m > 0 and ok.any():
+        k = int(np.ceil(0.5 * K[0, 0] * spacing_m / np.median(z[ok])))
+        if k > 0:  # closing, padded so that the image border does not erode a cut-off object
+            m = ndimage.binary_closing(np.pad(m, k, mode="edge"), iterations=k)[k:-k, k:-k]
+    return ndimage.binary_dilation(m, iterations=dilate) if dilate else m

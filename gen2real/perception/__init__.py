@@ -10,6 +10,6 @@ depth, then put in the Scene's world frame.
 * :mod:`~gen2real.perception.quality`: MPJPE, ADD-S, FD, jerk against GroundTruth (evaluation only).
 """
 
-PARSE_STAGE_VERSION = "2"
-ALIGN_STAGE_VERSION = "1"
+PARSE_STAGE_VERSION = "3"
+ALIGN_STAGE_VERSION = "2"
 QUALITY_STAGE_VERSION = "1"

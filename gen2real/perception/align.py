@@ -23,11 +23,11 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from gen2real.config.schema import AlignConfig
-from gen2real.geometry.camera import backproject
+from gen2real.geometry.camera import backproject, project_mask
 from gen2real.hand import HandModel, HandShape
 from gen2real.perception.camera_motion import CameraMotion, estimate_camera_motion
 from gen2real.perception.hand_fit import _observed
-from gen2real.perception.object_track import sample_model
+from gen2real.perception.object_track import mesh_area, sample_model
 from gen2real.perception.segment import skin_mask
 
 
@@ -45,18 +45,6 @@ class Aligned:
     icp: dict
     camera: CameraMotion
     seconds: dict
-
-
-def project_mask(points_cam: np.ndarray, K: np.ndarray, shape: tuple[int, int], dilate: int) -> np.ndarray:
-    """Pixels that camera-frame points project to, dilated."""
-    z = points_cam[:, 2]
-    ok = z > 1e-3
-    u = np.round(K[0, 0] * points_cam[ok, 0] / z[ok] + K[0, 2]).astype(int)
-    v = np.round(K[1, 1] * points_cam[ok, 1] / z[ok] + K[1, 2]).astype(int)
-    m = np.zeros(shape, bool)
-    inside = (u >= 0) & (u < shape[1]) & (v >= 0) & (v < shape[0])
-    m[v[inside], u[inside]] = True
-    return ndimage.binary_dilation(m, iterations=dilate) if dilate else m
 
 
 def _rigid(T: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -90,6 +78,7 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand, obj, mesh, cfg: AlignCo
     rng = np.random.default_rng(seed)
     K = np.asarray(K, dtype=np.float64)
     model_pts, _ = sample_model(*mesh, 1500, seed)
+    spacing = 2.0 * np.sqrt(mesh_area(*mesh) / len(model_pts))  # closes the splatted footprint's gaps
     hm = HandModel(n_points=300, dtype=torch.float64)
     with torch.no_grad():
         sh = HandShape(
@@ -107,7 +96,7 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand, obj, mesh, cfg: AlignCo
     for i in range(n):
         skin_i = ndimage.binary_opening(skin_mask(rgb[i]) & (depth[i] > 0), iterations=1)
         posed = _rigid(obj.T_object[i], model_pts)  # the object's mesh samples, this frame's camera
-        footprint = project_mask(posed, K, depth[i].shape, 0)
+        footprint = project_mask(posed, K, depth[i].shape, 0, spacing)
         obj_mask = ndimage.binary_dilation(footprint, iterations=1)
         hand_obs = _observed(depth[i], K, skin_i & ~obj_mask, 2000, rng) if skin_i.sum() >= 10 else np.zeros((0, 3))
         if cfg.hand_icp and hand.valid[i] and len(hand_obs) >= 30:

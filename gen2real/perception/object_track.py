@@ -30,7 +30,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from gen2real.config.schema import ObjectParseConfig
-from gen2real.geometry.camera import backproject
+from gen2real.geometry.camera import backproject, project_mask
 from gen2real.perception.segment import FrameMasks, Plane, segment_frame
 
 
@@ -52,6 +52,12 @@ class ObjectTrack:
     clouds: list[np.ndarray]
     masks: list[FrameMasks] = field(repr=False, default_factory=list)
     seconds: float = 0.0
+
+
+def mesh_area(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Surface area (m²) of a triangle mesh."""
+    v = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
+    return float(0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1).sum())
 
 
 def sample_model(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -95,6 +101,8 @@ class ObjectTracker:
         self.model, self.model_normals = sample_model(vertices, faces, config.model_points, seed)
         self._model_pcd = _pcd(self.model, self.model_normals)
         self._model_tree = cKDTree(self.model)
+        # twice the samples' mean spacing on the surface: the projected silhouette's gaps are closed by it
+        self.spacing = 2.0 * float(np.sqrt(mesh_area(vertices, faces) / len(self.model)))
         self._model_down = self._model_pcd.voxel_down_sample(config.voxel)
         self._model_fpfh = _fpfh(self._model_down, config.voxel)
 
@@ -122,17 +130,8 @@ class ObjectTracker:
         return float(np.mean(z[ok][inside][seen] < d[seen] - self.s.free_space_m)) if seen.any() else 0.0
 
     def silhouette(self, T_co: np.ndarray, shape: tuple[int, int], dilate: int = 4) -> np.ndarray:
-        """Mask of the pixels the posed model projects to, dilated: the next frame's prior."""
-        from scipy import ndimage
-
-        p = self.model @ T_co[:3, :3].T + T_co[:3, 3]
-        ok = p[:, 2] > 1e-3
-        u = np.round(self.K[0, 0] * p[ok, 0] / p[ok, 2] + self.K[0, 2]).astype(int)
-        v = np.round(self.K[1, 1] * p[ok, 1] / p[ok, 2] + self.K[1, 2]).astype(int)
-        m = np.zeros(shape, bool)
-        inside = (u >= 0) & (u < shape[1]) & (v >= 0) & (v < shape[0])
-        m[v[inside], u[inside]] = True
-        return ndimage.binary_dilation(m, iterations=dilate)
+        """Mask of the pixels the posed model covers, dilated: the next frame's prior."""
+        return project_mask(self.model @ T_co[:3, :3].T + T_co[:3, 3], self.K, shape, dilate, self.spacing)
 
     # -- registration -----------------------------------------------------------------------
     def icp(self, obs: np.ndarray, T_co: np.ndarray) -> np.ndarray:

@@ -50,8 +50,8 @@ def parse_video(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, mesh: tuple[n
         obj = FoundationPoseAdapter(cfg.object.foundationpose).track(rgb, depth, K, mesh, progress=part(0.0, 0.4))
         masks = [segment_frame(rgb[i], depth[i], K, object_prior=None) for i in range(len(rgb))]
         hand_masks = [m.hand for m in masks]
-        object_masks = [ObjectTracker(*mesh, K, cfg.object, seed).silhouette(T, depth[i].shape, dilate=1)
-                        for i, T in enumerate(obj.T_camera_object)]  # fmt: skip
+        silhouettes = ObjectTracker(*mesh, K, cfg.object, seed)
+        object_masks = [silhouettes.silhouette(T, depth[i].shape, dilate=1) for i, T in enumerate(obj.T_camera_object)]
     else:
         tracker = ObjectTracker(*mesh, K, cfg.object, seed)
         obj = tracker.track(rgb, depth, progress=part(0.0, 0.4))
