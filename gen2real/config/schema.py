@@ -269,6 +269,8 @@ class HandParseConfig(_Config):
     refine_iterations: int = Field(300, ge=1)
     track_iterations: int = Field(100, ge=1)
     lr: float = Field(0.02, gt=0.0)
+    stop_window: int = Field(10, ge=0)  # tracking: every this many steps, stop once the loss fell < stop_tol (0: off)
+    stop_tol: float = Field(0.01, ge=0.0)
     chamfer_weight: float = Field(1.0, ge=0.0)
     reverse_weight: float = Field(0.3, ge=0.0)
     silhouette_weight: float = Field(0.5, ge=0.0)

@@ -156,13 +156,20 @@ class HandFitter:
         for p in params:
             p.requires_grad_(True)
         opt = torch.optim.Adam(params, lr=self.s.lr)
-        for _ in range(iters):
+        window, best = self.s.stop_window, np.inf
+        for it in range(iters):
             opt.zero_grad()
             loss, _ = self._loss(fr, orient, transl, local, scale, prev)
-            loss.sum().backward()
+            total = loss.sum()
+            total.backward()
             opt.step()
             with torch.no_grad():
                 scale.clamp_(0.8, 1.25)
+            if window and prev is not None and (it + 1) % window == 0:  # a tracked frame converged
+                now = float(total.detach())
+                if now > best * (1.0 - self.s.stop_tol):
+                    break
+                best = now
         with torch.no_grad():
             loss, residual = self._loss(fr, orient, transl, local, scale, prev)
         for p in params:
