@@ -153,9 +153,25 @@ def bench_demo(profile: str, object_id: str) -> dict[str, float]:
             "depth_s": t_depth, "depth_s_per_frame": t_depth / n, "_demo": (demo, scene)}  # fmt: skip
 
 
-def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console | None = None) -> dict:
+SECTIONS = ("flow", "mcap", "demo", "perception", "retarget", "control")
+
+
+def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console | None = None,
+                   only: tuple[str, ...] = ()) -> dict:  # fmt: skip
+    """Run and print every benchmark section, or those in ``only`` (see :data:`SECTIONS`)."""
+    unknown = set(only) - set(SECTIONS)
+    if unknown:
+        raise ValueError(f"unknown bench section(s) {sorted(unknown)}; sections: {', '.join(SECTIONS)}")
     console = console or Console()
     console.print(f"[bold]gen2real bench[/] · flow profile {profile} · object {object_id} · {repeats} repeats (median)")
+    results: dict = {}
+    for name in SECTIONS:
+        if not only or name in only or (name == "demo" and "perception" in only):  # perception runs on the demo's clip
+            results.update(_SECTION_RUNNERS[name](profile, object_id, repeats, console, results))
+    return results
+
+
+def _section_flow(profile, object_id, repeats, console, results) -> dict:
     f = bench_flow(profile, object_id, repeats)
     t = Table(title="fully cached flow rerun vs an empty flow with as many no-op tasks")
     for c in ("statistic", "tasks", "cached rerun s", "no-op flow s", "ratio"):
@@ -174,6 +190,10 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
         f"{f['cached_body_s']:.3f} s median; the rest of a run is Prefect's own start/finish, which "
         "sometimes stalls ~2 s on the embedded server (hence median vs best)."
     )
+    return {"flow": f}
+
+
+def _section_mcap(profile, object_id, repeats, console, results) -> dict:
     m = bench_mcap(repeats=repeats)
     t = Table(title="MCAP throughput (zstd chunks, CRCs on)")
     for c in ("payload MB", "file MB", "write MB/s", "read MB/s", "read/write"):
@@ -186,6 +206,10 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
         f"{m['read_mbps'] / m['write_mbps']:.2f}x",
     )
     console.print(t)
+    return {"mcap": m}
+
+
+def _section_demo(profile, object_id, repeats, console, results) -> dict:
     d = bench_demo(profile, object_id)
     demo_scene = d.pop("_demo")
     t = Table(title=f"demonstrator and depth ({d['frames']} frames, {d['size']})")
@@ -194,9 +218,13 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
     t.add_row("video: synthetic demonstrator", f"{d['demo_s']:.2f}", f"{d['demo_s_per_frame']:.3f}")
     t.add_row("depth: mono-sim + alignment", f"{d['depth_s']:.2f}", f"{d['depth_s_per_frame']:.4f}")
     console.print(t)
+    return {"demo": d, "_demo_scene": demo_scene}
+
+
+def _section_perception(profile, object_id, repeats, console, results) -> dict:
     from flows.bench_perception import bench_perception
 
-    p = bench_perception(profile, object_id, *demo_scene)
+    p = bench_perception(profile, object_id, *results["_demo_scene"])
     t = Table(title=f"perception on the demonstrator's clip ({p['frames']} frames, depth via mono-sim + alignment)")
     for c in ("step", "s / frame", "camera error vs truth mm", "ratio"):
         t.add_column(c, justify="right")
@@ -207,6 +235,10 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
         ratio = x["s_per_frame"] / p["none"]["s_per_frame"]
         t.add_row(f"align ({label})", f"{x['s_per_frame']:.3f}", f"{x['camera_error_mm']:.2f}", f"{ratio:.2f}x")
     console.print(t)
+    return {"perception": p}
+
+
+def _section_retarget(profile, object_id, repeats, console, results) -> dict:
     from flows.bench_retarget import bench_retarget
 
     r = bench_retarget(profile, object_id, repeats=max(3, repeats // 2))
@@ -231,6 +263,10 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
     fk = r["fk_pk_ms"] / r["fk_compiled_ms"]
     console.print(f"fingertip FK + Jacobian, {r['frames']} frames: compiled chain {r['fk_compiled_ms']:.3f} ms vs "
                   f"pytorch-kinematics FK alone {r['fk_pk_ms']:.3f} ms ({fk:.1f}x)")  # fmt: skip
+    return {"retarget": r}
+
+
+def _section_control(profile, object_id, repeats, console, results) -> dict:
     from flows.bench_control import bench_control
 
     c = bench_control()
@@ -247,4 +283,14 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
         "PPO training, 2 worker processes", f"{c['ppo_2_workers_steps_per_s']:.0f}", f"{c['ppo_2_vs_1']:.2f}x vs 1"
     )
     console.print(t)
-    return {"flow": f, "mcap": m, "demo": d, "perception": p, "retarget": r, "control": c}
+    return {"control": c}
+
+
+_SECTION_RUNNERS = {
+    "flow": _section_flow,
+    "mcap": _section_mcap,
+    "demo": _section_demo,
+    "perception": _section_perception,
+    "retarget": _section_retarget,
+    "control": _section_control,
+}

@@ -252,12 +252,20 @@ def bench(
     profile: Annotated[str, typer.Option(help="profile of the flow being re-run")] = "quick",
     object_id: Annotated[str, typer.Option("--object", help="object of the cached flow")] = "025_mug",
     repeats: Annotated[int, typer.Option(help="timed repetitions per figure")] = 9,
+    only: Annotated[
+        list[str] | None,
+        typer.Option(help="run only these sections (repeatable): flow, mcap, demo, perception, retarget, control"),
+    ] = None,
 ) -> None:
-    """Print benchmark figures: cached vs no-op flow, MCAP, demonstrator, depth, retargeting vs dex."""
+    """Print benchmark figures: cached vs no-op flow, MCAP, demonstrator and depth, perception,
+    retargeting vs dex-retargeting, the grasping environment and PPO."""
     _prepare_env(quiet=True)
     from flows.bench import run_benchmarks
 
-    run_benchmarks(profile=profile, object_id=object_id, repeats=repeats, console=out)
+    try:
+        run_benchmarks(profile=profile, object_id=object_id, repeats=repeats, console=out, only=tuple(only or ()))
+    except ValueError as e:
+        raise typer.BadParameter(str(e), param_hint="--only") from e
 
 
 def main() -> None:

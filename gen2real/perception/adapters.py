@@ -238,9 +238,9 @@ class FoundationPoseAdapter:
         registered = False
         for i in range(n):
             prior = tracker.silhouette(T[i - 1], depth[i].shape) if registered else None
-            masks, obs = tracker._observe(rgb[i], depth[i], prior, T[i - 1] if registered else None, None, seed + i)
+            masks, obs = tracker.observe(rgb[i], depth[i], prior, T[i - 1] if registered else None, None, seed + i)
             if not registered and masks.candidates:
-                masks, obs = tracker._choose(masks, depth[i], seed + i)
+                masks, obs, _ = tracker.choose(masks, depth[i], seed + i)
             masks_out.append(masks)
             clouds.append(obs)
             frame = {"rgb": _png(rgb[i]), "depth": base64.b64encode(depth[i].astype("<f4").tobytes()).decode(),

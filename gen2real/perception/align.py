@@ -26,7 +26,7 @@ from gen2real.config.schema import AlignConfig
 from gen2real.geometry.camera import backproject, project_mask
 from gen2real.hand import HandModel, HandShape
 from gen2real.perception.camera_motion import CameraMotion, estimate_camera_motion
-from gen2real.perception.hand_fit import _observed
+from gen2real.perception.hand_fit import hand_cloud
 from gen2real.perception.object_track import mesh_area, sample_model
 from gen2real.perception.segment import skin_mask
 
@@ -98,7 +98,7 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand, obj, mesh, cfg: AlignCo
         posed = _rigid(obj.T_object[i], model_pts)  # the object's mesh samples, this frame's camera
         footprint = project_mask(posed, K, depth[i].shape, 0, spacing)
         obj_mask = ndimage.binary_dilation(footprint, iterations=1)
-        hand_obs = _observed(depth[i], K, skin_i & ~obj_mask, 2000, rng) if skin_i.sum() >= 10 else np.zeros((0, 3))
+        hand_obs = hand_cloud(depth[i], K, skin_i & ~obj_mask, 2000, rng) if skin_i.sum() >= 10 else np.zeros((0, 3))
         if cfg.hand_icp and hand.valid[i] and len(hand_obs) >= 30:
             T, before, after = _hand_icp(skin[i], normals[i], hand_obs, cfg.hand_icp_threshold)
             ang = np.degrees(Rotation.from_matrix(T[:3, :3]).magnitude())

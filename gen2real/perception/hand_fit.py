@@ -66,7 +66,7 @@ class _Frame:
         self.h, self.w = hand.shape
 
 
-def _observed(depth, K, hand_mask, n_max, rng, band_m: float = 0.12) -> np.ndarray:
+def hand_cloud(depth, K, hand_mask, n_max, rng, band_m: float = 0.12) -> np.ndarray:
     """The hand's points: the mask eroded once (edge pixels blend hand and background depth),
     within ``band_m`` of the median depth, statistical outliers removed, at most ``n_max``."""
     inner = ndimage.binary_erosion(hand_mask, iterations=1)
@@ -224,7 +224,7 @@ class HandFitter:
         for i in range(n):
             hand = hand_masks[i]
             obs = (
-                _observed(depth[i], self.K, hand, s.max_observed, rng)
+                hand_cloud(depth[i], self.K, hand, s.max_observed, rng)
                 if hand.sum() >= s.min_pixels
                 else np.zeros((0, 3))
             )

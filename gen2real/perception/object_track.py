@@ -212,7 +212,8 @@ class ObjectTracker:
                 - self.s.free_space_weight * self.free_space(depth, T_co))  # fmt: skip
 
     # -- the video --------------------------------------------------------------------------
-    def _observe(self, rgb, depth, prior_mask, T_prev, plane: Plane | None, seed: int):
+    def observe(self, rgb, depth, prior_mask, T_prev, plane: Plane | None, seed: int):
+        """One frame's masks and the object's observed cloud (gated to ``T_prev``'s posed mesh)."""
         masks = segment_frame(rgb, depth, self.K, min_height=self.s.min_height, object_prior=prior_mask,
                               plane=plane, seed=seed)  # fmt: skip
         obs = backproject(depth, self.K, masks.object)
@@ -224,13 +225,15 @@ class ObjectTracker:
             obs = np.asarray(_pcd(obs).voxel_down_sample(0.5 * self.s.voxel).points)
         return masks, obs
 
-    def _choose(self, masks: FrameMasks, depth: np.ndarray, seed: int):
-        """The candidate component the mesh registers to best (props stand on the table too)."""
+    def choose(self, masks: FrameMasks, depth: np.ndarray, seed: int):
+        """The candidate component the mesh registers to best (props stand on the table too):
+        ``(masks with that component as the object, its cloud, the best outline IoU seen)``; no
+        component whose outline matches: an empty object mask and cloud."""
         from dataclasses import replace
 
         from scipy import ndimage
 
-        best = (-np.inf, masks, np.zeros((0, 3)))
+        best, best_iou = (-np.inf, masks, np.zeros((0, 3))), 0.0
         hidden = ndimage.binary_dilation(masks.hand, iterations=3) if masks.hand.any() else None
         for comp in masks.candidates:
             obs = backproject(depth, self.K, comp)
@@ -239,15 +242,15 @@ class ObjectTracker:
             obs = np.asarray(_pcd(obs).voxel_down_sample(0.5 * self.s.voxel).points)
             T, score = self.register(obs, depth, seed)
             iou = self.iou(comp, T, hidden)
-            self._best_iou = max(getattr(self, "_best_iou", 0.0), iou)
+            best_iou = max(best_iou, iou)
             if iou < self.s.min_iou:  # the mesh does not match this component's outline
                 continue
             score += iou - self.s.off_centre_weight * _off_centre(comp)
             if score > best[0]:
                 best = (score, replace(masks, object=comp), obs)
         if best[0] == -np.inf:  # no component looks like the object
-            return replace(masks, object=np.zeros_like(masks.object)), np.zeros((0, 3))
-        return best[1], best[2]
+            return replace(masks, object=np.zeros_like(masks.object)), np.zeros((0, 3)), best_iou
+        return best[1], best[2], best_iou
 
     def track(self, rgb: np.ndarray, depth: np.ndarray, progress=None) -> ObjectTrack:
         """Track the object through ``rgb`` (T, H, W, 3) uint8 and metric ``depth`` (T, H, W)."""
@@ -263,13 +266,15 @@ class ObjectTracker:
         clouds: list[np.ndarray] = [np.zeros((0, 3))] * n
         masks_out: list[FrameMasks] = []
         T_last: np.ndarray | None = None
+        best_iou = 0.0  # the best outline IoU any first-frame candidate reached (for the error message)
         for i in range(n):
             prior = None if T_last is None else self.silhouette(T_last, depth[i].shape)
-            masks, obs = self._observe(rgb[i], depth[i], prior, T_last, None, self.seed + i)
+            masks, obs = self.observe(rgb[i], depth[i], prior, T_last, None, self.seed + i)
             masks_out.append(masks)
             clouds[i] = obs
             if T_last is None and masks.candidates:  # which above-table component is the object?
-                masks, obs = self._choose(masks, depth[i], self.seed + i)
+                masks, obs, iou = self.choose(masks, depth[i], self.seed + i)
+                best_iou = max(best_iou, iou)
                 masks_out[-1] = masks
                 clouds[i] = obs
             if len(obs) < s.min_points:
@@ -300,7 +305,7 @@ class ObjectTracker:
                 f"the object was never found in the {n} frames (segmented object points per frame: max "
                 f"{max(len(c) for c in clouds)}, need {s.min_points}; best fitness {fit.max():.2f}, need "
                 f"{s.min_fitness}; best outline IoU of an above-table component with the registered mesh "
-                f"{getattr(self, '_best_iou', 0.0):.2f}, need parse.object.min_iou={s.min_iou}): does the video "
+                f"{best_iou:.2f}, need parse.object.min_iou={s.min_iou}): does the video "
                 "show the object named, on a table, in view?"
             )
         first = int(np.argmax(valid))
