@@ -245,7 +245,8 @@ def perception_quality_task(
     mesh = ObjectCatalog().get(object_id).load_mesh()
     model_pts, _ = sample_model(mesh.vertices, mesh.faces, 2000, seed)
     q = perception_quality(it.hand.keypoints, it.hand.valid, it.T_world_object, it.object.valid,
-                           gt.hand_rendered.keypoints, gt.T_world_object_rendered, model_pts)  # fmt: skip
+                           gt.hand_rendered.keypoints, gt.T_world_object_rendered, model_pts, it.T_world_camera,
+                           gt.T_world_camera)  # fmt: skip
     per_frame = q.pop("per_frame")
     metrics = _finite({**q, "defects_on": any(float(v) > 0 for v in gt.defects.values())})
     with ArtifactDraft(

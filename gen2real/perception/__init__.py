@@ -12,4 +12,4 @@ depth, then put in the Scene's world frame.
 
 PARSE_STAGE_VERSION = "3"
 ALIGN_STAGE_VERSION = "2"
-QUALITY_STAGE_VERSION = "1"
+QUALITY_STAGE_VERSION = "2"  # 2: the camera's error against the true camera

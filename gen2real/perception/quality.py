@@ -48,8 +48,11 @@ def _jerk(x: np.ndarray) -> np.ndarray:
 
 
 def perception_quality(keypoints: np.ndarray, hand_valid: np.ndarray, T_object: np.ndarray, object_valid: np.ndarray,
-                       gt_keypoints: np.ndarray, gt_T_object: np.ndarray, model_points: np.ndarray) -> dict:  # fmt: skip  # noqa: E501
-    """Metrics (mm) and per-frame errors of a parsed hand + object against GroundTruth."""
+                       gt_keypoints: np.ndarray, gt_T_object: np.ndarray, model_points: np.ndarray,
+                       T_world_camera: np.ndarray | None = None, gt_T_world_camera: np.ndarray | None = None) -> dict:  # fmt: skip  # noqa: E501
+    """Metrics (mm) and per-frame errors of a parsed hand + object against GroundTruth; with the
+    estimated and true cameras, the camera's error too (translation mm, rotation °: what the
+    alignment left of the drift)."""
     hv, ov = np.asarray(hand_valid, bool), np.asarray(object_valid, bool)
     kp, gk = np.asarray(keypoints), np.asarray(gt_keypoints)
     per_joint = np.linalg.norm(kp - gk, axis=-1)  # (T, 21)
@@ -67,7 +70,15 @@ def perception_quality(keypoints: np.ndarray, hand_valid: np.ndarray, T_object: 
         return float(e[ok].mean() * mm) if ok.any() else float("nan")
 
     obj_pos, gt_obj_pos = T_object[:, :3, 3], gt_T_object[:, :3, 3]
+    camera = {}
+    if T_world_camera is not None and gt_T_world_camera is not None:
+        E = np.linalg.inv(np.asarray(gt_T_world_camera)) @ np.asarray(T_world_camera)
+        cos = np.clip((np.trace(E[:, :3, :3], axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
+        t_err, r_err = np.linalg.norm(E[:, :3, 3], axis=1) * mm, np.degrees(np.arccos(cos))
+        camera = {"camera_error_mm": float(t_err.mean()), "camera_error_mm_max": float(t_err.max()),
+                  "camera_error_deg": float(r_err.mean()), "camera_error_deg_max": float(r_err.max())}  # fmt: skip
     return {
+        **camera,
         "mpjpe_world_mm": masked_mean(per_joint.mean(1), hv),
         "mpjpe_root_relative_mm": masked_mean(rel.mean(1), hv),
         "fingertip_error_mm": masked_mean(per_joint[:, 16:].mean(1), hv),
