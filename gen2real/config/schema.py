@@ -274,6 +274,8 @@ class HandParseConfig(_Config):
     chamfer_weight: float = Field(1.0, ge=0.0)
     reverse_weight: float = Field(0.3, ge=0.0)
     silhouette_weight: float = Field(0.5, ge=0.0)
+    penetration_weight: float = Field(1.0, ge=0.0)  # skin inside the tracked object (its posed mesh samples)
+    surface_points: int = Field(800, ge=10)  # object surface samples of the penetration term
     limit_weight: float = Field(1.0, ge=0.0)
     temporal_weight: float = Field(0.05, ge=0.0)
     wrist_temporal_weight: float = Field(1.0, ge=0.0)

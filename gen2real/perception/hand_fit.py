@@ -56,10 +56,12 @@ class HandFit:
 
 
 class _Frame:
-    """One frame's observations as tensors."""
+    """One frame's observations as tensors (and the object's posed surface, where known)."""
 
-    def __init__(self, obs: np.ndarray, hand: np.ndarray, allowed: np.ndarray, K: np.ndarray, dtype):
+    def __init__(self, obs: np.ndarray, hand: np.ndarray, allowed: np.ndarray, K: np.ndarray, dtype,
+                 surface: tuple[np.ndarray, np.ndarray] | None = None):  # fmt: skip
         self.obs = torch.as_tensor(obs, dtype=dtype)
+        self.surface = None if surface is None else tuple(torch.as_tensor(x, dtype=dtype) for x in surface)
         dist = ndimage.distance_transform_edt(~allowed).astype(np.float32)  # px to the allowed region
         self.dist = torch.as_tensor(dist, dtype=dtype)[None, None]
         self.K = torch.as_tensor(K, dtype=dtype)
@@ -143,6 +145,12 @@ class HandFitter:
             + s.silhouette_weight * sil
             + s.limit_weight * 1e-3 * lim
         )
+        if fr.surface is not None and s.penetration_weight > 0:
+            # no skin inside the object: depth under the nearest surface sample, along its outward normal
+            q, nrm = fr.surface
+            near = torch.cdist(P, q[None].expand(len(P), -1, -1)).argmin(-1)  # (B, N)
+            depth_in = -((P - q[near]) * nrm[near]).sum(-1)
+            loss = loss + s.penetration_weight * torch.clamp(depth_in, min=0.0, max=c).pow(2).mean(1)
         if prev is not None:
             p_orient, p_transl, p_local = prev
             rot = roma.rotvec_to_rotmat(orient) - roma.rotvec_to_rotmat(p_orient)[None]
@@ -204,8 +212,10 @@ class HandFitter:
         return orient[k], transl[k], local[k], float(scale[k]), float(residual[k])
 
     # -- the video -------------------------------------------------------------------------------
-    def fit(self, depth: np.ndarray, hand_masks, occluder_masks, progress=None) -> HandFit:
-        """Fit every frame of metric ``depth`` (T, H, W) given per-frame hand and occluder masks."""
+    def fit(self, depth: np.ndarray, hand_masks, occluder_masks, progress=None, surfaces=None) -> HandFit:
+        """Fit every frame of metric ``depth`` (T, H, W) given per-frame hand and occluder masks;
+        ``surfaces``: per frame, the object's surface samples and outward normals in the camera
+        frame (or ``None`` for a frame without a valid object pose), for the penetration term."""
         t0 = time.perf_counter()
         torch.manual_seed(self.seed)
         rng = np.random.default_rng(self.seed)
@@ -233,7 +243,8 @@ class HandFitter:
                 method[i] = "no_hand"
             else:
                 allowed = hand | occluder_masks[i]
-                fr = frames[i] = _Frame(obs, hand, allowed, self.K, self.dtype)
+                surface = None if surfaces is None else surfaces[i]
+                fr = frames[i] = _Frame(obs, hand, allowed, self.K, self.dtype, surface)
                 res = np.inf
                 if prev is not None:
                     o, t, loc = (x.clone()[None] for x in prev)

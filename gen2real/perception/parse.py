@@ -14,7 +14,7 @@ import numpy as np
 
 from gen2real.config.schema import ParseConfig
 from gen2real.perception.hand_fit import HandFit, HandFitter
-from gen2real.perception.object_track import ObjectTrack, ObjectTracker
+from gen2real.perception.object_track import ObjectTrack, ObjectTracker, sample_model
 from gen2real.perception.segment import segment_frame
 
 
@@ -34,6 +34,14 @@ def _check_inputs(rgb: np.ndarray, depth: np.ndarray) -> None:
     empty = [i for i, d in enumerate(depth) if (d > 0).sum() < 100]
     if empty:
         raise ValueError(f"the depth map is empty in frame(s) {empty[:5]}{'...' if len(empty) > 5 else ''}")
+
+
+def object_surfaces(obj: ObjectTrack, mesh, n: int, seed: int) -> list[tuple[np.ndarray, np.ndarray] | None]:
+    """Per frame, the object's surface samples and outward normals posed in the camera (``None``
+    where its pose is not valid): what the hand fit keeps its skin out of."""
+    pts, nrm = sample_model(*mesh, n, seed)
+    return [(pts @ T[:3, :3].T + T[:3, 3], nrm @ T[:3, :3].T) if ok else None
+            for T, ok in zip(obj.T_camera_object, obj.valid, strict=True)]  # fmt: skip
 
 
 def parse_video(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, mesh: tuple[np.ndarray, np.ndarray],
@@ -62,5 +70,7 @@ def parse_video(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, mesh: tuple[n
 
         hand = HamerAdapter(cfg.hand.hamer).parse(rgb, depth, K, hand_masks, progress=part(0.4, 1.0))
     else:
-        hand = HandFitter(K, cfg.hand, seed).fit(depth, hand_masks, object_masks, progress=part(0.4, 1.0))
+        surfaces = object_surfaces(obj, mesh, cfg.hand.surface_points, seed)
+        hand = HandFitter(K, cfg.hand, seed).fit(depth, hand_masks, object_masks, progress=part(0.4, 1.0),
+                                                 surfaces=surfaces)  # fmt: skip
     return ParseResult(obj, hand, hand_masks, object_masks)
