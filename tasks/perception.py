@@ -257,7 +257,8 @@ def perception_quality_task(
     ) as draft:  # fmt: skip
         draft.path("per_frame.json").write_text(json.dumps(per_frame))
         quality_figure(draft.path("quality.png"), it.times, it.hand.transl, gt.hand_rendered.transl,
-                       it.T_world_object[:, :3, 3], gt.T_world_object_rendered[:, :3, 3], per_frame["mpjpe_mm"],
+                       np.asarray(per_frame["object_centroid"]), np.asarray(per_frame["gt_object_centroid"]),
+                       per_frame["mpjpe_mm"],
                        per_frame["add_s_mm"], it.hand.valid, it.object.valid,
                        f"{object_id}: parsed vs GroundTruth")  # fmt: skip
         draft.timings["total"] = time.perf_counter() - t0

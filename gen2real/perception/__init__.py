@@ -12,4 +12,4 @@ depth, then put in the Scene's world frame.
 
 PARSE_STAGE_VERSION = "4"  # 4: the hand fit keeps its skin out of the tracked object
 ALIGN_STAGE_VERSION = "2"
-QUALITY_STAGE_VERSION = "2"  # 2: the camera's error against the true camera
+QUALITY_STAGE_VERSION = "3"  # 2: the camera's error; 3: the object's path is its centroid's

@@ -8,9 +8,10 @@ All in millimetres, as the paper's Table III, over the frames the parse marks va
 * **ADD-S** (symmetric average distance; Hinterstoisser et al. 2012): for every mesh point under
   the true pose, the distance to the nearest mesh point under the parsed pose, averaged.
 * **FD**: discrete Fréchet distance (Eiter & Mannila 1994) between the parsed and true paths of
-  the wrist (hand) and of the object's origin.
+  the wrist (hand) and of the object's centroid (its surface samples' mean: on the symmetry axis
+  of a symmetric object, so a spin about it does not count).
 * **JK**: mean norm of the difference of the parsed and true third finite differences per frame
-  (mm per frame³), keypoint-averaged for the hand, of the origin for the object: the parse's
+  (mm per frame³), keypoint-averaged for the hand, of the centroid for the object: the parse's
   excess high-frequency motion.
 """
 
@@ -69,7 +70,11 @@ def perception_quality(keypoints: np.ndarray, hand_valid: np.ndarray, T_object: 
         e = e.mean(-1) if e.ndim > 1 else e
         return float(e[ok].mean() * mm) if ok.any() else float("nan")
 
-    obj_pos, gt_obj_pos = T_object[:, :3, 3], gt_T_object[:, :3, 3]
+    # the object's path: its surface samples' centroid, not its mesh origin (a can's origin may sit
+    # off its axis, so a spin about the axis, which ADD-S rightly ignores, would move the origin)
+    c = np.asarray(model_points).mean(0)
+    obj_pos = np.einsum("tij,j->ti", T_object[:, :3, :3], c) + T_object[:, :3, 3]
+    gt_obj_pos = np.einsum("tij,j->ti", gt_T_object[:, :3, :3], c) + gt_T_object[:, :3, 3]
     camera = {}
     if T_world_camera is not None and gt_T_world_camera is not None:
         E = np.linalg.inv(np.asarray(gt_T_world_camera)) @ np.asarray(T_world_camera)
@@ -91,7 +96,12 @@ def perception_quality(keypoints: np.ndarray, hand_valid: np.ndarray, T_object: 
         "jerk_object_mm": jerk_error(obj_pos, gt_obj_pos, ov),
         "hand_valid_fraction": float(hv.mean()),
         "object_valid_fraction": float(ov.mean()),
-        "per_frame": {"mpjpe_mm": (per_joint.mean(1) * mm).tolist(), "add_s_mm": (adds * mm).tolist()},
+        "per_frame": {
+            "mpjpe_mm": (per_joint.mean(1) * mm).tolist(),
+            "add_s_mm": (adds * mm).tolist(),
+            "object_centroid": obj_pos.tolist(),
+            "gt_object_centroid": gt_obj_pos.tolist(),
+        },
     }
 
 
@@ -110,7 +120,7 @@ def quality_figure(path, times, wrist, gt_wrist, obj_pos, gt_obj_pos, mpjpe_mm, 
         ax[0, 1].plot(times, gt_obj_pos[:, k] * 100, c, lw=1, alpha=0.5)
         ax[0, 1].plot(times, obj_pos[:, k] * 100, c + "--", lw=1.2, label=f"{name}")
     ax[0, 0].set(title="wrist (solid: GroundTruth, dashed: parsed)", ylabel="cm")
-    ax[0, 1].set(title="object origin (solid: GroundTruth, dashed: parsed)", ylabel="cm")
+    ax[0, 1].set(title="object centroid (solid: GroundTruth, dashed: parsed)", ylabel="cm")
     ax[0, 0].legend(fontsize=7)
     for a, err, valid, name in ((ax[1, 0], mpjpe_mm, hand_valid, "MPJPE"), (ax[1, 1], adds_mm, object_valid, "ADD-S")):
         err = np.asarray(err)

@@ -59,5 +59,26 @@ def test_metrics_in_millimetres_over_valid_frames_and_the_camera_error():
     assert q["camera_error_mm"] == pytest.approx(3.0) and q["camera_error_deg_max"] == pytest.approx(2.0)
     assert q["camera_error_deg"] == pytest.approx(2.0 / n)
     assert len(q["per_frame"]["mpjpe_mm"]) == n and q["per_frame"]["mpjpe_mm"][3] > 1000
+    path_err = np.subtract(q["per_frame"]["object_centroid"], q["per_frame"]["gt_object_centroid"])
+    assert np.allclose(path_err, [0, 0, 0.002])
     assert "camera_error_mm" not in perception_quality(kp, valid, _poses(path), np.ones(n, bool), gk, _poses(path),
                                                        model)  # fmt: skip
+
+
+def test_a_spin_about_a_symmetry_axis_off_the_origin_moves_no_metric():
+    """A can whose mesh origin is 3 cm off its axis, parsed spun 90° about the axis: ADD-S, the
+    centroid's translation and FD are 0, though the origin itself moved."""
+    a = np.linspace(0, 2 * np.pi, 72, endpoint=False)
+    h = np.linspace(0, 0.1, 11)
+    ring = np.stack([np.cos(a) * 0.03, np.sin(a) * 0.03], 1)
+    can = np.concatenate([np.c_[ring + np.array([0.03, 0.0]), np.full(len(a), z)] for z in h])
+    axis = np.array([0.03, 0.0, 0.0])
+    R = Rotation.from_euler("z", 90, degrees=True).as_matrix()
+    spun = np.eye(4)
+    spun[:3, :3], spun[:3, 3] = R, axis - R @ axis  # the same can, turned about its own axis
+    n = 5
+    T_true, T_est = np.repeat(np.eye(4)[None], n, 0), np.repeat(spun[None], n, 0)
+    kp = np.zeros((n, 21, 3))
+    q = perception_quality(kp, np.ones(n, bool), T_est, np.ones(n, bool), kp, T_true, can)
+    assert np.linalg.norm(spun[:3, 3]) > 0.04  # the origin moved 4 cm
+    assert q["add_s_mm"] < 1e-6 and q["object_translation_error_mm"] < 1e-6 and q["fd_object_mm"] < 1e-6
