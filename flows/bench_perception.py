@@ -19,6 +19,7 @@ def bench_perception(profile: str, object_id: str, demo, scene) -> dict:
     from gen2real.perception.align import align_interaction
     from gen2real.perception.hand_fit import HandFitter
     from gen2real.perception.object_track import ObjectTracker
+    from gen2real.perception.parse import object_surfaces
 
     cfg = load_config(profile)
     mesh = ObjectCatalog().get(object_id).load_mesh()
@@ -30,7 +31,9 @@ def bench_perception(profile: str, object_id: str, demo, scene) -> dict:
     track = ObjectTracker(*m, K, cfg.parse.object, 0).track(demo.rgb, depth)
     t_obj = time.perf_counter() - t0
     t0 = time.perf_counter()
-    fit = HandFitter(K, cfg.parse.hand, 0).fit(depth, [x.hand for x in track.masks], [x.object for x in track.masks])
+    surfaces = object_surfaces(track, m, cfg.parse.hand.surface_points, 0)  # as the parse stage does
+    fit = HandFitter(K, cfg.parse.hand, 0).fit(depth, [x.hand for x in track.masks], [x.object for x in track.masks],
+                                               surfaces=surfaces)  # fmt: skip
     t_hand = time.perf_counter() - t0
     hand = HandTrajectoryRecord(object_id=object_id, video_id="bench", backend="fit", fps=cfg.video.fps, frame="camera",
                                 global_orient=fit.global_orient, transl=fit.transl, pose=fit.pose,
