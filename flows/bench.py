@@ -168,6 +168,7 @@ def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console 
     for name in SECTIONS:
         if not only or name in only or (name == "demo" and "perception" in only):  # perception runs on the demo's clip
             results.update(_SECTION_RUNNERS[name](profile, object_id, repeats, console, results))
+    results.pop("_demo_scene", None)  # the demo's clip, handed to the perception section only
     return results
 
 

@@ -17,9 +17,7 @@ def bench_perception(profile: str, object_id: str, demo, scene) -> dict:
     from gen2real.depth.mono_sim import emulate_network_depth
     from gen2real.objects import ObjectCatalog
     from gen2real.perception.align import align_interaction
-    from gen2real.perception.hand_fit import HandFitter
-    from gen2real.perception.object_track import ObjectTracker
-    from gen2real.perception.parse import object_surfaces
+    from gen2real.perception.parse import parse_video
 
     cfg = load_config(profile)
     mesh = ObjectCatalog().get(object_id).load_mesh()
@@ -27,14 +25,9 @@ def bench_perception(profile: str, object_id: str, demo, scene) -> dict:
     rel, _ = emulate_network_depth(demo.depth, cfg.depth.mono_sim, 0)
     K, n = scene.camera.K, len(demo.rgb)
     depth, _ = align_depth(rel, scene.depth, cfg.depth.align, 0, K=K)
-    t0 = time.perf_counter()
-    track = ObjectTracker(*m, K, cfg.parse.object, 0).track(demo.rgb, depth)
-    t_obj = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    surfaces = object_surfaces(track, m, cfg.parse.hand.surface_points, 0)  # as the parse stage does
-    fit = HandFitter(K, cfg.parse.hand, 0).fit(depth, [x.hand for x in track.masks], [x.object for x in track.masks],
-                                               surfaces=surfaces)  # fmt: skip
-    t_hand = time.perf_counter() - t0
+    parsed = parse_video(demo.rgb, depth, K, m, cfg.parse, 0)  # the parse stage's own path
+    track, fit = parsed.object, parsed.hand
+    t_obj, t_hand = track.seconds, fit.seconds
     hand = HandTrajectoryRecord(object_id=object_id, video_id="bench", backend="fit", fps=cfg.video.fps, frame="camera",
                                 global_orient=fit.global_orient, transl=fit.transl, pose=fit.pose,
                                 keypoints=fit.keypoints, scale=fit.scale, valid=fit.valid, confidence=fit.confidence)  # fmt: skip  # noqa: E501

@@ -76,14 +76,26 @@ def _plane_jacobian(x, d, rays, q, n):
                            (rays @ R.T * n).sum(1, keepdims=True), np.cross(RY, n), n], axis=1)  # fmt: skip
 
 
-def motion_aware_affine(depth: np.ndarray, anchor: np.ndarray, K: np.ndarray, cfg: DepthAlignConfig, rng,
-                        x0: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+def anchor_surface(anchor: np.ndarray, K: np.ndarray, cfg: DepthAlignConfig) -> tuple[np.ndarray, ...]:
+    """The first frame's smoothed surface for :func:`motion_aware_affine`, once per video:
+    ``(points (H, W, 3), normals (H, W, 3), trustworthy (H, W))`` in its camera."""
+    a = smooth_depth(anchor, cfg.motion_smooth_px).astype(np.float64)  # a network's per-pixel noise
+    h, w = a.shape
+    av, au = np.mgrid[0:h, 0:w]
+    Q = np.stack([(au - K[0, 2]) / K[0, 0] * a, (av - K[1, 2]) / K[1, 1] * a, a], axis=-1)
+    N, good = _organized_normals(Q, a > 0, cfg.f_scale)
+    return Q, N, good
+
+
+def motion_aware_affine(depth: np.ndarray, surface: tuple[np.ndarray, ...], K: np.ndarray, cfg: DepthAlignConfig,
+                        rng, x0: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
     """``[scale, shift, rotvec (3), translation (3)]`` such that ``scale * depth + shift``,
     back-projected through ``K`` and moved by the rigid motion into the anchor's camera, lies on
-    the anchor's surface (the first frame's metric depth). Projective point-to-plane ICP: each
-    round associates every point with the anchor pixel it projects to, then solves the robust
-    least squares of the point-to-plane distances (the moving hand and object are outliers)."""
-    depth, anchor = (smooth_depth(x, cfg.motion_smooth_px) for x in (depth, anchor))  # a network's per-pixel noise
+    the anchor's ``surface`` (:func:`anchor_surface` of the first frame's metric depth).
+    Projective point-to-plane ICP: each round associates every point with the anchor pixel it
+    projects to, then solves the robust least squares of the point-to-plane distances (the
+    moving hand and object are outliers)."""
+    depth = smooth_depth(depth, cfg.motion_smooth_px)
     v, u = np.nonzero(depth > 0)
     if len(v) < 50:
         raise DepthAlignmentError(f"only {len(v)} valid pixels to align on (need 50)")
@@ -93,11 +105,8 @@ def motion_aware_affine(depth: np.ndarray, anchor: np.ndarray, K: np.ndarray, cf
     d = depth[v, u].astype(np.float64)
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     rays = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(d)], axis=1)
-    h, w = anchor.shape
-    av, au = np.mgrid[0:h, 0:w]
-    a = anchor.astype(np.float64)
-    Q = np.stack([(au - cx) / fx * a, (av - cy) / fy * a, a], axis=-1)
-    N, good = _organized_normals(Q, a > 0, cfg.f_scale)
+    Q, N, good = surface
+    h, w = good.shape
     x = np.array([1.0, 0, 0, 0, 0, 0, 0, 0]) if x0 is None else np.asarray(x0, float).copy()
     for gate in np.geomspace(cfg.motion_gate_m[0], cfg.motion_gate_m[1], cfg.motion_rounds):
         R = Rotation.from_rotvec(x[2:5]).as_matrix()
@@ -140,9 +149,12 @@ def align_depth(relative: np.ndarray, reference: np.ndarray, cfg: DepthAlignConf
     if cfg.per_frame and len(depth) > 1:
         anchor = np.where(ref_valid, depth[0], 0.0)
         x = None
+        if aware:
+            K = np.asarray(K, float)
+            surface = anchor_surface(anchor, K, cfg)
         for t in range(1, len(depth)):
             if aware:
-                x = motion_aware_affine(np.where(ref_valid, depth[t], 0.0), anchor, np.asarray(K, float), cfg, rng, x)
+                x = motion_aware_affine(np.where(ref_valid, depth[t], 0.0), surface, K, cfg, rng, x)
                 st, bt = float(x[0]), float(x[1])
                 motion[t, :3, :3], motion[t, :3, 3] = Rotation.from_rotvec(x[2:5]).as_matrix(), x[5:8]
             else:

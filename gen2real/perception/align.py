@@ -27,7 +27,7 @@ from gen2real.geometry.camera import backproject, project_mask
 from gen2real.hand import HandModel, HandShape
 from gen2real.perception.camera_motion import CameraMotion, estimate_camera_motion
 from gen2real.perception.hand_fit import hand_cloud
-from gen2real.perception.object_track import mesh_area, sample_model
+from gen2real.perception.object_track import sample_model, splat_spacing
 from gen2real.perception.segment import skin_mask
 
 
@@ -78,7 +78,7 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand, obj, mesh, cfg: AlignCo
     rng = np.random.default_rng(seed)
     K = np.asarray(K, dtype=np.float64)
     model_pts, _ = sample_model(*mesh, 1500, seed)
-    spacing = 2.0 * np.sqrt(mesh_area(*mesh) / len(model_pts))  # closes the splatted footprint's gaps
+    spacing = splat_spacing(*mesh, len(model_pts))
     hm = HandModel(n_points=300, dtype=torch.float64)
     with torch.no_grad():
         sh = HandShape(

@@ -54,10 +54,12 @@ class ObjectTrack:
     seconds: float = 0.0
 
 
-def mesh_area(vertices: np.ndarray, faces: np.ndarray) -> float:
-    """Surface area (m²) of a triangle mesh."""
+def splat_spacing(vertices: np.ndarray, faces: np.ndarray, n: int) -> float:
+    """Twice the mean spacing (m) of ``n`` samples on a mesh's surface: the gap a projected
+    silhouette of those samples needs closed (:func:`~gen2real.geometry.camera.project_mask`)."""
     v = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
-    return float(0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1).sum())
+    area = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1).sum()
+    return 2.0 * float(np.sqrt(area / n))
 
 
 def sample_model(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -101,8 +103,7 @@ class ObjectTracker:
         self.model, self.model_normals = sample_model(vertices, faces, config.model_points, seed)
         self._model_pcd = _pcd(self.model, self.model_normals)
         self._model_tree = cKDTree(self.model)
-        # twice the samples' mean spacing on the surface: the projected silhouette's gaps are closed by it
-        self.spacing = 2.0 * float(np.sqrt(mesh_area(vertices, faces) / len(self.model)))
+        self.spacing = splat_spacing(vertices, faces, len(self.model))
         self._model_down = self._model_pcd.voxel_down_sample(config.voxel)
         self._model_fpfh = _fpfh(self._model_down, config.voxel)
 
