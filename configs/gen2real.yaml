@@ -49,6 +49,14 @@ scene:
     look_at: [0.0, 0.0, 0.05]
     znear: 0.05             # m
     zfar: 3.0               # m; depth beyond is invalid (0)
+    # object: aim at the placed object and back off from `distance` until the object and
+    # `headroom_m` above it (the hand over a top grasp) fit the image with `margin` to spare
+    # on each side, as one frames a photo (a tall bottle on the fixed camera was cut by the
+    # top edge, and so was the hand grasping it); fixed: look_at and distance as given.
+    framing: object
+    headroom_m: 0.12        # m above the object's top kept in view
+    margin: 0.08            # fraction of the width / height left free on each side
+    max_distance: 1.5       # m
   render:
     shadows: false
     reflections: false

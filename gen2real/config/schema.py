@@ -87,11 +87,20 @@ class CameraConfig(_Config):
     look_at: tuple[float, float, float] = (0.0, 0.0, 0.05)
     znear: float = Field(0.05, gt=0.0)
     zfar: float = Field(3.0, gt=0.0)
+    # "object": aim at the placed object and back off (never nearer than ``distance``) until it
+    # and ``headroom_m`` above it (the hand over a top grasp) fit inside the image with
+    # ``margin`` of each side to spare, as one frames a photo; "fixed": ``look_at`` / ``distance``.
+    framing: Literal["object", "fixed"] = "object"
+    headroom_m: float = Field(0.12, ge=0.0)
+    margin: float = Field(0.08, ge=0.0, lt=0.5)
+    max_distance: float = Field(1.5, gt=0.05)
 
     @model_validator(mode="after")
     def _clip(self) -> CameraConfig:
         if self.znear >= self.zfar:
             raise ValueError(f"znear ({self.znear}) must be below zfar ({self.zfar})")
+        if self.max_distance < self.distance:
+            raise ValueError(f"max_distance ({self.max_distance}) must not be below distance ({self.distance})")
         return self
 
 

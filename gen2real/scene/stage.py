@@ -26,7 +26,7 @@ from gen2real.geometry.transforms import (
 from gen2real.sim.render import OPTICAL_TO_MUJOCO, Camera, SceneRenderer
 from gen2real.sim.scene_model import CAMERA, OBJECT_BODY, ObjectBody, build_table_scene
 
-SCENE_STAGE_VERSION = "1"
+SCENE_STAGE_VERSION = "2"
 
 
 @dataclass(frozen=True)
@@ -67,11 +67,42 @@ def settle_on_table(obj: ObjectBody, cfg: SceneConfig, T_start: np.ndarray) -> n
     return from_mujoco_pose(data.qpos[qadr : qadr + 3].copy(), quat / np.linalg.norm(quat))
 
 
-def camera_pose(cfg: SceneConfig) -> np.ndarray:
-    """``T_world_camera`` of the optical frame from the spherical camera settings."""
+def camera_pose(cfg: SceneConfig, bounds: np.ndarray | None = None) -> np.ndarray:
+    """``T_world_camera`` of the optical frame from the spherical camera settings.
+
+    With ``framing: object`` and the object's world ``bounds`` ((2, 3): lowest and highest
+    corner), the camera aims at the centre of the box the object and ``headroom_m`` above it
+    span, and backs off along its viewing direction from ``distance`` until every corner of
+    that box projects inside the image less ``margin`` on each side (or ``max_distance``). A
+    tall bottle on the fixed camera was cut by the image's top edge, and so was the hand that
+    grasps it from above: the wrist out of view, its fit came out reversed."""
     c = cfg.camera
-    eye = spherical_eye(np.asarray(c.look_at), c.distance, c.elevation_deg, c.azimuth_deg)
-    return look_at_optical(eye, np.asarray(c.look_at))
+    if c.framing == "fixed" or bounds is None:
+        eye = spherical_eye(np.asarray(c.look_at), c.distance, c.elevation_deg, c.azimuth_deg)
+        return look_at_optical(eye, np.asarray(c.look_at))
+    lo, hi = np.asarray(bounds, dtype=np.float64)
+    hi = hi + np.array([0.0, 0.0, c.headroom_m])
+    target = (lo + hi) / 2
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    fx, fy, cx, cy = intrinsics_from_fovy(c.width, c.height, c.fovy_deg)
+    m = c.margin
+    T = None
+    for d in np.arange(c.distance, c.max_distance + 1e-9, 0.005):
+        T = look_at_optical(spherical_eye(target, d, c.elevation_deg, c.azimuth_deg), target)
+        p = transform_points(np.linalg.inv(T), corners)
+        if (p[:, 2] <= c.znear).any():
+            continue
+        u, v = fx * p[:, 0] / p[:, 2] + cx, fy * p[:, 1] / p[:, 2] + cy
+        if (u.min() >= m * c.width and u.max() <= (1 - m) * c.width
+                and v.min() >= m * c.height and v.max() <= (1 - m) * c.height):  # fmt: skip
+            break
+    return T
+
+
+def object_bounds(parts, T_world_object: np.ndarray) -> np.ndarray:
+    """(2, 3) world-axis box of the object's collision parts posed at ``T_world_object``."""
+    pts = np.concatenate([transform_points(T_world_object, v) for v, _ in parts])
+    return np.stack([pts.min(0), pts.max(0)])
 
 
 def make_scene(
@@ -86,7 +117,7 @@ def make_scene(
 ) -> SceneResult:
     """Build, settle and render the scene. Deterministic for a given seed and config."""
     T_place = sample_placement(obj.parts, cfg, seed)
-    T_world_camera = camera_pose(cfg)
+    T_world_camera = camera_pose(cfg, object_bounds(obj.parts, T_place))
     T_cam_mj = T_world_camera.copy()
     T_cam_mj[:3, :3] = T_world_camera[:3, :3] @ OPTICAL_TO_MUJOCO
     spec = build_table_scene(obj, cfg, T_cam_mj)

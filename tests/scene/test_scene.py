@@ -35,7 +35,8 @@ def test_depth_back_projects_onto_the_posed_mesh_and_the_table(catalog, mug_coll
     rec = res.record
     pts = transform_points(rec.T_world_camera, backproject(rec.depth, rec.camera.K))
     on_table = np.abs(pts[:, 0]) < 0.3
-    table = pts[on_table & (pts[:, 2] < 0.001) & (pts[:, 2] > -0.01)]
+    off_mug = np.linalg.norm(pts[:, :2] - res.record.T_world_object[:2, 3], axis=1) > 0.08  # not its rim's foot
+    table = pts[on_table & off_mug & (pts[:, 2] < 0.001) & (pts[:, 2] > -0.01)]
     assert len(table) > 1000 and np.abs(table[:, 2]).max() < 5e-4  # the table top is z = 0
     posed = mesh.copy().apply_transform(rec.T_world_object)
     above = pts[on_table & (pts[:, 2] > 0.004)]
@@ -96,3 +97,39 @@ def test_every_ycb_object_gets_a_scene(catalog, object_id):
     pts = transform_points(rec.T_world_camera, backproject(rec.depth, rec.camera.K))
     assert (pts[:, 2] > 0.004).sum() > 10, f"{object_id} is not visible in the depth image"
     assert rec.rgb.std() > 1.0
+
+
+def test_object_framing_keeps_a_tall_object_and_the_room_above_it_in_view(catalog):
+    """The bleach bottle (25 cm) was cut by the fixed camera's top edge, and with it the hand
+    grasping it from above; framed on the object, the whole bottle and ``headroom_m`` above it
+    project inside the image with the margin to spare, and the camera is no nearer than ``distance``."""
+    from gen2real.geometry.camera import intrinsics_from_fovy
+    from gen2real.scene.stage import camera_pose, object_bounds, sample_placement
+
+    cfg = load_config("quick", ["collision.method=convex_hull"])
+    record, _ = build_collision_asset(catalog.get("021_bleach_cleanser"), cfg.collision)
+    T_obj = sample_placement(record.parts, cfg.scene, seed=0)
+    box = object_bounds(record.parts, T_obj)
+    c = cfg.scene.camera
+    fx, fy, cx, cy = intrinsics_from_fovy(c.width, c.height, c.fovy_deg)
+    K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
+    top = np.array([[x, y, box[1, 2] + c.headroom_m] for x in box[:, 0] for y in box[:, 1]])
+    verts = np.concatenate([transform_points(T_obj, v) for v, _ in record.parts] + [top])
+
+    def vertical_span(T):
+        p = transform_points(np.linalg.inv(T), verts)
+        v = (p @ K.T)[:, 1] / p[:, 2]
+        return v.min() / c.height, v.max() / c.height
+
+    fixed = camera_pose(cfg.scene.model_copy(update={"camera": c.model_copy(update={"framing": "fixed"})}), box)
+    assert vertical_span(fixed)[0] < 0.0  # the top is out of the fixed camera's view
+    framed = camera_pose(cfg.scene, box)
+    lo, hi = vertical_span(framed)
+    assert c.margin - 1e-6 <= lo and hi <= 1 - c.margin + 1e-6
+    target = (box[0] + box[1] + [0, 0, c.headroom_m]) / 2
+    assert np.linalg.norm(framed[:3, 3] - target) >= c.distance - 1e-9
+    # a small object keeps the configured distance
+    mug, _ = build_collision_asset(catalog.get("025_mug"), cfg.collision)
+    mug_box = object_bounds(mug.parts, sample_placement(mug.parts, cfg.scene, seed=0))
+    mug_target = (mug_box[0] + mug_box[1] + [0, 0, c.headroom_m]) / 2
+    assert np.linalg.norm(camera_pose(cfg.scene, mug_box)[:3, 3] - mug_target) == pytest.approx(c.distance)
