@@ -49,6 +49,10 @@ class _Until(Exception):
     """Raised after the stage named by ``until`` to end the flow there."""
 
 
+class _Stop(Exception):
+    """Raised after a failed stage: the run ends, ``finish`` reports the failure."""
+
+
 class _Rows(list):
     """The summary rows, and the stage after which the flow stops (``until``)."""
 
@@ -134,105 +138,45 @@ def object_flow(
 
     def stages() -> dict[str, Any]:
         storage = result_storage(runtime)
-        collision = _run_stage(
-            "collision",
-            bind(collision_task, runtime, storage),
-            rows,
-            object_id=object_id,
-            config=cfg.collision,
-            runtime=runtime,
-        )
-        if collision is None:
-            return finish()
-        scene = _run_stage(
-            "scene",
-            bind(scene_task, runtime, storage),
-            rows,
-            object_id=object_id,
-            collision=collision,
-            config=cfg.scene,
-            seed=seed,
-            runtime=runtime,
-        )
-        if scene is None:
-            return finish()
-        video = _run_stage(
-            "video",
-            bind(video_task, runtime, storage),
-            rows,
-            object_id=object_id,
-            instruction=instruction,
-            strategy=strategy.as_dict(),
-            scene=scene,
-            config=cfg.video,
-            scene_config=cfg.scene,
-            seed=seed,
-            runtime=runtime,
-        )
-        if video is None:
-            return finish()
-        depth = _run_stage(
-            "depth",
-            bind(depth_task, runtime, storage),
-            rows,
-            video=video["video"],
-            scene=scene,
-            ground_truth=video.get("ground_truth"),
-            config=cfg.depth,
-            seed=seed,
-            runtime=runtime,
-        )
-        if depth is None:
-            return finish()
+
+        def step(name: str, task, **kwargs: Any):
+            """Run one cached stage; a failed one ends the run (``_Stop``), its row recorded."""
+            ref = _run_stage(name, bind(task, runtime, storage), rows, runtime=runtime, **kwargs)
+            if ref is None:
+                raise _Stop
+            return ref
+
+        collision = step("collision", collision_task, object_id=object_id, config=cfg.collision)
+        scene = step("scene", scene_task, object_id=object_id, collision=collision, config=cfg.scene, seed=seed)
+        video = step("video", video_task, object_id=object_id, instruction=instruction, strategy=strategy.as_dict(),
+                     scene=scene, config=cfg.video, scene_config=cfg.scene, seed=seed)  # fmt: skip
+        depth = step("depth", depth_task, video=video["video"], scene=scene, ground_truth=video.get("ground_truth"),
+                     config=cfg.depth, seed=seed)  # fmt: skip
         source = video.get("ground_truth")
         if cfg.demo_source == "parsed":
-            parsed = _run_stage("parse", bind(parse_task, runtime, storage), rows, object_id=object_id,
-                                video=video["video"], depth=depth, config=cfg.parse, seed=seed, runtime=runtime)  # fmt: skip  # noqa: E501
-            if parsed is None:
-                return finish()
-            source = _run_stage("align", bind(align_task, runtime, storage), rows, object_id=object_id,
-                                video=video["video"], depth=depth, scene=scene, hand_trajectory=parsed["hand"],
-                                object_trajectory=parsed["object"], config=cfg.align, seed=seed, runtime=runtime)  # fmt: skip  # noqa: E501
-            if source is None:
-                return finish()
+            parsed = step("parse", parse_task, object_id=object_id, video=video["video"], depth=depth,
+                          config=cfg.parse, seed=seed)  # fmt: skip
+            source = step("align", align_task, object_id=object_id, video=video["video"], depth=depth, scene=scene,
+                          hand_trajectory=parsed["hand"], object_trajectory=parsed["object"], config=cfg.align,
+                          seed=seed)  # fmt: skip
             if video.get("ground_truth") is not None:  # evaluation only: nothing downstream reads it
-                _run_stage("perception_quality", bind(perception_quality_task, runtime, storage), rows,
-                           object_id=object_id, interaction=source, ground_truth=video["ground_truth"], seed=seed,
-                           runtime=runtime)  # fmt: skip
-        robot_trajectory = _run_stage(
-            "retarget",
-            bind(retarget_task, runtime, storage),
-            rows,
-            object_id=object_id,
-            demo_source=cfg.demo_source,
-            source=source,
-            scene=scene,
-            config=cfg.retarget,
-            robot_digest=robot.digest(),
-            scene_config=cfg.scene,
-            runtime=runtime,
-        )
-        if robot_trajectory is None:
-            return finish()
-        common = dict(object_id=object_id, demo_source=cfg.demo_source, robot_trajectory=robot_trajectory,
-                      scene=scene, control=cfg.control, retarget=cfg.retarget, scene_config=cfg.scene, seed=seed,
-                      runtime=runtime)  # fmt: skip
+                step("perception_quality", perception_quality_task, object_id=object_id, interaction=source,
+                     ground_truth=video["ground_truth"], seed=seed)  # fmt: skip
+        robot_trajectory = step("retarget", retarget_task, object_id=object_id, demo_source=cfg.demo_source,
+                                source=source, scene=scene, config=cfg.retarget, robot_digest=robot.digest(),
+                                scene_config=cfg.scene)  # fmt: skip
+        common = dict(object_id=object_id, demo_source=cfg.demo_source, robot_trajectory=robot_trajectory, seed=seed,
+                      scene=scene, control=cfg.control, retarget=cfg.retarget, scene_config=cfg.scene)  # fmt: skip
         policies = {}
         for mode in ("residual", "absolute"):  # one policy per trained variant the evaluation compares
-            if mode not in cfg.evaluate.variants:
-                continue
-            name = "policy" if mode == "residual" else "policy_absolute"
-            ref = _run_stage(name, bind(policy_task, runtime, storage), rows,
-                             config=cfg.policy.model_copy(update={"mode": mode}), **common)  # fmt: skip
-            if ref is None:
-                return finish()
-            policies[mode] = ref
-        _run_stage("evaluate", bind(evaluate_task, runtime, storage), rows, config=cfg.evaluate,
-                   residual_policy=policies.get("residual"), absolute_policy=policies.get("absolute"),
-                   **common)  # fmt: skip
+            if mode in cfg.evaluate.variants:
+                name = "policy" if mode == "residual" else "policy_absolute"
+                policies[mode] = step(name, policy_task, config=cfg.policy.model_copy(update={"mode": mode}), **common)
+        step("evaluate", evaluate_task, config=cfg.evaluate, residual_policy=policies.get("residual"),
+             absolute_policy=policies.get("absolute"), **common)  # fmt: skip
         return finish()
 
     try:
         return stages()
-    except _Until:
+    except (_Until, _Stop):
         return finish()

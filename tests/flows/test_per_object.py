@@ -115,6 +115,23 @@ def test_unknown_object_fails_before_any_stage(prefect_harness, home):
     assert not any(home.store.glob("??/*"))
 
 
+def test_a_failing_stage_ends_the_run_with_its_error_and_keeps_what_was_stored(prefect_harness, home):
+    """The network depth backend without weights fails at the depth stage: the run stops there
+    with the stage's own message, and the stages before it are stored (and cached next time)."""
+    from flows.per_object import StageFailedError
+
+    with pytest.raises(StageFailedError, match="stage depth failed.*weights") as err:
+        _run(overrides=[*FAST, "depth.backend=network"])
+    rows = err.value.summary["stages"]
+    assert [r["name"] for r in rows] == ["collision", "scene", "video", "depth"]
+    assert [r["state"] for r in rows][-1] == "Failed" and rows[-1]["artifact_id"] is None
+    store = ArtifactStore(home.store)
+    for row in rows[:-1]:
+        assert store.get(row["artifact_id"]).manifest.stage == row["name"]
+    again = _run(until="video")
+    assert [r["state"] for r in again["stages"]] == ["Cached"] * 3
+
+
 def test_two_runs_of_the_same_key_compute_once(prefect_harness, home):
     out: list = [None, None]
 
