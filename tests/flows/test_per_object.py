@@ -120,7 +120,7 @@ def test_a_failing_stage_ends_the_run_with_its_error_and_keeps_what_was_stored(p
     with the stage's own message, and the stages before it are stored (and cached next time)."""
     from flows.per_object import StageFailedError
 
-    with pytest.raises(StageFailedError, match="stage depth failed.*weights") as err:
+    with pytest.raises(StageFailedError, match=r"stage depth failed.*weights") as err:
         _run(overrides=[*FAST, "depth.backend=network"])
     rows = err.value.summary["stages"]
     assert [r["name"] for r in rows] == ["collision", "scene", "video", "depth"]
