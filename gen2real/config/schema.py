@@ -293,6 +293,9 @@ class HandParseConfig(_Config):
     max_residual_m: float = Field(0.012, gt=0.0)  # mean observed-to-skin distance of a valid fit
     residual_scale_m: float = Field(0.004, gt=0.0)  # confidence = exp(-residual / this)
     refit_residual_m: float = Field(0.008, gt=0.0)  # a tracked fit worse than this restarts
+    # every this many tracked frames the initialisation runs again, and its fit replaces the
+    # tracked one where it explains the frame better (a wrong first basin is left; 0: off)
+    reinit_every: int = Field(10, ge=0)
     backward_pass: bool = True  # also track each frame backward from its successor; keep the better fit
     init_flexion: float = Field(0.1, ge=0.0, le=1.0)
     fit_scale: bool = False  # fit the hand's scale on the first frame (biased from one view: 0.92 on a unit hand)

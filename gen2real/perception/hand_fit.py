@@ -15,7 +15,11 @@ over the sequence. Adam minimises, in torch:
 
 The first frame with a visible hand, and any frame whose tracked fit is poor, starts from
 ``init_candidates`` wrist orientations (the 24 rotations of the cube's symmetry group, twice,
-the second set turned 45°) batched in one optimisation; the best few are refined. A frame is
+the second set turned 45°) batched in one optimisation; the best few are refined. Every
+``reinit_every`` tracked frames the initialisation runs again and replaces the tracked fit where
+its loss without the temporal prior is lower: a hand entering the view, or seen edge-on, can
+start in a wrong basin that tracking alone would keep (the backward pass then carries the better
+fit to the frames before). A frame is
 *valid* when it has ``min_pixels`` hand pixels and its mean observed-to-skin distance is under
 ``max_residual_m``; confidence is ``exp(-residual / residual_scale_m)`` (0 when invalid).
 """
@@ -184,6 +188,13 @@ class HandFitter:
             p.requires_grad_(False)
         return loss, residual
 
+    def _data_loss(self, fr: _Frame, state, scale: float) -> float:
+        """The loss of one fitted ``(orient, transl, local)`` without the temporal prior: how well
+        it explains the frame, to choose between two fits of it."""
+        with torch.no_grad():
+            o, t, loc = (x[None] for x in state)
+            return float(self._loss(fr, o, t, loc, torch.tensor([scale], dtype=self.dtype))[0][0])
+
     # -- initialisation ------------------------------------------------------------------------
     def _candidates(self, obs: np.ndarray, n: int):
         group = Rotation.create_group("O")
@@ -231,6 +242,7 @@ class HandFitter:
         share = 0.7 if s.backward_pass else 1.0
         scale: float | None = None
         prev = None
+        since_init = 0  # tracked frames since the last initialisation
         for i in range(n):
             hand = hand_masks[i]
             obs = (
@@ -252,9 +264,16 @@ class HandFitter:
                     _, r = self._optimize(fr, o, t, loc, sc, s.track_iterations, prev=prev)
                     res, method[i] = float(r[0]), "track"
                     cand = (o[0], t[0], loc[0])
-                if prev is None or res > s.refit_residual_m:
+                    since_init += 1
+                periodic = prev is not None and s.reinit_every > 0 and since_init >= s.reinit_every
+                if prev is None or res > s.refit_residual_m or periodic:
                     o, t, loc, sc_fit, r = self._initialise(fr, obs, scale)
-                    if r < res:
+                    since_init = 0
+                    if periodic and res <= s.refit_residual_m:  # both fit: the one that explains the frame better
+                        better = self._data_loss(fr, (o, t, loc), scale) < self._data_loss(fr, cand, scale)
+                        if better:
+                            cand, res, method[i] = (o, t, loc), r, "reinit"
+                    elif r < res:
                         cand, res, method[i] = (o, t, loc), r, "init"
                         scale = sc_fit if scale is None else scale
                 residual[i] = res
@@ -275,10 +294,8 @@ class HandFitter:
                 if frames[i] is not None and nxt is not None:
                     o, t, loc = (x.clone()[None] for x in nxt)
                     _, r = self._optimize(frames[i], o, t, loc, sc, s.track_iterations, prev=nxt)
-                    with torch.no_grad():
-                        back = float(self._loss(frames[i], o, t, loc, sc)[0][0])
-                        fwd = (np.inf if states[i] is None
-                               else float(self._loss(frames[i], *(x[None] for x in states[i]), sc)[0][0]))  # fmt: skip
+                    back = self._data_loss(frames[i], (o[0], t[0], loc[0]), scale)
+                    fwd = np.inf if states[i] is None else self._data_loss(frames[i], states[i], scale)
                     if back < fwd and float(r[0]) <= s.max_residual_m:
                         states[i], residual[i], valid[i], method[i] = (o[0], t[0], loc[0]), float(r[0]), True, "back"
                         orient_out[i], transl_out[i], local_out[i] = (x.numpy() for x in states[i])
