@@ -67,6 +67,21 @@ def fit_table_plane(points: np.ndarray, threshold: float = 0.006, seed: int = 0)
     n = np.array([a, b, c])
     k = np.linalg.norm(n)
     n, d = n / k, d / k
+    # refined by weighted least squares (Tukey weights, iterated to convergence): open3d's RANSAC
+    # returns a slightly different plane from call to call on noisy depth, whatever the seed
+    # (measured: 0.3° apart, enough to change which pixels stand above the table); from any
+    # start that close, the refinement converges to the same plane
+    for _ in range(50):
+        r = (pts @ n + d) / (2 * threshold)
+        w = np.where(np.abs(r) < 1, (1 - r**2) ** 2, 0.0)
+        centre = (w[:, None] * pts).sum(0) / w.sum()
+        q = (pts - centre) * np.sqrt(w)[:, None]
+        n_new = np.linalg.svd(q, full_matrices=False)[2][2]
+        n_new = n_new if n_new @ n > 0 else -n_new
+        done = np.abs(n_new - n).max() < 1e-12
+        n, d = n_new, -float(n_new @ centre)
+        if done:
+            break
     if d < 0:  # the camera (origin) must be on the positive side
         n, d = -n, -d
     return Plane(n, float(d))
