@@ -294,8 +294,11 @@ class HandParseConfig(_Config):
     residual_scale_m: float = Field(0.004, gt=0.0)  # confidence = exp(-residual / this)
     refit_residual_m: float = Field(0.008, gt=0.0)  # a tracked fit worse than this restarts
     # every this many tracked frames the initialisation runs again, and its fit replaces the
-    # tracked one where it explains the frame better (a wrong first basin is left; 0: off)
-    reinit_every: int = Field(10, ge=0)
+    # tracked one where it explains the frame better (0: off). Off by default: measured at 10,
+    # the banana's palm-up hand (defects off) was mended, 54.4 -> 14.5 mm, but during a grasp
+    # the fingers behind the object leave a wrong fit the lower loss: cracker box 31.6 -> 53.5,
+    # bleach cleanser 14.8 -> 32.5 mm (defects on)
+    reinit_every: int = Field(0, ge=0)
     backward_pass: bool = True  # also track each frame backward from its successor; keep the better fit
     init_flexion: float = Field(0.1, ge=0.0, le=1.0)
     fit_scale: bool = False  # fit the hand's scale on the first frame (biased from one view: 0.92 on a unit hand)

@@ -10,6 +10,6 @@ depth, then put in the Scene's world frame.
 * :mod:`~gen2real.perception.quality`: MPJPE, ADD-S, FD, jerk against GroundTruth (evaluation only).
 """
 
-PARSE_STAGE_VERSION = "5"  # 4: the hand fit keeps its skin out of the tracked object; 5: periodic re-initialisation
+PARSE_STAGE_VERSION = "5"  # 4: the hand fit keeps its skin out of the tracked object; 5: the refined table plane
 ALIGN_STAGE_VERSION = "2"
 QUALITY_STAGE_VERSION = "3"  # 2: the camera's error; 3: the object's path is its centroid's

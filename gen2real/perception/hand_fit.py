@@ -15,11 +15,11 @@ over the sequence. Adam minimises, in torch:
 
 The first frame with a visible hand, and any frame whose tracked fit is poor, starts from
 ``init_candidates`` wrist orientations (the 24 rotations of the cube's symmetry group, twice,
-the second set turned 45°) batched in one optimisation; the best few are refined. Every
-``reinit_every`` tracked frames the initialisation runs again and replaces the tracked fit where
-its loss without the temporal prior is lower: a hand entering the view, or seen edge-on, can
-start in a wrong basin that tracking alone would keep (the backward pass then carries the better
-fit to the frames before). A frame is
+the second set turned 45°) batched in one optimisation; the best few are refined. With
+``reinit_every`` set, every that many tracked frames the initialisation runs again and replaces
+the tracked fit where its loss without the temporal prior is lower: a hand entering the view,
+or seen edge-on, can start in a wrong basin that tracking alone would keep (the backward pass
+then carries the better fit to the frames before). A frame is
 *valid* when it has ``min_pixels`` hand pixels and its mean observed-to-skin distance is under
 ``max_residual_m``; confidence is ``exp(-residual / residual_scale_m)`` (0 when invalid).
 """
