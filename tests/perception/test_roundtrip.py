@@ -43,3 +43,29 @@ def test_hand_fingertips_recovered_within_15mm(demo_clip):
     msg = f"mean fingertip error per frame (mm): {np.round(per_frame * 1000, 1)}"
     assert np.median(per_frame) < 0.015 and np.mean(per_frame < 0.015) >= 0.7, msg
     assert np.median(wrist) < 0.02, f"wrist errors (mm): {np.round(np.asarray(wrist) * 1000, 1)}"
+
+
+def test_periodic_reinitialisation_runs_and_keeps_the_clean_fit(demo_clip, monkeypatch):
+    """``reinit_every``: the initialisation runs again every that many tracked frames, and a
+    re-initialised fit only replaces the tracked one where it explains the frame better, so the
+    clean clip stays within the round trip's bound."""
+    c = demo_clip
+    track = ObjectTracker(*c.mesh, c.K, ObjectParseConfig(), seed=0).track(c.rgb, c.depth)
+    calls = []
+    original = HandFitter._initialise
+
+    def counted(self, *args, **kwargs):
+        calls.append(1)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(HandFitter, "_initialise", counted)
+    cfg = HandParseConfig(reinit_every=4)
+    fit = HandFitter(c.K, cfg, seed=0).fit(c.depth, [m.hand for m in track.masks], [m.object for m in track.masks])
+    tracked = sum(m != "init" for m, ok in zip(fit.method, fit.valid, strict=True) if ok)
+    assert len(calls) >= 1 + tracked // 4, (len(calls), fit.method)
+    tips = []
+    for i in range(len(c.rgb)):
+        T = np.linalg.inv(c.T_world_camera[i])
+        true = c.keypoints[i] @ T[:3, :3].T + T[:3, 3]
+        tips.append(np.linalg.norm(fit.keypoints[i, 16:] - true[16:], axis=1).mean())
+    assert np.median(tips) < 0.015, f"mean fingertip error per frame (mm): {np.round(np.asarray(tips) * 1000, 1)}"
