@@ -269,9 +269,8 @@ class HandFitter:
                 if prev is None or res > s.refit_residual_m or periodic:
                     o, t, loc, sc_fit, r = self._initialise(fr, obs, scale)
                     since_init = 0
-                    if periodic and res <= s.refit_residual_m:  # both fit: the one that explains the frame better
-                        better = self._data_loss(fr, (o, t, loc), scale) < self._data_loss(fr, cand, scale)
-                        if better:
+                    if periodic and res <= s.refit_residual_m:  # both fit: keep the one explaining the frame better
+                        if self._data_loss(fr, (o, t, loc), scale) < self._data_loss(fr, cand, scale):
                             cand, res, method[i] = (o, t, loc), r, "reinit"
                     elif r < res:
                         cand, res, method[i] = (o, t, loc), r, "init"

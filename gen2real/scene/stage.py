@@ -86,7 +86,6 @@ def camera_pose(cfg: SceneConfig, bounds: np.ndarray | None = None) -> np.ndarra
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     fx, fy, cx, cy = intrinsics_from_fovy(c.width, c.height, c.fovy_deg)
     m = c.margin
-    T = None
     for d in np.arange(c.distance, c.max_distance + 1e-9, 0.005):
         T = look_at_optical(spherical_eye(target, d, c.elevation_deg, c.azimuth_deg), target)
         p = transform_points(np.linalg.inv(T), corners)
