@@ -4,6 +4,7 @@
     gen2real inspect ID [--json]
     gen2real ls [--type T] [--json]
     gen2real objects
+    gen2real config [--profile P] [--set k=v ...] [--json]
     gen2real bench [--profile P]
 
 Prefect's home defaults to ``$GEN2REAL_HOME/prefect`` and its embedded server is used
@@ -245,6 +246,23 @@ def objects() -> None:
         mark = "*" if object_id in cat.paper_objects else " "
         mass = f"{info.mass * 1000:.0f} g" if info.mass else "-"
         out.print(f"{mark} {object_id:28s} {info.name:28s} {mass}", highlight=False)
+
+
+@app.command("config")
+def config_(
+    profile: Annotated[str, typer.Option(help="quick | default | paper")] = "default",
+    set_: Annotated[list[str] | None, typer.Option("--set", help="config override key.sub=value")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print only the resolved config as one JSON object")] = False,
+) -> None:
+    """The resolved config: each dotted key, its value and its description."""
+    from gen2real.config import load_config, render_config
+    from gen2real.errors import ConfigError
+
+    try:
+        cfg = load_config(profile, list(set_ or []))
+    except ConfigError as exc:
+        _fail(str(exc))
+    sys.stdout.write(json.dumps(cfg.model_dump(mode="json")) + "\n" if as_json else render_config(cfg))
 
 
 @app.command()

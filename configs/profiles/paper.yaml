@@ -1,4 +1,4 @@
-# paper: the paper's settings (sizes and counts only).
+# paper: the paper's settings (sizes and counts only), over the schema's defaults.
 collision:
   target_faces: 4000
   threshold: 0.04

@@ -1,4 +1,4 @@
-# quick: seconds to a few minutes; tests and CI. Sizes and counts only.
+# quick: seconds to a few minutes; tests and CI. Sizes and counts only, over the schema's defaults.
 collision:
   target_faces: 600
   threshold: 0.1

@@ -1,5 +1,6 @@
-"""Typed, validated configuration: YAML files, profiles and dotted-key overrides."""
+"""Typed, validated configuration: the schema's defaults, profiles and dotted-key overrides."""
 
+from gen2real.config.describe import ConfigEntry, config_entries, config_models, format_value, render_config
 from gen2real.config.loader import CONFIG_DIR, PROFILES, apply_overrides, load_config
 from gen2real.config.schema import (
     CameraConfig,
@@ -14,9 +15,14 @@ __all__ = [
     "PROFILES",
     "CameraConfig",
     "CollisionConfig",
+    "ConfigEntry",
     "Gen2RealConfig",
     "SceneConfig",
     "StoreConfig",
     "apply_overrides",
+    "config_entries",
+    "config_models",
+    "format_value",
     "load_config",
+    "render_config",
 ]

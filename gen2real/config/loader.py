@@ -1,6 +1,7 @@
-"""Load ``configs/gen2real.yaml``, overlay a profile, apply dotted-key overrides, validate.
+"""Start from the schema's defaults, overlay a profile, apply dotted-key overrides, validate.
 
-Order (later wins): base file → ``configs/profiles/<profile>.yaml`` → ``--set a.b=v``.
+Order (later wins): the defaults in :mod:`gen2real.config.schema` (the one place they live) →
+``configs/profiles/<profile>.yaml`` → ``--set a.b=v``.
 Every failure is a :class:`~gen2real.errors.ConfigError` that names the offending key.
 """
 
@@ -35,17 +36,6 @@ def _read_yaml(path: Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ConfigError(f"config file {path} must hold a mapping at its top, not {type(data).__name__}")
     return data
-
-
-def deep_merge(base: Mapping[str, Any], overlay: Mapping[str, Any]) -> dict[str, Any]:
-    """Recursively merge ``overlay`` into a copy of ``base`` (mappings merge, others replace)."""
-    out = copy.deepcopy(dict(base))
-    for key, value in overlay.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = deep_merge(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
 
 
 def _model_at(path: list[str]) -> type[BaseModel] | None:
@@ -127,19 +117,19 @@ def load_config(
     overrides: Iterable[str] = (),
     config_dir: Path | None = None,
 ) -> Gen2RealConfig:
-    """Load the base config, overlay ``profile``, apply ``overrides``, validate.
+    """Overlay ``profile`` on the schema's defaults, apply ``overrides``, validate.
 
     Args:
         profile: one of :data:`PROFILES` (or any file in ``configs/profiles/``).
         overrides: dotted-key assignments such as ``"scene.camera.width=640"``.
-        config_dir: folder holding ``gen2real.yaml`` and ``profiles/`` (default: the repo's).
+        config_dir: folder holding ``profiles/`` (default: the repo's ``configs/``).
     """
     root = Path(config_dir) if config_dir is not None else CONFIG_DIR
-    data = _read_yaml(root / "gen2real.yaml")
     profile_path = root / "profiles" / f"{profile}.yaml"
     if not profile_path.exists():
         known = sorted(p.stem for p in (root / "profiles").glob("*.yaml"))
         raise ConfigError(f"unknown profile {profile!r}; known profiles: {', '.join(known)}")
-    data = deep_merge(data, _read_yaml(profile_path))
+    # Keys a profile leaves out keep the schema's defaults (validation fills them in).
+    data = _read_yaml(profile_path)
     data = apply_overrides(data, overrides)
     return validate_config(data)

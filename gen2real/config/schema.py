@@ -1,6 +1,10 @@
-"""Configuration records. Every model forbids unknown keys and is immutable.
+"""Configuration records: the one source of every setting's default and its description.
 
-Units: metres, seconds, degrees where the field name ends in ``_deg``.
+Every model forbids unknown keys and is immutable. Every field carries its default and a
+``description`` (``gen2real config`` prints them); profiles in ``configs/profiles/`` overlay sizes
+and counts, ``--set a.b=v`` overrides a key.
+
+Units: metres, seconds, radians; degrees where the field name ends in ``_deg``.
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ class _Config(BaseModel):
 
 
 Range = tuple[float, float]
+RGBA = tuple[float, float, float, float]
+Friction = tuple[float, float, float]
 
 
 def _check_range(name: str, r: Range) -> None:
@@ -33,40 +39,53 @@ def _check_range(name: str, r: Range) -> None:
 
 
 class StoreConfig(_Config):
-    root: str | None = None
-    """fsspec URL of the artifact store; ``None`` means ``<GEN2REAL_HOME>/store``."""
+    """Where artifacts are stored."""
+
+    root: str | None = Field(None, description="fsspec URL of the artifact store; null means <GEN2REAL_HOME>/store")
 
 
 class CollisionConfig(_Config):
-    """Convex decomposition of an object mesh (CoACD, Wei et al. 2022)."""
+    """Convex decomposition of an object mesh (CoACD, Wei et al. 2022), cached as a CollisionAsset artifact."""
 
-    method: Literal["coacd", "convex_hull"] = "coacd"
-    target_faces: int = Field(1500, ge=100)
-    threshold: float = Field(0.05, gt=0.0, le=1.0)
-    max_convex_hull: int = Field(16, ge=-1)
-    preprocess_mode: Literal["on", "off", "auto"] = "off"
-    resolution: int = Field(2000, ge=100)
-    mcts_iterations: int = Field(150, ge=10)
-    seed: int = 0
+    method: Literal["coacd", "convex_hull"] = Field(
+        "coacd", description="coacd (convex decomposition) | convex_hull (one hull, fast)"
+    )
+    target_faces: int = Field(
+        1500, ge=100, description="faces left by quadric decimation before decomposition (open3d)"
+    )
+    threshold: float = Field(0.05, gt=0.0, le=1.0, description="coacd concavity threshold")
+    max_convex_hull: int = Field(16, ge=-1, description="most convex parts kept (-1: no limit)")
+    preprocess_mode: Literal["on", "off", "auto"] = Field(
+        "off", description="coacd manifold preprocessing: on | off | auto"
+    )
+    resolution: int = Field(2000, ge=100, description="coacd sampling resolution")
+    mcts_iterations: int = Field(150, ge=10, description="coacd Monte-Carlo tree search iterations")
+    seed: int = Field(0, description="coacd random seed")
 
 
 class TableConfig(_Config):
-    size: tuple[float, float] = (0.8, 0.6)
-    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
-    rgba: tuple[float, float, float, float] = (0.42, 0.45, 0.5, 1.0)
+    """The table the object stands on (its top is world z = 0)."""
+
+    size: tuple[float, float] = Field((0.8, 0.6), description="m, x and y extent of the table top")
+    friction: Friction = Field((1.0, 0.005, 0.0001), description="MuJoCo friction: sliding, torsional, rolling")
+    rgba: RGBA = Field((0.42, 0.45, 0.5, 1.0), description="colour; cool grey, unlike skin, as a hand segmenter wants")
 
 
 class ObjectLookConfig(_Config):
-    rgba: tuple[float, float, float, float] = (0.85, 0.85, 0.82, 1.0)
-    density: float = Field(500.0, gt=0.0)
-    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+    """The object's colour and physical material."""
+
+    rgba: RGBA = Field((0.85, 0.85, 0.82, 1.0), description="colour of the object's visual mesh")
+    density: float = Field(500.0, gt=0.0, description="kg/m^3, for objects without a catalogued mass")
+    friction: Friction = Field((1.0, 0.005, 0.0001), description="MuJoCo friction: sliding, torsional, rolling")
 
 
 class PlacementConfig(_Config):
-    x_range: Range = (-0.06, 0.06)
-    y_range: Range = (-0.06, 0.06)
-    yaw_range_deg: Range = (-180.0, 180.0)
-    drop_height: float = Field(0.002, ge=0.0, le=0.1)
+    """The object keeps its canonical YCB upright and gets a seeded random planar pose."""
+
+    x_range: Range = Field((-0.06, 0.06), description="m, range of the object's x position on the table")
+    y_range: Range = Field((-0.06, 0.06), description="m, range of the object's y position on the table")
+    yaw_range_deg: Range = Field((-180.0, 180.0), description="range of the object's yaw about the vertical")
+    drop_height: float = Field(0.002, ge=0.0, le=0.1, description="m above the table before settling")
 
     @model_validator(mode="after")
     def _ranges(self) -> PlacementConfig:
@@ -78,22 +97,30 @@ class PlacementConfig(_Config):
 class CameraConfig(_Config):
     """A pinhole camera looking at ``look_at`` from a spherical offset."""
 
-    width: int = Field(320, ge=16, le=4096)
-    height: int = Field(240, ge=16, le=4096)
-    fovy_deg: float = Field(50.0, gt=1.0, lt=170.0)
-    distance: float = Field(0.45, gt=0.05)
-    elevation_deg: float = Field(45.0, gt=-89.0, lt=89.9)
-    azimuth_deg: float = 180.0
-    look_at: tuple[float, float, float] = (0.0, 0.0, 0.05)
-    znear: float = Field(0.05, gt=0.0)
-    zfar: float = Field(3.0, gt=0.0)
-    # "object": aim at the placed object and back off (never nearer than ``distance``) until it
-    # and ``headroom_m`` above it (the hand over a top grasp) fit inside the image with
-    # ``margin`` of each side to spare, as one frames a photo; "fixed": ``look_at`` / ``distance``.
-    framing: Literal["object", "fixed"] = "object"
-    headroom_m: float = Field(0.12, ge=0.0)
-    margin: float = Field(0.08, ge=0.0, lt=0.5)
-    max_distance: float = Field(1.5, gt=0.05)
+    width: int = Field(320, ge=16, le=4096, description="px, image width")
+    height: int = Field(240, ge=16, le=4096, description="px, image height")
+    fovy_deg: float = Field(50.0, gt=1.0, lt=170.0, description="vertical field of view")
+    distance: float = Field(0.45, gt=0.05, description="m from the look-at point (object framing: the nearest)")
+    elevation_deg: float = Field(45.0, gt=-89.0, lt=89.9, description="above the table plane")
+    azimuth_deg: float = Field(180.0, description="0 looks along +x (camera on the -x side); 180: camera on +x side")
+    look_at: tuple[float, float, float] = Field(
+        (0.0, 0.0, 0.05), description="m, the point looked at (fixed framing; object framing aims at the object)"
+    )
+    znear: float = Field(0.05, gt=0.0, description="m, near clip plane")
+    zfar: float = Field(3.0, gt=0.0, description="m, far clip plane; depth beyond is invalid (0)")
+    framing: Literal["object", "fixed"] = Field(
+        "object",
+        description=(
+            "object: aim at the placed object and back off from distance (never nearer) until the object and "
+            "headroom_m above it (the hand over a top grasp) fit the image with margin to spare on each side, "
+            "as one frames a photo; fixed: look_at and distance as given"
+        ),
+    )
+    headroom_m: float = Field(0.12, ge=0.0, description="m above the object's top kept in view (object framing)")
+    margin: float = Field(
+        0.08, ge=0.0, lt=0.5, description="fraction of the width / height left free on each side (object framing)"
+    )
+    max_distance: float = Field(1.5, gt=0.05, description="m, the farthest object framing backs off")
 
     @model_validator(mode="after")
     def _clip(self) -> CameraConfig:
@@ -105,9 +132,11 @@ class CameraConfig(_Config):
 
 
 class RenderConfig(_Config):
-    shadows: bool = False
-    reflections: bool = False
-    skybox: bool = False
+    """MuJoCo renderer switches."""
+
+    shadows: bool = Field(False, description="draw shadows")
+    reflections: bool = Field(False, description="draw reflections")
+    skybox: bool = Field(False, description="draw the skybox")
 
 
 class PropConfig(_Config):
@@ -115,11 +144,13 @@ class PropConfig(_Config):
     structure any real scene has, which camera-motion estimation needs (a bare table top is a
     plane, along which registration slides)."""
 
-    shape: Literal["box", "cylinder"] = "box"
-    xy: tuple[float, float] = (-0.3, 0.2)  # m, centre on the table top
-    size: tuple[float, float, float] = (0.05, 0.04, 0.07)  # box: half extents; cylinder: (radius, -, half height)
-    yaw_deg: float = 0.0
-    rgba: tuple[float, float, float, float] = (0.25, 0.35, 0.6, 1.0)
+    shape: Literal["box", "cylinder"] = Field("box", description="box | cylinder")
+    xy: tuple[float, float] = Field((-0.3, 0.2), description="m, centre on the table top")
+    size: tuple[float, float, float] = Field(
+        (0.05, 0.04, 0.07), description="m; box: half extents; cylinder: (radius, unused, half height)"
+    )
+    yaw_deg: float = Field(0.0, description="rotation about the vertical")
+    rgba: RGBA = Field((0.25, 0.35, 0.6, 1.0), description="colour")
 
 
 _DEFAULT_PROPS = (
@@ -132,65 +163,79 @@ _DEFAULT_PROPS = (
 class SceneConfig(_Config):
     """Stage 0: the object on a table and the first RGB-D frame."""
 
-    backend: Literal["mujoco"] = "mujoco"
-    timestep: float = Field(0.002, gt=0.0, le=0.02)
-    settle_seconds: float = Field(0.6, ge=0.0, le=10.0)
-    table: TableConfig = TableConfig()
-    object: ObjectLookConfig = ObjectLookConfig()
-    placement: PlacementConfig = PlacementConfig()
-    camera: CameraConfig = CameraConfig()
-    render: RenderConfig = RenderConfig()
-    props: tuple[PropConfig, ...] = _DEFAULT_PROPS
+    backend: Literal["mujoco"] = Field("mujoco", description="mujoco: the YCB mesh on a table, rendered with MuJoCo")
+    timestep: float = Field(0.002, gt=0.0, le=0.02, description="s, physics step used to settle the object")
+    settle_seconds: float = Field(0.6, ge=0.0, le=10.0, description="s of free fall and settling after placement")
+    table: TableConfig = Field(TableConfig(), description="the table the object stands on")
+    object: ObjectLookConfig = Field(ObjectLookConfig(), description="the object's colour and material")
+    placement: PlacementConfig = Field(PlacementConfig(), description="the object's seeded random planar pose")
+    camera: CameraConfig = Field(CameraConfig(), description="the camera of the first frame and of the video")
+    render: RenderConfig = Field(RenderConfig(), description="renderer switches")
+    props: tuple[PropConfig, ...] = Field(
+        _DEFAULT_PROPS,
+        description=(
+            "static background shapes on the far side of the table, drawn only (no collision): the 3-D structure "
+            "camera-motion estimation (stage 4) registers; []: none"
+        ),
+    )
 
 
 class GraspConfig(_Config):
-    """Human grasp synthesis (gen2real/demo/grasp.py)."""
+    """Human grasp synthesis of the synthetic demonstrator (gen2real/demo/grasp.py)."""
 
-    restarts: int = Field(16, ge=1, le=256)
-    iterations: int = Field(300, ge=1)
-    lr: float = Field(0.01, gt=0.0)
-    max_part_points: int = Field(1200, ge=50)
-    contact_tolerance: float = Field(0.005, gt=0.0)
-    max_penetration: float = Field(0.005, gt=0.0)
+    restarts: int = Field(16, ge=1, le=256, description="initial hand poses optimised in one batch")
+    iterations: int = Field(300, ge=1, description="optimiser steps per restart")
+    lr: float = Field(0.01, gt=0.0, description="optimiser learning rate")
+    max_part_points: int = Field(1200, ge=50, description="surface points sampled on the grasped part")
+    contact_tolerance: float = Field(0.005, gt=0.0, description="m, a fingertip this close to the surface touches")
+    max_penetration: float = Field(0.005, gt=0.0, description="m, deepest skin penetration of a valid grasp")
 
 
 class DefectsConfig(_Config):
     """The defects of generated video, added by the synthetic demonstrator (each 0 = off)."""
 
-    hand_jitter_m: float = Field(0.004, ge=0.0)
-    hand_jitter_rad: float = Field(0.03, ge=0.0)
-    penetration_m: float = Field(0.006, ge=0.0)
-    object_position_drift_m: float = Field(0.015, ge=0.0)
-    object_scale_drift: float = Field(0.04, ge=0.0, le=0.5)
-    camera_drift_m: float = Field(0.01, ge=0.0)
-    camera_drift_deg: float = Field(1.0, ge=0.0)
-    flicker: float = Field(0.04, ge=0.0, le=0.5)
+    hand_jitter_m: float = Field(0.004, ge=0.0, description="m, sigma of per-frame wrist position noise")
+    hand_jitter_rad: float = Field(0.03, ge=0.0, description="rad, sigma of per-frame joint angle noise")
+    penetration_m: float = Field(0.006, ge=0.0, description="m the hand is pushed into the object while holding it")
+    object_position_drift_m: float = Field(0.015, ge=0.0, description="m, total slow drift of the object over the clip")
+    object_scale_drift: float = Field(
+        0.04, ge=0.0, le=0.5, description="fraction the object's apparent size grows by over the clip"
+    )
+    camera_drift_m: float = Field(0.01, ge=0.0, description="m, total camera translation drift")
+    camera_drift_deg: float = Field(1.0, ge=0.0, description="total camera rotation drift")
+    flicker: float = Field(0.04, ge=0.0, le=0.5, description="sigma of the per-frame brightness gain")
 
 
 class KlingConfig(_Config):
     """Kling AI image-to-video API (keys from KLING_ACCESS_KEY / KLING_SECRET_KEY)."""
 
-    api_base: str = "https://api-singapore.klingai.com"
-    model_name: str = "kling-v2-1"
-    mode: Literal["std", "pro"] = "std"
-    duration: Literal["5", "10"] = "5"
-    poll_interval: float = Field(5.0, gt=0.0)
-    timeout: float = Field(900.0, gt=0.0)
+    api_base: str = Field("https://api-singapore.klingai.com", description="base URL of the Kling API")
+    model_name: str = Field("kling-v2-1", description="Kling model that generates the video")
+    mode: Literal["std", "pro"] = Field("std", description="generation mode: std | pro")
+    duration: Literal["5", "10"] = Field(
+        "5", description="s of video generated: '5' | '10' (a string, as the API takes)"
+    )
+    poll_interval: float = Field(5.0, gt=0.0, description="s, first poll delay (then backoff)")
+    timeout: float = Field(900.0, gt=0.0, description="s, deadline for a generation")
 
 
 class VideoConfig(_Config):
     """Stage 1: the hand-object video (``synthetic`` demonstrator or the ``kling`` API)."""
 
-    backend: Literal["synthetic", "kling"] = "synthetic"
-    fps: float = Field(15.0, gt=0.0, le=60.0)
-    duration: float = Field(4.0, ge=1.0, le=10.0)
-    phases: tuple[float, float, float] = (0.35, 0.5, 0.7)
-    approach_distance: float = Field(0.12, ge=0.0)
-    lift_height: float = Field(0.10, ge=0.0)
-    hand_points: int = Field(778, ge=64)
-    grasp: GraspConfig = GraspConfig()
-    defects: DefectsConfig = DefectsConfig()
-    kling: KlingConfig = KlingConfig()
+    backend: Literal["synthetic", "kling"] = Field(
+        "synthetic", description="synthetic (offline demonstrator) | kling (image-to-video API)"
+    )
+    fps: float = Field(15.0, gt=0.0, le=60.0, description="frames per second")
+    duration: float = Field(4.0, ge=1.0, le=10.0, description="s, length of the clip")
+    phases: tuple[float, float, float] = Field(
+        (0.35, 0.5, 0.7), description="ends of approach, pre-shape and close (fractions of the clip); then lift"
+    )
+    approach_distance: float = Field(0.12, ge=0.0, description="m the hand travels in along the approach direction")
+    lift_height: float = Field(0.10, ge=0.0, description="m the object is lifted")
+    hand_points: int = Field(778, ge=64, description="skin points of the rendered hand model")
+    grasp: GraspConfig = Field(GraspConfig(), description="the demonstrator's grasp synthesis")
+    defects: DefectsConfig = Field(DefectsConfig(), description="the defects of generated video")
+    kling: KlingConfig = Field(KlingConfig(), description="the kling backend's API client")
 
     @model_validator(mode="after")
     def _phases(self) -> VideoConfig:
@@ -203,163 +248,230 @@ class VideoConfig(_Config):
 class MonoSimConfig(_Config):
     """How the ``mono-sim`` backend degrades rendered depth like a monocular video-depth network."""
 
-    scale_range: Range = (0.5, 2.0)
-    shift_range: Range = (-0.2, 0.2)
-    blur_px: float = Field(1.5, ge=0.0)
-    noise: float = Field(0.01, ge=0.0)
-    flicker: float = Field(0.03, ge=0.0, le=0.5)
+    scale_range: Range = Field((0.5, 2.0), description="range of the one unknown scale per sequence")
+    shift_range: Range = Field((-0.2, 0.2), description="m, range of the one unknown shift per sequence")
+    blur_px: float = Field(1.5, ge=0.0, description="px, sigma of the edge blur")
+    noise: float = Field(0.01, ge=0.0, description="relative per-pixel noise")
+    flicker: float = Field(0.03, ge=0.0, le=0.5, description="sigma of the per-frame scale flicker")
 
 
 class DepthAlignConfig(_Config):
     """Global scale alignment to the Scene's first depth frame, then per-frame refinement."""
 
-    robust_loss: Literal["linear", "huber", "soft_l1", "cauchy"] = "soft_l1"
-    f_scale: float = Field(0.01, gt=0.0)
-    per_frame: bool = True
-    max_pixels: int = Field(20000, ge=100)
-    motion_aware: bool = True  # per-frame fit with the camera's motion (needs the intrinsics), else pixelwise
-    motion_pixels: int = Field(6000, ge=100)
-    motion_smooth_px: float = Field(2.0, ge=0.0)  # Gaussian sigma on both depths before the motion-aware fit
-    motion_rounds: int = Field(6, ge=1)  # association rounds of the motion-aware fit
-    motion_gate_m: Range = (0.05, 0.01)  # its point-to-plane gate, first round to last
+    robust_loss: Literal["linear", "huber", "soft_l1", "cauchy"] = Field(
+        "soft_l1", description="scipy least_squares loss: linear | huber | soft_l1 | cauchy"
+    )
+    f_scale: float = Field(0.01, gt=0.0, description="m, inlier scale of the robust loss")
+    per_frame: bool = Field(True, description="also refine each frame against the aligned first frame")
+    max_pixels: int = Field(20000, ge=100, description="pixels sampled per fit")
+    motion_aware: bool = Field(
+        True, description="per-frame fit with the camera's motion (needs the intrinsics); false: pixelwise"
+    )
+    motion_pixels: int = Field(6000, ge=100, description="pixels sampled per motion-aware fit")
+    motion_smooth_px: float = Field(
+        2.0, ge=0.0, description="px, Gaussian sigma on both depths before the motion-aware fit"
+    )
+    motion_rounds: int = Field(6, ge=1, description="association rounds of the motion-aware fit")
+    motion_gate_m: Range = Field(
+        (0.05, 0.01), description="m, the motion-aware fit's point-to-plane gate, first round to last"
+    )
 
 
 class DepthConfig(_Config):
     """Stage 2: metric depth for every video frame."""
 
-    backend: Literal["mono-sim", "network"] = "mono-sim"
-    weights_path: str | None = None
-    mono_sim: MonoSimConfig = MonoSimConfig()
-    align: DepthAlignConfig = DepthAlignConfig()
+    backend: Literal["mono-sim", "network"] = Field(
+        "mono-sim", description="mono-sim (emulated network, offline) | network (local weights)"
+    )
+    weights_path: str | None = Field(None, description="network: a local Depth Anything folder (transformers format)")
+    mono_sim: MonoSimConfig = Field(MonoSimConfig(), description="how the mono-sim backend errs")
+    align: DepthAlignConfig = Field(DepthAlignConfig(), description="metric alignment to the first depth frame")
 
 
 class AdapterConfig(_Config):
     """Where a network backend runs: a local HTTP service (``service_url``) or a local checkout
     with its weights (``weights_path``). Neither set: the backend fails at once, saying so."""
 
-    service_url: str | None = None
-    weights_path: str | None = None
-    timeout: float = Field(60.0, gt=0.0)  # s per request
+    service_url: str | None = Field(None, description="URL of a local HTTP service running the model")
+    weights_path: str | None = Field(None, description="a local checkout with the model's weights")
+    timeout: float = Field(60.0, gt=0.0, description="s per request")
 
 
 class ObjectParseConfig(_Config):
     """Object parsing (gen2real/perception/object_track.py): mesh registration and tracking."""
 
-    backend: Literal["register", "foundationpose"] = "register"
-    model_points: int = Field(3000, ge=100)  # mesh surface samples
-    voxel: float = Field(0.005, gt=0.0)  # m, FPFH / RANSAC resolution
-    inlier_m: float = Field(0.005, gt=0.0)  # an observed point this close to the mesh is explained
-    free_space_m: float = Field(0.01, gt=0.0)  # a mesh point this far in front of the depth floats in free space
-    free_space_weight: float = Field(2.0, ge=0.0)
-    global_restarts: int = Field(6, ge=1)  # RANSAC seeds of a global registration
-    ransac_iterations: int = Field(100_000, ge=100)
-    icp_thresholds: tuple[float, ...] = (0.02, 0.01, 0.005)  # m, coarse to fine
-    gate_m: float = Field(0.02, gt=0.0)  # observed points farther from the last pose's mesh are dropped
-    refit_fitness: float = Field(0.7, ge=0.0, le=1.0)  # below: re-register globally
-    min_fitness: float = Field(0.5, ge=0.0, le=1.0)  # below: the frame is invalid
-    min_points: int = Field(40, ge=3)
-    max_jump_m: float = Field(0.05, gt=0.0)  # per frame, else invalid
-    max_jump_deg: float = Field(30.0, gt=0.0)
-    min_height: float = Field(0.008, ge=0.0)  # m above the table to be an object pixel
-    min_iou: float = Field(0.75, ge=0.0, le=1.0)  # first frame: segment vs posed-mesh silhouette overlap
-    off_centre_weight: float = Field(1.0, ge=0.0)  # first frame: prefer the component the view is framed on
-    foundationpose: AdapterConfig = AdapterConfig()
+    backend: Literal["register", "foundationpose"] = Field(
+        "register", description="register (global registration + ICP) | foundationpose (adapter)"
+    )
+    model_points: int = Field(3000, ge=100, description="mesh surface samples")
+    voxel: float = Field(0.005, gt=0.0, description="m, FPFH / RANSAC resolution")
+    inlier_m: float = Field(0.005, gt=0.0, description="m, an observed point this close to the mesh is explained")
+    free_space_m: float = Field(
+        0.01, gt=0.0, description="m, a mesh point this far in front of the depth floats in free space"
+    )
+    free_space_weight: float = Field(2.0, ge=0.0, description="weight of the free-space penalty in a pose's score")
+    global_restarts: int = Field(6, ge=1, description="RANSAC seeds of a global registration")
+    ransac_iterations: int = Field(100_000, ge=100, description="RANSAC iterations per global registration")
+    icp_thresholds: tuple[float, ...] = Field(
+        (0.02, 0.01, 0.005), description="m, ICP correspondence distances, coarse to fine"
+    )
+    gate_m: float = Field(
+        0.02, gt=0.0, description="m, observed points farther than this from the last pose's mesh are dropped"
+    )
+    refit_fitness: float = Field(0.7, ge=0.0, le=1.0, description="tracked fitness below this: re-register globally")
+    min_fitness: float = Field(0.5, ge=0.0, le=1.0, description="fitness below this: the frame is invalid")
+    min_points: int = Field(40, ge=3, description="fewer object points: the frame is invalid")
+    max_jump_m: float = Field(0.05, gt=0.0, description="m per frame; a larger jump is invalid")
+    max_jump_deg: float = Field(30.0, gt=0.0, description="per frame; a larger turn is invalid")
+    min_height: float = Field(0.008, ge=0.0, description="m above the table to be an object pixel")
+    min_iou: float = Field(
+        0.75, ge=0.0, le=1.0, description="first frame: least overlap of the segment and the posed mesh's silhouette"
+    )
+    off_centre_weight: float = Field(
+        1.0, ge=0.0, description="first frame: preference for the component the view is framed on"
+    )
+    foundationpose: AdapterConfig = Field(
+        AdapterConfig(), description="the foundationpose backend's service or weights"
+    )
 
 
 class HandParseConfig(_Config):
     """Hand parsing (gen2real/perception/hand_fit.py): the hand model fitted to the depth."""
 
-    backend: Literal["fit", "hamer"] = "fit"
-    points: int = Field(300, ge=50)  # skin points of the fitted model
-    max_observed: int = Field(600, ge=50)  # observed hand points per frame
-    init_candidates: int = Field(24, ge=1, le=48)
-    init_iterations: int = Field(60, ge=1)
-    init_keep: int = Field(4, ge=1)
-    refine_iterations: int = Field(300, ge=1)
-    track_iterations: int = Field(100, ge=1)
-    lr: float = Field(0.02, gt=0.0)
-    stop_window: int = Field(10, ge=0)  # tracking: every this many steps, stop once the loss fell < stop_tol (0: off)
-    stop_tol: float = Field(0.01, ge=0.0)
-    chamfer_weight: float = Field(1.0, ge=0.0)
-    reverse_weight: float = Field(0.3, ge=0.0)
-    silhouette_weight: float = Field(0.5, ge=0.0)
-    penetration_weight: float = Field(1.0, ge=0.0)  # skin inside the tracked object (its posed mesh samples)
-    surface_points: int = Field(800, ge=10)  # object surface samples of the penetration term
-    limit_weight: float = Field(1.0, ge=0.0)
-    temporal_weight: float = Field(0.05, ge=0.0)
-    wrist_temporal_weight: float = Field(1.0, ge=0.0)
-    clip_m: float = Field(0.02, gt=0.0)
-    min_pixels: int = Field(30, ge=1)  # fewer hand pixels: no hand in the frame
-    max_residual_m: float = Field(0.012, gt=0.0)  # mean observed-to-skin distance of a valid fit
-    residual_scale_m: float = Field(0.004, gt=0.0)  # confidence = exp(-residual / this)
-    refit_residual_m: float = Field(0.008, gt=0.0)  # a tracked fit worse than this restarts
-    # every this many tracked frames the initialisation runs again, and its fit replaces the
-    # tracked one where it explains the frame better (0: off). Off by default: measured at 10,
-    # the banana's palm-up hand (defects off) was mended, 54.4 -> 14.5 mm, but during a grasp
-    # the fingers behind the object leave a wrong fit the lower loss: cracker box 31.6 -> 53.5,
-    # bleach cleanser 14.8 -> 32.5 mm (defects on)
-    reinit_every: int = Field(0, ge=0)
-    backward_pass: bool = True  # also track each frame backward from its successor; keep the better fit
-    init_flexion: float = Field(0.1, ge=0.0, le=1.0)
-    fit_scale: bool = False  # fit the hand's scale on the first frame (biased from one view: 0.92 on a unit hand)
-    hamer: AdapterConfig = AdapterConfig()
+    backend: Literal["fit", "hamer"] = Field("fit", description="fit (model fitting to the depth) | hamer (adapter)")
+    points: int = Field(300, ge=50, description="skin points of the fitted model")
+    max_observed: int = Field(600, ge=50, description="observed hand points per frame")
+    init_candidates: int = Field(
+        24, ge=1, le=48, description="initial wrist orientations (the cube group's 24 rotations, twice)"
+    )
+    init_iterations: int = Field(60, ge=1, description="Adam steps of the batched initial candidates")
+    init_keep: int = Field(4, ge=1, description="best candidates refined further")
+    refine_iterations: int = Field(300, ge=1, description="optimiser steps refining the kept candidates")
+    track_iterations: int = Field(100, ge=1, description="optimiser steps per tracked frame")
+    lr: float = Field(0.02, gt=0.0, description="optimiser learning rate")
+    stop_window: int = Field(
+        10, ge=0, description="tracking: every this many steps, stop once the loss fell by < stop_tol (0: off)"
+    )
+    stop_tol: float = Field(0.01, ge=0.0, description="relative loss decrease of the early stop (see stop_window)")
+    chamfer_weight: float = Field(1.0, ge=0.0, description="weight of the observed-to-skin distance (chamfer)")
+    reverse_weight: float = Field(
+        0.3, ge=0.0, description="weight of the visible skin-to-observed distance (reverse chamfer)"
+    )
+    silhouette_weight: float = Field(0.5, ge=0.0, description="weight of skin points projecting outside the hand mask")
+    penetration_weight: float = Field(
+        1.0, ge=0.0, description="weight of skin inside the tracked object (its posed mesh samples)"
+    )
+    surface_points: int = Field(800, ge=10, description="object surface samples of the penetration term")
+    limit_weight: float = Field(1.0, ge=0.0, description="weight of joint angles outside the anatomical limits")
+    temporal_weight: float = Field(
+        0.05, ge=0.0, description="weight of the joint angles' change from the previous frame"
+    )
+    wrist_temporal_weight: float = Field(
+        1.0, ge=0.0, description="weight of the wrist's position and rotation change from the previous frame"
+    )
+    clip_m: float = Field(0.02, gt=0.0, description="m, distances are clipped here (robust to outliers)")
+    min_pixels: int = Field(30, ge=1, description="fewer hand pixels: no hand in the frame")
+    max_residual_m: float = Field(0.012, gt=0.0, description="m, mean observed-to-skin distance of a valid fit")
+    residual_scale_m: float = Field(0.004, gt=0.0, description="m; a fit's confidence = exp(-residual / this)")
+    refit_residual_m: float = Field(0.008, gt=0.0, description="m, a tracked fit worse than this restarts")
+    reinit_every: int = Field(
+        0,
+        ge=0,
+        description=(
+            "every this many tracked frames the initialisation runs again and its fit replaces the tracked one "
+            "where it explains the frame better (0: off). Off by default: measured at 10, the banana's palm-up hand "
+            "(defects off) was mended, 54.4 -> 14.5 mm, but during a grasp the fingers behind the object leave a "
+            "wrong fit the lower loss: cracker box 31.6 -> 53.5, bleach cleanser 14.8 -> 32.5 mm (defects on)"
+        ),
+    )
+    backward_pass: bool = Field(
+        True, description="also track each frame backward from its successor; keep the better fit"
+    )
+    init_flexion: float = Field(
+        0.1, ge=0.0, le=1.0, description="fraction of each joint's flexion range in the initial poses (0: straight)"
+    )
+    fit_scale: bool = Field(
+        False, description="fit the hand's scale on the first frame (biased from one view: 0.92 on a unit hand)"
+    )
+    hamer: AdapterConfig = Field(AdapterConfig(), description="the hamer backend's service or weights")
 
 
 class ParseConfig(_Config):
     """Stage 3: the hand and the object parsed from the video and its depth."""
 
-    hand: HandParseConfig = HandParseConfig()
-    object: ObjectParseConfig = ObjectParseConfig()
+    hand: HandParseConfig = Field(HandParseConfig(), description="the hand model fitted to the depth")
+    object: ObjectParseConfig = Field(ObjectParseConfig(), description="the object mesh registered and tracked")
 
 
 class CameraMotionConfig(_Config):
     """KISS-ICP on the static background (gen2real/perception/camera_motion.py)."""
 
-    mode: Literal["keyframe", "odometry"] = "keyframe"
-    voxel_size: float = Field(0.005, gt=0.0)
-    max_range: float = Field(3.0, gt=0.0)
-    min_range: float = Field(0.05, ge=0.0)
-    schedule: tuple[tuple[float, float], ...] = ((0.03, 0.01), (0.01, 0.003), (0.005, 0.0015))
-    max_iterations: int = Field(100, ge=1)
-    initial_threshold: float = Field(0.02, gt=0.0)
-    min_motion_th: float = Field(0.001, ge=0.0)
-    constant_velocity: bool = False
-    max_points: int = Field(6000, ge=100)
-    normal_bins: int = Field(4, ge=1)
-    min_points: int = Field(200, ge=10)
-    mask_dilation_px: int = Field(4, ge=0)  # hand and object masks grown by this before they are cut out
-    smooth_px: float = Field(1.0, ge=0.0)  # Gaussian sigma on the background depth (a network's pixel noise)
-    refine: Literal["gicp", "none"] = "gicp"  # generalized ICP of each frame onto the first (open3d)
-    refine_voxel: float = Field(0.006, gt=0.0)
-    refine_thresholds: tuple[float, ...] = (0.01, 0.005)
-    refine_points: int = Field(4000, ge=100)  # source points per GICP refinement (random subset)
+    mode: Literal["keyframe", "odometry"] = Field(
+        "keyframe",
+        description="keyframe (each frame registered to the first frame's map) | odometry (KISS-ICP odometry)",
+    )
+    voxel_size: float = Field(0.005, gt=0.0, description="m, KISS-ICP voxel size")
+    max_range: float = Field(3.0, gt=0.0, description="m, background points farther from the camera are dropped")
+    min_range: float = Field(0.05, ge=0.0, description="m, background points nearer the camera are dropped")
+    schedule: tuple[tuple[float, float], ...] = Field(
+        ((0.03, 0.01), (0.01, 0.003), (0.005, 0.0015)),
+        description="m, (max correspondence distance, robust kernel scale) per keyframe pass, coarse to fine",
+    )
+    max_iterations: int = Field(100, ge=1, description="ICP iterations per pass")
+    initial_threshold: float = Field(0.02, gt=0.0, description="m, KISS-ICP's initial adaptive threshold")
+    min_motion_th: float = Field(0.001, ge=0.0, description="m, KISS-ICP's least motion that adapts the threshold")
+    constant_velocity: bool = Field(False, description="predict each frame's pose with a constant-velocity model")
+    max_points: int = Field(6000, ge=100, description="background points per frame")
+    normal_bins: int = Field(
+        4, ge=1, description="bins per axis of the normal directions the points are sampled evenly over"
+    )
+    min_points: int = Field(200, ge=10, description="fewer background points: the frame's motion is invalid")
+    mask_dilation_px: int = Field(4, ge=0, description="px the hand and object masks grow by before they are cut out")
+    smooth_px: float = Field(
+        1.0, ge=0.0, description="px, Gaussian sigma on the background depth (a network's pixel noise)"
+    )
+    refine: Literal["gicp", "none"] = Field(
+        "gicp", description="gicp (generalized ICP of each frame onto the first, open3d) | none"
+    )
+    refine_voxel: float = Field(0.006, gt=0.0, description="m, voxel size of the GICP refinement")
+    refine_thresholds: tuple[float, ...] = Field(
+        (0.01, 0.005), description="m, GICP correspondence distances, coarse to fine"
+    )
+    refine_points: int = Field(4000, ge=100, description="source points per GICP refinement (random subset)")
 
 
 class AlignConfig(_Config):
     """Stage 4: hand ICP refinement, camera motion removed, everything in the world frame."""
 
-    hand_icp: bool = True  # rigid ICP of the fitted hand onto its depth cloud (the paper's step)
-    hand_icp_threshold: float = Field(0.01, gt=0.0)  # m, correspondence distance
-    camera: CameraMotionConfig = CameraMotionConfig()
-    cloud_points: int = Field(1500, ge=10)  # points per frame kept for the hand and object clouds
+    hand_icp: bool = Field(True, description="rigid ICP of the fitted hand onto its depth cloud (the paper's step)")
+    hand_icp_threshold: float = Field(0.01, gt=0.0, description="m, hand ICP correspondence distance")
+    camera: CameraMotionConfig = Field(CameraMotionConfig(), description="camera motion from the static background")
+    cloud_points: int = Field(1500, ge=10, description="points per frame kept for the hand and object clouds")
 
 
 class RetargetConfig(_Config):
     """Stage 6: kinematic retargeting of the human hand trajectory to the robot hand
     (objective and solver: :mod:`gen2real.retarget.optimizer`)."""
 
-    method: Literal["optimize", "copy"] = "optimize"
-    """``copy`` is the paper's "No Retargeting": joint map and wrist copied, no optimization."""
-    robot: str = "inspire_right"
-    scale: float | Literal["auto"] = 1.0
-    orientation_weight: float = Field(0.05, ge=0.0)
-    joint_weight: float = Field(0.005, ge=0.0)
-    shape_weight: float = Field(0.5, ge=0.0)  # sqrt(λk): finger-shape keypoints against fingertips
-    smooth_weight: float = Field(0.02, ge=0.0)
-    iterations: int = Field(25, ge=1)
-    restarts: int = Field(1, ge=0)
-    tolerance: float = Field(0.002, gt=0.0)
-    render_frames: int = Field(4, ge=0, le=12)
+    method: Literal["optimize", "copy"] = Field(
+        "optimize", description='optimize | copy (the paper\'s "No Retargeting": joint map and wrist copied)'
+    )
+    robot: str = Field("inspire_right", description="configs/robots/<name>.yaml, or a path to such a file")
+    scale: float | Literal["auto"] = Field(
+        1.0, description="human-to-robot hand scale about the wrist, in [0.2, 5]; auto: chain-length ratio"
+    )
+    orientation_weight: float = Field(0.05, ge=0.0, description="sqrt(λo), m per rad of wrist rotation error")
+    joint_weight: float = Field(0.005, ge=0.0, description="sqrt(λa), m per rad of joint-map disagreement")
+    shape_weight: float = Field(
+        0.5, ge=0.0, description="sqrt(λk): the robot config's finger-shape keypoints, relative to the fingertips"
+    )
+    smooth_weight: float = Field(
+        0.02, ge=0.0, description="temporal smoothness (joints per rad, wrist position unitless)"
+    )
+    iterations: int = Field(25, ge=1, description="Levenberg-Marquardt iterations (all frames at once)")
+    restarts: int = Field(1, ge=0, description="restarts of the frames left above tolerance")
+    tolerance: float = Field(0.002, gt=0.0, description="m, mean fingertip error that counts as solved")
+    render_frames: int = Field(4, ge=0, le=12, description="frames of the retargeted hand rendered over the object")
 
     @model_validator(mode="after")
     def _scale(self) -> RetargetConfig:
@@ -369,79 +481,116 @@ class RetargetConfig(_Config):
 
 
 class RewardConfig(_Config):
-    """The paper's four reward terms: weights λ and each term's error scales (exp(-k·error))."""
+    """The paper's four reward terms, r = λo r_O + λw r_w + λq r_q + λc r_C: weights λ and each
+    tracking term's error scales k (exp(-Σ k·error))."""
 
-    object_weight: float = Field(1.0, ge=0.0)
-    wrist_weight: float = Field(0.3, ge=0.0)
-    finger_weight: float = Field(0.3, ge=0.0)
-    contact_weight: float = Field(0.3, ge=0.0)
-    object_pos_scale: float = Field(40.0, gt=0.0)  # per metre
-    object_rot_scale: float = Field(2.0, gt=0.0)  # per radian
-    object_vel_scale: float = Field(2.0, ge=0.0)  # per (m/s)
-    wrist_pos_scale: float = Field(30.0, gt=0.0)
-    wrist_rot_scale: float = Field(2.0, gt=0.0)
-    wrist_vel_scale: float = Field(1.0, ge=0.0)
-    joint_scale: float = Field(3.0, gt=0.0)  # per radian of mean joint error
-    joint_vel_scale: float = Field(0.1, ge=0.0)
-    contact_force_threshold: float = Field(0.2, ge=0.0)  # N for a fingertip to count in contact
+    object_weight: float = Field(1.0, ge=0.0, description="λo, weight of object tracking")
+    wrist_weight: float = Field(0.3, ge=0.0, description="λw, weight of wrist tracking")
+    finger_weight: float = Field(0.3, ge=0.0, description="λq, weight of finger joint tracking")
+    contact_weight: float = Field(0.3, ge=0.0, description="λc, weight of fingertip contact")
+    object_pos_scale: float = Field(40.0, gt=0.0, description="per m of object position error")
+    object_rot_scale: float = Field(2.0, gt=0.0, description="per rad of object rotation error")
+    object_vel_scale: float = Field(2.0, ge=0.0, description="per m/s of object velocity error")
+    wrist_pos_scale: float = Field(30.0, gt=0.0, description="per m of wrist position error")
+    wrist_rot_scale: float = Field(2.0, gt=0.0, description="per rad of wrist rotation error")
+    wrist_vel_scale: float = Field(1.0, ge=0.0, description="per m/s of wrist velocity error")
+    joint_scale: float = Field(3.0, gt=0.0, description="per rad of mean joint error")
+    joint_vel_scale: float = Field(0.1, ge=0.0, description="per rad/s of mean joint velocity error")
+    contact_force_threshold: float = Field(0.2, ge=0.0, description="N for a fingertip to count as touching")
 
 
 class SuccessConfig(_Config):
     """The paper's success criteria (every control step of a trial must meet all four)."""
 
-    rotation_deg: float = Field(30.0, gt=0.0)
-    translation_m: float = Field(0.03, gt=0.0)
-    joint_position_m: float = Field(0.08, gt=0.0)
-    fingertip_position_m: float = Field(0.06, gt=0.0)
+    rotation_deg: float = Field(30.0, gt=0.0, description="largest object rotation error (geodesic angle)")
+    translation_m: float = Field(0.03, gt=0.0, description="m, largest object translation error")
+    joint_position_m: float = Field(
+        0.08, gt=0.0, description="m, largest mean per-joint (jointed link origin) position error"
+    )
+    fingertip_position_m: float = Field(0.06, gt=0.0, description="m, largest mean per-fingertip position error")
 
 
 class AnchorConfig(_Config):
     """Grasp closure of the anchor (:mod:`gen2real.control.anchor`)."""
 
-    closure: bool = True  # false: the anchor is the retargeted trajectory itself (the paper's)
-    lift_threshold: float = Field(0.005, gt=0.0)  # m the object reference rises to count as lifted
-    grasp_lead_seconds: float = Field(0.1, ge=0.0)  # the grasp frame, before the lift
-    close_seconds: float = Field(0.8, gt=0.0)  # approach, then closing, before the grasp frame
-    palm_margin: float = Field(0.004, ge=0.0)  # m left between palm and object after the approach
-    approach_max: float = Field(0.05, ge=0.0)  # m, the furthest the wrist moves toward the object
-    squeeze: float = Field(0.25, ge=0.0)  # rad past first contact: the grip
-    contact_tolerance: float = Field(0.001, ge=0.0)  # m, a link this close touches
-    table_clearance: float = Field(0.002, ge=0.0)  # m the open hand is raised clear of the table
-    opposition_candidates: int = Field(9, ge=2)  # thumb opposition values tried when it misses
-    sweep_step_m: float = Field(0.002, gt=0.0)
-    sweep_step_rad: float = Field(0.02, gt=0.0)
-    carry_to_reference: bool = True  # after the grasp, carry the object onto the reference (not its rest offset)
-    carry_seconds: float = Field(0.4, gt=0.0)  # over which that correction blends in
-    search_candidates: int = Field(64, ge=0)  # perturbed grasps replayed in the lift test (0: off)
-    search_offset_m: float = Field(0.04, ge=0.0)  # wrist offset range along / across the fingers
-    search_roll_deg: float = Field(30.0, ge=0.0)  # roll range about the palm normal
-    search_hold_m: float = Field(0.02, gt=0.0)  # a grasp holds: object height within this of the reference
+    closure: bool = Field(True, description="false: the anchor is the retargeted trajectory itself (the paper's)")
+    lift_threshold: float = Field(0.005, gt=0.0, description="m the object reference rises to count as lifted")
+    grasp_lead_seconds: float = Field(0.1, ge=0.0, description="s, the grasp frame comes this long before the lift")
+    close_seconds: float = Field(
+        0.8, gt=0.0, description="s of approach (first half) then closing (second half) before the grasp frame"
+    )
+    palm_margin: float = Field(0.004, ge=0.0, description="m left between palm and object after the approach")
+    approach_max: float = Field(0.05, ge=0.0, description="m, the furthest the wrist moves toward the object")
+    squeeze: float = Field(0.25, ge=0.0, description="rad past first contact: the grip")
+    contact_tolerance: float = Field(0.001, ge=0.0, description="m, a link this close touches")
+    table_clearance: float = Field(
+        0.002, ge=0.0, description="m the open hand is raised clear of the table before approaching"
+    )
+    opposition_candidates: int = Field(
+        9, ge=2, description="thumb opposition values tried when the thumb misses the object"
+    )
+    sweep_step_m: float = Field(0.002, gt=0.0, description="m, step of the wrist's approach sweep")
+    sweep_step_rad: float = Field(0.02, gt=0.0, description="rad, step of each finger's closing sweep")
+    carry_to_reference: bool = Field(
+        True, description="after the grasp, carry the object onto the reference (not its rest offset)"
+    )
+    carry_seconds: float = Field(0.4, gt=0.0, description="s over which that carrying correction blends in")
+    search_candidates: int = Field(
+        64, ge=0, description="lift test: perturbed grasps replayed, the best-holding one kept (0: off)"
+    )
+    search_offset_m: float = Field(0.04, ge=0.0, description="m, wrist offset range along and across the fingers")
+    search_roll_deg: float = Field(30.0, ge=0.0, description="roll range about the palm normal")
+    search_hold_m: float = Field(
+        0.02, gt=0.0, description="m; a grasp holds when the object's height stays this close to the reference's"
+    )
+
+
+#: the hand action spaces' names before they were hand-agnostic (still read, as the new names)
+ACTION_SPACE_ALIASES = {"actuators6": "actuators", "joints12": "joints"}
 
 
 class ControlConfig(_Config):
     """The MuJoCo grasping environment (stage 7 trains in it, stage 8 evaluates in it)."""
 
-    action_space: Literal["actuators6", "joints12"] = "actuators6"
-    timestep: float = Field(0.004, gt=0.0, le=0.01)
-    control_hz: float = Field(15.0, gt=0.0, le=200.0)
-    hold_seconds: float = Field(0.5, ge=0.0)  # the last anchor held after the reference ends
-    noslip_iterations: int = Field(10, ge=0)
-    wrist_kp_pos: float = Field(800.0, gt=0.0)  # N/m
-    wrist_kv_pos: float = Field(60.0, ge=0.0)  # N s/m
-    wrist_kp_rot: float = Field(40.0, gt=0.0)  # N m/rad
-    wrist_kv_rot: float = Field(2.0, ge=0.0)
-    wrist_force: float = Field(80.0, gt=0.0)  # N, PD force limit
-    wrist_torque: float = Field(8.0, gt=0.0)  # N m
-    residual_wrist_pos: float = Field(0.02, gt=0.0)  # m per unit action
-    residual_wrist_rot: float = Field(0.15, gt=0.0)  # rad per unit action
-    residual_joints: float = Field(0.3, gt=0.0)  # rad per unit action
-    x_range: Range = (-0.03, 0.03)  # m, the object's initial position offset
-    y_range: Range = (-0.03, 0.03)
-    yaw_range_deg: Range = (-20.0, 20.0)
-    terminate_on_failure: bool = True
-    anchor: AnchorConfig = AnchorConfig()
-    reward: RewardConfig = RewardConfig()
-    success: SuccessConfig = SuccessConfig()
+    action_space: Literal["actuators", "joints"] = Field(
+        "actuators",
+        description="actuators: the hand's own actuators, couplings kept (what the real hand executes) | "
+        "joints: every joint driven on its own (the paper's sim); sizes come from the robot config "
+        "(actuators6 / joints12: the old names, read as these)",
+    )
+    timestep: float = Field(
+        0.004, gt=0.0, le=0.01, description="s, physics step (0.002 gives the same replay outcomes at half the speed)"
+    )
+    control_hz: float = Field(15.0, gt=0.0, le=200.0, description="Hz, policy rate; the anchor is resampled to it")
+    hold_seconds: float = Field(0.5, ge=0.0, description="s the last anchor frame is held after the reference ends")
+    noslip_iterations: int = Field(
+        10, ge=0, description="MuJoCo noslip solver passes: held objects do not creep out of the grip"
+    )
+    wrist_kp_pos: float = Field(800.0, gt=0.0, description="N/m, wrist PD position gain (floating wrist actuators)")
+    wrist_kv_pos: float = Field(60.0, ge=0.0, description="N s/m, wrist PD position damping")
+    wrist_kp_rot: float = Field(40.0, gt=0.0, description="N m/rad, wrist PD rotation gain")
+    wrist_kv_rot: float = Field(2.0, ge=0.0, description="N m s/rad, wrist PD rotation damping")
+    wrist_force: float = Field(80.0, gt=0.0, description="N, wrist PD force limit")
+    wrist_torque: float = Field(8.0, gt=0.0, description="N m, wrist PD torque limit")
+    residual_wrist_pos: float = Field(0.02, gt=0.0, description="m per unit of residual action")
+    residual_wrist_rot: float = Field(0.15, gt=0.0, description="rad per unit of residual action")
+    residual_joints: float = Field(0.3, gt=0.0, description="rad per unit of residual action")
+    x_range: Range = Field((-0.03, 0.03), description="m, random initial object x offset (the anchor moves with it)")
+    y_range: Range = Field((-0.03, 0.03), description="m, random initial object y offset")
+    yaw_range_deg: Range = Field((-20.0, 20.0), description="random initial object yaw offset")
+    terminate_on_failure: bool = Field(
+        True, description="training episodes end at the first step failing a success criterion"
+    )
+    anchor: AnchorConfig = Field(AnchorConfig(), description="grasp closure of the anchor")
+    reward: RewardConfig = Field(RewardConfig(), description="the paper's four reward terms")
+    success: SuccessConfig = Field(SuccessConfig(), description="the paper's success criteria")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _old_action_space_names(cls, data):
+        if isinstance(data, dict) and data.get("action_space") in ACTION_SPACE_ALIASES:
+            data = {**data, "action_space": ACTION_SPACE_ALIASES[data["action_space"]]}
+        return data
 
     @model_validator(mode="after")
     def _ranges(self) -> ControlConfig:
@@ -453,57 +602,72 @@ class ControlConfig(_Config):
 class PolicyConfig(_Config):
     """Stage 7: PPO (stable-baselines3) on vectorized grasping environments."""
 
-    mode: Literal["residual", "absolute"] = "residual"
-    """``absolute`` is the paper's "No Residual": the policy outputs the targets, no anchor added.
-    The per-object flow trains one policy per variant in ``evaluate.variants`` and sets this."""
-    keep_best: bool = True  # keep the best checkpoint, not the last (gen2real.control.train)
-    validation_trials: int = Field(16, ge=0)  # "best" on these deterministic trials (0: training success)
-    validation_every: int = Field(10_240, ge=1)  # environment steps between validations
-    best_window: int = Field(100, ge=1)  # episodes the training success rate is taken over (validation off)
-    total_timesteps: int = Field(100_000, ge=1)
-    n_envs: int = Field(2, ge=1, le=64)
-    vec_env: Literal["subproc", "dummy"] = "subproc"
-    n_steps: int = Field(512, ge=8)  # per environment per rollout
-    batch_size: int = Field(256, ge=8)
-    n_epochs: int = Field(10, ge=1)
-    learning_rate: float = Field(1e-3, gt=0.0)
-    learning_rate_final: float | None = Field(1e-4, gt=0.0)  # linear decay to this by the end (None: constant)
-    gamma: float = Field(0.98, gt=0.0, le=1.0)
-    gae_lambda: float = Field(0.95, gt=0.0, le=1.0)
-    clip_range: float = Field(0.2, gt=0.0)
-    ent_coef: float = Field(0.0, ge=0.0)
-    target_kl: float | None = 0.05  # stop an update's epochs early past this KL (SB3 PPO)
-    log_std_init: float = -2.0
-    net_arch: tuple[int, ...] = (256, 256)
+    mode: Literal["residual", "absolute"] = Field(
+        "residual",
+        description=(
+            'residual | absolute (the paper\'s "No Residual": the policy outputs the targets, no anchor added); '
+            "the per-object flow trains one policy per variant in evaluate.variants and sets this"
+        ),
+    )
+    keep_best: bool = Field(True, description="keep the best checkpoint, not the last (gen2real.control.train)")
+    validation_trials: int = Field(
+        16, ge=0, description="best = on these deterministic trials (own seed); 0: on training success"
+    )
+    validation_every: int = Field(10_240, ge=1, description="environment steps between validations")
+    best_window: int = Field(
+        100, ge=1, description="episodes the training success rate is taken over (validation_trials 0)"
+    )
+    total_timesteps: int = Field(100_000, ge=1, description="environment steps of training")
+    n_envs: int = Field(2, ge=1, le=64, description="worker processes (subproc) or in-process environments (dummy)")
+    vec_env: Literal["subproc", "dummy"] = Field("subproc", description="subproc | dummy (SB3 vectorized environment)")
+    n_steps: int = Field(512, ge=8, description="steps per environment per rollout")
+    batch_size: int = Field(256, ge=8, description="PPO minibatch size")
+    n_epochs: int = Field(10, ge=1, description="PPO epochs per rollout")
+    learning_rate: float = Field(1e-3, gt=0.0, description="initial learning rate")
+    learning_rate_final: float | None = Field(
+        1e-4, gt=0.0, description="linear decay to this by the end of the run (null: constant)"
+    )
+    gamma: float = Field(0.98, gt=0.0, le=1.0, description="discount factor")
+    gae_lambda: float = Field(0.95, gt=0.0, le=1.0, description="GAE lambda")
+    clip_range: float = Field(0.2, gt=0.0, description="PPO clip range")
+    ent_coef: float = Field(0.0, ge=0.0, description="entropy coefficient")
+    target_kl: float | None = Field(0.05, description="stop an update's epochs early past this KL (null: never)")
+    log_std_init: float = Field(-2.0, description="initial log std of the actions: exp(-2) = 0.14 of a unit action")
+    net_arch: tuple[int, ...] = Field((256, 256), description="hidden layer sizes of the policy and value networks")
 
 
 class EvaluateConfig(_Config):
     """Stage 8: randomized trials of each variant under the success criteria."""
 
-    trials: int = Field(200, ge=1)
-    n_envs: int = Field(2, ge=1, le=64)
-    variants: tuple[Literal["residual", "replay", "absolute"], ...] = ("residual", "replay", "absolute")
-    record_rollouts: int = Field(3, ge=0, le=20)
-    seed_offset: int = 100_000  # evaluation trials never reuse a training seed
+    trials: int = Field(200, ge=1, description="randomized trials per variant")
+    n_envs: int = Field(2, ge=1, le=64, description="worker processes")
+    variants: tuple[Literal["residual", "replay", "absolute"], ...] = Field(
+        ("residual", "replay", "absolute"),
+        description='residual (residual PPO) | replay (the anchor replayed) | absolute (the paper\'s "No Residual")',
+    )
+    record_rollouts: int = Field(3, ge=0, le=20, description="trials per variant recorded into rollouts.mcap")
+    seed_offset: int = Field(100_000, description="added to trial seeds: evaluation never reuses a training seed")
 
 
 class Gen2RealConfig(_Config):
     """The whole configuration of one per-object run."""
 
-    demo_source: Literal["ground_truth", "ground_truth_clean", "parsed"] = "parsed"
-    """Where retargeting takes the human trajectory from: ``parsed`` (stages 3-4: the hand and
-    object parsed from the video and aligned in the world), ``ground_truth`` (the GroundTruth hand
-    as rendered, defects included; an evaluation mode) or ``ground_truth_clean`` (the
-    demonstrator's plan, before defects)."""
-
-    store: StoreConfig = StoreConfig()
-    collision: CollisionConfig = CollisionConfig()
-    scene: SceneConfig = SceneConfig()
-    video: VideoConfig = VideoConfig()
-    depth: DepthConfig = DepthConfig()
-    parse: ParseConfig = ParseConfig()
-    align: AlignConfig = AlignConfig()
-    retarget: RetargetConfig = RetargetConfig()
-    control: ControlConfig = ControlConfig()
-    policy: PolicyConfig = PolicyConfig()
-    evaluate: EvaluateConfig = EvaluateConfig()
+    demo_source: Literal["ground_truth", "ground_truth_clean", "parsed"] = Field(
+        "parsed",
+        description=(
+            "where retargeting takes the human trajectory from: parsed (stages 3-4: the hand and object parsed "
+            "from the video and aligned in the world), ground_truth (the GroundTruth hand as rendered, defects "
+            "included; an evaluation mode) or ground_truth_clean (the demonstrator's plan, before defects)"
+        ),
+    )
+    store: StoreConfig = Field(StoreConfig(), description="the artifact store")
+    collision: CollisionConfig = Field(CollisionConfig(), description="collision geometry of the object mesh")
+    scene: SceneConfig = Field(SceneConfig(), description="stage 0: the object on a table and the first RGB-D frame")
+    video: VideoConfig = Field(VideoConfig(), description="stage 1: the hand-object video")
+    depth: DepthConfig = Field(DepthConfig(), description="stage 2: metric depth for every video frame")
+    parse: ParseConfig = Field(ParseConfig(), description="stage 3: the hand and the object parsed from the video")
+    align: AlignConfig = Field(AlignConfig(), description="stage 4: hand and object in the world frame")
+    retarget: RetargetConfig = Field(RetargetConfig(), description="stage 6: the human hand retargeted to the robot")
+    control: ControlConfig = Field(ControlConfig(), description="the MuJoCo grasping environment (stages 7 and 8)")
+    policy: PolicyConfig = Field(PolicyConfig(), description="stage 7: residual PPO")
+    evaluate: EvaluateConfig = Field(EvaluateConfig(), description="stage 8: randomized trials of each variant")

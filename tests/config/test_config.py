@@ -78,13 +78,12 @@ def test_malformed_override_and_unknown_profile():
 
 def test_unknown_key_in_a_file_is_named(tmp_path: Path):
     (tmp_path / "profiles").mkdir()
-    (tmp_path / "gen2real.yaml").write_text("scene:\n  camera:\n    fov: 40\n")
-    (tmp_path / "profiles" / "default.yaml").write_text("{}\n")
-    with pytest.raises(ConfigError, match=r"scene\.camera\.fov"):
-        load_config("default", config_dir=tmp_path)
-    (tmp_path / "gen2real.yaml").write_text("scene: [unclosed\n")
+    (tmp_path / "profiles" / "mine.yaml").write_text("scene:\n  camera:\n    fov: 40\n")
+    with pytest.raises(ConfigError, match=r"scene\.camera\.fov.*fovy_deg"):
+        load_config("mine", config_dir=tmp_path)
+    (tmp_path / "profiles" / "mine.yaml").write_text("scene: [unclosed\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
-        load_config("default", config_dir=tmp_path)
+        load_config("mine", config_dir=tmp_path)
 
 
 def test_config_is_immutable_and_canonical():
