@@ -11,7 +11,11 @@ grasp_types:
   lateral: {fingers: [thumb, index, middle], cues: [lateral, side of the finger, key grip]}
   hook: {fingers: [index, middle, ring, little], cues: [hook, hang, carry]}
 
-verbs: [pick, grasp, grab, hold, lift, take, get, raise, seize, clutch, grip, carry, move]
+# Words that ask for a grasp. An instruction needs one of them ("dance with the mug" asks for none);
+# without a part cue it takes the object's default strategy. "move" and "push" are not in: an
+# object can be moved without a grasp.
+intent: [pick up, grasp, grab, lift, hold, grip, pick, take, squeeze, pinch, raise, seize, clutch, clasp,
+         carry, get, fetch, bring, hoist, snatch, catch, wrap, hook]
 
 default:
   parts:
