@@ -1,8 +1,9 @@
 """Stages 7 and 8: the MuJoCo grasping environment, the anchor-based residual PPO policy and
 its evaluation under the paper's success criteria."""
 
-#: bump when the environment, reward or success rules change (Policy and EvalReport recompute)
-CONTROL_STAGE_VERSION = "3"
+#: bump when the environment, reward or success rules change (Policy and EvalReport recompute);
+#: 4: observation and action sizes from the robot config, recorded in Policy and EvalReport
+CONTROL_STAGE_VERSION = "4"
 
 
 def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg):

@@ -1,7 +1,9 @@
 """The grasping environment: a ``gymnasium.Env`` around :mod:`gen2real.control.model`.
 
-**Action** (in [-1, 1] per dimension): 6 wrist coordinates (position and the three wrist hinge
-angles, in the wrist joints' frame) and the hand's 6 actuators or 12 joints. By ``mode``:
+**Action** (in [-1, 1] per dimension, :func:`action_size`): 6 wrist coordinates (position and
+the three wrist hinge angles, in the wrist joints' frame) and the hand's A actuators
+(``control.action_space: actuators``) or J joints (``joints``), A and J from the robot config
+(the Inspire: 6 and 12; ``tri_right``: 4 and 9). By ``mode``:
 
 * ``residual`` (the paper): ``target = anchor + scale ⊙ action``, the anchor being the
   retargeted trajectory at the step being commanded; scales ``control.residual_*``.
@@ -13,11 +15,12 @@ angles, in the wrist joints' frame) and the hand's 6 actuators or 12 joints. By 
 Hand targets are clipped to the joint ranges. Targets go to position actuators (PD) and the
 physics runs ``round(1 / (control_hz · timestep))`` steps per control step.
 
-**Observation**, the paper's ``s_t`` in this order: hand joint positions and velocities (12 +
-12), wrist pose (position + the first two columns of its rotation) and velocity (linear,
-angular), object pose and velocity (same forms), each fingertip's normal contact force on the
-object (K), the anchor at the commanded step (wrist pose, 12 joints) and the object reference
-there (pose). World frame; normalization is the trainer's (``VecNormalize``).
+**Observation**, the paper's ``s_t`` in this order (:func:`observation_parts`): hand joint
+positions and velocities (J + J), wrist pose (position + the first two columns of its rotation)
+and velocity (linear, angular), object pose and velocity (same forms), each fingertip's normal
+contact force on the object (K), the anchor at the commanded step (wrist pose, J joints) and
+the object reference there (pose): ``3 J + K + 48`` numbers, J joints and K fingertips from the
+robot config (the Inspire: 89). World frame; normalization is the trainer's (``VecNormalize``).
 
 **Episode**: one trial from a random initial object pose (``control.x_range``, ``y_range``,
 ``yaw_range_deg``; anchor and object reference move with it), the demonstration's length plus
@@ -39,7 +42,7 @@ from scipy.spatial.transform import Rotation
 
 from gen2real.config.schema import ControlConfig, SceneConfig
 from gen2real.control import reward as rw
-from gen2real.control.model import GraspModel, build_grasp_model
+from gen2real.control.model import GraspModel, build_grasp_model, hand_action_size
 from gen2real.control.reference import Reference, planar_motion
 from gen2real.control.success import step_errors
 from gen2real.robot.config import RobotConfig
@@ -60,6 +63,25 @@ class GraspTask:
     closure: dict | None = None  # what grasp closure changed (gen2real.control.anchor), if it ran
 
 
+def observation_parts(robot: RobotConfig) -> dict[str, int]:
+    """The observation's parts, in order, and their sizes for ``robot`` (J joints, K fingertips)."""
+    J, K = len(robot.joints), len(robot.fingertips)
+    return {"joints": J, "joint_velocities": J, "wrist_position": 3, "wrist_rotation": 6, "wrist_velocity": 6,
+            "object_position": 3, "object_rotation": 6, "object_velocity": 6, "fingertip_forces": K,
+            "anchor_wrist_position": 3, "anchor_wrist_rotation": 6, "anchor_joints": J,
+            "object_reference_position": 3, "object_reference_rotation": 6}  # fmt: skip
+
+
+def observation_size(robot: RobotConfig) -> int:
+    """``3 J + K + 48``: the length of the observation vector for ``robot``."""
+    return sum(observation_parts(robot).values())
+
+
+def action_size(robot: RobotConfig, cfg: ControlConfig) -> int:
+    """``6 + A`` (``action_space: actuators``, A actuators) or ``6 + J`` (``joints``)."""
+    return 6 + hand_action_size(robot, cfg)
+
+
 def _rot6(R: np.ndarray) -> np.ndarray:
     return R[:, :2].T.reshape(-1)
 
@@ -72,6 +94,17 @@ def wrist_coordinates(base_R: np.ndarray, T_world_wrist: np.ndarray) -> np.ndarr
     return np.concatenate([pos, Rotation.from_matrix(rel).as_euler("XYZ")], 1)
 
 
+def _check_reference(robot: RobotConfig, ref: Reference) -> None:
+    """The anchor must be in ``robot``'s joint and actuator order (a RobotTrajectory retargeted
+    to another hand is the usual cause when it is not)."""
+    J, A = len(robot.joints), len(robot.actuators)
+    if ref.joints.shape[-1] != J or ref.actuated.shape[-1] != A:
+        raise ValueError(
+            f"the anchor has {ref.joints.shape[-1]} joints and {ref.actuated.shape[-1]} actuators per step, but robot "
+            f"{robot.name} has {J} joints and {A} actuators: retarget to {robot.name} (retarget.robot={robot.name})"
+        )
+
+
 class GraspEnv(gym.Env):
     metadata: ClassVar[dict] = {"render_modes": []}
 
@@ -79,13 +112,14 @@ class GraspEnv(gym.Env):
         super().__init__()
         self.task, self.cfg, self.mode = task, cfg, mode
         ref = task.reference
+        _check_reference(task.robot, ref)
         base_R = Rotation.from_matrix(ref.T_world_wrist[:, :3, :3]).mean().as_matrix()
         self.gm: GraspModel = build_grasp_model(task.robot, task.obj, task.scene, cfg, base_R)
         m = self.gm.model
         self.model, self.data = m, mujoco.MjData(m)
         self.n_sub = max(1, round(1.0 / (cfg.control_hz * cfg.timestep)))
         joints = task.robot.joints
-        self._hand_act_idx = np.array([joints.index(j) for j in self.gm.hand_act_joints])  # into the 12
+        self._hand_act_idx = np.array([joints.index(j) for j in self.gm.hand_act_joints])  # into the J joints
         self._ctrl_lo = m.actuator_ctrlrange[self.gm.hand_act, 0].copy()
         self._ctrl_hi = m.actuator_ctrlrange[self.gm.hand_act, 1].copy()
         self._tip_index = {int(b): k for k, b in enumerate(self.gm.tip_bodies)}
@@ -93,10 +127,11 @@ class GraspEnv(gym.Env):
         coords = wrist_coordinates(base_R, self.reference.T_world_wrist)
         self._abs_center = 0.5 * (coords.min(0) + coords.max(0))
         self._abs_span = 0.5 * (coords.max(0) - coords.min(0)) + np.array([0.05] * 3 + [0.3] * 3)
-        n_act = 6 + len(self.gm.hand_act)
+        n_act = action_size(task.robot, cfg)
+        assert n_act == 6 + len(self.gm.hand_act), "the model's hand actuators disagree with the robot config"
         self.action_space = gym.spaces.Box(-1.0, 1.0, (n_act,), np.float32)
         self._K = len(self.gm.tip_sites)
-        n_obs = 24 + 9 + 6 + 9 + 6 + self._K + 9 + 12 + 9
+        n_obs = observation_size(task.robot)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
         self._rng = np.random.default_rng(seed)
         self._t = 0

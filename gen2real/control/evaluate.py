@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from gen2real.config.schema import ControlConfig, EvaluateConfig, SuccessConfig
-from gen2real.control.env import GraspEnv, GraspTask
+from gen2real.control.env import GraspEnv, GraspTask, action_size, observation_size
 
 CRITERIA = {
     "rotation": ("max_rotation_deg", "rotation_deg"),
@@ -34,7 +34,16 @@ def _policy(env: GraspEnv, mode: str, policy_dir):
         return lambda obs: zero
     from gen2real.control.train import act_fn, load_policy
 
-    act = act_fn(*load_policy(Path(policy_dir)))
+    model, normalization = load_policy(Path(policy_dir))
+    for what, theirs, ours in (("observation", model.observation_space, env.observation_space),
+                               ("action", model.action_space, env.action_space)):  # fmt: skip
+        if theirs.shape != ours.shape:
+            raise ValueError(
+                f"the {mode} policy in {policy_dir} has a {what} of size {theirs.shape[0]}, but robot "
+                f"{env.task.robot.name} with control.action_space={env.cfg.action_space} needs {ours.shape[0]}: "
+                "it was trained for another hand or action space; train it again for this one"
+            )
+    act = act_fn(model, normalization)
     return lambda obs: act(obs[None])[0]
 
 
@@ -120,10 +129,14 @@ def record_rollout(task: GraspTask, control: ControlConfig, mode: str, policy_di
 
 def evaluate_variants(task, control: ControlConfig, cfg: EvaluateConfig, policies: dict[str, Path | None],
                       seed: int, progress=None) -> tuple[pd.DataFrame, dict]:  # fmt: skip
-    """All ``policies`` (variant → policy folder; ``replay`` needs none) on the same trials."""
+    """All ``policies`` (variant → policy folder; ``replay`` needs none) on the same trials.
+    Each variant's summary also says what it acted on: the robot's name and the observation
+    and action sizes of its environment."""
     frames, summary = [], {}
+    sizes = {"robot": task.robot.name, "observation_size": observation_size(task.robot),
+             "action_size": action_size(task.robot, control)}  # fmt: skip
     for variant, folder in policies.items():
         df = run_trials(task, control, variant, folder, cfg.trials, seed + cfg.seed_offset, cfg.n_envs, progress)
         frames.append(df)
-        summary[variant] = summarize(df, control.success)
+        summary[variant] = {**summarize(df, control.success), **sizes}
     return pd.concat(frames, ignore_index=True), summary

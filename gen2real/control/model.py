@@ -7,9 +7,11 @@ the anchor's deviation from it: the Euler coordinates stay far from gimbal lock 
 grasp orientation. The wrist joints get position actuators (PD: ``kp``, ``kv``) and every hand
 body gravity compensation, so the PD only has to move the hand, not hold it up.
 
-Hand action spaces: ``actuators6`` keeps the hand's own actuators and its coupling
-equalities (what the real hand can execute); ``joints12`` removes the equalities and drives
-every joint with its own position actuator (the paper's simulation).
+Hand action spaces (``control.action_space``; any hand, the sizes come from its robot config):
+``actuators`` keeps the hand's own actuators and its coupling equalities (what the real hand
+can execute: the Inspire's 6); ``joints`` removes the equalities and drives every joint with
+its own position actuator (the paper's simulation: the Inspire's 12). The old names
+``actuators6`` / ``joints12`` are read as these.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from gen2real.config.schema import ControlConfig, SceneConfig
+from gen2real.config.schema import ACTION_SPACE_ALIASES, ControlConfig, SceneConfig
 from gen2real.geometry.transforms import mujoco_quat
 from gen2real.robot.config import RobotConfig
 from gen2real.robot.render import WRIST_JOINTS
@@ -38,10 +40,10 @@ class GraspModel:
     base_R: np.ndarray  # (3, 3) rotation of the wrist joints' frame in the world
     wrist_qpos: np.ndarray  # (6,) qpos addresses of x, y, z, rx, ry, rz
     wrist_dof: np.ndarray  # (6,) dof addresses
-    hand_qpos: np.ndarray  # (12,) qpos addresses, robot config joint order
-    hand_dof: np.ndarray  # (12,)
+    hand_qpos: np.ndarray  # (J,) qpos addresses, robot config joint order (J = len(robot.joints))
+    hand_dof: np.ndarray  # (J,)
     wrist_act: np.ndarray  # (6,) actuator ids
-    hand_act: np.ndarray  # (6,) or (12,) actuator ids
+    hand_act: np.ndarray  # (A,) actuator ids: A = len(robot.actuators) (actuators) or J (joints)
     hand_act_joints: tuple[str, ...]  # the joint each hand actuator drives
     object_qpos: int  # address of the object's free joint (7: position, wxyz quaternion)
     object_dof: int
@@ -51,6 +53,17 @@ class GraspModel:
     tip_bodies: np.ndarray  # (K,) body ids of the fingertip links
     link_bodies: np.ndarray  # (L,) the hand's jointed bodies (per-joint position error)
     object_geoms: frozenset[int]
+
+
+def hand_action_space(cfg: ControlConfig) -> str:
+    """``actuators`` or ``joints``: ``cfg.action_space`` with an old name mapped to its new one
+    (a config built by ``model_copy`` skips the schema's own mapping)."""
+    return ACTION_SPACE_ALIASES.get(cfg.action_space, cfg.action_space)
+
+
+def hand_action_size(robot: RobotConfig, cfg: ControlConfig) -> int:
+    """The hand's part of the action: one per actuator, or one per joint."""
+    return len(robot.joints) if hand_action_space(cfg) == "joints" else len(robot.actuators)
 
 
 def build_grasp_model(
@@ -86,7 +99,7 @@ def build_grasp_model(
         act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
     hand_joints: tuple[str, ...]
-    if cfg.action_space == "joints12":
+    if hand_action_space(cfg) == "joints":
         for eq in list(spec.equalities):
             if eq.name1.startswith(PREFIX) or (eq.name1 or "").startswith(PREFIX):
                 spec.delete(eq)

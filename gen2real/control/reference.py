@@ -38,8 +38,8 @@ class Reference:
 
     dt: float
     T_world_wrist: np.ndarray  # (N, 4, 4)
-    joints: np.ndarray  # (N, 12)
-    actuated: np.ndarray  # (N, 6)
+    joints: np.ndarray  # (N, J) the robot config's joints
+    actuated: np.ndarray  # (N, A) its actuators' joints
     T_world_object: np.ndarray  # (N, 4, 4)
     contact_expected: np.ndarray  # (N,) bool
     tips: np.ndarray | None = None  # (N, K, 3)
@@ -85,7 +85,7 @@ class Reference:
 
     def velocities(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Finite-difference (N, 6) object and wrist velocities (linear, angular; world) and
-        (N, 12) joint velocities of the reference."""
+        (N, J) joint velocities of the reference."""
 
         def twist(T):
             v = np.gradient(T[:, :3, 3], self.dt, axis=0)

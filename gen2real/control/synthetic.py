@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
-from scipy.spatial.transform import Rotation
 
 from gen2real.config import load_config
 from gen2real.control.env import GraspTask
@@ -20,34 +19,44 @@ def _smoothstep(x):
     return x * x * (3.0 - 2.0 * x)
 
 
-def box_task(control, seconds: float = 2.0, amplitude: float = 0.03, hz: float = 1.0, kind: str = "hover") -> GraspTask:
+def _wrist_rotation(robot: RobotConfig, R_human: np.ndarray) -> np.ndarray:
+    """The robot's wrist rotation for a human wrist rotation (the config's wrist convention)."""
+    return R_human @ np.asarray(robot.human_wrist_axes_in_robot, dtype=np.float64).T
+
+
+def box_task(control, seconds: float = 2.0, amplitude: float = 0.03, hz: float = 1.0, kind: str = "hover",
+             robot: str | RobotConfig = "inspire_right") -> GraspTask:  # fmt: skip
     """``hover``: the hand moves sinusoidally (``amplitude`` m at ``hz``) high above a resting
-    box, fingers opening and closing; the box's reference is to stay put. ``push``: palm down,
-    fingers toward the box, the anchor wrist advances 3 cm while the box's reference slides
-    4 cm: replaying the anchor pushes the box short of its reference, and a residual can make
-    up the difference."""
+    box, every actuator opening and closing between 10 % and 50 % of its range; the box's
+    reference is to stay put. Any hand (``robot``: a config name or the config). ``push``: palm
+    down, fingers toward the box, the anchor wrist advances 3 cm while the box's reference
+    slides 4 cm: replaying the anchor pushes the box short of its reference, and a residual can
+    make up the difference (wrist positions sized for the Inspire's 0.21 m reach)."""
     box = trimesh.creation.box((0.06, 0.06, 0.06))
     obj = ObjectBody((box.vertices, box.faces), ((box.vertices, box.faces),), 0.1)
-    robot = RobotConfig.load("inspire_right")
+    robot = robot if isinstance(robot, RobotConfig) else RobotConfig.load(robot)
     t = np.arange(0.0, seconds + 1e-9, 1.0 / 15.0)
     T0 = np.eye(4)
     T0[2, 3] = 0.03
     wrist = np.repeat(np.eye(4)[None], len(t), axis=0)
     obj_ref = np.repeat(T0[None], len(t), axis=0)
+    n_act = len(robot.actuators)
     if kind == "push":
         s = _smoothstep((t / seconds - 0.25) / 0.75)
-        wrist[:, :3, :3] = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # fingers +x, palm down
+        wrist[:, :3, :3] = _wrist_rotation(robot, np.eye(3))  # the human frame: fingers +x, palm down
         wrist[:, 0, 3] = -0.26 + 0.03 * s
         wrist[:, 2, 3] = 0.055
         obj_ref[:, 0, 3] = 0.04 * s
-        act = np.zeros((len(t), 6))
+        act = np.zeros((len(t), n_act))
     else:
-        # palm down, fingers along +x, high above the box so nothing touches
-        wrist[:, :3, :3] = Rotation.from_euler("xyz", [90, 0, -90], degrees=True).as_matrix()
+        # high above the box so nothing touches: fingers along -x, thumb up, the palm facing -y
+        R_human = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+        wrist[:, :3, :3] = _wrist_rotation(robot, R_human)
         wrist[:, 0, 3] = -0.12 + amplitude * np.sin(2 * np.pi * hz * t)
         wrist[:, 2, 3] = 0.25
-        act = 0.4 + 0.3 * np.sin(2 * np.pi * hz * t)[:, None] * np.ones(6)
-        act[:, 1] *= 0.5  # thumb pitch range is 0.6
+        kin = robot.build()
+        lo, hi = kin.lower.numpy(), kin.upper.numpy()
+        act = lo + (hi - lo) * (0.3 + 0.2 * np.sin(2 * np.pi * hz * t))[:, None]
     joints = robot.full_joints(act)
     # no drift in this synthetic reference: any slide is the push
     ref = Reference.from_demo(

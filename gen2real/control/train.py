@@ -195,6 +195,9 @@ def train_policy(
     else:
         extra = {"kept_train_success": round(best["success"] if kept == "best" else final_rate, 4)}
     return {
+        "robot": task.robot.name,  # what the policy acts on: its observation and action sizes
+        "observation_size": int(model.observation_space.shape[0]),
+        "action_size": int(model.action_space.shape[0]),
         "kept": kept,
         "kept_at_timesteps": kept_at,
         **extra,

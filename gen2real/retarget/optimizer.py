@@ -16,8 +16,9 @@ object and the links through it. The weights in the config are the square roots 
 metres per radian, ``joints`` metres per radian, ``smooth`` per radian and dimensionless
 for the wrist position), so every residual reads in metres.
 
-Variables per frame: the robot's **actuated** joints (6 on the Inspire), the wrist rotation
-(a left-multiplied increment on SO(3)) and the wrist position. Optimizing the actuated
+Variables per frame: the robot's ``A`` **actuated** joints (its config's actuators: 6 on the
+Inspire, 4 on ``tri_right``), the wrist rotation (a left-multiplied increment on SO(3)) and the
+wrist position. Optimizing the actuated
 joints, with the followers given by the linear couplings, makes every configuration one the
 real hand can execute: the couplings hold exactly and no penalty weight needs tuning. The
 actuated joints are kept in ``[lo, hi]``, the range that keeps every follower inside its own
@@ -29,7 +30,8 @@ limit lands where its derivative is 0 and the joint never moves again.)
 Solver: Levenberg–Marquardt, all frames batched in torch, with analytic Jacobians
 (:class:`~gen2real.robot.compiled.CompiledTips`; the rotation residuals use the inverse left
 Jacobian of SO(3)). The smoothness term couples neighbouring frames; each iteration solves
-every frame's 12×12 system with its neighbours held at their current values (block Jacobi).
+every frame's ``(A + 6)²`` system (12×12 on the Inspire) with its neighbours held at their
+current values (block Jacobi).
 The coupled system is block diagonally dominant, so the iteration converges to the joint
 minimum; each frame's step is accepted only if it lowers that frame's cost, and the loop
 stops once no frame's cost still falls by more than ``rtol`` of itself. Start: the joint-map
@@ -71,7 +73,7 @@ class RetargetWeights:
 
 @dataclass(frozen=True)
 class RetargetResult:
-    actuated: torch.Tensor  # (T, n_a)
+    actuated: torch.Tensor  # (T, n_a): n_a = the hand's actuated joints
     joints: torch.Tensor  # (T, n_joints) in HandKinematics.names order
     wrist_R: torch.Tensor  # (T, 3, 3)
     wrist_t: torch.Tensor  # (T, 3)

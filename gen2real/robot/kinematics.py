@@ -32,13 +32,33 @@ def _mujoco4_joint_types():
         pk_mjcf.JOINT_TYPE_MAP = original
 
 
+def _unit_axes(chain):
+    """``chain`` with every joint axis normalized again in the chain's own dtype.
+
+    pytorch-kinematics normalizes a joint axis when it builds the frame, in float32; cast to
+    float64 an oblique axis (a thumb's) is then a unit vector only to ~1e-8, and rotations
+    about it are off by as much (the compiled fingertip chain, which assumes unit axes, then
+    disagrees with the chain's own FK). Axes along x, y or z are exact either way."""
+
+    def walk(frame) -> None:
+        j = frame.joint
+        if j is not None and j.axis is not None:
+            j.axis = j.axis / j.axis.norm()
+        for child in frame.children:
+            walk(child)
+
+    walk(chain._root)
+    chain.axes = chain.axes / chain.axes.norm(dim=-1, keepdim=True)  # the copy its FK reads
+    return chain
+
+
 def chain_from_mjcf(path: str | Path, root_body: str, dtype: torch.dtype = torch.float32):
     """A pytorch-kinematics chain from an MJCF file, rooted at ``root_body``."""
     import pytorch_kinematics as pk
 
     with _mujoco4_joint_types():
         chain = pk.build_chain_from_mjcf(Path(path).read_text(), body=root_body)
-    return chain.to(dtype=dtype)
+    return _unit_axes(chain.to(dtype=dtype))
 
 
 def _joint_limits(chain) -> dict[str, tuple[float, float]]:
@@ -73,7 +93,7 @@ class HandKinematics:
         if path.suffix.lower() == ".urdf":  # a bring-your-own hand: the chain's root is the URDF's
             import pytorch_kinematics as pk
 
-            self.chain = pk.build_chain_from_urdf(path.read_bytes()).to(dtype=dtype)
+            self.chain = _unit_axes(pk.build_chain_from_urdf(path.read_bytes()).to(dtype=dtype))
         else:
             self.chain = chain_from_mjcf(path, root_body, dtype)
         self.names = self.chain.get_joint_parameter_names()
