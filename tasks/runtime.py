@@ -15,7 +15,8 @@ from pydantic import BaseModel, ConfigDict
 
 from gen2real.home import Home
 from gen2real.store import ArtifactStore
-from tasks.caching import StageCachePolicy, StaleAwareLockManager
+from tasks.caching import StageCachePolicy
+from tasks.locking import StaleAwareLockManager
 
 
 class Runtime(BaseModel):
