@@ -18,6 +18,13 @@ from gen2real.errors import ConfigError
 from gen2real.hand.topology import JOINT_NAMES, KEYPOINT_NAMES
 
 
+def robot_names() -> list[str]:
+    """The robot configs in ``configs/robots/`` (what ``retarget.robot`` may name)."""
+    from gen2real.config.loader import CONFIG_DIR
+
+    return sorted(p.stem for p in (CONFIG_DIR / "robots").glob("*.yaml"))
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -98,8 +105,7 @@ class RobotConfig(_Strict):
         if not path.suffix:
             path = CONFIG_DIR / "robots" / f"{name_or_path}.yaml"
         if not path.exists():
-            known = sorted(p.stem for p in (CONFIG_DIR / "robots").glob("*.yaml"))
-            raise ConfigError(f"no robot config {name_or_path!r}; known robots: {', '.join(known)}")
+            raise ConfigError(f"no robot config {name_or_path!r}; known robots: {', '.join(robot_names())}")
         try:
             data = yaml.safe_load(path.read_text())
             cfg = cls.model_validate({**data, "source": str(path)})

@@ -1,4 +1,5 @@
-"""The project's Inspire MJCF agrees with the dex-urdf model and keeps its couplings."""
+"""The project's Inspire MJCF agrees with the dex-urdf model (its actuators and couplings, like
+every hand's: tests/robot/test_hand_models.py)."""
 
 import mujoco
 import numpy as np
@@ -48,19 +49,3 @@ def test_fingertips_match_the_urdf(model):
             theirs = fk[tip].get_matrix()[0, :3, 3].numpy()
             worst = max(worst, float(np.linalg.norm(ours - theirs)))
     assert worst < 0.003
-
-
-def test_actuators_drive_the_coupled_joints():
-    m = mujoco.MjModel.from_xml_path(str(INSPIRE_RIGHT_MJCF))
-    m.opt.gravity[:] = 0  # the wrist floats: without gravity it stays put for this check
-    data = mujoco.MjData(m)
-    target = {"thumb_proximal_yaw_joint": 0.3, "thumb_proximal_pitch_joint": 0.3, "index_proximal_joint": 1.0,
-              "middle_proximal_joint": 0.6, "ring_proximal_joint": 1.2, "pinky_proximal_joint": 0.3}  # fmt: skip
-    data.ctrl[:] = [target[j] for j in INSPIRE_ACTUATED]
-    for _ in range(1500):
-        mujoco.mj_step(m, data)
-    want = coupled_joints(target)
-    assert data.ncon == 0  # a configuration without self-contact
-    for name, value in want.items():
-        got = data.qpos[m.jnt_qposadr[m.joint(name).id]]
-        assert got == pytest.approx(value, abs=0.03), name

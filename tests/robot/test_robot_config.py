@@ -1,4 +1,5 @@
-"""Robot configs: the Inspire YAML validates against its model and builds its kinematics."""
+"""Robot configs: each YAML validates against its model, builds its kinematics and states its
+wrist convention; bad configs are clear errors."""
 
 import mujoco
 import numpy as np
@@ -6,7 +7,7 @@ import pytest
 
 from gen2real.errors import ConfigError
 from gen2real.robot import INSPIRE_ACTUATED, INSPIRE_COUPLINGS
-from gen2real.robot.config import RobotConfig
+from gen2real.robot.config import RobotConfig, robot_names
 
 
 def test_inspire_config_builds_and_matches_the_model_constants():
@@ -17,18 +18,36 @@ def test_inspire_config_builds_and_matches_the_model_constants():
     assert len(kin.names) == 12 and kin.tips == tuple(cfg.fingertips)
 
 
-def test_wrist_convention_matches_the_hand_geometry():
+def _finger(m, robot, human_tip: str):
+    """The chain of the robot fingertip mapped to ``human_tip``: its base body (the jointed body
+    nearest the palm), its tip site, and the actuated joints on it."""
+    site = next(s for s, h in robot.fingertips.items() if h == human_tip)
+    b, chain = int(m.site(site).bodyid[0]), []
+    while m.body(b).name != robot.wrist_body:
+        chain.append(b)
+        b = int(m.body_parentid[b])
+    jointed = [b for b in chain if m.body_jntnum[b] > 0]
+    joints = {m.joint(int(m.body_jntadr[b])).name for b in jointed}
+    return jointed[-1], site, [j for j in robot.actuated if j in joints]
+
+
+@pytest.mark.parametrize("name", robot_names())
+def test_wrist_convention_matches_the_hand_geometry(name):
     """The configured human-wrist axes agree (within 10°) with the model: x toward the middle
     finger, z out of the back of the hand (away from where the fingers curl), y toward the thumb."""
-    cfg = RobotConfig.load("inspire_right")
+    cfg = RobotConfig.load(name)
     m = mujoco.MjModel.from_xml_path(str(cfg.model_path))
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
-    base = d.xpos[m.body("middle_proximal").id].copy()
-    tip0 = d.site_xpos[m.site("middle_tip").id].copy()
-    d.qpos[m.jnt_qposadr[m.joint("middle_proximal_joint").id]] = 1.0
+    base_body, tip, actuated = _finger(m, cfg, "middle_tip")
+    base = d.xpos[base_body].copy()
+    tip0 = d.site_xpos[m.site(tip).id].copy()
+    a = np.zeros(len(cfg.actuated))
+    a[[cfg.actuated.index(j) for j in actuated]] = 0.6  # the middle finger half closed, couplings applied
+    for j, v in zip(cfg.joints, cfg.full_joints(a), strict=True):
+        d.qpos[m.joint(j).qposadr[0]] = v
     mujoco.mj_kinematics(m, d)
-    flex = d.site_xpos[m.site("middle_tip").id] - tip0
+    flex = d.site_xpos[m.site(tip).id] - tip0
     x = base / np.linalg.norm(base)
     z = -(flex - (flex @ x) * x)
     z /= np.linalg.norm(z)
@@ -37,7 +56,7 @@ def test_wrist_convention_matches_the_hand_geometry():
     assert np.degrees(np.arccos(np.clip(C[:, 2] @ z, -1, 1))) < 10
     d.qpos[:] = 0
     mujoco.mj_kinematics(m, d)
-    assert d.xpos[m.body("thumb_proximal_base").id] @ C[:, 1] > 0  # the thumb is on +y
+    assert d.xpos[_finger(m, cfg, "thumb_tip")[0]] @ C[:, 1] > 0  # the thumb is on +y
 
 
 def test_bad_configs_are_clear_errors(tmp_path):
