@@ -18,7 +18,7 @@ pytest.importorskip("transformers", reason="the network depth backend needs tran
 
 import torch
 
-from gen2real.config.schema import DepthAlignConfig
+from gen2real.config.schema import DepthAlignConfig, DepthConfig
 from gen2real.depth.align import align_depth, depth_metrics
 from gen2real.depth.network import (
     DepthNetwork,
@@ -173,3 +173,61 @@ def test_a_folder_without_the_processor_or_of_an_unknown_model_type_is_a_clear_e
     with pytest.raises(MissingResourceError, match="some_segmenter"):
         output_kind(Config())
     assert json.loads((relative_model / "config.json").read_text())["depth_estimation_type"] == "relative"
+
+
+def _put(store, record, stage: str, parents: dict[str, str] | None = None):
+    """Store a hand-made record as the artifact a stage would have written."""
+    from artifacts_schema import current_version
+    from artifacts_schema.registry import payload_file, record_type
+    from gen2real.store import ArtifactDraft
+
+    kind = record_type(type(record))
+    with ArtifactDraft(type=kind, schema_version=current_version(kind), stage=stage, stage_version="test",
+                       backend="test", parents=parents or {}, seed=0) as draft:  # fmt: skip
+        record.write_mcap(draft.path(payload_file(kind)), draft.provenance_fields(), draft.config)
+        return store.put(draft).ref
+
+
+def test_the_depth_stage_runs_the_network_backend_on_a_saved_model(relative_model, home, tmp_path):
+    """``depth_task``'s logic (through ``.fn``) on a Video of the test frames and a Scene whose
+    first depth frame is the truth: the stored DepthVideo is metric, says it is not simulated,
+    and a one-byte change in the model's weights changes the stage's cache key."""
+    import shutil
+
+    from artifacts_schema import SceneRecord, VideoRecord
+    from artifacts_schema.depth import DepthVideoRecord
+    from artifacts_schema.scene import CameraModel
+    from tasks.depth import depth_task
+    from tasks.runtime import Runtime
+
+    model = tmp_path / "model"
+    shutil.copytree(relative_model, model)
+    frames = make_frames()
+    truth = 0.4 / DepthNetwork(str(model)).predict_raw(frames)
+    camera = CameraModel(width=W, height=H, fx=60.0, fy=60.0, cx=W / 2, cy=H / 2, znear=0.05, zfar=3.0)
+    T_cam = np.eye(4)
+    T_cam[2, 3] = 0.5
+    runtime = Runtime.create(home)
+    store = runtime.store()
+    scene = _put(store, SceneRecord(object_id="025_mug", object_name="mug", collision_asset_id="0" * 64,
+                                    source_mesh_sha256="0" * 64, object_mass=0.1, T_world_object=np.eye(4),
+                                    T_world_camera=T_cam, camera=camera, table_height=0.0, table_size=(0.8, 0.6),
+                                    rgb=frames[0], depth=truth[0]), "scene")  # fmt: skip
+    video = _put(store, VideoRecord(object_id="025_mug", scene_id=scene.id, backend="kling", instruction=None,
+                                    fps=15.0, rgb=frames, camera=camera, T_world_camera=T_cam), "video")  # fmt: skip
+    config = DepthConfig(backend="network", weights_path=str(model), align=DepthAlignConfig(per_frame=False))
+
+    ref = depth_task.fn(video=video, scene=scene, config=config, seed=0, runtime=runtime)
+    art = store.get(ref.id)
+    m = art.manifest
+    assert m.type == "DepthVideo" and m.backend == "network" and m.parents == {"video": video.id, "scene": scene.id}
+    assert m.cache_key and m.metrics["frames"] == T and m.metrics["alignment_scale"] == pytest.approx(0.4, rel=1e-3)
+    record = store.read(ref, DepthVideoRecord)
+    assert not record.simulated and record.depth.shape == (T, H, W)
+    assert depth_metrics(record.depth, truth)["abs_rel"] < 1e-3
+
+    _flip = bytearray((model / "model.safetensors").read_bytes())
+    _flip[-1] ^= 0x01  # the last byte of the last tensor
+    (model / "model.safetensors").write_bytes(bytes(_flip))
+    again = depth_task.fn(video=video, scene=scene, config=config, seed=0, runtime=runtime)
+    assert store.get(again.id).manifest.cache_key != m.cache_key
