@@ -1,29 +1,36 @@
-"""The grasping environment: its observation, both action spaces, the PD wrist, the random
-trials moving the anchor with the object, and the three action modes."""
+"""The grasping environment, for every robot hand: its observation, both action spaces, the PD
+wrist, the random trials moving the anchor with the object, and the three action modes."""
 
 import numpy as np
 import pytest
 
-from gen2real.control.env import GraspEnv
+from gen2real.config.schema import ControlConfig
+from gen2real.control.env import GraspEnv, observation_parts
 from gen2real.control.synthetic import box_task
+from gen2real.robot.config import robot_names
+
+#: joints J, actuators A, fingertips K of each hand (tests/robot/test_hand_models.py checks them)
+SIZES = {"inspire_right": (12, 6, 5), "tri_right": (9, 4, 3)}
 
 
-@pytest.fixture(scope="module")
-def task(control_cfg):
-    return box_task(control_cfg)
+@pytest.fixture(scope="module", params=robot_names())
+def task(request, control_cfg):
+    return box_task(control_cfg, robot=request.param)
 
 
 def test_observation_is_the_papers_state(task, control_cfg):
     env = GraspEnv(task, control_cfg, seed=0)
     obs, _ = env.reset(seed=0)
-    K = 5
-    assert env.observation_space.shape == obs.shape == (24 + 15 + 15 + K + 21 + 9,)
+    J, _, K = SIZES[task.robot.name]
+    assert env.observation_space.shape == obs.shape == (2 * J + 15 + 15 + K + 9 + J + 9,)
+    parts = observation_parts(task.robot)
+    assert sum(parts.values()) == obs.shape[0] and parts["fingertip_forces"] == K
     s = env.state()
-    assert np.allclose(obs[:12], s["q"], atol=1e-6) and np.allclose(obs[12:24], s["qd"], atol=1e-6)
-    assert np.allclose(obs[24:27], s["T_wrist"][:3, 3], atol=1e-6)
-    assert np.allclose(obs[39:42], s["T_object"][:3, 3], atol=1e-6)
+    assert np.allclose(obs[:J], s["q"], atol=1e-6) and np.allclose(obs[J : 2 * J], s["qd"], atol=1e-6)
+    assert np.allclose(obs[2 * J : 2 * J + 3], s["T_wrist"][:3, 3], atol=1e-6)
+    assert np.allclose(obs[2 * J + 15 : 2 * J + 18], s["T_object"][:3, 3], atol=1e-6)
     ep = env._ep
-    anchor = obs[54 + K : 54 + K + 21]
+    anchor = obs[2 * J + 30 + K : 2 * J + 30 + K + 9 + J]
     assert np.allclose(anchor[:3], ep.T_world_wrist[1][:3, 3], atol=1e-6)  # the commanded step's anchor
     assert np.allclose(anchor[9:], ep.joints[1], atol=1e-6)
     assert np.allclose(obs[-9:-6], ep.T_world_object[1][:3, 3], atol=1e-6)
@@ -43,11 +50,15 @@ def test_random_trial_moves_anchor_and_object_together(task, control_cfg):
     assert other.reset(seed=3)[1]["motion"] == info["motion"]  # seeded
 
 
-@pytest.mark.parametrize("space, n_hand", [("actuators6", 6), ("joints12", 12)])
-def test_action_spaces(task, control_cfg, space, n_hand):
+@pytest.mark.parametrize("space", ["actuators", "joints", "actuators6", "joints12"])
+def test_action_spaces(task, control_cfg, space):
+    """``actuators``: the hand's A actuators, couplings kept; ``joints``: all J joints on their
+    own; the old names (``actuators6``, ``joints12``) mean the same for any hand."""
     cfg = control_cfg.model_copy(update={"action_space": space})
+    J, A, _ = SIZES[task.robot.name]
+    by_joints = space.startswith("joints")
     env = GraspEnv(task, cfg, seed=0)
-    assert env.action_space.shape == (6 + n_hand,)
+    assert env.action_space.shape == (6 + (J if by_joints else A),)
     env.reset(seed=0)
     a = np.zeros(env.action_space.shape)
     a[6:] = 1.0  # close every driven joint by the residual
@@ -55,15 +66,30 @@ def test_action_spaces(task, control_cfg, space, n_hand):
         env.step(a)
     q = env.state()["q"]
     names = task.robot.joints
-    follower = names.index("index_intermediate_joint")
-    source = names.index("index_proximal_joint")
-    coupled = 1.06399 * q[source] - 0.04545
-    if space == "actuators6":
-        assert abs(q[follower] - coupled) < 0.02  # the coupling equality holds
-        assert env.model.neq > 0
+    if not by_joints:
+        for c in task.robot.couplings:  # every coupling equality holds
+            coupled = c.multiplier * q[names.index(c.source)] + c.offset
+            assert abs(q[names.index(c.follower)] - coupled) < 0.02, c
+        assert env.model.neq == len(task.robot.couplings) > 0
     else:
         assert env.model.neq == 0  # independent joints: no couplings left
-        assert len(env.gm.hand_act) == 12
+        assert len(env.gm.hand_act) == J
+
+
+def test_old_action_space_names_load_as_the_new_ones():
+    assert ControlConfig.model_validate({"action_space": "actuators6"}).action_space == "actuators"
+    assert ControlConfig.model_validate({"action_space": "joints12"}).action_space == "joints"
+    with pytest.raises(ValueError, match="actuators"):
+        ControlConfig.model_validate({"action_space": "fingers"})
+
+
+def test_an_anchor_for_another_hand_is_a_clear_error(control_cfg):
+    from dataclasses import replace
+
+    other = box_task(control_cfg, robot="tri_right")
+    inspire = box_task(control_cfg, robot="inspire_right")
+    with pytest.raises(ValueError, match=r"9 joints and 4 actuators.*inspire_right has 12 joints and 6 actuators"):
+        GraspEnv(replace(inspire, reference=other.reference), control_cfg)
 
 
 def test_pd_wrist_tracks_and_gravity_is_compensated(task, control_cfg):
