@@ -185,7 +185,7 @@ def backend_identity(stage: str, config: Any, memo_dir: str | os.PathLike | None
       ``"weights"``, the identity of the checkout named by ``weights_path``.
     * video: ``{"backend"}``; for ``kling`` also ``model_name``, ``mode``, ``duration``, ``api_base``.
     * any other config: ``{"backend": ...}`` or ``{"method": ...}`` from its field of that name,
-      ``{}`` when it has neither.
+      ``{}`` when it has neither; plus ``"weights"`` where it names a ``weights_path``.
 
     Args:
         stage: the stage's name (for error messages).
@@ -216,11 +216,16 @@ def backend_identity(stage: str, config: Any, memo_dir: str | os.PathLike | None
         k = config.kling
         return {"backend": "kling", "model_name": k.model_name, "mode": k.mode, "duration": k.duration,
                 "api_base": _service_url(k.api_base)}  # fmt: skip
+    found: dict[str, Any] = {}
     for field in ("backend", "method"):
         value = getattr(config, field, None)
         if value is not None:
-            return {field: value}
-    return {}
+            found = {field: value}
+            break
+    weights = getattr(config, "weights_path", None)
+    if weights:  # a stage config of another kind that reads weights (e.g. a trained model's)
+        found["weights"] = weights_identity(weights, memo, key=f"{stage}.weights_path")
+    return found
 
 
 # -- up-front checks -----------------------------------------------------------------------------

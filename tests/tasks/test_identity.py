@@ -288,6 +288,24 @@ def test_the_other_stages_are_identified_by_their_backend_or_method():
     assert backend_identity("evaluate", EvaluateConfig()) == {}
 
 
+def test_any_other_config_that_names_weights_carries_their_identity(tmp_path, memo):
+    from pydantic import BaseModel
+
+    class TrainedModelConfig(BaseModel):  # e.g. a stage that reads a trained model
+        backend: str = "trained"
+        weights_path: str | None = None
+
+    w = tmp_path / "model.pt"
+    w.write_bytes(b"weights v1")
+    a = backend_identity("piom", TrainedModelConfig(weights_path=str(w)), memo)
+    assert a == {"backend": "trained", "weights": weights_identity(w, memo)}
+    w.write_bytes(b"weights v2")
+    assert backend_identity("piom", TrainedModelConfig(weights_path=str(w)), memo) != a
+    assert backend_identity("piom", TrainedModelConfig(), memo) == {"backend": "trained"}
+    with pytest.raises(MissingResourceError, match=r"piom\.weights_path='/nowhere'"):
+        backend_identity("piom", TrainedModelConfig(weights_path="/nowhere"), memo)
+
+
 # -- up-front checks -----------------------------------------------------------------------------
 def test_the_offline_defaults_need_nothing():
     for stage, cfg in (("depth", DepthConfig()), ("parse", ParseConfig()), ("video", VideoConfig()),
