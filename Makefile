@@ -1,7 +1,7 @@
 # Gen2Real developer targets. `make setup` once; the others assume .venv exists.
 PY := .venv/bin/python
 
-.PHONY: setup lint format test test-fast bench run
+.PHONY: setup lint format test test-smoke test-all bench run
 
 setup:
 	bash scripts/setup.sh
@@ -14,11 +14,17 @@ format:
 	$(PY) -m ruff format .
 	$(PY) -m ruff check --fix .
 
+# Test tiers (markers in pyproject.toml): `test` is plain pytest, which leaves the slow tier out
+# (pyproject's addopts: -m "not slow"; what .ci/run runs); `test-smoke` the seconds-long tests of
+# imports, config, store, MCAP and cache keys; `test-all` everything (a later -m overrides addopts').
 test:
 	$(PY) -m pytest -q
 
-test-fast:
-	$(PY) -m pytest -q -m "not slow"
+test-smoke:
+	$(PY) -m pytest -q -m smoke
+
+test-all:
+	$(PY) -m pytest -q -m "slow or not slow"
 
 bench:
 	.venv/bin/gen2real bench

@@ -22,7 +22,40 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import pytest  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
+
+# Third-party files the repository does not ship (ASSETS.md beside DESIGN.md says what each is): where
+# each comes from, for the skip message of a checkout that lacks them. Keys are relative to <shared>/assets.
+SHARED_ASSET_SOURCES = {
+    "inspire_hand/inspire_hand_right.urdf": "the dex-urdf Inspire hand (MIT): the folder robots/hands/inspire_hand of "
+    "https://github.com/dexsuite/dex-urdf, copied to <shared>/assets/inspire_hand",
+}
+
+
+def shared_dir() -> Path:
+    """The workspace's shared folder (DESIGN.md, ASSETS.md, ``assets/``): ``$GEN2REAL_SHARED_DIR``, or
+    ``shared`` beside the checkout (``../shared`` from the repository root). Read at each call."""
+    env = os.environ.get("GEN2REAL_SHARED_DIR")
+    return Path(env).expanduser().resolve() if env else REPO.parent / "shared"
+
+
+def shared_asset(relpath: str) -> Path:
+    """The path of the third-party file ``<shared>/assets/<relpath>``; skips the calling test, naming the
+    file and how to get it, where the file is absent (a clone outside this workspace has no shared folder).
+
+    Call it inside the test (or a fixture), not at import time, so that only the tests that need
+    the file skip."""
+    root = shared_dir()
+    path = root / "assets" / relpath
+    if path.is_file():
+        return path
+    source = SHARED_ASSET_SOURCES.get(relpath, "see ASSETS.md in the shared folder")
+    pytest.skip(
+        f"needs the third-party file assets/{relpath}, absent under {root}: get {source}, and point "
+        "GEN2REAL_SHARED_DIR at the folder holding assets/ (default: ../shared beside the checkout)"
+    )
+
+
+SHARED = shared_dir()  # compat: tests call shared_asset(relpath), which skips where the file is absent
 
 
 @pytest.fixture(scope="session")
