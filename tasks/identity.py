@@ -188,7 +188,7 @@ def backend_identity(stage: str, config: Any, memo_dir: str | os.PathLike | None
       ``{}`` when it has neither; plus ``"weights"`` where it names a ``weights_path``.
 
     Args:
-        stage: the stage's name (for error messages).
+        stage: the stage's name (the config section named in an error about a config of no known type).
         config: the stage's config record.
         memo_dir: the weights memo's folder (default :func:`default_memo_dir`).
 
@@ -200,7 +200,7 @@ def backend_identity(stage: str, config: Any, memo_dir: str | os.PathLike | None
         if config.backend != "network":
             return {"backend": config.backend}
         if not config.weights_path:
-            raise MissingResourceError(_depth_missing(stage))
+            raise MissingResourceError(_DEPTH_MISSING)
         return {"backend": "network", "weights": weights_identity(config.weights_path, memo, key="depth.weights_path")}
     if isinstance(config, ParseConfig):
         hand, obj = config.hand, config.object
@@ -229,10 +229,11 @@ def backend_identity(stage: str, config: Any, memo_dir: str | os.PathLike | None
 
 
 # -- up-front checks -----------------------------------------------------------------------------
-def _depth_missing(stage: str) -> str:
-    return (f"stage {stage}: depth.backend=network needs depth.weights_path, a folder holding a Depth Anything "
-            "model saved with transformers' save_pretrained() (config.json, weights, preprocessor_config.json); "
-            "set it with --set depth.weights_path=FOLDER, or use depth.backend=mono-sim offline")  # fmt: skip
+_DEPTH_MISSING = (
+    "depth.backend=network needs depth.weights_path, a folder holding a Depth Anything model saved with "
+    "transformers' save_pretrained() (config.json, weights, preprocessor_config.json); set it with "
+    "--set depth.weights_path=FOLDER, or use depth.backend=mono-sim offline"
+)
 
 
 def _adapter_missing(backend: str, key: str) -> str:
@@ -260,6 +261,15 @@ def _readable_file(path: Path, key: str, fix: str) -> None:
         raise MissingResourceError(f"{key}: {path} is not readable by this user; make it readable (chmod)")
 
 
+def _check_weights_path(path: str, key: str) -> None:
+    """A weights file or folder that exists and is readable."""
+    p = Path(path).expanduser()
+    if not p.exists():
+        raise MissingResourceError(f"{key}={path!r} does not exist; point it at the weights file or folder")
+    if not os.access(p, os.R_OK | (os.X_OK if p.is_dir() else 0)):
+        raise MissingResourceError(f"{key}={path!r} is not readable by this user; make it readable (chmod)")
+
+
 def _check_url(url: str, key: str) -> None:
     parts = urlsplit(url.strip())
     if parts.scheme not in ("http", "https") or not parts.hostname:
@@ -277,11 +287,11 @@ def _has_module(name: str) -> bool:
         return False
 
 
-def _check_depth(stage: str, config: DepthConfig) -> None:
+def _check_depth(config: DepthConfig) -> None:
     if config.backend != "network":
         return
     if not config.weights_path:
-        raise MissingResourceError(_depth_missing(stage))
+        raise MissingResourceError(_DEPTH_MISSING)
     how = "save a Depth Anything model and its image processor there with save_pretrained()"
     folder = _readable_folder(config.weights_path, "depth.weights_path", how)
     for name in DEPTH_MODEL_FILES:
@@ -300,35 +310,35 @@ def _check_depth(stage: str, config: DepthConfig) -> None:
     for p in weights:
         _readable_file(p, "depth.weights_path", how)
     if not _has_module("transformers"):
-        raise MissingResourceError(f"stage {stage}: depth.backend=network needs the `transformers` package: "
+        raise MissingResourceError("depth.backend=network needs the `transformers` package: "
                                    "pip install 'gen2real[network]'")  # fmt: skip
 
 
-def _check_adapter(stage: str, backend: str, cfg: AdapterConfig, key: str) -> None:
+def _check_adapter(backend: str, cfg: AdapterConfig, key: str) -> None:
     if cfg.service_url:
         _check_url(cfg.service_url, f"{key}.service_url")
         return
     if not cfg.weights_path:
-        raise MissingResourceError(f"stage {stage}: " + _adapter_missing(backend, key))
+        raise MissingResourceError(_adapter_missing(backend, key))
     if backend == "foundationpose":  # the adapter runs FoundationPose only as a service
-        raise ConfigError(f"stage {stage}: {key}.weights_path is set but {key}.service_url is not; FoundationPose "
+        raise ConfigError(f"{key}.weights_path is set but {key}.service_url is not; FoundationPose "
                           "runs only on CUDA through its own nvdiffrast build, so start it as a service from that "
                           f"checkout and set {key}.service_url")  # fmt: skip
     folder = _readable_folder(cfg.weights_path, f"{key}.weights_path", "point it at a HaMeR checkout")
     _readable_file(folder / HAMER_CHECKPOINT, f"{key}.weights_path", "run HaMeR's fetch_demo_data.sh in the checkout")
     if not _has_module("hamer"):
-        raise MissingResourceError(f"stage {stage}: {key}.weights_path needs the `hamer` package: install HaMeR from "
+        raise MissingResourceError(f"{key}.weights_path needs the `hamer` package: install HaMeR from "
                                    f"its checkout (pip install -e {folder}), or run it as a service and set "
                                    f"{key}.service_url")  # fmt: skip
 
 
-def _check_video(stage: str, config: VideoConfig, environ: Mapping[str, str]) -> None:
+def _check_video(config: VideoConfig, environ: Mapping[str, str]) -> None:
     if config.backend != "kling":
         return
     _check_url(config.kling.api_base, "video.kling.api_base")
     missing = [k for k in KLING_KEYS if not environ.get(k)]
     if missing:
-        raise MissingResourceError(f"stage {stage}: video.backend=kling needs a Kling AI API key: set "
+        raise MissingResourceError(f"video.backend=kling needs a Kling AI API key: set "
                                    f"{' and '.join(missing)} (from the Kling AI developer console), or use "
                                    "video.backend=synthetic offline")  # fmt: skip
 
@@ -341,9 +351,12 @@ def check_backend(stage: str, config: Any, environ: Mapping[str, str] = os.envir
     * parse ``hamer`` / ``foundationpose``: a service URL that is http(s) with a host, or (HaMeR
       only) a readable checkout holding its checkpoint and the ``hamer`` package installed.
     * video ``kling``: ``video.kling.api_base`` an http(s) URL, KLING_ACCESS_KEY and KLING_SECRET_KEY set.
+    * any other config naming a ``weights_path``: that file or folder exists and is readable.
+
+    The messages name the config key, not the stage: the caller says which stage failed.
 
     Args:
-        stage: the stage's name (named in the error).
+        stage: the stage's name (the config section of a config of no known type, e.g. ``piom``).
         config: the stage's config record; configs without such a backend pass.
         environ: the environment the API keys are read from.
 
@@ -352,14 +365,16 @@ def check_backend(stage: str, config: Any, environ: Mapping[str, str] = os.envir
         ConfigError: a value is malformed (the message names the key).
     """
     if isinstance(config, DepthConfig):
-        _check_depth(stage, config)
+        _check_depth(config)
     elif isinstance(config, ParseConfig):
         if config.hand.backend == "hamer":
-            _check_adapter(stage, "hamer", config.hand.hamer, "parse.hand.hamer")
+            _check_adapter("hamer", config.hand.hamer, "parse.hand.hamer")
         if config.object.backend == "foundationpose":
-            _check_adapter(stage, "foundationpose", config.object.foundationpose, "parse.object.foundationpose")
+            _check_adapter("foundationpose", config.object.foundationpose, "parse.object.foundationpose")
     elif isinstance(config, VideoConfig):
-        _check_video(stage, config, environ)
+        _check_video(config, environ)
+    elif getattr(config, "weights_path", None):  # another stage config that reads weights
+        _check_weights_path(config.weights_path, f"{stage}.weights_path")
 
 
 __all__ = ["backend_identity", "check_backend", "default_memo_dir", "file_sha256", "weights_identity"]

@@ -304,6 +304,10 @@ def test_any_other_config_that_names_weights_carries_their_identity(tmp_path, me
     assert backend_identity("piom", TrainedModelConfig(), memo) == {"backend": "trained"}
     with pytest.raises(MissingResourceError, match=r"piom\.weights_path='/nowhere'"):
         backend_identity("piom", TrainedModelConfig(weights_path="/nowhere"), memo)
+    check_backend("piom", TrainedModelConfig(weights_path=str(w)))
+    check_backend("piom", TrainedModelConfig())
+    with pytest.raises(MissingResourceError, match=r"piom\.weights_path='/nowhere' does not exist"):
+        check_backend("piom", TrainedModelConfig(weights_path="/nowhere"))
 
 
 # -- up-front checks -----------------------------------------------------------------------------
@@ -315,7 +319,7 @@ def test_the_offline_defaults_need_nothing():
 
 def test_check_depth_network(model_dir, tmp_path):
     check_backend("depth", DepthConfig(backend="network", weights_path=str(model_dir)), environ={})
-    with pytest.raises(MissingResourceError, match=r"stage depth: depth\.backend=network needs depth\.weights_path"):
+    with pytest.raises(MissingResourceError, match=r"^depth\.backend=network needs depth\.weights_path"):
         check_backend("depth", DepthConfig(backend="network"))
     with pytest.raises(MissingResourceError, match=r"depth\.weights_path='/nowhere' does not exist"):
         check_backend("depth", DepthConfig(backend="network", weights_path="/nowhere"))
@@ -355,7 +359,9 @@ def test_check_parse_service_urls_must_be_http_with_a_host(url):
 def test_check_parse_services_and_weights(model_dir, monkeypatch):
     check_backend("parse", _hamer(service_url="http://localhost:8000"))
     check_backend("parse", _foundationpose(service_url="https://gpu-box.lan:8443/fp/"))
-    with pytest.raises(MissingResourceError, match=r"stage parse: .*parse\.hand\.hamer\.service_url .*weights_path"):
+    with pytest.raises(
+        MissingResourceError, match=r"^parse backend hamer needs parse\.hand\.hamer\.service_url .*weights_path"
+    ):
         check_backend("parse", _hamer())
     with pytest.raises(MissingResourceError, match=r"parse\.object\.foundationpose\.service_url .*neither is set"):
         check_backend("parse", _foundationpose())
