@@ -20,6 +20,37 @@ KNOWN_VERSIONS: dict[str, tuple[int, ...]] = {
     "EvalReport": (1,),
 }
 
+#: artifact type → the payload file its record is stored in (``store.read(ref, SceneRecord)``)
+PAYLOAD_FILES: dict[str, str] = {
+    "CollisionAsset": "collision.mcap",
+    "Scene": "scene.mcap",
+    "Video": "video.mcap",
+    "GroundTruth": "ground_truth.mcap",
+    "DepthVideo": "depth.mcap",
+    "HandTrajectory": "hand_trajectory.mcap",
+    "ObjectTrajectory": "object_trajectory.mcap",
+    "InteractionTrajectory": "interaction.mcap",
+    "RobotTrajectory": "robot_trajectory.mcap",
+    "EvalReport": "rollouts.mcap",
+    "Policy": "policy.zip",
+}
+
+
+def record_type(record_cls: type) -> str:
+    """The artifact type a record class holds: its name without ``Record`` (``SceneRecord`` → ``Scene``)."""
+    name = record_cls.__name__
+    artifact_type = name[: -len("Record")] if name.endswith("Record") else name
+    check_type(artifact_type)
+    return artifact_type
+
+
+def payload_file(artifact_type: str) -> str:
+    """The payload file name of ``artifact_type``'s record."""
+    check_type(artifact_type)
+    if artifact_type not in PAYLOAD_FILES:
+        raise UnknownArtifactTypeError(f"artifact type {artifact_type!r} has no single record file")
+    return PAYLOAD_FILES[artifact_type]
+
 
 def current_version(artifact_type: str) -> int:
     """The schema version written for ``artifact_type``."""

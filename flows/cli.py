@@ -1,6 +1,7 @@
 """The ``gen2real`` command.
 
     gen2real run OBJECT [--instruction TEXT] [--profile P] [--seed N] [--set k=v ...] [--json]
+    gen2real stages [--profile P] [--json]
     gen2real inspect ID [--json]
     gen2real ls [--type T] [--json]
     gen2real objects
@@ -36,6 +37,9 @@ def _prepare_env(quiet: bool = False) -> None:
     os.environ.setdefault("PREFECT_HOME", str(home.prefect))
     os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
     os.environ.setdefault("PREFECT_UI_ENABLED", "false")
+    # the embedded server starts in a subprocess; on a loaded 2-core machine it can take longer
+    # than Prefect's default 20 s
+    os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
     if quiet:
         os.environ.setdefault("PREFECT_LOGGING_LEVEL", "WARNING")
         os.environ.setdefault("PREFECT_LOGGING_TO_API_WHEN_MISSING_FLOW", "ignore")
@@ -65,73 +69,159 @@ def run(
     set_: Annotated[list[str] | None, typer.Option("--set", help="config override key.sub=value")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print only one JSON object")] = False,
     until: Annotated[str | None, typer.Option(help="stop after this stage, e.g. perception_quality")] = None,
+    verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Prefect's log and tracebacks shown")] = False,
 ) -> None:
-    """Run the per-object flow; print each stage's state, artifact and seconds."""
-    from gen2real.config import load_config
-    from gen2real.demo.language import StrategyBook
+    """Run the per-object flow; print each stage's state, artifact and seconds.
+
+    Everything knowable up front is checked before the first stage (and before Prefect starts);
+    the full log, tracebacks included, goes to a file under GEN2REAL_HOME/logs.
+    """
     from gen2real.errors import Gen2RealError
-    from gen2real.objects import ObjectCatalog
 
     overrides = list(set_ or [])
-    try:  # fail fast, before Prefect's server starts
-        load_config(profile, overrides)
-        info = ObjectCatalog().get(object_id)
-        StrategyBook().choose(object_id, instruction, info.name)
-    except Gen2RealError as exc:
-        _fail(str(exc))
     _prepare_env(quiet=as_json)
-    from flows.per_object import STAGES, StageFailedError, object_flow
+    log_path = _log_to_file(verbose)
+    from flows.validate import validate_run
 
-    if until is not None and until not in STAGES:
-        _fail(f"--until {until!r} is not a stage; stages: {', '.join(STAGES)}")
+    try:
+        plan = validate_run(object_id, instruction, profile, seed, overrides, until)
+    except Gen2RealError as exc:
+        _print_check_failure(exc, profile, overrides, until, as_json)
+        raise typer.Exit(2) from None
+    from flows.per_object import StageFailedError, object_flow
 
-    state = object_flow(
-        object_id=object_id,
-        instruction=instruction,
-        profile=profile,
-        seed=seed,
-        overrides=overrides,
-        until=until,
-        return_state=True,
-    )
+    try:
+        state = object_flow(object_id=object_id, instruction=instruction, profile=profile, seed=seed,
+                            overrides=overrides, until=until, return_state=True)  # fmt: skip
+    except Exception as exc:  # Prefect itself failed (its server did not start, ...): one line, the rest logged
+        import logging
+
+        logging.getLogger("gen2real").exception("the flow could not run")
+        _fail(f"the flow could not run: {type(exc).__name__}: {exc} (full log: {log_path})", 1)
     result = state.result(raise_on_failure=False)
     if isinstance(result, StageFailedError):
         summary, code = result.summary, 1
     elif isinstance(result, BaseException):
-        _fail(f"flow failed: {type(result).__name__}: {result}", 1)
+        _fail(f"flow failed: {type(result).__name__}: {result} (full log: {log_path})", 1)
     else:
         summary, code = result, 0
     if as_json:
-        keys = ("flow_run_id", "object", "demo_source", "stages", "seconds")
+        keys = ("flow_run_id", "object", "instruction", "strategy", "demo_source", "stages", "seconds")
         doc = {k: summary.get(k) for k in keys}
-        doc["stages"] = [{k: r.get(k) for k in ("name", "state", "artifact_id", "seconds")} for r in summary["stages"]]
+        doc["stages"] = [{k: r.get(k) for k in ("name", "state", "artifact_id", "seconds", "error")}
+                         for r in summary["stages"]]  # fmt: skip
+        doc["log"] = str(log_path)
         sys.stdout.write(json.dumps(doc) + "\n")
     else:
-        _print_summary(summary)
+        _print_summary(summary, plan, log_path)
     raise typer.Exit(code)
 
 
-def _print_summary(summary: dict[str, Any]) -> None:
-    table = Table(title=f"{summary['object']} · profile {summary['profile']} · seed {summary['seed']}")
+def _log_to_file(verbose: bool):
+    """Send the run's whole log (Prefect's included, tracebacks too) to a new file under
+    ``GEN2REAL_HOME/logs``; the terminal keeps it only with ``--verbose``. Returns the path."""
+    import logging
+    from datetime import datetime
+
+    from gen2real.home import Home
+
+    folder = Home.from_env().root / "logs"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"run-{datetime.now().strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.log"
+    import prefect  # noqa: F401  (configures its logging first, so that ours is not overwritten)
+
+    handler = logging.FileHandler(path)
+    handler.setFormatter(logging.Formatter("%(asctime)s | %(levelname)-7s | %(name)s - %(message)s"))
+    root = logging.getLogger()
+    if not verbose:
+        for h in list(root.handlers):
+            root.removeHandler(h)
+    root.addHandler(handler)
+    for name in ("prefect", "prefect.flow_runs", "prefect.task_runs", "gen2real"):
+        logging.getLogger(name).setLevel(logging.INFO)
+    return path
+
+
+def _stage_table(title: str, rows: list[dict[str, Any]]) -> Table:
+    table = Table(title=title)
     for col in ("stage", "state", "artifact id", "seconds"):
         table.add_column(col, justify="right" if col == "seconds" else "left")
-    colours = {"Completed": "green", "Cached": "cyan", "Failed": "red"}
-    for r in summary["stages"]:
-        c = colours.get(r["state"], "white")
-        table.add_row(
-            r["name"],
-            f"[{c}]{r['state']}[/]",
-            (r["artifact_id"] or "-")[:16],
-            f"{r['seconds']:.2f}",
-        )
-    out.print(table)
+    colours = {"Completed": "green", "Cached": "cyan", "Failed": "red", "Interrupted": "yellow"}
+    for r in rows:
+        c = colours.get(r["state"], "bright_black")
+        seconds = f"{r['seconds']:.2f}" if r.get("seconds") is not None else "-"
+        table.add_row(r["name"], f"[{c}]{r['state']}[/]", (r.get("artifact_id") or "-")[:16], seconds)
+    return table
+
+
+def _print_check_failure(exc: Exception, profile: str, overrides: list[str], until: str | None, as_json: bool) -> None:
+    """A run that fails its up-front check: the stages it would have run, then one line."""
+    from flows.stages import STAGES, planned
+
+    stage = getattr(exc, "stage", None)
+    try:
+        from gen2real.config import load_config
+
+        names = [s.name for s in planned(load_config(profile, overrides), STAGES, until)]
+    except Exception:  # the config itself is what failed: no plan to show
+        names = []
+    rows = [{"name": n, "state": "check failed" if n == stage else "not run"} for n in names]
+    if as_json:
+        sys.stdout.write(json.dumps({"error": str(exc), "stage": stage, "stages": rows}) + "\n")
+        return
+    if rows:
+        out.print(_stage_table("nothing ran: the run failed its check before the first stage", rows))
+    err.print(f"[bold red]error:[/] {exc}", highlight=False)
+
+
+def _print_summary(summary: dict[str, Any], plan, log_path) -> None:
+    ran = {r["name"] for r in summary["stages"]}
+    rows = [*summary["stages"], *({"name": s.name, "state": "not run"} for s in plan.stages if s.name not in ran)]
+    out.print(_stage_table(f"{summary['object']} · profile {summary['profile']} · seed {summary['seed']}", rows))
+    s = summary.get("strategy") or {}
+    out.print(
+        f"flow run {summary['flow_run_id']} · {summary['seconds']:.2f} s · demo_source {summary['demo_source']} · "
+        f"strategy {s.get('name')} ({s.get('grasp_type')}, part {s.get('part')}) · store {summary['store']}",
+        highlight=False,
+    )
     for r in summary["stages"]:
         if r.get("error"):
-            err.print(f"[red]{r['name']}[/]: {r['error']}", highlight=False)
-    out.print(
-        f"flow run {summary['flow_run_id']} · {summary['seconds']:.2f} s · "
-        f"demo_source {summary['demo_source']} · store {summary['store']}"
-    )
+            err.print(f"[bold red]error:[/] stage {r['name']} failed: {r['error']}", highlight=False)
+            err.print(f"full log, with the traceback: {log_path} (or run again with --verbose)", highlight=False)
+
+
+@app.command()
+def stages(
+    profile: Annotated[str | None, typer.Option(help="mark the stages this profile's config runs")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="config override key.sub=value")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="one JSON array")] = False,
+) -> None:
+    """The per-object flow's stage graph: each stage's task, what it reads and writes, its config
+    section and when it runs."""
+    _prepare_env(quiet=True)
+    from flows.stages import STAGES, describe, planned
+
+    rows = describe(STAGES)
+    runs = None
+    if profile is not None or set_:
+        from gen2real.config import load_config
+
+        runs = {s.name for s in planned(load_config(profile or "default", list(set_ or [])), STAGES)}
+        for r in rows:
+            r["runs"] = r["stage"] in runs
+    if as_json:
+        sys.stdout.write(json.dumps(rows) + "\n")
+        return
+    table = Table(title=f"{len(rows)} stages of the per-object flow (flows/stages.py)")
+    for col in ("#", "stage", "reads", "writes", "config", "runs when", *(["runs"] if runs is not None else [])):
+        table.add_column(col, overflow="fold")
+    for i, r in enumerate(rows):
+        reads = ", ".join(f"{k} ← {v}" for k, v in r["reads"].items()) or "-"
+        writes = ", ".join(f"{k}: {v}" for k, v in r["writes"].items())
+        config = ", ".join([r["config"] or "-", *r["also reads config"].values()])
+        extra = (["yes" if r["runs"] else "no"] if runs is not None else [])
+        table.add_row(str(i), r["stage"], reads, writes, config, r["runs when"], *extra)
+    out.print(table)
 
 
 @app.command()
@@ -278,7 +368,7 @@ def bench(
     """Print benchmark figures: cached vs no-op flow, MCAP, demonstrator and depth, perception,
     retargeting vs dex-retargeting, the grasping environment and PPO."""
     _prepare_env(quiet=True)
-    from flows.bench import run_benchmarks
+    from benchmarks.run import run_benchmarks
 
     try:
         run_benchmarks(profile=profile, object_id=object_id, repeats=repeats, console=out, only=tuple(only or ()))

@@ -33,3 +33,15 @@ class IntegrityError(StoreError):
 
 class MissingResourceError(Gen2RealError, FileNotFoundError):
     """A backend needs weights, a key, a licensed file or hardware that is absent (says how to supply it)."""
+
+
+class RunCheckError(Gen2RealError):
+    """A run cannot start: a check before its first stage failed (names the stage and the fix).
+
+    Attributes:
+        stage: the stage whose needs are not met, or None for the run as a whole.
+    """
+
+    def __init__(self, message: str, stage: str | None = None):
+        super().__init__(message)
+        self.stage = stage

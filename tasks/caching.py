@@ -1,33 +1,39 @@
 """Content-keyed caching for stage tasks (DESIGN.md, "Artifacts, store and caching").
 
-A stage run's key is the SHA-256 of (stage name, stage version, canonical stage config,
-backend identity, parent artifact ids, seed, and the task's other plain inputs such as the
-object id). The cached result is only the artifact reference. On a hit the policy checks the
-artifact is still in the store and hashes to its id; if not, it drops the stale cache record
-so the stage runs again (the artifact store itself is never touched by this).
+A stage run's key is the SHA-256 of (stage name, stage version, the digest of the source of the
+project modules the stage runs, canonical stage config, backend identity, parent artifact ids,
+seed, and the task's other plain inputs such as the object id). The cached result is only the
+artifact reference. On a hit the policy checks the artifact is still in the store and hashes to
+its id; if not, it drops the stale cache record so the stage runs again (the artifact store
+itself is never touched by this).
+
+Early cut-off: the key is not part of an artifact's payload, so a stage recomputed under a new
+key (its code changed) that makes the same content stores the same id, and the stages after it
+keep their keys and stay cached.
 """
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import json
-import os
-import socket
-import time
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 from prefect.cache_policies import CachePolicy
 from prefect.context import TaskRunContext
-from prefect.locking.filesystem import FileSystemLockManager
 from prefect.logging import get_logger
 from pydantic import BaseModel
 
 from artifacts_schema import ArtifactRef
+from tasks.identity import backend_identity
 
 #: task inputs that say where things live, never what they are
 LOCATION_INPUTS = frozenset({"runtime"})
+#: the top-level packages whose source enters a stage's code digest
+PROJECT_PACKAGES = ("gen2real", "tasks", "artifacts_schema")
 
 logger = get_logger("gen2real.cache")
 
@@ -42,21 +48,90 @@ def _canonical(value: Any) -> Any:
     return value
 
 
-def backend_identity(config: Any) -> str:
-    """``backend`` of a stage config plus the hash of any weights file it names."""
-    backend = getattr(config, "backend", None) or getattr(config, "method", None) or "default"
-    weights = getattr(config, "weights_path", None)
-    if weights:
-        h = hashlib.sha256()
-        with open(weights, "rb") as f:
-            while chunk := f.read(1 << 20):
-                h.update(chunk)
-        return f"{backend}@sha256:{h.hexdigest()}"
-    return str(backend)
+# -- the stage's code ----------------------------------------------------------------------------
+def read_source(path: Path) -> bytes:
+    """A module's source bytes (the one place the digest reads files; tests patch it)."""
+    return path.read_bytes()
 
 
-def stage_cache_key(stage: str, version: str, inputs: dict[str, Any]) -> str:
-    """The cache key of one stage run from its task inputs (see module docstring)."""
+#: the folder holding the project's packages
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+
+
+def _module_file(name: str) -> Path | None:
+    """The source file of project module ``name`` (a package's ``__init__.py``), or None when
+    ``name`` is no module (``from pkg import Class`` names a class). Found without importing."""
+    base = PROJECT_ROOT.joinpath(*name.split("."))
+    for path in (base.with_suffix(".py"), base / "__init__.py"):
+        if path.is_file():
+            return path
+    return None
+
+
+def _imports(name: str, path: Path, source: bytes) -> set[str]:
+    """Project modules ``name`` imports anywhere in its source (function bodies included), with
+    the packages above each (importing ``a.b.c`` runs ``a/__init__`` and ``a/b/__init__``)."""
+    tree = ast.parse(source, filename=str(path))
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")
+                parts = parts[: len(parts) - node.level + 1]
+                base = ".".join([*parts, base] if base else parts)
+            found.add(base)
+            found.update(f"{base}.{a.name}" for a in node.names)  # `from pkg import module`
+    out = set()
+    for mod in found:
+        if mod.split(".")[0] not in PROJECT_PACKAGES:
+            continue
+        parts = mod.split(".")
+        out.update(".".join(parts[: i + 1]) for i in range(len(parts)))
+    return out
+
+
+@cache
+def code_closure(module: str) -> tuple[tuple[str, str], ...]:
+    """``(module, sha256 of its source)`` for ``module`` and every project module it imports,
+    transitively, sorted by name. Names that are not modules (``from pkg import Class``) drop out."""
+    seen: dict[str, str] = {}
+    todo = [module]
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        path = _module_file(name)
+        if path is None:
+            seen[name] = ""
+            continue
+        source = read_source(path)
+        seen[name] = hashlib.sha256(source).hexdigest()
+        todo.extend(_imports(name, path, source) - seen.keys())
+    return tuple(sorted((k, v) for k, v in seen.items() if v))
+
+
+def code_digest(module: str) -> str:
+    """One digest of :func:`code_closure` (what a stage's key depends on)."""
+    h = hashlib.sha256()
+    for name, digest in code_closure(module):
+        h.update(f"{name} {digest}\n".encode())
+    return h.hexdigest()
+
+
+# -- the key ---------------------------------------------------------------------------------------
+def stage_cache_key(stage: str, version: str, inputs: dict[str, Any], code: str | None = None) -> str:
+    """The cache key of one stage run from its task inputs (see module docstring).
+
+    Args:
+        stage: the stage name (selects how its ``config`` input's backend is identified).
+        version: the stage's hand-kept version string.
+        inputs: the task's bound arguments by name.
+        code: the digest of the stage's code (:func:`code_digest` of its task module).
+    """
     config = inputs.get("config")
     parents = {k: v.id for k, v in sorted(inputs.items()) if isinstance(v, ArtifactRef)}
     plain = {
@@ -67,8 +142,9 @@ def stage_cache_key(stage: str, version: str, inputs: dict[str, Any]) -> str:
     material = {
         "stage": stage,
         "stage_version": version,
+        "code": code,
         "config": _canonical(config),
-        "backend": backend_identity(config) if config is not None else "default",
+        "backend": backend_identity(stage, config) if config is not None else None,
         "parents": parents,
         "seed": inputs.get("seed"),
         "inputs": plain,
@@ -79,10 +155,21 @@ def stage_cache_key(stage: str, version: str, inputs: dict[str, Any]) -> str:
 
 @dataclass
 class StageCachePolicy(CachePolicy):
-    """Cache key from content; a hit is honoured only if its artifact is intact."""
+    """Cache key from content and code; a hit is honoured only if its artifact is intact.
+
+    Attributes:
+        stage: the stage name.
+        version: the stage's hand-kept version.
+        module: the task's module, whose import closure inside the project is the stage's code.
+    """
 
     stage: str = ""
     version: str = ""
+    module: str = ""
+
+    def key(self, inputs: dict[str, Any]) -> str:
+        """The key of a run with these bound task inputs."""
+        return stage_cache_key(self.stage, self.version, inputs, code_digest(self.module) if self.module else None)
 
     def compute_key(
         self,
@@ -91,7 +178,7 @@ class StageCachePolicy(CachePolicy):
         flow_parameters: dict[str, Any],
         **kwargs: Any,
     ) -> str | None:
-        key = stage_cache_key(self.stage, self.version, inputs)
+        key = self.key(inputs)
         runtime = inputs.get("runtime")
         if runtime is not None:
             self._drop_broken_record(key, runtime, task_ctx)
@@ -139,71 +226,3 @@ def artifact_refs(result: Any) -> list[ArtifactRef]:
     if isinstance(result, dict):
         return [r for v in result.values() for r in artifact_refs(v)]
     raise TypeError(f"a stage result must be artifact references, not {type(result).__name__}")
-
-
-class StaleAwareLockManager(FileSystemLockManager):
-    """Prefect's file lock manager, plus: a lock whose holding process on this host is dead
-    (a run killed with ``kill -9``) is stale and is removed instead of waited on forever.
-
-    Prefect names a lock's holder by task-run id, so the lock file also records the
-    holder's host and pid (written atomically next to Prefect's fields).
-    """
-
-    def __init__(self, lock_files_directory: Path) -> None:
-        super().__init__(Path(lock_files_directory))
-
-    def acquire_lock(
-        self,
-        key: str,
-        holder: str,
-        acquire_timeout: float | None = None,
-        hold_timeout: float | None = None,
-    ) -> bool:
-        acquired = super().acquire_lock(key, holder, acquire_timeout, hold_timeout)
-        if acquired:
-            path = self._lock_path_for_key(key)
-            info = json.loads(path.read_bytes())
-            info.update(host=socket.gethostname(), pid=os.getpid())
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text(json.dumps(info))
-            os.replace(tmp, path)
-            self._locks.pop(key, None)
-        return acquired
-
-    def is_locked(self, key: str, use_cache: bool = False) -> bool:
-        path = self._lock_path_for_key(key)
-        try:
-            locked = super().is_locked(key, use_cache=use_cache)
-        except ValueError:  # a lock file cut off between create and write (killed holder)
-            try:
-                age = time.time() - path.stat().st_mtime
-            except FileNotFoundError:
-                return False
-            if age > 5.0:
-                path.unlink(missing_ok=True)
-                self._locks.pop(key, None)
-                return False
-            return True
-        if not locked:
-            return False
-        try:
-            info = json.loads(path.read_bytes())
-        except (OSError, ValueError):
-            return True
-        pid, host = info.get("pid"), info.get("host")
-        if isinstance(pid, int) and host == socket.gethostname() and not _alive(pid):
-            logger.warning("removing stale cache lock %s of dead process %d", key[:12], pid)
-            path.unlink(missing_ok=True)
-            self._locks.pop(key, None)
-            return False
-        return True
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True

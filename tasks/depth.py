@@ -1,31 +1,22 @@
-"""Stage 2 task: metric depth for the video."""
+"""Stage 2: metric depth for the video (DepthVideo)."""
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
-from prefect import task
 
-from artifacts_schema import ArtifactRef, GroundTruthRecord, SceneRecord, VideoRecord, current_version
+from artifacts_schema import ArtifactRef, GroundTruthRecord, SceneRecord, VideoRecord
 from artifacts_schema.depth import DepthVideoRecord
-from gen2real import __version__
 from gen2real.config.schema import DepthConfig
+from gen2real.demo.contact_sheet import save_contact_sheet
 from gen2real.depth import DEPTH_STAGE_VERSION
 from gen2real.depth.align import align_depth, depth_metrics
 from gen2real.errors import MissingResourceError
 from gen2real.scene.preview import depth_colormap
-from gen2real.store import ArtifactDraft
-from tasks.caching import StageCachePolicy
 from tasks.runtime import Runtime
-from tasks.ui import publish
+from tasks.stage import current_run, stage_task
 
 
-@task(
-    name="depth",
-    cache_policy=StageCachePolicy(stage="depth", version=DEPTH_STAGE_VERSION),
-    persist_result=True,
-)
+@stage_task("depth", DEPTH_STAGE_VERSION)
 def depth_task(
     video: ArtifactRef,
     scene: ArtifactRef,
@@ -39,13 +30,10 @@ def depth_task(
     ``ground_truth`` is read by ``mono-sim`` (it degrades the rendered depth, as DESIGN.md
     allows) and, when given, to record AbsRel and δ<1.25 in the manifest.
     """
-    t0 = time.perf_counter()
-    store = runtime.store()
-    vid = VideoRecord.read_mcap(store.get(video.id).path("video.mcap"))
-    sc = SceneRecord.read_mcap(store.get(scene.id).path("scene.mcap"))
-    gt = None
-    if ground_truth is not None:
-        gt = GroundTruthRecord.read_mcap(store.get(ground_truth.id).path("ground_truth.mcap"))
+    run = current_run()
+    vid = run.read(video, VideoRecord)
+    sc = run.read(scene, SceneRecord)
+    gt = run.read(ground_truth, GroundTruthRecord) if ground_truth is not None else None
     if config.backend == "mono-sim":
         if gt is None:
             raise MissingResourceError(
@@ -71,44 +59,16 @@ def depth_task(
     if gt is not None:
         m = depth_metrics(depth, gt.depth)
         metrics.update(abs_rel=m["abs_rel"], delta_1_25=m["delta_1_25"])
-    record = DepthVideoRecord(
-        video_id=video.id,
+    simulated = config.backend == "mono-sim"
+    record = DepthVideoRecord(video_id=video.id, backend=config.backend, simulated=simulated, fps=vid.fps,
+                              depth=depth, camera=vid.camera, alignment=alignment)  # fmt: skip
+    with run.draft(
+        "DepthVideo",
         backend=config.backend,
-        simulated=config.backend == "mono-sim",
-        fps=vid.fps,
-        depth=depth,
-        camera=vid.camera,
-        alignment=alignment,
-    )
-    parents = {"video": video.id, "scene": scene.id}
-    if gt is not None:
-        parents["ground_truth"] = ground_truth.id
-    with ArtifactDraft(
-        type="DepthVideo",
-        schema_version=current_version("DepthVideo"),
-        stage="depth",
-        stage_version=DEPTH_STAGE_VERSION,
-        backend=config.backend,
-        config=config.model_dump(mode="json"),
-        parents=parents,
-        seed=seed,
         metrics=metrics,
-        provenance={
-            "gen2real": __version__,
-            "object_id": vid.object_id,
-            "simulated": config.backend == "mono-sim",
-        },
+        provenance={"simulated": simulated, "object_id": vid.object_id},
     ) as draft:
-        record.write_mcap(draft.path("depth.mcap"), draft.provenance_fields(), draft.config)
-        from gen2real.demo.contact_sheet import save_contact_sheet
-
+        run.write(draft, record)
         save_contact_sheet(np.stack([depth_colormap(d) for d in depth]), draft.path("depth_colormap.png"))
-        draft.timings["total"] = time.perf_counter() - t0
-        stored = store.put(draft)
-    publish(
-        "depth",
-        vid.object_id,
-        stored,
-        f"{config.backend} depth, AbsRel {metrics.get('abs_rel', float('nan')):.3f}",
-    )
+        stored = run.put(draft, f"{config.backend} depth, AbsRel {metrics.get('abs_rel', float('nan')):.3f}")
     return stored.ref

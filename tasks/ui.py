@@ -83,3 +83,11 @@ def publish(stage: str, subject: str, artifact: StoredArtifact, summary: str = "
         ),
         description=f"{stage} summary for {subject}",
     )
+
+
+def publish_table(key: str, rows: list[dict[str, Any]], description: str) -> None:
+    """A Prefect table artifact (silent outside a run)."""
+    if _in_run():
+        create_table_artifact(
+            key=key, table=[{k: _fmt(v) for k, v in r.items()} for r in rows], description=description
+        )

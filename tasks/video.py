@@ -1,46 +1,28 @@
-"""Stage 1 task: the hand-object video (and, from the synthetic backend, its GroundTruth)."""
+"""Stage 1: the hand-object video (Video) and, from the synthetic backend, its GroundTruth."""
 
 from __future__ import annotations
 
-import time
-
-from prefect import task
-
-from artifacts_schema import (
-    ArtifactRef,
-    CollisionAssetRecord,
-    GroundTruthRecord,
-    HandTrack,
-    SceneRecord,
-    VideoRecord,
-    current_version,
-)
-from gen2real import __version__
+from artifacts_schema import ArtifactRef, CollisionAssetRecord, SceneRecord, VideoRecord
 from gen2real.config.schema import SceneConfig, VideoConfig
 from gen2real.demo import VIDEO_STAGE_VERSION
 from gen2real.demo.contact_sheet import save_contact_sheet
+from gen2real.demo.ground_truth import ground_truth_record
 from gen2real.demo.language import GraspStrategy
 from gen2real.objects import ObjectCatalog
-from gen2real.store import ArtifactDraft
-from tasks.caching import StageCachePolicy
 from tasks.runtime import Runtime
-from tasks.ui import Progress, artifact_key, publish
+from tasks.stage import current_run, stage_task
 
 
-def _keypoints(model, motion):
-    import numpy as np
-    import torch
+def strategy_metrics(strategy: dict) -> dict[str, str]:
+    """The chosen strategy as the Video manifest's metrics (and the run summary) show it."""
+    return {
+        "strategy": strategy["name"],
+        "strategy_part": strategy["part"],
+        "strategy_grasp_type": strategy["grasp_type"],
+    }
 
-    with torch.no_grad():
-        to = lambda x: torch.as_tensor(np.asarray(x), dtype=torch.float64)  # noqa: E731
-        return model(to(motion.global_orient), to(motion.pose), to(motion.transl), with_points=False).keypoints.numpy()
 
-
-@task(
-    name="video",
-    cache_policy=StageCachePolicy(stage="video", version=VIDEO_STAGE_VERSION),
-    persist_result=True,
-)
+@stage_task("video", VIDEO_STAGE_VERSION)
 def video_task(
     object_id: str,
     instruction: str | None,
@@ -58,99 +40,41 @@ def video_task(
 
     Returns ``{"video": ref}``, plus ``"ground_truth"`` from the synthetic backend.
     """
-    import torch
-
-    from gen2real.hand import HandModel
-
-    t0 = time.perf_counter()
-    store = runtime.store()
-    sc = store.get(scene.id)
-    rec = SceneRecord.read_mcap(sc.path("scene.mcap"))
+    run = current_run()
+    rec = run.read(scene, SceneRecord)
     info = ObjectCatalog().get(object_id)
-    progress = Progress(artifact_key("video", object_id, "progress"), f"video of {object_id}")
+    progress = run.progress(description=f"video of {object_id}")
+    demo = None
     if config.backend == "kling":
         from gen2real.demo.kling import KlingClient
 
         prompt = instruction or f"a human hand picks up the {info.name}"
         frames, fps = KlingClient.from_env(config.kling).generate(rec.rgb, prompt)
-        demo = None
     else:
         from gen2real.demo.synthetic import make_demonstration
 
-        chosen = GraspStrategy.from_dict(strategy)
-        collision = store.get(rec.collision_asset_id)
-        parts = CollisionAssetRecord.read_mcap(collision.path("collision.mcap")).parts
+        parts = run.store.read(rec.collision_asset_id, CollisionAssetRecord).parts
         mesh = info.load_mesh()
-        demo = make_demonstration(
-            chosen,
-            (mesh.vertices, mesh.faces),
-            parts,
-            rec.T_world_object,
-            rec.T_world_camera,
-            scene_config,
-            config,
-            seed,
-        )
+        demo = make_demonstration(GraspStrategy.from_dict(strategy), (mesh.vertices, mesh.faces), parts,
+                                  rec.T_world_object, rec.T_world_camera, scene_config, config, seed)  # fmt: skip
         frames, fps = demo.rgb, config.fps
     progress.update(70.0)
-    t_compute = time.perf_counter() - t0
-    common = dict(
-        stage="video",
-        stage_version=VIDEO_STAGE_VERSION,
-        backend=config.backend,
-        config=config.model_dump(mode="json"),
-        seed=seed,
-        provenance={"gen2real": __version__, "object_id": object_id, "instruction": instruction},
-    )
-    video = VideoRecord(
-        object_id=object_id,
-        scene_id=scene.id,
-        backend=config.backend,
-        instruction=instruction,
-        fps=fps or config.fps,
-        rgb=frames,
-        camera=rec.camera,
-        T_world_camera=rec.T_world_camera,
-    )
-    metrics = {"frames": len(frames), "fps": video.fps, **(demo.metrics if demo else {})}
-    with ArtifactDraft(
-        type="Video",
-        schema_version=current_version("Video"),
-        parents={"scene": scene.id},
-        metrics=metrics,
-        **common,
-    ) as draft:
-        video.write_mcap(draft.path("video.mcap"), draft.provenance_fields(), draft.config)
+    video = VideoRecord(object_id=object_id, scene_id=scene.id, backend=config.backend, instruction=instruction,
+                        fps=fps or config.fps, rgb=frames, camera=rec.camera,
+                        T_world_camera=rec.T_world_camera)  # fmt: skip
+    metrics = {"frames": len(frames), "fps": video.fps, **strategy_metrics(strategy), **(demo.metrics if demo else {})}
+    provenance = {"instruction": instruction}
+    with run.draft("Video", backend=config.backend, metrics=metrics, provenance=provenance) as draft:
+        run.write(draft, video)
         save_contact_sheet(frames, draft.path("contact_sheet.png"))
-        draft.timings.update(compute=t_compute, total=time.perf_counter() - t0)
-        stored_video = store.put(draft)
+        stored_video = run.put(draft, f"{len(frames)} frames at {video.fps:g} fps (`contact_sheet.png`).")
     out = {"video": stored_video.ref}
     if demo is not None:
-        hand = HandModel(n_points=config.hand_points, dtype=torch.float64)
-        gt = GroundTruthRecord(
-            object_id=object_id, video_id=stored_video.id, fps=config.fps, times=demo.clean.times,
-            hand_clean=HandTrack(demo.clean.global_orient, demo.clean.transl, demo.clean.pose,
-                                 _keypoints(hand, demo.clean)),
-            hand_rendered=HandTrack(demo.rendered.global_orient, demo.rendered.transl, demo.rendered.pose,
-                                    _keypoints(hand, demo.rendered)),
-            T_world_object_clean=demo.clean.T_world_object, T_world_object_rendered=demo.rendered.T_world_object,
-            T_world_camera=demo.camera_poses, object_scale=demo.object_scale, grasped=demo.clean.grasped,
-            phase=demo.clean.phase, depth=demo.depth, strategy=demo.grasp.strategy.as_dict(),
-            grasp={"metrics": demo.grasp.metrics, "global_orient": demo.grasp.global_orient,
-                   "transl": demo.grasp.transl, "pose": demo.grasp.pose},
-            shape={"scale": 1.0, "finger_scale": [1.0] * 5}, defects=config.defects.model_dump(mode="json"),
-        )  # fmt: skip
-        with ArtifactDraft(
-            type="GroundTruth",
-            schema_version=current_version("GroundTruth"),
-            parents={"scene": scene.id, "video": stored_video.id},
-            metrics=demo.metrics,
-            **common,
-        ) as draft:
-            gt.write_mcap(draft.path("ground_truth.mcap"), draft.provenance_fields(), draft.config)
-            draft.timings.update(total=time.perf_counter() - t0)
-            stored_gt = store.put(draft)
-        out["ground_truth"] = stored_gt.ref
+        gt = ground_truth_record(demo, object_id, stored_video.id, config)
+        with run.draft("GroundTruth", backend=config.backend, metrics=demo.metrics,
+                       parents={"video": stored_video.id}, provenance=provenance) as draft:  # fmt: skip
+            run.write(draft, gt)
+            out["ground_truth"] = run.put(draft, "the demonstrator's clean and rendered trajectories",
+                                          name="ground-truth").ref  # fmt: skip
     progress.update(100.0)
-    publish("video", object_id, stored_video, f"{len(frames)} frames at {config.fps:g} fps (`contact_sheet.png`).")
     return out

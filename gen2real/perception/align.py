@@ -140,3 +140,23 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand, obj, mesh, cfg: AlignCo
     icp = {"frames_corrected": applied, "mean_gain_mm": float(np.mean(gain) * 1000) if gain else 0.0}
     return Aligned(T_wc, w_orient, w_transl, w_kp, T_wo, world(hand_clouds), world(obj_clouds), icp, cam,
                    {"hand_icp": t_hand, "camera_motion": cam.seconds, "total": time.perf_counter() - t0})  # fmt: skip
+
+
+def align_metrics(al: Aligned, hand_valid: np.ndarray, object_valid: np.ndarray) -> dict:
+    """What the InteractionTrajectory's manifest reports of an alignment (mm, degrees)."""
+    from scipy.spatial.transform import Rotation
+
+    n = len(hand_valid)
+    cam_t = np.linalg.norm(al.camera.T_cam0_cam[:, :3, 3], axis=1)
+    cam_r = np.degrees(Rotation.from_matrix(al.camera.T_cam0_cam[:, :3, :3]).magnitude())
+    return {
+        "frames": n,
+        "hand_valid_fraction": float(np.mean(hand_valid)),
+        "object_valid_fraction": float(np.mean(object_valid)),
+        "hand_icp_frames": al.icp["frames_corrected"],
+        "hand_icp_mean_gain_mm": al.icp["mean_gain_mm"],
+        "camera_translation_mm_max": float(cam_t.max() * 1000),
+        "camera_translation_mm_final": float(cam_t[-1] * 1000),
+        "camera_rotation_deg_max": float(cam_r.max()),
+        "seconds_per_frame": al.seconds["total"] / n,
+    }

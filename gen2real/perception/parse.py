@@ -74,3 +74,25 @@ def parse_video(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, mesh: tuple[n
         hand = HandFitter(K, cfg.hand, seed).fit(depth, hand_masks, object_masks, progress=part(0.4, 1.0),
                                                  surfaces=surfaces)  # fmt: skip
     return ParseResult(obj, hand, hand_masks, object_masks)
+
+
+def parse_metrics(res: ParseResult, frames: int) -> tuple[dict, dict]:
+    """What the HandTrajectory's and the ObjectTrajectory's manifests report of a parse."""
+    hand, obj = res.hand, res.object
+    h, o = hand.trajectory, obj.trajectory
+    hand_metrics = {
+        "frames": frames,
+        "valid_fraction": float(h.valid.mean()),
+        "mean_confidence": float(h.confidence[h.valid].mean()) if h.valid.any() else 0.0,
+        "mean_residual_mm": float(np.mean(hand.residual[h.valid]) * 1000) if h.valid.any() else None,
+        "initialisations": hand.method.count("init"),
+        "seconds_per_frame": hand.seconds / frames,
+    }
+    obj_metrics = {
+        "frames": frames,
+        "valid_fraction": float(o.valid.mean()),
+        "mean_fitness": float(o.fitness[o.valid].mean()) if o.valid.any() else None,
+        "reregistrations": sum(m.startswith("reregistered") for m in obj.method),
+        "seconds_per_frame": obj.seconds / frames,
+    }
+    return hand_metrics, obj_metrics

@@ -134,3 +134,32 @@ def quality_figure(path, times, wrist, gt_wrist, obj_pos, gt_obj_pos, mpjpe_mm, 
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def report_against_ground_truth(it, gt, mesh, seed: int, figure=None) -> tuple[dict, dict]:
+    """The PerceptionReport of a parsed InteractionTrajectory record ``it`` against a GroundTruth
+    record ``gt`` (the hand and object as rendered): its metrics (NaN becomes None: a metric with
+    no frame to measure on) and its per-frame errors; ``figure``: where to save the plot.
+
+    Raises:
+        ValueError: the two have different frame counts.
+    """
+    import math
+
+    from gen2real.perception.object_track import sample_model
+
+    if len(gt.times) != len(it.times):
+        raise ValueError(f"GroundTruth has {len(gt.times)} frames, the parsed trajectory {len(it.times)}")
+    model_pts, _ = sample_model(*mesh, 2000, seed)
+    q = perception_quality(it.hand.keypoints, it.hand.valid, it.T_world_object, it.object.valid,
+                           gt.hand_rendered.keypoints, gt.T_world_object_rendered, model_pts, it.T_world_camera,
+                           gt.T_world_camera)  # fmt: skip
+    per_frame = q.pop("per_frame")
+    q["defects_on"] = any(float(v) > 0 for v in gt.defects.values())
+    metrics = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in q.items()}
+    if figure is not None:
+        quality_figure(figure, it.times, it.hand.transl, gt.hand_rendered.transl,
+                       np.asarray(per_frame["object_centroid"]), np.asarray(per_frame["gt_object_centroid"]),
+                       per_frame["mpjpe_mm"], per_frame["add_s_mm"], it.hand.valid, it.object.valid,
+                       f"{it.object_id}: parsed vs GroundTruth")  # fmt: skip
+    return metrics, per_frame

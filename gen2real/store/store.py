@@ -23,7 +23,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import fsspec
 from fsspec.implementations.local import LocalFileSystem
@@ -31,10 +31,11 @@ from pydantic import ValidationError
 
 from artifacts_schema import ArtifactRef, FileEntry, Manifest, payload_digest
 from artifacts_schema.errors import SchemaError
-from artifacts_schema.registry import check_version
+from artifacts_schema.registry import check_version, payload_file, record_type
 from gen2real.errors import ArtifactNotFoundError, IntegrityError, StoreError
 
 MANIFEST = "manifest.json"
+R = TypeVar("R")
 _CHUNK = 1 << 20
 
 
@@ -89,14 +90,18 @@ class ArtifactDraft:
         return self.folder / name
 
     def provenance_fields(self) -> dict[str, Any]:
-        """What goes into MCAP metadata: everything that determines the payload."""
+        """What goes into MCAP metadata: everything that determines the payload.
+
+        Not the cache key: it covers the code's digest, and a recomputation after a code change
+        that gives the same content must give the same payload, hence the same id (early
+        cut-off: the stages after it stay cached). The key is in the manifest.
+        """
         return {
             "stage": self.stage,
             "stage_version": self.stage_version,
             "backend": self.backend,
             "seed": self.seed,
             "parents": self.parents,
-            "cache_key": self.cache_key,
         }
 
     def discard(self) -> None:
@@ -329,6 +334,20 @@ class ArtifactStore:
         full = self.resolve(artifact_id)
         manifest = self.verify(full) if verify else self.manifest(full)
         return StoredArtifact(manifest=manifest, store=self)
+
+    def read(self, ref: ArtifactRef | str, record_cls: type[R]) -> R:
+        """The record of artifact ``ref`` (a ref or an id), read from its payload file.
+
+        Raises:
+            StoreError: the artifact holds another type than ``record_cls``.
+        """
+        artifact_type = record_type(record_cls)
+        art = self.get(ref.id if isinstance(ref, ArtifactRef) else ref)
+        if art.manifest.type != artifact_type:
+            raise StoreError(
+                f"artifact {art.id[:12]} is a {art.manifest.type}, not a {artifact_type} ({record_cls.__name__})"
+            )
+        return record_cls.read_mcap(art.path(payload_file(artifact_type)))
 
     def is_intact(self, artifact_id: str) -> bool:
         try:

@@ -1,0 +1,69 @@
+"""Stage 8: randomized trials of each trained variant under the paper's success criteria
+(EvalReport)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from artifacts_schema import ArtifactRef
+from artifacts_schema.evaluation import write_rollouts_mcap
+from gen2real.config.schema import ControlConfig, EvaluateConfig, RetargetConfig, SceneConfig
+from gen2real.control import CONTROL_STAGE_VERSION
+from gen2real.control.plots import success_figure, success_rows
+from tasks.common import load_grasp_task
+from tasks.runtime import Runtime
+from tasks.stage import current_run, stage_task
+from tasks.ui import artifact_key, publish_table
+
+#: the rule every trial is judged by, as the report states it
+RULE = ("all four at every control step, world frame; object vs the object reference, joints and fingertips vs "
+        "the anchor (after grasp closure, if on) posed kinematically")  # fmt: skip
+
+
+@stage_task("evaluate", CONTROL_STAGE_VERSION)
+def evaluate_task(
+    object_id: str,
+    demo_source: str,
+    robot_trajectory: ArtifactRef,
+    scene: ArtifactRef,
+    config: EvaluateConfig,
+    control: ControlConfig,
+    retarget: RetargetConfig,
+    scene_config: SceneConfig,
+    seed: int,
+    runtime: Runtime,
+    residual_policy: ArtifactRef | None = None,
+    absolute_policy: ArtifactRef | None = None,
+) -> ArtifactRef:
+    """N randomized trials of each variant in ``config.variants`` (the same trials for all)."""
+    from gen2real.control.evaluate import evaluate_variants, record_rollout
+
+    run = current_run()
+    gtask, _ = load_grasp_task(run.store, demo_source, robot_trajectory, scene, retarget.robot, control, scene_config)
+    refs = {"residual": residual_policy, "absolute": absolute_policy, "replay": None}
+    policies: dict[str, Path | None] = {}
+    for v in config.variants:
+        if v != "replay" and refs[v] is None:
+            raise ValueError(f"evaluate: variant {v} needs its trained policy")
+        policies[v] = None if v == "replay" else Path(run.store.get(refs[v].id).path("policy.zip")).parent
+    progress = run.progress(description=f"evaluation of {object_id}")
+    df, summary = evaluate_variants(gtask, control, config, policies, seed)
+    progress.update(80.0)
+    rollouts = [record_rollout(gtask, control, v, f, seed + config.seed_offset + 7919 * (i + 1))
+                for v, f in policies.items() for i in range(config.record_rollouts)]  # fmt: skip
+    metrics = {"demo_source": demo_source, "action_space": control.action_space, "trials": config.trials,
+               "anchor_closure": gtask.closure,
+               **{f"{v}.{k}": val for v, s in summary.items() for k, val in s.items()}}  # fmt: skip
+    info = {"object_id": object_id, "demo_source": demo_source, "robot": gtask.robot.name,
+            "action_space": control.action_space, "criteria": {**control.success.model_dump(), "rule": RULE},
+            "summary": summary, "anchor_closure": gtask.closure}  # fmt: skip
+    with run.draft("EvalReport", backend="mujoco", metrics=metrics, provenance={"demo_source": demo_source}) as draft:
+        df.to_parquet(draft.path("trials.parquet"), index=False)
+        write_rollouts_mcap(draft.path("rollouts.mcap"), info, rollouts, draft.provenance_fields(), draft.config)
+        success_figure(draft.path("success.png"), summary,
+                       f"{object_id}: {config.trials} trials per variant ({control.action_space})")  # fmt: skip
+        stored = run.put(draft, " · ".join(f"{v}: {s['success_rate']:.1%}" for v, s in summary.items()))
+    publish_table(artifact_key("evaluate", object_id, "success"), success_rows(summary),
+                  f"success per variant for {object_id}")  # fmt: skip
+    progress.update(100.0)
+    return stored.ref
