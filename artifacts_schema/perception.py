@@ -21,21 +21,21 @@ must mask with ``valid``. Non-finite values are refused: a NaN pose is an error,
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from artifacts_schema import foxglove as fx
 from artifacts_schema.errors import NonFiniteValueError, SchemaError
 from artifacts_schema.mcap_io import McapReader, McapWriter, decode_ndarray, encode_ndarray
 from artifacts_schema.scene import CAMERA, OBJECT, WORLD, _read_version, _write_provenance
-from artifacts_schema.video import HAND_EDGES
+from artifacts_schema.video import HAND_EDGES, hand_state
+from gen2real.trajectory import FRAMES, HandTrajectory, ObjectTrajectory, TrajectoryError
 
 PERCEPTION_SCHEMA_VERSION = 1
-FRAMES = ("camera", "world")
+__all__ = ["FRAMES", "HandTrajectoryRecord", "InteractionTrajectoryRecord", "ObjectTrajectoryRecord"]
 
 
 def _ns(i: int, fps: float) -> int:
@@ -65,51 +65,41 @@ def _read_arrays(r: McapReader, ns: str) -> dict[str, np.ndarray]:
     return {m.value["name"]: decode_ndarray(m.value) for m in r.messages([f"/{ns}/arrays"])}
 
 
-def _wrist(global_orient: np.ndarray, transl: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_rotvec(global_orient).as_matrix()
-    T[:3, 3] = transl
-    return T
+def _validated(kind: str, post_init, rec) -> None:
+    """Run the trajectory's own checks; a failure is this record's :class:`SchemaError`."""
+    try:
+        post_init(rec)
+    except TrajectoryError as exc:
+        raise SchemaError(f"{kind} record: {exc}") from None
 
 
-@dataclass(frozen=True)
-class HandTrajectoryRecord:
-    """A parsed human hand: per frame wrist axis-angle ``global_orient`` (T, 3) and position
-    ``transl`` (T, 3), MANO ``pose`` (T, 45), ``keypoints`` (T, 21, 3) MANO order, in ``frame``;
-    the hand ``scale`` held fixed over the sequence; ``valid`` and ``confidence`` (0..1)."""
+@dataclass(frozen=True, eq=False, kw_only=True)
+class HandTrajectoryRecord(HandTrajectory):
+    """A parsed human hand: a :class:`~gen2real.trajectory.HandTrajectory` (wrist, MANO pose,
+    keypoints, ``valid``, ``confidence``, the fixed ``scale``, in ``frame``) with its provenance:
+    the ``object_id`` and ``video_id`` it was parsed from, the parser ``backend`` and its
+    per-frame diagnostics in ``extra`` (JSON)."""
 
     object_id: str
     video_id: str
     backend: str
-    fps: float
-    frame: str
-    global_orient: np.ndarray
-    transl: np.ndarray
-    pose: np.ndarray
-    keypoints: np.ndarray
-    scale: float
-    valid: np.ndarray
-    confidence: np.ndarray
     extra: dict[str, Any] = field(default_factory=dict)
 
-    _ARRAYS = ("global_orient", "transl", "pose", "keypoints", "valid", "confidence")
+    _ARRAYS: ClassVar[tuple[str, ...]] = ("global_orient", "transl", "pose", "keypoints", "valid", "confidence")
 
     def __post_init__(self) -> None:
-        n = len(self.transl)
-        shapes = {"global_orient": (n, 3), "transl": (n, 3), "pose": (n, 45), "keypoints": (n, 21, 3),
-                  "valid": (n,), "confidence": (n,)}  # fmt: skip
-        for name, shape in shapes.items():
-            arr = np.asarray(getattr(self, name))
-            if arr.shape != shape:
-                raise SchemaError(f"HandTrajectory.{name} must have shape {shape}, got {arr.shape}")
-            if name != "valid":
-                _finite(f"HandTrajectory.{name}", arr)
-        if n == 0 or self.frame not in FRAMES:
-            raise SchemaError(f"HandTrajectory needs >= 1 frame and frame in {FRAMES} (got {n}, {self.frame!r})")
+        _validated("HandTrajectory", HandTrajectory.__post_init__, self)
 
-    @property
-    def frames(self) -> int:
-        return len(self.transl)
+    @classmethod
+    def from_trajectory(cls, hand: HandTrajectory, *, object_id: str, video_id: str, backend: str,
+                        extra: dict[str, Any] | None = None) -> HandTrajectoryRecord:  # fmt: skip
+        """The record of ``hand`` (the one conversion from the library's type)."""
+        parts = {f.name: getattr(hand, f.name) for f in fields(HandTrajectory)}
+        return cls(**parts, object_id=object_id, video_id=video_id, backend=backend, extra=dict(extra or {}))
+
+    def trajectory(self) -> HandTrajectory:
+        """The hand alone, without the provenance (the one conversion to the library's type)."""
+        return HandTrajectory(**{f.name: getattr(self, f.name) for f in fields(HandTrajectory)})
 
     def _arrays(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(getattr(self, k)) for k in self._ARRAYS}
@@ -117,10 +107,7 @@ class HandTrajectoryRecord:
     def write_channels(self, w: McapWriter, parent: str) -> None:
         for i in range(self.frames):
             t = _ns(i, self.fps)
-            w.add_json("/hand/state", "gen2real.HandState", {
-                "frame": i, "valid": bool(self.valid[i]), "global_orient": self.global_orient[i],
-                "transl": self.transl[i], "pose": self.pose[i], "keypoints": self.keypoints[i],
-                "keypoint_order": "mano", "confidence": float(self.confidence[i])}, t)  # fmt: skip
+            w.add_json("/hand/state", "gen2real.HandState", hand_state(self, i, confidence=True), t)
             if self.valid[i]:
                 w.add_protobuf(
                     "/hand/skeleton", fx.skeleton_update("hand", parent, t, self.keypoints[i], HAND_EDGES), t
@@ -134,11 +121,9 @@ class HandTrajectoryRecord:
             _arrays(w, "hand", self._arrays())
             parent = CAMERA if self.frame == "camera" else WORLD
             self.write_channels(w, parent)
-            for i in range(self.frames):
+            for i, wrist in enumerate(self.wrist_poses()):
                 t = _ns(i, self.fps)
-                w.add_protobuf(
-                    "/tf", fx.frame_transforms([(parent, "wrist", _wrist(self.global_orient[i], self.transl[i]))], t), t
-                )
+                w.add_protobuf("/tf", fx.frame_transforms([(parent, "wrist", wrist)], t), t)
 
     @classmethod
     def from_parts(cls, info: dict[str, Any], arrays: dict[str, np.ndarray]) -> HandTrajectoryRecord:
@@ -156,34 +141,30 @@ class HandTrajectoryRecord:
             return cls.from_parts(r.one("/hand/info").value, _read_arrays(r, "hand"))
 
 
-@dataclass(frozen=True)
-class ObjectTrajectoryRecord:
-    """A parsed object: ``T_object`` (T, 4, 4) the object's pose in ``frame`` per frame,
-    ``valid`` and the registration ``fitness`` (share of observed points the mesh explains)."""
+@dataclass(frozen=True, eq=False, kw_only=True)
+class ObjectTrajectoryRecord(ObjectTrajectory):
+    """A parsed object: an :class:`~gen2real.trajectory.ObjectTrajectory` (``T_object`` (T, 4, 4)
+    the object's pose in ``frame``, ``valid``, the registration ``fitness``) with its provenance:
+    ``object_id``, ``video_id``, the tracker ``backend`` and its diagnostics in ``extra`` (JSON)."""
 
     object_id: str
     video_id: str
     backend: str
-    fps: float
-    frame: str
-    T_object: np.ndarray
-    valid: np.ndarray
-    fitness: np.ndarray
     extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        n = len(self.T_object)
-        if n == 0 or np.asarray(self.T_object).shape != (n, 4, 4) or self.frame not in FRAMES:
-            raise SchemaError(f"ObjectTrajectory needs (T, 4, 4) poses, T >= 1, frame in {FRAMES}")
-        for name in ("valid", "fitness"):
-            if np.asarray(getattr(self, name)).shape != (n,):
-                raise SchemaError(f"ObjectTrajectory.{name} must have shape ({n},)")
-        _finite("ObjectTrajectory.T_object", np.asarray(self.T_object))
-        _finite("ObjectTrajectory.fitness", np.asarray(self.fitness))
+        _validated("ObjectTrajectory", ObjectTrajectory.__post_init__, self)
 
-    @property
-    def frames(self) -> int:
-        return len(self.T_object)
+    @classmethod
+    def from_trajectory(cls, obj: ObjectTrajectory, *, object_id: str, video_id: str, backend: str,
+                        extra: dict[str, Any] | None = None) -> ObjectTrajectoryRecord:  # fmt: skip
+        """The record of ``obj`` (the one conversion from the library's type)."""
+        parts = {f.name: getattr(obj, f.name) for f in fields(ObjectTrajectory)}
+        return cls(**parts, object_id=object_id, video_id=video_id, backend=backend, extra=dict(extra or {}))
+
+    def trajectory(self) -> ObjectTrajectory:
+        """The object alone, without the provenance (the one conversion to the library's type)."""
+        return ObjectTrajectory(**{f.name: getattr(self, f.name) for f in fields(ObjectTrajectory)})
 
     def write_channels(self, w: McapWriter, parent: str) -> None:
         for i in range(self.frames):
@@ -215,10 +196,14 @@ class ObjectTrajectoryRecord:
             return cls.from_parts(r.one("/object/info").value, _read_arrays(r, "object"))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class InteractionTrajectoryRecord:
     """Hand and object in the Scene's world frame, per frame, with validity masks, the
-    estimated camera of each frame and the observed clouds (world frame, float32)."""
+    estimated camera of each frame and the observed clouds (world frame, float32).
+
+    ``hand`` and ``object`` are world-frame trajectory records (each a
+    :class:`~gen2real.trajectory.HandTrajectory` / :class:`~gen2real.trajectory.ObjectTrajectory`
+    with the backend that parsed it); ``times`` (T,) s are theirs."""
 
     object_id: str
     video_id: str
@@ -239,12 +224,34 @@ class InteractionTrajectoryRecord:
             raise SchemaError(f"InteractionTrajectory parts disagree on the frame count ({n})")
         if self.hand.frame != "world" or self.object.frame != "world":
             raise SchemaError("InteractionTrajectory holds world-frame hand and object trajectories")
+        if not (self.hand.fps == self.object.fps == float(self.fps)) or not np.allclose(self.times, self.hand.times):
+            raise SchemaError(
+                f"InteractionTrajectory's times ({self.fps} fps) disagree with its hand's and object's "
+                f"({self.hand.fps}, {self.object.fps} fps)"
+            )
         if len(self.hand_points) != n or len(self.object_points) != n:
             raise SchemaError("InteractionTrajectory needs one hand and one object cloud per frame")
         _finite("InteractionTrajectory.T_world_camera", np.asarray(self.T_world_camera))
 
+    @classmethod
+    def from_trajectories(cls, hand: HandTrajectory, obj: ObjectTrajectory, *, object_id: str, video_id: str,
+                          backend: str, hand_backend: str, object_backend: str, T_world_camera: np.ndarray,
+                          hand_points, object_points, alignment: dict[str, Any] | None = None,
+                          hand_extra: dict[str, Any] | None = None,
+                          object_extra: dict[str, Any] | None = None) -> InteractionTrajectoryRecord:  # fmt: skip
+        """The record of a world-frame ``hand`` and ``obj`` (the one conversion from the library's
+        types): ``T_world_camera`` (T, 4, 4) the estimated camera of each frame, the observed
+        ``hand_points`` and ``object_points`` (one (N, 3) world-frame cloud per frame)."""
+        ids = {"object_id": object_id, "video_id": video_id}
+        h = HandTrajectoryRecord.from_trajectory(hand, **ids, backend=hand_backend, extra=hand_extra)
+        o = ObjectTrajectoryRecord.from_trajectory(obj, **ids, backend=object_backend, extra=object_extra)
+        return cls(**ids, backend=backend, fps=hand.fps, times=hand.times, hand=h, object=o,
+                   T_world_camera=np.asarray(T_world_camera, dtype=np.float64), hand_points=tuple(hand_points),
+                   object_points=tuple(object_points), alignment=dict(alignment or {}))  # fmt: skip
+
     @property
     def T_world_object(self) -> np.ndarray:
+        """(T, 4, 4) the object's pose in the world."""
         return self.object.T_object
 
     def write_mcap(self, path: Path, provenance: dict[str, Any], config: dict[str, Any]) -> None:
@@ -262,11 +269,12 @@ class InteractionTrajectoryRecord:
                                        "object.fitness": self.object.fitness})  # fmt: skip
             self.hand.write_channels(w, WORLD)
             self.object.write_channels(w, WORLD)
+            wrists = self.hand.wrist_poses()
             for i in range(n):
                 t = _ns(i, self.fps)
                 w.add_protobuf("/tf", fx.frame_transforms([
                     (WORLD, CAMERA, self.T_world_camera[i]), (WORLD, OBJECT, self.object.T_object[i]),
-                    (WORLD, "wrist", _wrist(self.hand.global_orient[i], self.hand.transl[i]))], t), t)  # fmt: skip
+                    (WORLD, "wrist", wrists[i])], t), t)  # fmt: skip
                 w.add_protobuf("/hand/points", fx.point_cloud(self.hand_points[i], WORLD, t), t)
                 w.add_protobuf("/object/points", fx.point_cloud(self.object_points[i], WORLD, t), t)
 

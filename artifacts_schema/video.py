@@ -25,6 +25,7 @@ from artifacts_schema import foxglove as fx
 from artifacts_schema.errors import SchemaError
 from artifacts_schema.mcap_io import McapReader, McapWriter, decode_ndarray, encode_ndarray
 from artifacts_schema.scene import CAMERA, OBJECT, WORLD, CameraModel, _mat4, _read_version, _write_provenance
+from gen2real.trajectory import HandTrajectory, ObjectTrajectory
 
 VIDEO_SCHEMA_VERSION = 1
 GROUND_TRUTH_SCHEMA_VERSION = 1
@@ -88,37 +89,56 @@ class VideoRecord:
         )  # fmt: skip
 
 
+def hand_state(hand: HandTrajectory, i: int, confidence: bool) -> dict[str, Any]:
+    """Frame ``i`` of ``hand`` as a ``gen2real.HandState`` message (with its ``confidence``, or not)."""
+    msg = {"frame": i, "valid": bool(hand.valid[i]), "global_orient": hand.global_orient[i], "transl": hand.transl[i],
+           "pose": hand.pose[i], "keypoints": hand.keypoints[i], "keypoint_order": "mano"}  # fmt: skip
+    if confidence:
+        msg["confidence"] = float(hand.confidence[i])
+    return msg
+
+
+def hand_from_states(msgs: list[dict[str, Any]], fps: float, frame: str = "world") -> HandTrajectory:
+    """The hand trajectory of a channel of ``gen2real.HandState`` messages, one per frame."""
+
+    def arr(k):
+        return np.asarray([m[k] for m in msgs], dtype=np.float64)
+
+    conf = arr("confidence") if msgs and all("confidence" in m for m in msgs) else None
+    return HandTrajectory(arr("global_orient"), arr("transl"), arr("pose"), arr("keypoints"), fps, frame,
+                          valid=np.asarray([m["valid"] for m in msgs], dtype=bool), confidence=conf)  # fmt: skip
+
+
 @dataclass(frozen=True)
 class HandTrack:
-    """A hand over T frames: wrist (T, 3) axis-angle + (T, 3) position, pose (T, 45), keypoints (T, 21, 3)."""
+    """compat: tasks/ switches to HandTrajectory (``gen2real.trajectory``). A world-frame hand's
+    four arrays without their timing: wrist (T, 3) axis-angle + (T, 3) position, pose (T, 45),
+    keypoints (T, 21, 3)."""
 
     global_orient: np.ndarray
     transl: np.ndarray
     pose: np.ndarray
     keypoints: np.ndarray
 
-    def message(self, i: int) -> dict[str, Any]:
-        return {"frame": i, "valid": True, "global_orient": self.global_orient[i], "transl": self.transl[i],
-                "pose": self.pose[i], "keypoints": self.keypoints[i], "keypoint_order": "mano"}  # fmt: skip
-
-    @classmethod
-    def from_messages(cls, msgs: list[dict[str, Any]]) -> HandTrack:
-        def arr(k):
-            return np.asarray([m[k] for m in msgs], dtype=np.float64)
-
-        return cls(arr("global_orient"), arr("transl"), arr("pose"), arr("keypoints"))
+    def trajectory(self, fps: float) -> HandTrajectory:
+        return HandTrajectory(self.global_orient, self.transl, self.pose, self.keypoints, fps, "world")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class GroundTruthRecord:
-    """What the synthetic demonstrator really rendered. For evaluation and training only."""
+    """What the synthetic demonstrator really rendered. For evaluation and training only.
+
+    ``hand_clean`` / ``hand_rendered``: world-frame :class:`~gen2real.trajectory.HandTrajectory`
+    of the planned motion and of the motion as rendered (jittered); ``object_clean`` /
+    ``object_rendered`` the object's (:class:`~gen2real.trajectory.ObjectTrajectory`, from
+    ``T_world_object_*``). Build one from the trajectories with :meth:`from_trajectories`."""
 
     object_id: str
     video_id: str
     fps: float
     times: np.ndarray  # (T,)
-    hand_clean: HandTrack
-    hand_rendered: HandTrack
+    hand_clean: HandTrajectory
+    hand_rendered: HandTrajectory
     T_world_object_clean: np.ndarray  # (T, 4, 4)
     T_world_object_rendered: np.ndarray  # (T, 4, 4)
     T_world_camera: np.ndarray  # (T, 4, 4) true camera per frame
@@ -134,6 +154,53 @@ class GroundTruthRecord:
     _ARRAYS = ("times", "T_world_object_clean", "T_world_object_rendered", "T_world_camera", "object_scale",
                "grasped", "phase")  # fmt: skip
 
+    def __post_init__(self) -> None:
+        n = len(self.times)
+        for name in ("hand_clean", "hand_rendered"):
+            hand = getattr(self, name)
+            if isinstance(hand, HandTrack):  # compat: tasks/ switches to HandTrajectory
+                hand = hand.trajectory(self.fps)
+                object.__setattr__(self, name, hand)
+            if not isinstance(hand, HandTrajectory) or hand.frame != "world" or hand.frames != n:
+                raise SchemaError(f"GroundTruth.{name} must be a world-frame HandTrajectory of {n} frames")
+            if hand.fps != float(self.fps) or not np.allclose(self.times, hand.times):
+                raise SchemaError(f"GroundTruth.{name} is at {hand.fps} fps, the record's times at {self.fps}")
+        shapes = {"T_world_object_clean": (n, 4, 4), "T_world_object_rendered": (n, 4, 4),
+                  "T_world_camera": (n, 4, 4), "object_scale": (n,), "grasped": (n,), "phase": (n,)}  # fmt: skip
+        for name, shape in shapes.items():
+            if np.shape(getattr(self, name)) != shape:
+                raise SchemaError(f"GroundTruth.{name} must have shape {shape}, got {np.shape(getattr(self, name))}")
+        if np.ndim(self.depth) != 3 or len(self.depth) != n:
+            raise SchemaError(f"GroundTruth.depth must be (T={n}, H, W) metres, got {np.shape(self.depth)}")
+
+    @classmethod
+    def from_trajectories(cls, *, object_id: str, video_id: str, hand_clean: HandTrajectory,
+                          hand_rendered: HandTrajectory, object_clean: ObjectTrajectory,
+                          object_rendered: ObjectTrajectory, T_world_camera: np.ndarray, object_scale: np.ndarray,
+                          grasped: np.ndarray, phase: np.ndarray, depth: np.ndarray, strategy: dict[str, Any],
+                          grasp: dict[str, Any], shape: dict[str, Any],
+                          defects: dict[str, Any]) -> GroundTruthRecord:  # fmt: skip
+        """The record of the demonstrator's world-frame trajectories (the one conversion from the
+        library's types); its timing is theirs."""
+        for name, obj in (("object_clean", object_clean), ("object_rendered", object_rendered)):
+            if obj.frame != "world" or obj.fps != hand_clean.fps:
+                raise SchemaError(f"GroundTruth.{name} must be a world-frame ObjectTrajectory at {hand_clean.fps} fps")
+        return cls(object_id=object_id, video_id=video_id, fps=hand_clean.fps, times=hand_clean.times,
+                   hand_clean=hand_clean, hand_rendered=hand_rendered, T_world_object_clean=object_clean.T_object,
+                   T_world_object_rendered=object_rendered.T_object, T_world_camera=T_world_camera,
+                   object_scale=object_scale, grasped=grasped, phase=phase, depth=depth, strategy=strategy,
+                   grasp=grasp, shape=shape, defects=defects)  # fmt: skip
+
+    @property
+    def object_clean(self) -> ObjectTrajectory:
+        """The object as planned (world frame; exact, so valid with fitness 1 in every frame)."""
+        return ObjectTrajectory(self.T_world_object_clean, self.fps, "world")
+
+    @property
+    def object_rendered(self) -> ObjectTrajectory:
+        """The object as rendered (world frame, drift included)."""
+        return ObjectTrajectory(self.T_world_object_rendered, self.fps, "world")
+
     def write_mcap(self, path: Path, provenance: dict[str, Any], config: dict[str, Any]) -> None:
         prov = {**provenance, "artifact_type": "GroundTruth", "schema_version": GROUND_TRUTH_SCHEMA_VERSION}
         with McapWriter(path) as w:
@@ -147,23 +214,19 @@ class GroundTruthRecord:
                 arr = np.asarray(getattr(self, name))
                 arr = arr.astype(np.int64) if arr.dtype.kind in "iub" and arr.dtype != bool else arr
                 w.add_json("/gt/arrays", "gen2real.NDArray", encode_ndarray(name, arr), 0)
+            wrists = self.hand_rendered.wrist_poses()
             for i in range(len(self.times)):
                 t = _ns(i, self.fps)
-                w.add_json("/gt/hand/clean", "gen2real.HandState", self.hand_clean.message(i), t)
-                w.add_json("/gt/hand/rendered", "gen2real.HandState", self.hand_rendered.message(i), t)
+                w.add_json("/gt/hand/clean", "gen2real.HandState", hand_state(self.hand_clean, i, False), t)
+                w.add_json("/gt/hand/rendered", "gen2real.HandState", hand_state(self.hand_rendered, i, False), t)
                 w.add_protobuf(
                     "/gt/hand/skeleton",
                     fx.skeleton_update("hand", WORLD, t, self.hand_rendered.keypoints[i], HAND_EDGES),
                     t,
                 )
-                wrist = np.eye(4)
-                from scipy.spatial.transform import Rotation
-
-                wrist[:3, :3] = Rotation.from_rotvec(self.hand_rendered.global_orient[i]).as_matrix()
-                wrist[:3, 3] = self.hand_rendered.transl[i]
                 w.add_protobuf("/tf", fx.frame_transforms([
                     (WORLD, OBJECT, self.T_world_object_rendered[i]), (WORLD, CAMERA, self.T_world_camera[i]),
-                    (WORLD, "wrist", wrist)], t), t)  # fmt: skip
+                    (WORLD, "wrist", wrists[i])], t), t)  # fmt: skip
                 w.add_protobuf("/gt/depth", fx.raw_image(self.depth[i], CAMERA, t, "32FC1"), t)
 
     @classmethod
@@ -177,8 +240,8 @@ class GroundTruthRecord:
             depth = np.stack([fx.decode_raw_image(m.value) for m in r.messages(["/gt/depth"])])
         return cls(
             object_id=info["object_id"], video_id=info["video_id"], fps=float(info["fps"]),
-            times=arrays["times"], hand_clean=HandTrack.from_messages(clean),
-            hand_rendered=HandTrack.from_messages(rendered),
+            times=arrays["times"], hand_clean=hand_from_states(clean, float(info["fps"])),
+            hand_rendered=hand_from_states(rendered, float(info["fps"])),
             T_world_object_clean=arrays["T_world_object_clean"],
             T_world_object_rendered=arrays["T_world_object_rendered"], T_world_camera=arrays["T_world_camera"],
             object_scale=arrays["object_scale"], grasped=arrays["grasped"].astype(bool),

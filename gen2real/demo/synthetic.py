@@ -9,7 +9,7 @@ only; no stage of the per-object flow may read it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -22,10 +22,14 @@ from gen2real.demo.language import GraspStrategy
 from gen2real.demo.render import hand_segments, render_clip
 from gen2real.demo.trajectory import DemoMotion, demo_motion
 from gen2real.hand import HandModel, JointLimits
+from gen2real.trajectory import HandTrajectory
 
 
 @dataclass(frozen=True)
 class Demonstration:
+    """A rendered demonstration: the video a generator would give and the truth behind it
+    (``clean``: the planned motion, ``rendered``: the motion the frames show; world frame)."""
+
     rgb: np.ndarray  # (T, H, W, 3) uint8, with defects
     depth: np.ndarray  # (T, H, W) float32 metres of the rendered frames (before flicker)
     fps: float
@@ -44,16 +48,19 @@ def apply_defects(
     d: DefectsConfig,
     rng: np.random.Generator,
 ) -> tuple[DemoMotion, np.ndarray, np.ndarray]:
-    """The motion as a flawed generator would render it, the per-frame camera and object scale."""
-    n = len(motion.times)
-    s = motion.times / motion.times[-1]
-    transl = motion.transl + rng.normal(0.0, d.hand_jitter_m, (n, 3))
-    pose = motion.pose + rng.normal(0.0, d.hand_jitter_rad, (n, 45))
+    """The motion as a flawed generator would render it (hand jitter and penetration, object
+    drift: its keypoints recomputed from the jittered motion), the per-frame camera (T, 4, 4)
+    and the object's apparent scale (T,)."""
+    hand = motion.hand
+    n = hand.frames
+    s = hand.times / hand.times[-1]
+    transl = hand.transl + rng.normal(0.0, d.hand_jitter_m, (n, 3))
+    pose = hand.pose + rng.normal(0.0, d.hand_jitter_rad, (n, 45))
     holding = motion.phase >= 2
     transl = transl + holding[:, None] * approach_world[None] * d.penetration_m
     drift_dir = np.array([*rng.normal(size=2), 0.0])
     drift_dir /= max(np.linalg.norm(drift_dir), 1e-9)
-    T_obj = motion.T_world_object.copy()
+    T_obj = motion.object.T_object.copy()
     T_obj[:, :3, 3] += s[:, None] * d.object_position_drift_m * drift_dir[None]
     scale = 1.0 + s * d.object_scale_drift
     axis = rng.normal(size=3)
@@ -65,7 +72,12 @@ def apply_defects(
         R = Rotation.from_rotvec(axis * np.deg2rad(d.camera_drift_deg) * s[i]).as_matrix()
         cams[i, :3, :3] = R @ T_world_camera[:3, :3]
         cams[i, :3, 3] = T_world_camera[:3, 3] + cam_dir * d.camera_drift_m * s[i]
-    rendered = DemoMotion(motion.times, motion.global_orient, transl, pose, T_obj, motion.grasped, motion.phase)
+    rendered = DemoMotion(
+        HandTrajectory.from_motion(hand.global_orient, transl, pose, fps=hand.fps, frame="world"),
+        replace(motion.object, T_object=T_obj),
+        motion.grasped,
+        motion.phase,
+    )
     return rendered, cams, scale
 
 
@@ -102,14 +114,14 @@ def make_demonstration(
     approach_world = T_world_object[:3, :3] @ np.asarray(strategy.approach)
     rendered, cams, scale = apply_defects(motion, T_world_camera, approach_world, cfg.defects, rng)
     hand64 = HandModel(n_points=cfg.hand_points, dtype=torch.float64)
-    segs = hand_segments(hand64, rendered.global_orient, rendered.transl, rendered.pose)
+    segs = hand_segments(hand64, rendered.hand.global_orient, rendered.hand.transl, rendered.hand.pose)
     radii = hand64.capsule_radii.numpy()
     scale_arg = scale if cfg.defects.object_scale_drift > 0 else None
     clip = render_clip(
         visual,
         scene_cfg,
         T_world_camera,
-        rendered.T_world_object,
+        rendered.object.T_object,
         segs,
         radii,
         object_scale=scale_arg,
@@ -120,6 +132,6 @@ def make_demonstration(
     metrics = {f"grasp_{k}": v for k, v in grasp.metrics.items()}
     metrics.update(
         frames=len(rgb),
-        lift_m=float(motion.T_world_object[-1, 2, 3] - motion.T_world_object[0, 2, 3]),
+        lift_m=float(motion.object.T_object[-1, 2, 3] - motion.object.T_object[0, 2, 3]),
     )
     return Demonstration(rgb, clip.depth, cfg.fps, motion, rendered, cams, scale, grasp, metrics)

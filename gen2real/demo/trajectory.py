@@ -1,7 +1,8 @@
 """The synthetic demonstrator's motion: approach → pre-shape → close → lift.
 
 All in the world frame. The object rests until the hand has closed, then follows the
-wrist rigidly. Phases are fractions of the clip's duration.
+wrist rigidly. Phases are fractions of the clip's duration. The hand and the object are the
+library's trajectory types (:mod:`gen2real.trajectory`).
 """
 
 from __future__ import annotations
@@ -12,19 +13,37 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from gen2real.demo.grasp import Grasp
+from gen2real.trajectory import HandTrajectory, ObjectTrajectory, compat_field
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class DemoMotion:
-    """Per-frame hand and object state (T frames)."""
+    """The demonstration over T frames: the ``hand`` and the ``object`` (world frame, the hand's
+    keypoints its own motion's), ``grasped`` (T,) bool (the object follows the hand) and
+    ``phase`` (T,) int (0 approach, 1 pre-shape, 2 close, 3 lift)."""
 
-    times: np.ndarray  # (T,) seconds
-    global_orient: np.ndarray  # (T, 3) wrist axis-angle, world
-    transl: np.ndarray  # (T, 3) wrist position, world
-    pose: np.ndarray  # (T, 45) MANO pose
-    T_world_object: np.ndarray  # (T, 4, 4)
-    grasped: np.ndarray  # (T,) bool: the object follows the hand
-    phase: np.ndarray  # (T,) int: 0 approach, 1 pre-shape, 2 close, 3 lift
+    hand: HandTrajectory
+    object: ObjectTrajectory
+    grasped: np.ndarray
+    phase: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = self.hand.frames
+        if self.object.frames != n or np.shape(self.grasped) != (n,) or np.shape(self.phase) != (n,):
+            raise ValueError(f"a demonstration's hand, object, grasped and phase must all have {n} frames")
+        if self.hand.frame != "world" or self.object.frame != "world" or self.hand.fps != self.object.fps:
+            raise ValueError("a demonstration's hand and object are world-frame trajectories at one frame rate")
+
+    @property
+    def times(self) -> np.ndarray:
+        """(T,) s."""
+        return self.hand.times
+
+    # compat: tasks/ switches to HandTrajectory (motion.hand.<field>, motion.object.T_object)
+    global_orient = compat_field("hand", "global_orient")
+    transl = compat_field("hand", "transl")
+    pose = compat_field("hand", "pose")
+    T_world_object = compat_field("object", "T_object")
 
 
 def _smooth(x: np.ndarray) -> np.ndarray:
@@ -90,4 +109,5 @@ def demo_motion(
         Th = np.eye(4)
         Th[:3, :3], Th[:3, 3] = rots[i].as_matrix(), transl[i]
         T_obj[i] = Th @ rel
-    return DemoMotion(t, rots.as_rotvec(), transl, pose, T_obj, grasped, phase)
+    hand = HandTrajectory.from_motion(rots.as_rotvec(), transl, pose, fps=fps, frame="world")
+    return DemoMotion(hand, ObjectTrajectory(T_obj, fps, "world"), grasped, phase)

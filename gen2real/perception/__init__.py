@@ -10,6 +10,8 @@ depth, then put in the Scene's world frame.
 * :mod:`~gen2real.perception.quality`: MPJPE, ADD-S, FD, jerk against GroundTruth (evaluation only).
 """
 
-PARSE_STAGE_VERSION = "5"  # 4: the hand fit keeps its skin out of the tracked object; 5: the refined table plane
-ALIGN_STAGE_VERSION = "2"
+# parse 4: the hand fit keeps its skin out of the tracked object; 5: the refined table plane; 6: the keypoints
+# are the fitted motion's own, in float64 (gen2real.trajectory.keypoints_from)
+PARSE_STAGE_VERSION = "6"
+ALIGN_STAGE_VERSION = "3"  # 3: the ICP correction and the world frame applied by HandTrajectory.transformed
 QUALITY_STAGE_VERSION = "3"  # 2: the camera's error; 3: the object's path is its centroid's

@@ -7,7 +7,8 @@
   ``focal_length``) and ``pred_mano_params`` (``global_orient`` 1 × 3 × 3, ``hand_pose``
   15 × 3 × 3, ``betas`` 10). The keypoints, rescaled to this camera's focal length, are what
   this project uses: its own hand model is fitted to them (MANO's rotation conventions differ
-  from this model's), giving a :class:`~gen2real.perception.hand_fit.HandFit` in camera frame.
+  from this model's), giving a :class:`~gen2real.perception.hand_fit.HandFit` in camera frame
+  (its trajectory's keypoints are the fitted model's).
 * :class:`FoundationPoseAdapter`: FoundationPose (Wen et al., CVPR 2024) 6-D object tracking,
   whose documented output is ``ob_in_cam``, the 4 × 4 object pose in the camera, from
   ``register(K, rgb, depth, ob_mask)`` on the first frame and ``track_one(rgb, depth, K)`` after.
@@ -37,6 +38,7 @@ from gen2real.errors import MissingResourceError
 from gen2real.hand import HandModel, JointLimits, openpose_to_mano
 from gen2real.perception.hand_fit import HandFit
 from gen2real.perception.object_track import ObjectTrack, ObjectTracker
+from gen2real.trajectory import HandTrajectory, ObjectTrajectory, keypoints_from
 
 
 def _png(image: np.ndarray) -> str:
@@ -104,11 +106,11 @@ def fit_to_keypoints(keypoints: np.ndarray, valid: np.ndarray, iterations: int =
         loss.sum().backward()
         opt.step()
     with torch.no_grad():
-        pose = limits.clamp(limits.from_local(local))
-        out = model(orient, pose, transl, with_points=False)
-        residual = (out.keypoints - kp).norm(dim=-1).mean(-1)
-    return (orient.detach().numpy().astype(np.float64), transl.detach().numpy().astype(np.float64),
-            pose.numpy().astype(np.float64), out.keypoints.numpy().astype(np.float64), residual.numpy())  # fmt: skip
+        pose = limits.clamp(limits.from_local(local)).numpy().astype(np.float64)
+    orient, transl = orient.detach().numpy().astype(np.float64), transl.detach().numpy().astype(np.float64)
+    fitted = keypoints_from(orient, transl, pose)
+    residual = np.linalg.norm(fitted - np.asarray(keypoints, dtype=np.float64), axis=-1).mean(-1)
+    return orient, transl, pose, fitted, residual
 
 
 def hamer_keypoints(response: dict, fx: float) -> np.ndarray:
@@ -171,7 +173,9 @@ class HamerAdapter:
         return {"pred_keypoints_3d": out["pred_keypoints_3d"].numpy().tolist(), "pred_cam_t_full": cam_t.numpy().tolist(),  # noqa: E501
                 "focal_length": float(focal)}  # fmt: skip
 
-    def parse(self, rgb, depth, K, hand_masks, progress=None, min_pixels: int = 30) -> HandFit:
+    def parse(self, rgb, depth, K, hand_masks, *, fps: float, progress=None, min_pixels: int = 30) -> HandFit:
+        """The hand of ``rgb`` (T, H, W, 3) at ``fps``: HaMeR's keypoints in each frame with
+        ``min_pixels`` hand pixels, this project's hand model fitted to them (camera frame)."""
         t0 = time.perf_counter()
         n = len(rgb)
         kps = np.zeros((n, 21, 3))
@@ -184,10 +188,10 @@ class HamerAdapter:
                 seen[i] = True
             if progress is not None:
                 progress(0.7 * (i + 1) / n)
-        if not seen.any():
-            return HandFit(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 45)), np.zeros((n, 21, 3)), 1.0,
-                           seen, np.zeros(n), np.full(n, np.inf), [np.zeros((0, 3))] * n, ["no_hand"] * n,
-                           time.perf_counter() - t0)  # fmt: skip
+        if not seen.any():  # a placeholder hand, flagged invalid in every frame
+            hand = HandTrajectory.from_motion(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 45)), fps=fps,
+                                              frame="camera", valid=seen)  # fmt: skip
+            return HandFit(hand, np.full(n, np.inf), [np.zeros((0, 3))] * n, ["no_hand"] * n, time.perf_counter() - t0)
         first = int(np.argmax(seen))
         filled = kps.copy()
         for i in range(n):  # unseen frames hold the last seen keypoints (flagged invalid)
@@ -198,8 +202,9 @@ class HamerAdapter:
         conf = np.where(valid, np.exp(-residual / 0.005), 0.0)
         if progress is not None:
             progress(1.0)
-        return HandFit(orient, transl, pose, fitted, 1.0, valid, conf, np.where(seen, residual, np.inf),
-                       [np.zeros((0, 3))] * n, ["hamer" if s else "no_hand" for s in seen], time.perf_counter() - t0)  # fmt: skip  # noqa: E501
+        hand = HandTrajectory(orient, transl, pose, fitted, fps, "camera", valid, conf)
+        return HandFit(hand, np.where(seen, residual, np.inf), [np.zeros((0, 3))] * n,
+                       ["hamer" if s else "no_hand" for s in seen], time.perf_counter() - t0)  # fmt: skip
 
 
 class FoundationPoseAdapter:
@@ -223,7 +228,9 @@ class FoundationPoseAdapter:
             raise ValueError(f"FoundationPose returned an invalid pose {out['pose']}")
         return T
 
-    def track(self, rgb, depth, K, mesh, progress=None, seed: int = 0) -> ObjectTrack:
+    def track(self, rgb, depth, K, mesh, *, fps: float, progress=None, seed: int = 0) -> ObjectTrack:
+        """The object (``mesh`` ``(vertices, faces)``) through ``rgb`` (T, H, W, 3) at ``fps`` and
+        metric ``depth`` (T, H, W), by FoundationPose (camera frame)."""
         import trimesh
 
         t0 = time.perf_counter()
@@ -267,4 +274,5 @@ class FoundationPoseAdapter:
             raise ObjectNotFoundError(f"FoundationPose never found the object in the {n} frames")
         first = int(np.argmax(valid))
         T[:first] = T[first]
-        return ObjectTrack(T, valid, fit, np.full(n, np.nan), free, method, clouds, masks_out, time.perf_counter() - t0)
+        track = ObjectTrajectory(T, fps, "camera", valid, fit)
+        return ObjectTrack(track, np.full(n, np.nan), free, method, clouds, masks_out, time.perf_counter() - t0)

@@ -29,22 +29,37 @@ from gen2real.perception.camera_motion import CameraMotion, estimate_camera_moti
 from gen2real.perception.hand_fit import hand_cloud
 from gen2real.perception.object_track import sample_model, splat_spacing
 from gen2real.perception.segment import skin_mask
+from gen2real.trajectory import HandTrajectory, ObjectTrajectory, compat_field
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
 class Aligned:
-    """World-frame hand (wrist rotation vectors, positions, keypoints) and object poses."""
+    """The hand and the object in the Scene's world frame, and how they got there.
 
-    T_world_camera: np.ndarray  # (T, 4, 4)
-    hand_orient: np.ndarray  # (T, 3)
-    hand_transl: np.ndarray  # (T, 3)
-    hand_keypoints: np.ndarray  # (T, 21, 3)
-    T_world_object: np.ndarray  # (T, 4, 4)
+    Args:
+        hand: world frame, ICP-corrected (its ``valid``, ``confidence`` and pose the parse's).
+        object: world frame.
+        T_world_camera: (T, 4, 4) the estimated camera of each frame.
+        hand_points, object_points: per frame, the observed clouds (N_i, 3) float32, world frame.
+        icp: the hand ICP's figures (frames corrected, mean gain in mm).
+        camera: the camera motion estimate (``T_cam0_cam``).
+        seconds: wall times of the parts (hand ICP, camera motion, total).
+    """
+
+    hand: HandTrajectory
+    object: ObjectTrajectory
+    T_world_camera: np.ndarray
     hand_points: list[np.ndarray]
     object_points: list[np.ndarray]
     icp: dict
     camera: CameraMotion
     seconds: dict
+
+    # compat: tasks/ switches to HandTrajectory / ObjectTrajectory (al.hand, al.object)
+    hand_orient = compat_field("hand", "global_orient")
+    hand_transl = compat_field("hand", "transl")
+    hand_keypoints = compat_field("hand", "keypoints")
+    T_world_object = compat_field("object", "T_object")
 
 
 def _rigid(T: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -69,11 +84,22 @@ def _hand_icp(skin: np.ndarray, normals: np.ndarray, obs: np.ndarray, thr: float
     return T, before, after
 
 
-def align_interaction(rgb, depth, K, T_world_cam0, hand, obj, mesh, cfg: AlignConfig, seed: int = 0,
-                      progress=None) -> Aligned:  # fmt: skip
-    """Align a parsed hand (camera-frame :class:`HandTrajectoryRecord`) and object
-    (camera-frame :class:`ObjectTrajectoryRecord`) into the world (see the module docstring)."""
+def align_interaction(rgb, depth, K, T_world_cam0, hand: HandTrajectory, obj: ObjectTrajectory, mesh,
+                      cfg: AlignConfig, seed: int = 0, progress=None) -> Aligned:  # fmt: skip
+    """Align a parsed camera-frame ``hand`` and ``obj`` into the world (see the module docstring).
+
+    Args:
+        rgb: (T, H, W, 3) uint8 frames; depth: (T, H, W) metric depth, m; K: (3, 3) intrinsics.
+        T_world_cam0: (4, 4) the Scene's camera, the first frame's.
+        hand, obj: the parse, camera frame (records of them work too).
+        mesh: the object's ``(vertices, faces)``, object frame, m.
+    """
     n = len(depth)
+    if hand.frame != "camera" or obj.frame != "camera" or hand.frames != n or obj.frames != n:
+        raise ValueError(
+            f"align needs camera-frame hand and object trajectories of the video's {n} frames, got a "
+            f"{hand.frame}-frame hand of {hand.frames} and a {obj.frame}-frame object of {obj.frames}"
+        )
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     K = np.asarray(K, dtype=np.float64)
@@ -88,9 +114,7 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand, obj, mesh, cfg: AlignCo
             torch.as_tensor(hand.global_orient), torch.as_tensor(hand.pose), torch.as_tensor(hand.transl), shape=sh
         )
         skin, normals = out.points.numpy(), hm.skin_normals(out).numpy()
-    orient = np.asarray(hand.global_orient, dtype=np.float64).copy()
-    transl = np.asarray(hand.transl, dtype=np.float64).copy()
-    kp = np.asarray(hand.keypoints, dtype=np.float64).copy()
+    T_fix = np.repeat(np.eye(4)[None], n, axis=0)  # the hand ICP's correction of each frame, camera frame
     hand_clouds, obj_clouds, background = [], [], []
     applied, gain = 0, []
     for i in range(n):
@@ -103,10 +127,7 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand, obj, mesh, cfg: AlignCo
             T, before, after = _hand_icp(skin[i], normals[i], hand_obs, cfg.hand_icp_threshold)
             ang = np.degrees(Rotation.from_matrix(T[:3, :3]).magnitude())
             if after < before and np.linalg.norm(T[:3, 3]) < 2 * cfg.hand_icp_threshold and ang < 10.0:
-                R = Rotation.from_matrix(T[:3, :3])
-                orient[i] = (R * Rotation.from_rotvec(orient[i])).as_rotvec()
-                transl[i] = _rigid(T, transl[i][None])[0]
-                kp[i] = _rigid(T, kp[i])
+                T_fix[i] = T
                 applied += 1
                 gain.append(before - after)
         obj_obs = backproject(depth[i], K, footprint)
@@ -123,11 +144,8 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand, obj, mesh, cfg: AlignCo
     cam = estimate_camera_motion(depth, K, background, cfg.camera, seed,
                                  progress=None if progress is None else (lambda f: progress(0.3 + 0.7 * f)))  # fmt: skip  # noqa: E501
     T_wc = np.asarray(T_world_cam0, dtype=np.float64) @ cam.T_cam0_cam
-    R_wc = Rotation.from_matrix(T_wc[:, :3, :3])
-    w_orient = (R_wc * Rotation.from_rotvec(orient)).as_rotvec()
-    w_transl = np.einsum("tij,tj->ti", T_wc[:, :3, :3], transl) + T_wc[:, :3, 3]
-    w_kp = np.einsum("tij,tkj->tki", T_wc[:, :3, :3], kp) + T_wc[:, None, :3, 3]
-    T_wo = T_wc @ np.asarray(obj.T_object, dtype=np.float64)
+    hand_w = hand.transformed(T_wc @ T_fix, "world")
+    obj_w = obj.transformed(T_wc, "world")
 
     def world(clouds):
         out = []
@@ -138,7 +156,7 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand, obj, mesh, cfg: AlignCo
         return out
 
     icp = {"frames_corrected": applied, "mean_gain_mm": float(np.mean(gain) * 1000) if gain else 0.0}
-    return Aligned(T_wc, w_orient, w_transl, w_kp, T_wo, world(hand_clouds), world(obj_clouds), icp, cam,
+    return Aligned(hand_w, obj_w, T_wc, world(hand_clouds), world(obj_clouds), icp, cam,
                    {"hand_icp": t_hand, "camera_motion": cam.seconds, "total": time.perf_counter() - t0})  # fmt: skip
 
 

@@ -38,25 +38,35 @@ from scipy.spatial.transform import Rotation
 from gen2real.config.schema import HandParseConfig
 from gen2real.geometry.camera import backproject
 from gen2real.hand import HandModel, HandShape, JointLimits
+from gen2real.trajectory import HandTrajectory, compat_field
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
 class HandFit:
-    """Per frame, camera frame: wrist ``global_orient`` (T, 3), ``transl`` (T, 3), ``pose`` (T, 45),
-    ``keypoints`` (T, 21, 3) MANO order; ``scale`` (the fixed shape), ``valid``, ``confidence``,
-    ``residual`` (m), the observed hand clouds, and how each frame started."""
+    """The fitted hand and how each frame was fitted.
 
-    global_orient: np.ndarray
-    transl: np.ndarray
-    pose: np.ndarray
-    keypoints: np.ndarray
-    scale: float
-    valid: np.ndarray
-    confidence: np.ndarray
+    Args:
+        trajectory: the hand, camera frame (its keypoints the fitted motion's own).
+        residual: (T,) m, each frame's mean observed-to-skin distance (inf where nothing was fitted).
+        clouds: per frame, the observed hand points (N_i, 3), camera frame.
+        method: per frame, how it started: ``init``, ``track``, ``reinit``, ``back`` or ``no_hand``.
+        seconds: wall time of the fit.
+    """
+
+    trajectory: HandTrajectory
     residual: np.ndarray
     clouds: list[np.ndarray]
     method: list[str]
     seconds: float = 0.0
+
+    # compat: tasks/ switches to HandTrajectory (fit.trajectory.<field>)
+    global_orient = compat_field("trajectory", "global_orient")
+    transl = compat_field("trajectory", "transl")
+    pose = compat_field("trajectory", "pose")
+    keypoints = compat_field("trajectory", "keypoints")
+    scale = compat_field("trajectory", "scale")
+    valid = compat_field("trajectory", "valid")
+    confidence = compat_field("trajectory", "confidence")
 
 
 class _Frame:
@@ -223,10 +233,12 @@ class HandFitter:
         return orient[k], transl[k], local[k], float(scale[k]), float(residual[k])
 
     # -- the video -------------------------------------------------------------------------------
-    def fit(self, depth: np.ndarray, hand_masks, occluder_masks, progress=None, surfaces=None) -> HandFit:
-        """Fit every frame of metric ``depth`` (T, H, W) given per-frame hand and occluder masks;
-        ``surfaces``: per frame, the object's surface samples and outward normals in the camera
-        frame (or ``None`` for a frame without a valid object pose), for the penetration term."""
+    def fit(self, depth: np.ndarray, hand_masks, occluder_masks, *, fps: float, progress=None,
+            surfaces=None) -> HandFit:  # fmt: skip
+        """Fit every frame of metric ``depth`` (T, H, W) given per-frame hand and occluder masks
+        (T, H, W) bool, the video at ``fps``; ``surfaces``: per frame, the object's surface samples
+        and outward normals in the camera frame (or ``None`` for a frame without a valid object
+        pose), for the penetration term."""
         t0 = time.perf_counter()
         torch.manual_seed(self.seed)
         rng = np.random.default_rng(self.seed)
@@ -310,9 +322,7 @@ class HandFitter:
         scale = 1.0 if scale is None else scale
         with torch.no_grad():
             pose = self.limits.clamp(self.limits.from_local(torch.as_tensor(local_out, dtype=self.dtype)))
-            sh = HandShape(torch.full((n,), scale, dtype=self.dtype), torch.ones((n, 5), dtype=self.dtype))
-            out = self.model(torch.as_tensor(orient_out, dtype=self.dtype), pose,
-                             torch.as_tensor(transl_out, dtype=self.dtype), shape=sh, with_points=False)  # fmt: skip
         conf = np.where(valid, np.exp(-np.where(np.isfinite(residual), residual, 1.0) / s.residual_scale_m), 0.0)
-        return HandFit(orient_out, transl_out, pose.numpy().astype(np.float64), out.keypoints.numpy().astype(np.float64),  # noqa: E501
-                       scale, valid, conf, residual, clouds, method, time.perf_counter() - t0)  # fmt: skip
+        hand = HandTrajectory.from_motion(orient_out, transl_out, pose.numpy().astype(np.float64), fps=fps,
+                                          frame="camera", valid=valid, confidence=conf, scale=scale)  # fmt: skip
+        return HandFit(hand, residual, clouds, method, time.perf_counter() - t0)

@@ -32,26 +32,40 @@ from scipy.spatial.transform import Rotation
 from gen2real.config.schema import ObjectParseConfig
 from gen2real.geometry.camera import backproject, project_mask
 from gen2real.perception.segment import FrameMasks, Plane, segment_frame
+from gen2real.trajectory import ObjectTrajectory, compat_field
 
 
 class ObjectNotFoundError(ValueError):
     """No frame of the video shows enough of the object to register its mesh."""
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
 class ObjectTrack:
-    """Per frame: ``T_camera_object`` (T, 4, 4), ``valid`` (T,), ICP ``fitness`` and ``rmse``,
-    ``free_space`` share, the observed object cloud (camera frame) and how each pose was found."""
+    """The tracked object and how each frame was registered.
 
-    T_camera_object: np.ndarray
-    valid: np.ndarray
-    fitness: np.ndarray
+    Args:
+        trajectory: the object, camera frame (``T_object`` = ``T_camera_object``, ``valid``, ICP
+            ``fitness``).
+        rmse: (T,) m, ICP inlier RMSE (inf where no pose was found).
+        free_space: (T,) share of the posed model's points in front of the observed depth.
+        method: per frame, how its pose was found (``global``, ``icp``, ``reregistered``, ...).
+        clouds: per frame, the observed object cloud (N_i, 3), camera frame.
+        masks: per frame, the segmentation (hand, object, background).
+        seconds: wall time of the tracking.
+    """
+
+    trajectory: ObjectTrajectory
     rmse: np.ndarray
     free_space: np.ndarray
     method: list[str]
     clouds: list[np.ndarray]
     masks: list[FrameMasks] = field(repr=False, default_factory=list)
     seconds: float = 0.0
+
+    # compat: tasks/ switches to ObjectTrajectory (track.trajectory.<field>)
+    T_camera_object = compat_field("trajectory", "T_object")
+    valid = compat_field("trajectory", "valid")
+    fitness = compat_field("trajectory", "fitness")
 
 
 def splat_spacing(vertices: np.ndarray, faces: np.ndarray, n: int) -> float:
@@ -253,8 +267,9 @@ class ObjectTracker:
             return replace(masks, object=np.zeros_like(masks.object)), np.zeros((0, 3)), best_iou
         return best[1], best[2], best_iou
 
-    def track(self, rgb: np.ndarray, depth: np.ndarray, progress=None) -> ObjectTrack:
-        """Track the object through ``rgb`` (T, H, W, 3) uint8 and metric ``depth`` (T, H, W)."""
+    def track(self, rgb: np.ndarray, depth: np.ndarray, *, fps: float, progress=None) -> ObjectTrack:
+        """Track the object through ``rgb`` (T, H, W, 3) uint8 and metric ``depth`` (T, H, W), m,
+        of a video at ``fps``."""
         import time
 
         t0 = time.perf_counter()
@@ -311,7 +326,8 @@ class ObjectTracker:
             )
         first = int(np.argmax(valid))
         T[:first] = T[first]  # frames before the object was found: its first pose, flagged invalid
-        return ObjectTrack(T, valid, fit, rmse, free, method, clouds, masks_out, time.perf_counter() - t0)
+        track = ObjectTrajectory(T, fps, "camera", valid, fit)
+        return ObjectTrack(track, rmse, free, method, clouds, masks_out, time.perf_counter() - t0)
 
 
 def _off_centre(mask: np.ndarray) -> float:

@@ -17,6 +17,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +28,7 @@ from gen2real.hand.limits import JointLimits
 from gen2real.hand.topology import JOINT_NAMES, KEYPOINT_NAMES, PARENTS
 from gen2real.robot.config import RobotConfig
 from gen2real.robot.kinematics import HandKinematics
+from gen2real.trajectory import HandTrajectory
 
 _COMPONENT = {"twist": 0, "flexion": 1, "abduction": 2}
 
@@ -60,36 +62,48 @@ def robot_chain_length(kin: HandKinematics, tip: str) -> float:
     return float(kin.compiled.chain_lengths()[kin.tips.index(tip)])
 
 
-def human_targets(
-    global_orient: np.ndarray,
-    transl: np.ndarray,
-    pose: np.ndarray,
-    keypoints: np.ndarray,
-    robot: RobotConfig,
-    kin: HandKinematics,
-    scale: float | str = 1.0,
-) -> HumanTargets:
-    """Targets for ``kin`` from a human trajectory (MANO-order keypoints, world frame)."""
+def accepts_arrays(fn):
+    """Let ``fn(hand: HandTrajectory, ...)`` also be called the old way, ``fn(global_orient, transl,
+    pose, keypoints, ...)`` with the four world-frame arrays first.
+    # compat: tasks/ switches to HandTrajectory; then this decorator goes."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        if args and not isinstance(args[0], HandTrajectory):
+            global_orient, transl, pose, keypoints, *rest = args
+            # the timing is not read by retargeting: any frame rate will do
+            args = (HandTrajectory(global_orient, transl, pose, keypoints, fps=1.0, frame="world"), *rest)
+        return fn(*args, **kwargs)
+
+    return wrapper
+
+
+@accepts_arrays
+def human_targets(hand: HandTrajectory, robot: RobotConfig, kin: HandKinematics,
+                  scale: float | str = 1.0) -> HumanTargets:  # fmt: skip
+    """Targets for ``kin`` from a world-frame human ``hand`` (its wrist, pose and MANO-order
+    keypoints, every frame: retargeting does not mask invalid frames, which hold the last valid
+    estimate); ``scale``: a factor, or ``"auto"`` (see the module docstring)."""
+    if hand.frame != "world":
+        raise ValueError(f"retargeting needs a world-frame hand trajectory, got one in the {hand.frame} frame")
     dt = kin.dtype
-    kp = torch.as_tensor(np.asarray(keypoints), dtype=dt)
-    for name, arr in (("global_orient", global_orient), ("transl", transl), ("pose", pose), ("keypoints", kp)):
-        if not np.all(np.isfinite(np.asarray(arr))):
-            raise ValueError(f"human trajectory has non-finite values in {name}")
-    wrist = torch.as_tensor(np.asarray(transl), dtype=dt)
+    global_orient, transl, pose, keypoints = hand.global_orient, hand.transl, hand.pose, hand.keypoints
+    kp = torch.as_tensor(keypoints, dtype=dt)
+    wrist = torch.as_tensor(transl, dtype=dt)
     if scale == "auto":
         human_tip = "middle_tip"
         robot_tip = next((s for s, h in robot.fingertips.items() if h == human_tip), None)
         if robot_tip is None:
             raise ValueError("scale: auto needs a robot fingertip mapped to the human middle_tip")
-        s = robot_chain_length(kin, robot_tip) / human_chain_length(np.asarray(keypoints), human_tip)
+        s = robot_chain_length(kin, robot_tip) / human_chain_length(keypoints, human_tip)
     else:
         s = float(scale)
     idx = [KEYPOINT_NAMES.index(robot.fingertips[t]) for t in kin.tips]
     raw = kp[:, idx]
     tips = wrist[:, None] + s * (raw - wrist[:, None])
     C = torch.as_tensor(robot.human_wrist_axes_in_robot, dtype=dt)
-    R_h = roma.rotvec_to_rotmat(torch.as_tensor(np.asarray(global_orient), dtype=dt))
-    local = JointLimits(dtype=dt).to_local(torch.as_tensor(np.asarray(pose), dtype=dt))  # (T, 15, 3)
+    R_h = roma.rotvec_to_rotmat(torch.as_tensor(global_orient, dtype=dt))
+    local = JointLimits(dtype=dt).to_local(torch.as_tensor(pose, dtype=dt))  # (T, 15, 3)
     joints = torch.zeros(len(kp), len(kin.actuated), dtype=dt)
     by_robot = {e.robot: e for e in robot.joint_map}
     mid = (kin.lower + kin.upper) / 2

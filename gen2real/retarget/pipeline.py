@@ -11,9 +11,10 @@ import roma
 import torch
 
 from gen2real.config.schema import RetargetConfig
-from gen2real.retarget.human import human_targets
+from gen2real.retarget.human import accepts_arrays, human_targets
 from gen2real.retarget.optimizer import Retargeter, RetargetWeights
 from gen2real.robot.config import RobotConfig
+from gen2real.trajectory import HandTrajectory
 
 
 @dataclass(frozen=True)
@@ -71,22 +72,27 @@ def _keypoint_metrics(kin, robot, full, R, x, ht) -> dict[str, Any]:
                                                for m, f in enumerate(robot.keypoints)}}  # fmt: skip
 
 
+@accepts_arrays
 def retarget_hand(
-    global_orient: np.ndarray,
-    transl: np.ndarray,
-    pose: np.ndarray,
-    keypoints: np.ndarray,
+    hand: HandTrajectory,
     robot: RobotConfig,
     cfg: RetargetConfig,
     kin=None,
     wrist_frame: str = "robot/wrist",
     link_frame=lambda name: f"robot/{name}",
 ) -> RetargetOutput:
-    """Retarget a human trajectory (wrist axis-angle and position, 45-D pose, 21 MANO-order
-    keypoints per frame, world frame) to ``robot`` by ``cfg.method``."""
+    """Retarget a world-frame human ``hand`` (its wrist axis-angle and position, 45-D pose and 21
+    MANO-order keypoints per frame) to ``robot`` by ``cfg.method``.
+
+    Args:
+        hand: the human hand trajectory, world frame (a record of one works too).
+        robot: the robot hand's config; ``kin`` its built kinematics (built here if ``None``).
+        cfg: method, weights and scale.
+        wrist_frame, link_frame: the names the output's ``frames_tf`` gives the wrist and each link.
+    """
     t0 = time.perf_counter()
     kin = kin or robot.build()
-    ht = human_targets(global_orient, transl, pose, keypoints, robot, kin, cfg.scale)
+    ht = human_targets(hand, robot, kin, cfg.scale)
     T = len(ht.tips)
     if cfg.method == "copy":  # the paper's "No Retargeting": joint map and wrist, no optimization
         a = ht.joints.clamp(kin.lower, kin.upper)

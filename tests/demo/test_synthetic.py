@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from artifacts_schema import GroundTruthRecord, HandTrack, VideoRecord
+from artifacts_schema import GroundTruthRecord, VideoRecord
 from gen2real.config import load_config
 from gen2real.demo.language import StrategyBook
 from gen2real.demo.synthetic import make_demonstration
@@ -40,11 +40,12 @@ def _demo(mug, instruction, overrides=(), seed=0):
 
 def _tips_in_object_frame(demo, frame):
     hand = HandModel(dtype=torch.float64)
-    m = demo.clean
+    m = demo.clean.hand
     with torch.no_grad():
         kp = hand(torch.tensor(m.global_orient[frame]), torch.tensor(m.pose[frame]), torch.tensor(m.transl[frame]),
                   with_points=False).keypoints.numpy()  # fmt: skip
-    T = np.linalg.inv(m.T_world_object[frame])
+    assert np.array_equal(kp, m.keypoints[frame])  # the trajectory's keypoints are its motion's own
+    T = np.linalg.inv(demo.clean.object.T_object[frame])
     return kp[16:] @ T[:3, :3].T + T[:3, 3]
 
 
@@ -67,20 +68,26 @@ def test_ground_truth_contacts_follow_the_instruction(mug, instruction, part):
 @pytest.mark.slow
 def test_defects_are_knobs_and_the_object_follows_the_hand(mug):
     _, clean = _demo(mug, "pick up the mug by its handle", NO_DEFECTS)
-    assert np.allclose(clean.rendered.transl, clean.clean.transl)
-    assert np.allclose(clean.rendered.T_world_object, clean.clean.T_world_object)
+    assert np.allclose(clean.rendered.hand.transl, clean.clean.hand.transl)
+    assert np.allclose(clean.rendered.hand.keypoints, clean.clean.hand.keypoints)
+    assert np.allclose(clean.rendered.object.T_object, clean.clean.object.T_object)
     assert np.allclose(clean.object_scale, 1.0) and np.allclose(clean.camera_poses, clean.camera_poses[0])
     _, flawed = _demo(mug, "pick up the mug by its handle")
-    jitter = np.linalg.norm(flawed.rendered.transl - flawed.clean.transl, axis=1)
+    jitter = np.linalg.norm(flawed.rendered.hand.transl - flawed.clean.hand.transl, axis=1)
     assert 0.002 < np.median(jitter) < 0.02
+    # the rendered hand's keypoints follow its own (jittered) motion, not the clean one's
+    assert np.abs(flawed.rendered.hand.keypoints - flawed.clean.hand.keypoints).max() > 0.002
+    assert np.allclose(flawed.rendered.hand.with_keypoints().keypoints, flawed.rendered.hand.keypoints)
     assert flawed.object_scale[-1] == pytest.approx(1.04)
     assert not np.allclose(flawed.camera_poses[-1], flawed.camera_poses[0])
     assert not np.array_equal(flawed.rgb, clean.rgb)
     # lift: the object rises with the hand and keeps its pose relative to the wrist
     m = clean.clean
-    assert m.T_world_object[-1, 2, 3] - m.T_world_object[0, 2, 3] == pytest.approx(0.10, abs=1e-6)
+    T_obj = m.object.T_object
+    assert m.hand.frame == m.object.frame == "world" and np.array_equal(m.times, np.arange(len(T_obj)) / clean.fps)
+    assert T_obj[-1, 2, 3] - T_obj[0, 2, 3] == pytest.approx(0.10, abs=1e-6)
     lift = np.flatnonzero(m.grasped)
-    rel = [np.linalg.norm(m.T_world_object[i][:3, 3] - m.transl[i]) for i in lift]
+    rel = [np.linalg.norm(T_obj[i][:3, 3] - m.hand.transl[i]) for i in lift]
     assert np.ptp(rel) < 1e-9
     # the hand is in the picture: skin-coloured pixels where the table is grey
     skin = (clean.rgb[..., 0].astype(int) - clean.rgb[..., 2].astype(int)) > 40
@@ -96,13 +103,18 @@ def test_video_and_ground_truth_round_trip(mug, tmp_path):
     video.write_mcap(tmp_path / "v.mcap", {}, {})
     back = VideoRecord.read_mcap(tmp_path / "v.mcap")
     assert np.array_equal(back.rgb, demo.rgb) and back.fps == demo.fps
-    kp = np.zeros((len(demo.rgb), 21, 3))
-    track = HandTrack(demo.clean.global_orient, demo.clean.transl, demo.clean.pose, kp)
-    gt = GroundTruthRecord("025_mug", "b" * 64, demo.fps, demo.clean.times, track, track, demo.clean.T_world_object,
-                           demo.rendered.T_world_object, demo.camera_poses, demo.object_scale, demo.clean.grasped,
-                           demo.clean.phase, demo.depth, {"name": "x"}, {}, {}, {})  # fmt: skip
+    gt = GroundTruthRecord.from_trajectories(
+        object_id="025_mug", video_id="b" * 64, hand_clean=demo.clean.hand, hand_rendered=demo.rendered.hand,
+        object_clean=demo.clean.object, object_rendered=demo.rendered.object, T_world_camera=demo.camera_poses,
+        object_scale=demo.object_scale, grasped=demo.clean.grasped, phase=demo.clean.phase, depth=demo.depth,
+        strategy={"name": "x"}, grasp={}, shape={}, defects={},
+    )  # fmt: skip
     gt.write_mcap(tmp_path / "g.mcap", {}, {})
     g2 = GroundTruthRecord.read_mcap(tmp_path / "g.mcap")
-    assert g2.hand_clean.pose.tobytes() == demo.clean.pose.tobytes()
-    assert g2.T_world_object_clean.tobytes() == demo.clean.T_world_object.tobytes()
+    for name in ("hand_clean", "hand_rendered"):
+        for field in ("global_orient", "transl", "pose", "keypoints"):
+            assert getattr(getattr(g2, name), field).tobytes() == getattr(getattr(gt, name), field).tobytes()
+    assert g2.hand_rendered.fps == demo.fps and g2.hand_rendered.frame == "world" and g2.hand_rendered.valid.all()
+    assert g2.object_clean.T_object.tobytes() == demo.clean.object.T_object.tobytes()
+    assert g2.object_rendered.T_object.tobytes() == demo.rendered.object.T_object.tobytes()
     assert g2.depth.tobytes() == demo.depth.tobytes() and np.array_equal(g2.grasped, demo.clean.grasped)

@@ -14,6 +14,7 @@ from gen2real.demo.render import hand_segments, render_clip
 from gen2real.hand import HandModel, JointLimits
 from gen2real.objects import ObjectCatalog
 from gen2real.scene.stage import camera_pose
+from gen2real.trajectory import keypoints_from
 
 OBJECT = "025_mug"  # the handle breaks the symmetry: the rotation is checkable
 
@@ -27,6 +28,7 @@ class Clip:
     T_world_object: np.ndarray  # (T, 4, 4)
     keypoints: np.ndarray  # (T, 21, 3) world
     mesh: tuple[np.ndarray, np.ndarray]
+    fps: float = 8.0
 
 
 def _wrist_R() -> np.ndarray:
@@ -67,8 +69,7 @@ def render(n: int = 4, *, hand_away: tuple[int, ...] = (), object_away: tuple[in
         cams[i, :3, :3] = Rotation.from_rotvec(axis * np.radians(drift_deg) * s).as_matrix() @ T_cam[:3, :3]
         cams[i, :3, 3] = T_cam[:3, 3] + np.array([0.6, 0.6, -0.5]) / np.linalg.norm([0.6, 0.6, -0.5]) * drift_m * s
     clip = render_clip((v, f), cfg, T_cam, T_obj, segs, model.capsule_radii.numpy(), camera_poses=cams)
-    with torch.no_grad():
-        kp = model(*(torch.as_tensor(x) for x in (orient, poses, transl)), with_points=False).keypoints.numpy()
+    kp = keypoints_from(orient, transl, poses)
     from gen2real.geometry.camera import intrinsics_from_fovy
 
     fx, fy, cx, cy = intrinsics_from_fovy(cfg.camera.width, cfg.camera.height, cfg.camera.fovy_deg)
@@ -106,13 +107,9 @@ def demonstration(object_id: str = OBJECT, duration: float = 2.0, fps: float = 8
                            object_scale_drift=0, camera_drift_m=0, camera_drift_deg=0, flicker=0))  # fmt: skip
     strategy = StrategyBook().choose(object_id, None, info.name)
     d = make_demonstration(strategy, (v, f), parts, T_obj, camera_pose(cfg), cfg, vcfg, seed)
-    model = HandModel(n_points=400, dtype=torch.float64)
-    with torch.no_grad():
-        kp = model(*(torch.as_tensor(x) for x in (d.rendered.global_orient, d.rendered.pose, d.rendered.transl)),
-                   with_points=False).keypoints.numpy()  # fmt: skip
     fx, fy, cx, cy = intrinsics_from_fovy(cfg.camera.width, cfg.camera.height, cfg.camera.fovy_deg)
     K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
-    return Clip(d.rgb, d.depth, K, d.camera_poses, d.rendered.T_world_object, kp, (v, f))
+    return Clip(d.rgb, d.depth, K, d.camera_poses, d.rendered.object.T_object, d.rendered.hand.keypoints, (v, f), fps)
 
 
 @pytest.fixture(scope="session")

@@ -74,9 +74,10 @@ def test_hamer_adapter_reads_the_documented_output(service):
     masks = [np.zeros((240, 320), bool), np.zeros((240, 320), bool)]
     masks[0][100:150, 120:200] = True  # frame 1: no hand
     K = np.array([[fx, 0, 159.5], [0, fx, 119.5], [0, 0, 1]])
-    fit = HamerAdapter(AdapterConfig(service_url=url)).parse(rgb, np.ones((2, 240, 320), np.float32), K, masks)
-    assert fit.valid.tolist() == [True, False]
-    assert np.abs(fit.keypoints[0] - kp).max() < 0.004  # our hand model fitted to HaMeR's keypoints
+    fit = HamerAdapter(AdapterConfig(service_url=url)).parse(rgb, np.ones((2, 240, 320), np.float32), K, masks,
+                                                             fps=8.0)  # fmt: skip
+    assert fit.trajectory.valid.tolist() == [True, False]
+    assert np.abs(fit.trajectory.keypoints[0] - kp).max() < 0.004  # our hand model fitted to HaMeR's keypoints
     path, body = _Recorded.requests[0]
     assert path == "/predict" and body["right"] and len(body["bbox"]) == 4 and body["focal_length"] == fx
 
@@ -92,10 +93,10 @@ def test_foundationpose_adapter_reads_the_documented_output(service):
         "/track": [{"pose": p.tolist()} for p in poses[1:]],
     }
     track = FoundationPoseAdapter(AdapterConfig(service_url=url), ObjectParseConfig()).track(
-        c.rgb, c.depth, c.K, c.mesh
+        c.rgb, c.depth, c.K, c.mesh, fps=c.fps
     )
-    assert np.allclose(track.T_camera_object, np.stack(poses))
-    assert track.valid.all() and track.method == ["register", "track", "track"]
+    assert np.allclose(track.trajectory.T_object, np.stack(poses))
+    assert track.trajectory.valid.all() and track.method == ["register", "track", "track"]
     assert [p for p, _ in _Recorded.requests] == ["/register", "/track", "/track"]
     assert "mask" in _Recorded.requests[0][1] and "mesh_stl" in _Recorded.requests[0][1]
 

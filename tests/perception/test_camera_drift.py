@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from artifacts_schema.perception import HandTrajectoryRecord, ObjectTrajectoryRecord
 from gen2real.config.schema import AlignConfig, DepthAlignConfig, MonoSimConfig, ObjectParseConfig
 from gen2real.depth.align import align_depth
 from gen2real.depth.mono_sim import emulate_network_depth
 from gen2real.perception.align import align_interaction
 from gen2real.perception.object_track import ObjectTracker, sample_model
 from gen2real.perception.quality import add_s
+from gen2real.trajectory import HandTrajectory
 from tests.perception.conftest import render
 
 
@@ -21,30 +21,16 @@ def _world_error(drift_m: float, drift_deg: float, network_depth: bool) -> tuple
     if network_depth:  # the depth stage's path: an emulated network's relative depth, made metric
         rel, _ = emulate_network_depth(c.depth, MonoSimConfig(flicker=0.01), seed=0)
         depth, _ = align_depth(rel, c.depth[0], DepthAlignConfig(), seed=0, K=c.K)
-    track = ObjectTracker(*c.mesh, c.K, ObjectParseConfig(), seed=0).track(c.rgb, depth)
+    track = ObjectTracker(*c.mesh, c.K, ObjectParseConfig(), seed=0).track(c.rgb, depth, fps=c.fps)
     n = len(c.rgb)
     z3, z45 = np.zeros((n, 3)), np.zeros((n, 45))
     far = np.array([0.0, 0.0, 0.5])  # no hand in this clip: an invalid placeholder track
-    hand = HandTrajectoryRecord(
-        object_id="o",
-        video_id="v",
-        backend="fit",
-        fps=8.0,
-        frame="camera",
-        global_orient=z3,
-        transl=z3 + far,
-        pose=z45,
-        keypoints=np.zeros((n, 21, 3)) + far,
-        scale=1.0,
-        valid=np.zeros(n, bool),
-        confidence=np.zeros(n),
-    )
-    obj = ObjectTrajectoryRecord(object_id="o", video_id="v", backend="register", fps=8.0, frame="camera",
-                                 T_object=track.T_camera_object, valid=track.valid, fitness=track.fitness)  # fmt: skip
-    al = align_interaction(c.rgb, depth, c.K, c.T_world_camera[0], hand, obj, c.mesh, AlignConfig(), seed=0)
+    hand = HandTrajectory(z3, z3 + far, z45, np.zeros((n, 21, 3)) + far, c.fps, "camera", valid=np.zeros(n, bool))
+    al = align_interaction(c.rgb, depth, c.K, c.T_world_camera[0], hand, track.trajectory, c.mesh, AlignConfig(),
+                           seed=0)  # fmt: skip
     pts, _ = sample_model(*c.mesh, 1000, 0)
-    err = np.mean([add_s(pts, a, b) for a, b in zip(al.T_world_object, c.T_world_object, strict=True)])
-    raw = c.T_world_camera[0] @ track.T_camera_object
+    err = np.mean([add_s(pts, a, b) for a, b in zip(al.object.T_object, c.T_world_object, strict=True)])
+    raw = c.T_world_camera[0] @ track.trajectory.T_object
     err_raw = np.mean([add_s(pts, a, b) for a, b in zip(raw, c.T_world_object, strict=True)])
     G = np.linalg.inv(c.T_world_camera[0]) @ c.T_world_camera
     cam = np.linalg.norm(al.camera.T_cam0_cam[:, :3, 3] - G[:, :3, 3], axis=1).mean()
