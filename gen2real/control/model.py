@@ -75,8 +75,7 @@ def build_grasp_model(
 ) -> GraspModel:
     """Compile the grasping world for ``robot`` (an MJCF hand with the floating wrist joints
     of :data:`~gen2real.robot.render.WRIST_JOINTS`) and ``obj``."""
-    if robot.model_path.suffix.lower() == ".urdf":
-        raise ValueError(f"robot {robot.name}: the grasping environment needs an MJCF hand with a floating wrist")
+    robot.check_simulation()
     spec = build_table_scene(obj, scene_cfg.model_copy(update={"timestep": cfg.timestep}))
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC

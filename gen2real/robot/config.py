@@ -185,6 +185,39 @@ class RobotConfig(_Strict):
             if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body) < 0:
                 raise ConfigError(f"robot {self.name}: keypoint body {body!r} is not in {path.name}")
 
+    def check_simulation(self) -> None:
+        """What the grasping environment (policy, evaluate, the sim twin) needs of the model,
+        checkable before any stage runs: an MJCF hand with the floating wrist joints, and each
+        configured actuator a joint actuator of the model on its configured joint."""
+        from gen2real.robot.render import WRIST_JOINTS
+
+        path = self.model_path
+        if path.suffix.lower() == ".urdf":
+            raise ConfigError(
+                f"robot {self.name}: the grasping environment (policy, evaluate) needs an MJCF hand with the floating "
+                f"wrist joints {', '.join(WRIST_JOINTS)}; {path.name} is a URDF (it retargets, so --until retarget "
+                "works): write the hand as MJCF with those joints (see gen2real/robot/assets/tri_right.xml)"
+            )
+        m = mujoco.MjModel.from_xml_path(str(path))
+        missing = [j for j in WRIST_JOINTS if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) < 0]
+        if missing:
+            raise ConfigError(
+                f"robot {self.name}: {path.name} lacks the floating wrist joints {', '.join(missing)} the grasping "
+                f"environment drives (three slides then three hinges on the {self.wrist_body!r} body, as in "
+                "gen2real/robot/assets/tri_right.xml)"
+            )
+        for act, joint in self.actuators.items():
+            i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, act)
+            if i < 0:
+                raise ConfigError(
+                    f"robot {self.name}: actuator {act!r} is not in {path.name}; the grasping environment drives the "
+                    f"hand through the model's own actuators ({', '.join(m.actuator(k).name for k in range(m.nu))})"
+                )
+            by_joint = m.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT
+            on = m.joint(int(m.actuator_trnid[i, 0])).name if by_joint else None
+            if on != joint:
+                raise ConfigError(f"robot {self.name}: actuator {act!r} in {path.name} drives {on!r}, not {joint!r}")
+
     def build(self, dtype=None):
         """The runtime kinematics (pytorch-kinematics chain + couplings + fingertips)."""
         import torch

@@ -112,3 +112,39 @@ def test_a_hand_from_a_urdf_goes_through_the_same_code(tmp_path):
     o1, o2 = retarget_hand(*human, ours, cfg, kin=k1), retarget_hand(*human, theirs, cfg, kin=k2)
     assert abs(o1.metrics["tip_error_mm_mean"] - o2.metrics["tip_error_mm_mean"]) < 0.01
     assert o2.metrics["joint_limit_violation_rad_max"] == 0.0
+
+
+@pytest.mark.parametrize("name", robot_names())
+def test_every_hand_can_be_simulated(name):
+    RobotConfig.load(name).check_simulation()
+
+
+def test_a_hand_the_environment_cannot_drive_is_a_clear_error(tmp_path):
+    """Checked before any stage runs (a hand that retargets but cannot be simulated used to fail
+    only in the control stage)."""
+    import yaml
+
+    src = RobotConfig.load("tri_right")
+    xml = src.model_path.read_text()
+    data = src.model_dump(exclude={"source"})
+    cases = (
+        (xml.replace('<joint name="wrist_rz" class="tri_wrist" type="hinge" axis="0 0 1"/>', ""), r"wrist_rz"),
+        (xml.replace('<position name="index" class="tri"', '<position name="index_finger" class="tri"'),
+         r"actuator 'index' is not in .*index_finger"),
+        (xml.replace('name="index" class="tri" joint="index_proximal_joint"',
+                     'name="index" class="tri" joint="index_distal_joint"'), r"drives 'index_distal_joint'"),
+    )  # fmt: skip
+    for i, (text, message) in enumerate(cases):
+        assert text != xml
+        (tmp_path / f"hand{i}.xml").write_text(text)
+        p = tmp_path / f"hand{i}.yaml"
+        p.write_text(yaml.safe_dump(dict(data, model=f"hand{i}.xml")))
+        with pytest.raises(ConfigError, match=message):
+            RobotConfig.load(p).check_simulation()
+    urdf = tmp_path / "hand.urdf"
+    p = tmp_path / "urdf.yaml"
+    p.write_text(yaml.safe_dump(dict(data, model="hand.urdf")))
+    cfg = RobotConfig.model_validate({**dict(data, model="hand.urdf"), "source": str(p)})  # no URDF file needed
+    assert cfg.model_path == urdf
+    with pytest.raises(ConfigError, match=r"needs an MJCF hand .* is a URDF"):
+        cfg.check_simulation()
