@@ -37,7 +37,9 @@ fingertips:   # robot fingertip site -> human keypoint (MANO order names)
 # the thumb, z out of the back of the hand): the identity.
 human_wrist_axes_in_robot: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
 # Human joint angles -> robot actuated joints (see inspire_right.yaml): robot joint = scale *
-# sum of the human joints' anatomical component + offset.
+# sum of the human joints' anatomical component + offset. Set by hand, not fitted (a finger's
+# three joints turn 2.7x its proximal one, hence 0.37); scripts/fit_joint_map.py --robot
+# tri_right fits them to the optimizer's solutions once a store holds GroundTruth hands.
 joint_map:
   - {robot: thumb_yaw_joint, human: [thumb_cmc], component: abduction, scale: 1.0, offset: 0.3}
   - {robot: thumb_proximal_joint, human: [thumb_mcp, thumb_ip], component: flexion, scale: 0.5, offset: 0.1}

@@ -14,7 +14,7 @@
   side), {index,middle}_intermediate_joint (= 1.0 x proximal), {index,middle}_distal_joint
   (= 0.7 x proximal).
   Collision: primitives only (a box palm, capsule phalanges). Masses from the geoms (about
-  0.33 kg in all). Wrist: the floating 6-D joint set (3 slides, 3 hinges) the grasping
+  0.34 kg in all). Wrist: the floating 6-D joint set (3 slides, 3 hinges) the grasping
   environment drives with its PD, as in inspire_right.xml.
 -->
 <mujoco model="tri_right">
