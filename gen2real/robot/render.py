@@ -42,7 +42,10 @@ def render_robot_over_object(
     m.userface = np.asarray(visual[1], dtype=np.int32).ravel().tolist()
     obj.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname="object_visual", rgba=list(cfg.object.rgba),
                  contype=0, conaffinity=0)  # fmt: skip
-    spec.attach(mujoco.MjSpec.from_file(str(robot_mjcf)), prefix="robot_", frame=world.add_frame())
+    hand = mujoco.MjSpec.from_file(str(robot_mjcf))
+    # the world's step rules win on attach; matching them keeps MuJoCo from printing a conflict
+    hand.option.timestep, hand.option.integrator = spec.option.timestep, spec.option.integrator
+    spec.attach(hand, prefix="robot_", frame=world.add_frame())
     camera = world.add_camera(name=CAMERA)
     camera.fovy = cfg.camera.fovy_deg
     with warnings.catch_warnings():  # the hand's own <option> loses to the world's: expected
