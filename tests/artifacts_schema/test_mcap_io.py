@@ -18,6 +18,8 @@ from artifacts_schema import (
 from artifacts_schema import foxglove as fx
 from artifacts_schema.mcap_io import decode_ndarray, encode_ndarray, json_schema
 
+pytestmark = pytest.mark.smoke
+
 
 def _extreme_float64(rng, n=2000):
     x = rng.standard_normal(n) * 10.0 ** rng.integers(-300, 300, n)

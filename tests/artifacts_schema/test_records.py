@@ -18,6 +18,8 @@ from artifacts_schema import (
 )
 from artifacts_schema.scene import _read_version
 
+pytestmark = pytest.mark.smoke
+
 
 def _scene(rng) -> SceneRecord:
     T = np.eye(4)

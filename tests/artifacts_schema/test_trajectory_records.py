@@ -25,6 +25,8 @@ from artifacts_schema import (
 from gen2real.hand import HandModel, HandShape, JointLimits
 from gen2real.trajectory import HandTrajectory, ObjectTrajectory, TrajectoryError, keypoints_from
 
+pytestmark = pytest.mark.smoke
+
 FPS = 8.0
 
 

@@ -7,6 +7,8 @@ from gen2real.config import PROFILES, load_config
 from gen2real.config.loader import CONFIG_DIR, _read_yaml
 from gen2real.errors import ConfigError
 
+pytestmark = pytest.mark.smoke
+
 
 @pytest.mark.parametrize("profile", PROFILES)
 def test_every_profile_loads(profile):

@@ -23,6 +23,8 @@ from gen2real.config import (
     schema,
 )
 
+pytestmark = pytest.mark.smoke
+
 REPO = Path(__file__).resolve().parents[2]
 
 

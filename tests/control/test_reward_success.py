@@ -10,6 +10,8 @@ from gen2real.config.schema import RewardConfig, SuccessConfig
 from gen2real.control import reward as rw
 from gen2real.control.success import step_errors
 
+pytestmark = pytest.mark.smoke
+
 CFG = RewardConfig()
 
 

@@ -15,6 +15,8 @@ from gen2real.config.schema import KlingConfig
 from gen2real.demo.kling import KlingClient, KlingError, decode_video
 from gen2real.errors import MissingResourceError
 
+pytestmark = pytest.mark.smoke
+
 AK, SK = "test-access-key", "test-secret-key-of-at-least-32-bytes!"
 
 

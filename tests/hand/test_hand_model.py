@@ -19,6 +19,8 @@ from gen2real.hand import (
 )
 from gen2real.hand.mano import ManoHand
 
+pytestmark = pytest.mark.smoke
+
 
 def test_topology_is_manos():
     assert len(PARENTS) == 16 and len(KEYPOINT_NAMES) == 21

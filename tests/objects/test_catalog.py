@@ -4,6 +4,8 @@ import pytest
 
 from gen2real.errors import UnknownObjectError
 
+pytestmark = pytest.mark.smoke
+
 PAPER = [
     "005_tomato_soup_can",
     "035_power_drill",

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from gen2real.config.schema import HandParseConfig
 from gen2real.perception.hand_fit import HandFitter, _Frame
+
+pytestmark = pytest.mark.smoke
 
 K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
 

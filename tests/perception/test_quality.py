@@ -6,6 +6,8 @@ from scipy.spatial.transform import Rotation
 
 from gen2real.perception.quality import add_s, frechet, perception_quality
 
+pytestmark = pytest.mark.smoke
+
 
 def _poses(p: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
     T = np.repeat(np.eye(4)[None], len(p), 0)

@@ -13,6 +13,8 @@ from artifacts_schema import payload_digest
 from gen2real.errors import ArtifactNotFoundError, IntegrityError
 from gen2real.store import ArtifactDraft, ArtifactStore, sha256_file
 
+pytestmark = pytest.mark.smoke
+
 
 def _draft(content: bytes = b"payload", **kw) -> ArtifactDraft:
     d = ArtifactDraft(type="Scene", schema_version=1, stage="scene", stage_version="1", backend="mujoco", **kw)
