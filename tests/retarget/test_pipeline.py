@@ -1,5 +1,5 @@
-"""Retargeting a human hand trajectory: targets, limits and couplings, smoothness, the copy
-variant, bad input, and the RobotTrajectory record."""
+"""Retargeting a human hand trajectory, to every robot hand: targets, limits and couplings,
+smoothness, the copy variant, bad input, and the RobotTrajectory record."""
 
 from __future__ import annotations
 
@@ -16,12 +16,15 @@ from gen2real.hand import HandModel
 from gen2real.hand.limits import JointLimits
 from gen2real.retarget.human import human_chain_length, human_targets, robot_chain_length
 from gen2real.retarget.pipeline import retarget_hand
-from gen2real.robot.config import RobotConfig
+from gen2real.robot.config import RobotConfig, robot_names
+
+#: the robot / human wrist-to-middle-fingertip ratio ``scale: auto`` gives each hand
+AUTO_SCALE = {"inspire_right": (1.05, 1.3), "tri_right": (0.95, 1.05)}  # the Inspire is the larger hand
 
 
-@pytest.fixture(scope="module")
-def robot():
-    return RobotConfig.load("inspire_right")
+@pytest.fixture(scope="module", params=robot_names())
+def robot(request):
+    return RobotConfig.load(request.param)
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +65,8 @@ def test_auto_scale_is_the_chain_length_ratio(robot, kin):
     assert human == pytest.approx(0.092 + 0.0445 + 0.027 + 0.023, abs=2e-3)  # the model's middle finger
     ht = human_targets(orient, transl, pose, kp, robot, kin, "auto")
     assert ht.scale == pytest.approx(robot_chain_length(kin, "middle_tip") / human)
-    assert 1.05 < ht.scale < 1.3  # the Inspire is the larger hand
+    lo, hi = AUTO_SCALE[robot.name]
+    assert lo < ht.scale < hi
 
 
 def test_retargeting_respects_limits_and_couplings(robot, kin):
@@ -163,7 +167,7 @@ def test_robot_trajectory_refuses_bad_arrays(robot, kin):
     with pytest.raises(SchemaError, match="joints holds NaN"):
         RobotTrajectoryRecord(**{**rec.__dict__, "joints": joints})
     with pytest.raises(SchemaError, match="tips has shape"):
-        RobotTrajectoryRecord(**{**rec.__dict__, "tips": rec.tips[:, :3]})
+        RobotTrajectoryRecord(**{**rec.__dict__, "tips": rec.tips[:, :-1]})
 
 
 def test_finger_shape_keypoints_pull_the_links_onto_the_human_joints(robot, kin):

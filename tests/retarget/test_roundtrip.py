@@ -1,28 +1,35 @@
-"""Round trip: random robot joints → FK fingertips and wrist → retarget from a perturbed start
-→ the same fingertips within 2 mm, over 100 random poses."""
+"""Round trip, for every robot hand: random robot joints → FK fingertips and wrist → retarget
+from a perturbed start → the same fingertips within 2 mm, over 100 random poses."""
 
+import pytest
 import roma
 import torch
 
 from gen2real.retarget.optimizer import Retargeter, RetargetWeights
 from gen2real.robot import INSPIRE_ACTUATED, INSPIRE_COUPLINGS, INSPIRE_RIGHT_MJCF, INSPIRE_TIPS
+from gen2real.robot.config import RobotConfig, robot_names
 from gen2real.robot.kinematics import HandKinematics
+
+
+@pytest.fixture(scope="module", params=robot_names())
+def kin(request):
+    return RobotConfig.load(request.param).build()
 
 
 def _random_poses(kin, n, seed=0):
     g = torch.Generator().manual_seed(seed)
     dt = torch.float64
-    a = kin.lower + (kin.upper - kin.lower) * torch.rand(n, 6, generator=g, dtype=dt)
+    na = len(kin.actuated)
+    a = kin.lower + (kin.upper - kin.lower) * torch.rand(n, na, generator=g, dtype=dt)
     R = roma.random_rotmat(n, dtype=dt)
     t = 0.1 * torch.randn(n, 3, generator=g, dtype=dt)
-    a0 = (a + 0.3 * torch.randn(n, 6, generator=g, dtype=dt)).clamp(kin.lower, kin.upper)
+    a0 = (a + 0.3 * torch.randn(n, na, generator=g, dtype=dt)).clamp(kin.lower, kin.upper)
     R0 = roma.rotvec_to_rotmat(0.1 * torch.randn(n, 3, generator=g, dtype=dt)) @ R
     t0 = t + 0.01 * torch.randn(n, 3, generator=g, dtype=dt)
     return a, R, t, a0, R0, t0
 
 
-def test_round_trip_over_100_random_poses():
-    kin = HandKinematics(INSPIRE_RIGHT_MJCF, "wrist", INSPIRE_ACTUATED, INSPIRE_COUPLINGS, INSPIRE_TIPS)
+def test_round_trip_over_100_random_poses(kin):
     a, R, t, a0, R0, t0 = _random_poses(kin, 100)
     tips = kin.fingertips(a, R, t)
     res = Retargeter(kin, RetargetWeights(joints=0.0))(tips, R, init_actuated=a0, init_wrist_R=R0, init_wrist_t=t0)
@@ -32,13 +39,20 @@ def test_round_trip_over_100_random_poses():
     assert torch.all(res.actuated >= kin.lower) and torch.all(res.actuated <= kin.upper)
 
 
-def test_round_trip_with_the_wrist_held():
-    kin = HandKinematics(INSPIRE_RIGHT_MJCF, "wrist", INSPIRE_ACTUATED, INSPIRE_COUPLINGS, INSPIRE_TIPS)
+def test_round_trip_with_the_wrist_held(kin):
     a, R, t, a0, _, _ = _random_poses(kin, 50, seed=1)
     tips = kin.fingertips(a, R, t)
     res = Retargeter(kin, RetargetWeights(joints=0.0), free_wrist=False)(tips, R, init_actuated=a0, wrist_t=t)
     assert res.tip_error.max() < 0.002
     assert torch.equal(res.wrist_R, R.to(res.wrist_R.dtype))
+
+
+def test_the_inspire_constants_build_the_configs_kinematics():
+    """``gen2real.robot``'s Inspire constants (the benchmarks build from them) are its config's."""
+    ours = HandKinematics(INSPIRE_RIGHT_MJCF, "wrist", INSPIRE_ACTUATED, INSPIRE_COUPLINGS, INSPIRE_TIPS)
+    cfg = RobotConfig.load("inspire_right").build()
+    assert ours.names == cfg.names and ours.tips == cfg.tips
+    assert torch.equal(ours.A, cfg.A) and torch.equal(ours.b, cfg.b) and torch.equal(ours.lower, cfg.lower)
 
 
 def test_fast_rotation_maps_agree_with_roma():
