@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from benchmarks.timing import repeat_seconds
 from gen2real.robot import INSPIRE_ACTUATED, INSPIRE_COUPLINGS, INSPIRE_TIPS
 
 DEX_URDF = Path(__file__).resolve().parents[2] / "shared" / "assets" / "inspire_hand" / "inspire_hand_right.urdf"
@@ -64,7 +65,6 @@ def human_trajectory(object_id: str, profile: str, frames: int = 120, seed: int 
 
 
 def bench_retarget(profile: str = "default", object_id: str = "025_mug", repeats: int = 5) -> dict:
-    from flows.bench import _time as _times
     from gen2real.config import load_config
     from gen2real.retarget.optimizer import Retargeter, RetargetWeights
     from gen2real.retarget.pipeline import retarget_hand
@@ -78,7 +78,7 @@ def bench_retarget(profile: str = "default", object_id: str = "025_mug", repeats
     kin = robot.build()
     args = (human["global_orient"], human["transl"], human["pose"], human["keypoints"], robot, cfg)
     full_out = retarget_hand(*args, kin=kin)  # warm-up, and the wrist poses for the hand-only task
-    full = _times(lambda: retarget_hand(*args, kin=kin), repeats)
+    full = repeat_seconds(lambda: retarget_hand(*args, kin=kin), repeats)
     out: dict = {"frames": T, "object": object_id,
                  "stage_ms_per_frame": 1e3 * statistics.median(full) / T,
                  "stage_ms_per_frame_best": 1e3 * min(full) / T,
@@ -96,7 +96,7 @@ def bench_retarget(profile: str = "default", object_id: str = "025_mug", repeats
     zero = torch.zeros(T, 3, dtype=ukin.dtype)
     ours = Retargeter(ukin, RetargetWeights(joints=0.0, smooth=0.0, restarts=0), free_wrist=False)
     res = ours(targets, eye, wrist_t=zero)
-    ours_t = _times(lambda: ours(targets, eye, wrist_t=zero), repeats)
+    ours_t = repeat_seconds(lambda: ours(targets, eye, wrist_t=zero), repeats)
 
     def fk_error(actuated: torch.Tensor) -> float:
         return float((ukin.fingertips(actuated) - targets).norm(dim=-1).mean()) * 1e3
@@ -124,7 +124,7 @@ def bench_retarget(profile: str = "default", object_id: str = "025_mug", repeats
             qs.append(r.joint_names)
 
         dex_run()  # warm-up
-        dex_t = _times(dex_run, max(1, repeats // 2))
+        dex_t = repeat_seconds(dex_run, max(1, repeats // 2))
         names = qs.pop()
         q = np.stack(qs)[:, [names.index(j) for j in ukin.actuated]]
         dex_ms = 1e3 * statistics.median(dex_t) / T
@@ -136,8 +136,8 @@ def bench_retarget(profile: str = "default", object_id: str = "025_mug", repeats
     # the FK inside the loop: compiled chain vs pytorch-kinematics
     a = kin.lower + (kin.upper - kin.lower) * torch.rand(T, len(kin.actuated), dtype=kin.dtype)
     n = 50
-    comp = _times(lambda: [kin.compiled(a, jacobian=True) for _ in range(n)], repeats)
-    pk = _times(lambda: [kin.chain.forward_kinematics(kin.full_joints(a)) for _ in range(n)], repeats)
+    comp = repeat_seconds(lambda: [kin.compiled(a, jacobian=True) for _ in range(n)], repeats)
+    pk = repeat_seconds(lambda: [kin.chain.forward_kinematics(kin.full_joints(a)) for _ in range(n)], repeats)
     out["fk_compiled_ms"] = 1e3 * statistics.median(comp) / n
     out["fk_pk_ms"] = 1e3 * statistics.median(pk) / n
     return out

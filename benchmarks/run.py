@@ -5,9 +5,9 @@
 * MCAP write and read throughput (MB/s of payload) for RGB + depth frames and JSON arrays.
 * The demonstrator and depth stages, seconds per frame.
 * Perception: object tracking, hand fitting and alignment, seconds per frame; camera motion by
-  KISS-ICP alone beside KISS-ICP + GICP, with errors (``flows/bench_perception.py``).
-* Retargeting, ms per frame, beside dex-retargeting when installed (``flows/bench_retarget.py``).
-* The grasping environment against bare ``mj_step``, and PPO with 1 and 2 workers (``flows/bench_control.py``).
+  KISS-ICP alone beside KISS-ICP + GICP, with errors (``benchmarks/perception.py``).
+* Retargeting, ms per frame, beside dex-retargeting when installed (``benchmarks/retarget.py``).
+* The grasping environment against bare ``mj_step``, and PPO with 1 and 2 workers (``benchmarks/control.py``).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from rich.table import Table
 from artifacts_schema import McapReader, McapWriter
 from artifacts_schema import foxglove as fx
 from artifacts_schema.mcap_io import encode_ndarray
+from benchmarks.timing import repeat_seconds
 
 
 @task(cache_policy=NO_CACHE, persist_result=False)
@@ -36,15 +37,6 @@ def _noop(i: int) -> int:
 @flow(name="gen2real-bench-noop")
 def _noop_flow(n: int) -> int:
     return sum(_noop(i) for i in range(n))
-
-
-def _time(fn, repeats: int) -> list[float]:
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return out
 
 
 def bench_flow(profile: str, object_id: str, repeats: int) -> dict[str, float]:
@@ -67,8 +59,8 @@ def bench_flow(profile: str, object_id: str, repeats: int) -> dict[str, float]:
         _noop_flow(n_tasks)
     t_c, t_n = [], []
     for _ in range(repeats):
-        t_c += _time(cached, 1)
-        t_n += _time(lambda: _noop_flow(n_tasks), 1)
+        t_c += repeat_seconds(cached, 1)
+        t_n += repeat_seconds(lambda: _noop_flow(n_tasks), 1)
     t_cached, t_noop = statistics.median(t_c), statistics.median(t_n)
     return {
         "tasks": n_tasks,
@@ -111,9 +103,9 @@ def bench_mcap(frames: int = 60, width: int = 320, height: int = 240, repeats: i
                     if m.schema == "foxglove.RawImage":
                         fx.decode_raw_image(m.value)
 
-        t_w = statistics.median(_time(write, repeats))
+        t_w = statistics.median(repeat_seconds(write, repeats))
         size = path.stat().st_size
-        t_r = statistics.median(_time(read, repeats))
+        t_r = statistics.median(repeat_seconds(read, repeats))
     mb = payload / 1e6
     return {"payload_mb": mb, "file_mb": size / 1e6, "write_mbps": mb / t_w, "read_mbps": mb / t_r}
 
@@ -223,7 +215,7 @@ def _section_demo(profile, object_id, repeats, console, results) -> dict:
 
 
 def _section_perception(profile, object_id, repeats, console, results) -> dict:
-    from flows.bench_perception import bench_perception
+    from benchmarks.perception import bench_perception
 
     p = bench_perception(profile, object_id, *results["_demo_scene"])
     t = Table(title=f"perception on the demonstrator's clip ({p['frames']} frames, depth via mono-sim + alignment)")
@@ -240,7 +232,7 @@ def _section_perception(profile, object_id, repeats, console, results) -> dict:
 
 
 def _section_retarget(profile, object_id, repeats, console, results) -> dict:
-    from flows.bench_retarget import bench_retarget
+    from benchmarks.retarget import bench_retarget
 
     r = bench_retarget(profile, object_id, repeats=max(3, repeats // 2))
     t = Table(title=f"retargeting a {r['frames']}-frame human trajectory ({r['object']}, defects on) to the Inspire")
@@ -268,7 +260,7 @@ def _section_retarget(profile, object_id, repeats, console, results) -> dict:
 
 
 def _section_control(profile, object_id, repeats, console, results) -> dict:
-    from flows.bench_control import bench_control
+    from benchmarks.control import bench_control
 
     c = bench_control()
     t = Table(title=f"grasping environment ({c['substeps']} physics steps per control step)")

@@ -5,7 +5,7 @@ import io
 import pytest
 from rich.console import Console
 
-from flows.bench import SECTIONS, run_benchmarks
+from benchmarks.run import SECTIONS, run_benchmarks
 
 
 def test_only_runs_the_named_section():
