@@ -46,7 +46,7 @@ def _prepare_env(quiet: bool = False) -> None:
 
 
 def _fail(message: str, code: int = 2) -> None:
-    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    err.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
     raise typer.Exit(code)
 
 
@@ -171,7 +171,7 @@ def _print_check_failure(exc: Exception, profile: str, overrides: list[str], unt
         return
     if rows:
         out.print(_stage_table("nothing ran: the run failed its check before the first stage", rows))
-    err.print(f"[bold red]error:[/] {exc}", highlight=False)
+    err.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
 
 
 def _print_summary(summary: dict[str, Any], plan, log_path) -> None:
@@ -186,8 +186,9 @@ def _print_summary(summary: dict[str, Any], plan, log_path) -> None:
     )
     for r in summary["stages"]:
         if r.get("error"):
-            err.print(f"[bold red]error:[/] stage {r['name']} failed: {r['error']}", highlight=False)
-            err.print(f"full log, with the traceback: {log_path} (or run again with --verbose)", highlight=False)
+            err.print(f"[bold red]error:[/] stage {r['name']} failed: {r['error']}", highlight=False, soft_wrap=True)
+            err.print(f"full log, with the traceback: {log_path} (or run again with --verbose)", highlight=False,
+                      soft_wrap=True)  # fmt: skip
 
 
 @app.command()
@@ -214,7 +215,7 @@ def stages(
         return
     table = Table(title=f"{len(rows)} stages of the per-object flow (flows/stages.py)")
     for col in ("#", "stage", "reads", "writes", "config", "runs when", *(["runs"] if runs is not None else [])):
-        table.add_column(col, overflow="fold")
+        table.add_column(col, overflow="fold", no_wrap=col == "stage")
     for i, r in enumerate(rows):
         reads = ", ".join(f"{k} ← {v}" for k, v in r["reads"].items()) or "-"
         writes = ", ".join(f"{k}: {v}" for k, v in r["writes"].items())

@@ -87,7 +87,7 @@ def walk(
     made: dict[str, Any] = {}
     for stage in plan.stages:
         kwargs = stage.kwargs(plan.cfg, plan.values, made)
-        row, result = _run_stage(stage, bind(stage.task, runtime, storage), {**kwargs, "runtime": runtime})
+        row, result = _run_stage(stage, bind(stage.load(), runtime, storage), {**kwargs, "runtime": runtime})
         rows.append(row)
         if result is None:
             break

@@ -14,24 +14,14 @@ GroundTruth) and a trailing ``?`` for an optional input (``None`` when absent).
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from prefect import Task
 from pydantic import BaseModel
 
 from gen2real.config.schema import Gen2RealConfig
-from tasks.align import align_task
-from tasks.collision import collision_task
-from tasks.depth import depth_task
-from tasks.evaluate import evaluate_task
-from tasks.parse import parse_task
-from tasks.perception_quality import perception_quality_task
-from tasks.policy import policy_task
-from tasks.retarget import retarget_task
-from tasks.scene import scene_task
-from tasks.video import video_task
 
 
 def always(cfg: Gen2RealConfig) -> bool:
@@ -64,7 +54,8 @@ class Stage:
 
     Attributes:
         name: the stage name (the summary's row, ``--until``'s value).
-        task: its Prefect task (``tasks/<name>.py``).
+        task: its Prefect task, or where it lives (``"tasks.scene:scene_task"``, imported when
+            the stage runs, so that checking a run or listing the graph imports no stage code).
         outputs: role → artifact type of what it writes (one role: the task returns one ref).
         config: the config section passed as ``config`` (dotted path in :class:`Gen2RealConfig`).
         config_update: fields set on that section for this stage (``policy_absolute``'s mode).
@@ -76,7 +67,7 @@ class Stage:
     """
 
     name: str
-    task: Task
+    task: Any
     outputs: Mapping[str, str]
     config: str | None = None
     config_update: Mapping[str, Any] = field(default_factory=dict)
@@ -84,6 +75,17 @@ class Stage:
     sections: Mapping[str, str] = field(default_factory=dict)
     values: tuple[str, ...] = ()
     when: Callable[[Gen2RealConfig], bool] = always
+
+    def load(self):
+        """The stage's Prefect task (imported on first use when given as ``"module:name"``)."""
+        if isinstance(self.task, str):
+            module, _, name = self.task.partition(":")
+            return getattr(importlib.import_module(module), name)
+        return self.task
+
+    @property
+    def task_name(self) -> str:
+        return self.task.rpartition(":")[2] if isinstance(self.task, str) else self.task.name
 
     def stage_config(self, cfg: Gen2RealConfig) -> BaseModel | None:
         """This stage's ``config`` argument under ``cfg``."""
@@ -138,34 +140,37 @@ def resolve(source: str, made: Mapping[str, Any], where: str) -> Any:
 
 
 STAGES: tuple[Stage, ...] = (
-    Stage("collision", collision_task, {"collision": "CollisionAsset"}, config="collision", values=("object_id",)),
-    Stage("scene", scene_task, {"scene": "Scene"}, config="scene", inputs={"collision": "collision"},
+    Stage("collision", "tasks.collision:collision_task", {"collision": "CollisionAsset"}, config="collision",
+          values=("object_id",)),
+    Stage("scene", "tasks.scene:scene_task", {"scene": "Scene"}, config="scene", inputs={"collision": "collision"},
           values=("object_id", "seed")),
-    Stage("video", video_task, {"video": "Video", "ground_truth": "GroundTruth"}, config="video",
+    Stage("video", "tasks.video:video_task", {"video": "Video", "ground_truth": "GroundTruth"}, config="video",
           inputs={"scene": "scene"}, sections={"scene_config": "scene"},
           values=("object_id", "instruction", "strategy", "seed")),
-    Stage("depth", depth_task, {"depth": "DepthVideo"}, config="depth",
+    Stage("depth", "tasks.depth:depth_task", {"depth": "DepthVideo"}, config="depth",
           inputs={"video": "video.video", "scene": "scene", "ground_truth": "video.ground_truth?"}, values=("seed",)),
-    Stage("parse", parse_task, {"hand": "HandTrajectory", "object": "ObjectTrajectory"}, config="parse",
+    Stage("parse", "tasks.parse:parse_task", {"hand": "HandTrajectory", "object": "ObjectTrajectory"}, config="parse",
           inputs={"video": "video.video", "depth": "depth"}, values=("object_id", "seed"), when=parsed),
-    Stage("align", align_task, {"interaction": "InteractionTrajectory"}, config="align",
+    Stage("align", "tasks.align:align_task", {"interaction": "InteractionTrajectory"}, config="align",
           inputs={"video": "video.video", "depth": "depth", "scene": "scene", "hand": "parse.hand",
                   "object": "parse.object"}, values=("object_id", "seed"), when=parsed),
-    Stage("perception_quality", perception_quality_task, {"report": "PerceptionReport"},
+    Stage("perception_quality", "tasks.perception_quality:perception_quality_task", {"report": "PerceptionReport"},
           inputs={"interaction": "align", "ground_truth": "video.ground_truth"}, values=("object_id", "seed"),
           when=parsed_with_ground_truth),
-    Stage("retarget", retarget_task, {"robot_trajectory": "RobotTrajectory"}, config="retarget",
+    Stage("retarget", "tasks.retarget:retarget_task", {"robot_trajectory": "RobotTrajectory"}, config="retarget",
           inputs={"source": "align | video.ground_truth", "scene": "scene"}, sections={"scene_config": "scene"},
           values=("object_id", "demo_source", "robot_digest")),
-    Stage("policy", policy_task, {"policy": "Policy"}, config="policy", config_update={"mode": "residual"},
+    Stage("policy", "tasks.policy:policy_task", {"policy": "Policy"}, config="policy",
+          config_update={"mode": "residual"},
           inputs={"robot_trajectory": "retarget", "scene": "scene"},
           sections={"control": "control", "retarget": "retarget", "scene_config": "scene"},
           values=("object_id", "demo_source", "seed"), when=trains("residual")),
-    Stage("policy_absolute", policy_task, {"policy": "Policy"}, config="policy", config_update={"mode": "absolute"},
+    Stage("policy_absolute", "tasks.policy:policy_task", {"policy": "Policy"}, config="policy",
+          config_update={"mode": "absolute"},
           inputs={"robot_trajectory": "retarget", "scene": "scene"},
           sections={"control": "control", "retarget": "retarget", "scene_config": "scene"},
           values=("object_id", "demo_source", "seed"), when=trains("absolute")),
-    Stage("evaluate", evaluate_task, {"report": "EvalReport"}, config="evaluate",
+    Stage("evaluate", "tasks.evaluate:evaluate_task", {"report": "EvalReport"}, config="evaluate",
           inputs={"robot_trajectory": "retarget", "scene": "scene", "residual_policy": "policy?",
                   "absolute_policy": "policy_absolute?"},
           sections={"control": "control", "retarget": "retarget", "scene_config": "scene"},
@@ -194,7 +199,7 @@ def describe(graph: tuple[Stage, ...] = STAGES) -> list[dict[str, Any]]:
     for s in graph:
         rows.append({
             "stage": s.name,
-            "task": s.task.name,
+            "task": s.task_name,
             "reads": {param: source for param, source in s.inputs.items()},
             "writes": dict(s.outputs),
             "config": s.config,

@@ -13,7 +13,8 @@ import pytest
 from mcap.reader import make_reader
 
 from artifacts_schema import foxglove as fx
-from flows.per_object import STAGES
+from flows.stages import STAGES, planned, stage_names
+from gen2real.config import load_config
 from gen2real.store import ArtifactStore, sha256_file
 
 GEN2REAL = [sys.executable, "-m", "flows.cli"]
@@ -58,14 +59,17 @@ def two_runs(cli_home):
 
 def test_run_json_twice_completed_then_cached(two_runs):
     first, second = two_runs
-    assert set(first) == {"flow_run_id", "object", "demo_source", "stages", "seconds"}
+    keys = {"flow_run_id", "object", "instruction", "strategy", "demo_source", "stages", "seconds", "log"}
+    assert set(first) == keys
     assert first["object"] == "025_mug" and first["demo_source"] == "parsed"  # the default: from the video alone
-    assert [s["name"] for s in first["stages"]] == list(STAGES)
+    assert first["strategy"] == {"name": "body_power", "part": "body", "grasp_type": "power"}
+    assert [s["name"] for s in first["stages"]] == list(stage_names(planned(load_config("quick"))))
     assert all(s["state"] == "Completed" for s in first["stages"])
     assert all(s["state"] == "Cached" for s in second["stages"])
     assert [s["artifact_id"] for s in first["stages"]] == [s["artifact_id"] for s in second["stages"]]
     for s in first["stages"]:
-        assert set(s) == {"name", "state", "artifact_id", "seconds"} and s["seconds"] >= 0
+        assert set(s) == {"name", "state", "artifact_id", "seconds", "error"} and s["seconds"] >= 0
+    assert Path(first["log"]).is_file()  # the run's whole log, Prefect's included
 
 
 def test_scene_mcap_opens_with_the_mcap_reader_and_pixels_match(two_runs, cli_home):
@@ -131,6 +135,34 @@ def test_inspect_and_ls(two_runs, cli_home):
     assert r.returncode == 2 and "no artifact" in r.stderr
 
 
+def test_stages_prints_the_graph(cli_home):
+    r = _cli(["stages", "--json"], cli_home)
+    assert r.returncode == 0, r.stderr
+    rows = json.loads(r.stdout)
+    assert [row["stage"] for row in rows] == list(stage_names(STAGES))
+    parse = next(row for row in rows if row["stage"] == "parse")
+    assert parse["writes"] == {"hand": "HandTrajectory", "object": "ObjectTrajectory"} and parse["config"] == "parse"
+    r = _cli(["stages", "--profile", "quick", "--set", "demo_source=ground_truth", "--json"], cli_home)
+    runs = {row["stage"]: row["runs"] for row in json.loads(r.stdout)}
+    assert runs["retarget"] and not runs["parse"] and not runs["perception_quality"]
+    r = _cli(["stages"], cli_home)
+    assert r.returncode == 0 and all(name in r.stdout for name in stage_names(STAGES))
+
+
+def test_a_backend_without_weights_fails_before_prefect_starts(tmp_path):
+    home = tmp_path / "home"
+    t0 = time.perf_counter()
+    r = _cli(["run", "025_mug", "--set", "depth.backend=network"], home)
+    seconds = time.perf_counter() - t0
+    assert r.returncode == 2
+    err_lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(err_lines) <= 3 and "Traceback" not in r.stderr, r.stderr
+    assert "stage depth" in r.stderr and "depth.weights_path" in r.stderr
+    assert "nothing ran" in r.stdout and "check failed" in r.stdout and "collision" in r.stdout
+    assert not (home / "prefect" / "prefect.db").exists()  # no Prefect server was started for it
+    assert seconds < 60
+
+
 def test_bad_input_is_a_clear_error(cli_home):
     r = _cli(["run", "025_mugg", "--profile", "quick", "--json"], cli_home)
     assert r.returncode == 2 and "unknown object '025_mugg'" in r.stderr and "025_mug" in r.stderr
@@ -152,7 +184,8 @@ def test_a_run_killed_mid_stage_loses_nothing_and_the_rerun_completes(tmp_path):
             "--json",
             "--set",
             "collision.method=convex_hull",
-            *SHORT,
+            "--until",
+            "scene",
         ],
         home,
     )
@@ -160,7 +193,7 @@ def test_a_run_killed_mid_stage_loses_nothing_and_the_rerun_completes(tmp_path):
     store = ArtifactStore(home / "store")
     before = {m.id: {n: sha256_file(store.get(m.id).path(n)) for n in m.files} for m in store.iter_manifests()}
     # the mug's decomposition runs for seconds: kill -9 while the stage holds its cache lock
-    args = ["run", "025_mug", "--profile", "quick", "--json", *SHORT]
+    args = ["run", "025_mug", "--profile", "quick", "--json", "--until", "scene"]
     proc = subprocess.Popen(
         [*GEN2REAL, *args],
         env=_env(home),

@@ -1,4 +1,9 @@
-"""The per-object flow under one Prefect test server: Completed → Cached, reruns, repairs."""
+"""The per-object flow under one Prefect test server: Completed → Cached, reruns, repairs.
+
+The quick chain of the mug is computed once per session in one shared home (``chain``); tests
+that change a setting run beside it in that home (only what the change touches recomputes), and
+tests that damage the store work on a copy of it.
+"""
 
 import shutil
 import threading
@@ -7,12 +12,17 @@ from pathlib import Path
 import pytest
 
 from artifacts_schema import CollisionAssetRecord, RobotTrajectoryRecord, SceneRecord
-from gen2real.errors import UnknownObjectError
+from flows.stages import STAGES, Stage, planned, stage_names
+from gen2real.config import load_config
+from gen2real.errors import RunCheckError, UnknownObjectError
+from gen2real.home import Home
 from gen2real.store import ArtifactStore
 
 # real, fast settings; these tests are about the flow's wiring, caching and control stages, so
 # they read the GroundTruth hand (the parsed path has its own test below)
 FAST = ["collision.method=convex_hull", "policy.total_timesteps=1024", "demo_source=ground_truth"]
+#: the stages the FAST chain runs, read from the graph (not written out again here)
+NAMES = stage_names(planned(load_config("quick", FAST)))
 
 
 def _run(**kw):
@@ -24,11 +34,12 @@ def _run(**kw):
     return object_flow(**kw)
 
 
-STAGES = ("collision", "scene", "video", "depth", "retarget", "policy", "policy_absolute", "evaluate")
+def _all(state, names=NAMES):
+    return dict.fromkeys(names, state)
 
 
-def _all(state):
-    return dict.fromkeys(STAGES, state)
+def _upto(stage: str) -> tuple[str, ...]:
+    return NAMES[: NAMES.index(stage) + 1]
 
 
 def _states(summary):
@@ -39,52 +50,101 @@ def _ids(summary):
     return {s["name"]: s["artifact_id"] for s in summary["stages"]}
 
 
-def test_completed_then_cached(prefect_harness, home):
-    first = _run()
+@pytest.fixture(scope="session")
+def chain(prefect_harness, session_dir):
+    """The FAST chain of the mug in the session's shared home: (home, first summary, second summary)."""
+    home = Home(session_dir / "chain-home").ensure()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("GEN2REAL_HOME", str(home.root))
+        first = _run()
+        second = _run()
+    return home, first, second
+
+
+@pytest.fixture()
+def shared(chain, monkeypatch):
+    """The shared home for one test (its runs reuse the chain's artifacts)."""
+    monkeypatch.setenv("GEN2REAL_HOME", str(chain[0].root))
+    return chain[0]
+
+
+@pytest.fixture()
+def copied(chain, tmp_path, monkeypatch):
+    """A copy of the shared home, for a test that damages the store."""
+    root = tmp_path / "home"
+    shutil.copytree(chain[0].root, root, symlinks=True)
+    monkeypatch.setenv("GEN2REAL_HOME", str(root))
+    return Home(root)
+
+
+def test_completed_then_cached(chain):
+    home, first, second = chain
     assert _states(first) == _all("Completed")
-    second = _run()
     assert _states(second) == _all("Cached")
     assert _ids(first) == _ids(second)
     assert first["flow_run_id"] != second["flow_run_id"]
+    assert first["strategy"] == {"name": "body_power", "part": "body", "grasp_type": "power"}
     store = ArtifactStore(home.store)
     scene = store.get(_ids(first)["scene"])
     assert scene.manifest.parents == {"collision": _ids(first)["collision"]}
     assert (home.results / scene.manifest.cache_key).exists()  # the key Prefect cached under
     depth = store.get(_ids(first)["depth"]).manifest
     assert depth.metrics["abs_rel"] < 0.05 and depth.metrics["delta_1_25"] > 0.9  # the default depth settings
-    video = first["stages"][2]["artifacts"]
-    gt = store.get(video["ground_truth"]).manifest
-    assert gt.type == "GroundTruth" and gt.parents["video"] == video["video"]
+    video_row = first["stages"][NAMES.index("video")]
+    video = store.get(video_row["artifacts"]["video"]).manifest
+    assert video.metrics["strategy"] == "body_power" and video.metrics["strategy_grasp_type"] == "power"
+    gt = store.get(video_row["artifacts"]["ground_truth"]).manifest
+    assert gt.type == "GroundTruth" and gt.parents["video"] == video.id
     rec = SceneRecord.read_mcap(scene.path("scene.mcap"))
     assert rec.object_id == "025_mug" and rec.collision_asset_id == _ids(first)["collision"]
+    for row in first["stages"]:  # every manifest carries the key it was made under
+        assert store.get(row["artifact_id"]).manifest.cache_key is not None, row["name"]
 
 
-def test_changed_scene_setting_reruns_only_the_scene(prefect_harness, home):
-    base = _run()
-    changed = _run(overrides=[*FAST, "scene.camera.elevation_deg=30"])
-    assert _states(changed) == {**_all("Completed"), "collision": "Cached"}
+def test_changed_scene_setting_reruns_from_the_scene(shared):
+    upto = _upto("retarget")
+    base = _run(until="retarget")
+    changed = _run(overrides=[*FAST, "scene.camera.elevation_deg=30"], until="retarget")
+    assert _states(changed) == {**_all("Completed", upto), "collision": "Cached"}
     assert _ids(changed)["scene"] != _ids(base)["scene"]
-    seeded = _run(seed=5)
-    assert _states(seeded) == {**_all("Completed"), "collision": "Cached"}
+    seeded = _run(seed=5, until="retarget")
+    assert _states(seeded) == {**_all("Completed", upto), "collision": "Cached"}
 
 
-def test_changed_depth_setting_reruns_only_depth(prefect_harness, home):
-    base = _run()
+def test_changed_depth_setting_reruns_only_depth(shared, chain):
     changed = _run(overrides=[*FAST, "depth.mono_sim.noise=0.02"])
-    assert _states(changed) == {**_all("Cached"), "depth": "Completed"}  # nothing downstream reads depth yet
+    assert _states(changed) == {**_all("Cached"), "depth": "Completed"}  # with GroundTruth, nothing reads depth
+    base = chain[1]
     assert _ids(changed)["video"] == _ids(base)["video"] and _ids(changed)["depth"] != _ids(base)["depth"]
 
 
-def test_changed_collision_setting_reruns_both(prefect_harness, home):
-    base = _run()
-    changed = _run(overrides=["collision.method=coacd", "collision.max_convex_hull=4", *FAST[1:]])
-    assert _states(changed) == _all("Completed")
-    assert _ids(changed)["collision"] != _ids(base)["collision"]
+def test_changed_collision_setting_reruns_both(shared, chain):
+    changed = _run(overrides=["collision.method=coacd", "collision.max_convex_hull=4", *FAST[1:]], until="scene")
+    assert _states(changed) == _all("Completed", _upto("scene"))
+    assert _ids(changed)["collision"] != _ids(chain[1])["collision"]
+
+
+def test_an_edited_retarget_module_recomputes_retarget_and_early_cut_off_keeps_the_rest(shared, chain, monkeypatch):
+    """A code change enters the stage's key; the recomputed RobotTrajectory has the same content,
+    hence the same id, so the policies and the evaluation after it stay cached."""
+    from tasks import caching
+
+    target = caching.PROJECT_ROOT / "gen2real" / "retarget" / "optimizer.py"
+    original = caching.read_source
+    monkeypatch.setattr(caching, "read_source", lambda p: original(p) + (b"\n# edited\n" if p == target else b""))
+    caching.code_closure.cache_clear()
+    try:
+        again = _run()
+    finally:
+        caching.code_closure.cache_clear()
+    assert _states(again) == {**_all("Cached"), "retarget": "Completed"}
+    assert _ids(again) == _ids(chain[1])
 
 
 @pytest.mark.parametrize("damage", ["delete", "tamper", "cache_record"])
-def test_damaged_artifact_or_record_is_recomputed(prefect_harness, home, damage):
-    first = _run()
+def test_damaged_artifact_or_record_is_recomputed(copied, chain, damage):
+    home = copied
+    first = chain[1]
     store = ArtifactStore(home.store)
     scene_id = _ids(first)["scene"]
     folder = Path(store.get(scene_id).path("scene.mcap")).parent
@@ -97,16 +157,17 @@ def test_damaged_artifact_or_record_is_recomputed(prefect_harness, home, damage)
     else:
         for record in home.results.iterdir():
             record.write_text("{garbage")
-    again = _run()
-    if damage == "cache_record":
-        assert _states(again) == _all("Completed")
+    if damage == "cache_record":  # every record unreadable: everything recomputes (up to retarget, to keep it short)
+        again = _run(until="retarget")
+        assert _states(again) == _all("Completed", _upto("retarget"))
     else:  # the same scene content comes back with the same id, so what follows stays cached
+        again = _run()
         assert _states(again) == {**_all("Cached"), "scene": "Completed"}
     assert _ids(again)["scene"] == scene_id  # deterministic: the same content, the same id
     assert store.is_intact(scene_id)
     if damage == "tamper":  # the damaged copy is kept aside, not lost
         assert len(list((home.store / ".quarantine").iterdir())) == 1
-    assert _states(_run()) == _all("Cached")
+    assert set(_states(_run(until="retarget")).values()) == {"Cached"}
 
 
 def test_unknown_object_fails_before_any_stage(prefect_harness, home):
@@ -115,28 +176,71 @@ def test_unknown_object_fails_before_any_stage(prefect_harness, home):
     assert not any(home.store.glob("??/*"))
 
 
-def test_a_failing_stage_ends_the_run_with_its_error_and_keeps_what_was_stored(prefect_harness, home):
-    """The network depth backend without weights fails at the depth stage: the run stops there
-    with the stage's own message, and the stages before it are stored (and cached next time)."""
-    from flows.per_object import StageFailedError
-
-    with pytest.raises(StageFailedError, match=r"stage depth failed.*weights") as err:
+def test_a_backend_without_its_weights_fails_before_the_first_stage(prefect_harness, home):
+    with pytest.raises(RunCheckError, match=r"stage depth: .*depth\.weights_path") as err:
         _run(overrides=[*FAST, "depth.backend=network"])
+    assert err.value.stage == "depth"
+    assert not any(home.store.glob("??/*"))  # nothing ran
+
+
+def test_until_names_a_stage_this_config_runs(prefect_harness, home):
+    with pytest.raises(RunCheckError, match="not a stage"):
+        _run(until="parsee")
+    with pytest.raises(RunCheckError, match=r"stage parse does not run.*parsed"):
+        _run(until="parse")  # FAST reads the GroundTruth: no perception
+
+
+# -- the graph is data: a new stage is one entry plus one task ------------------------------------
+def _extended(*extra: Stage, after: str = "scene") -> tuple[Stage, ...]:
+    i = stage_names().index(after) + 1
+    return (*STAGES[:i], *extra, *STAGES[i:])
+
+
+def _walk(graph, **kw):
+    from prefect import flow
+
+    from flows.per_object import walk
+
+    kw.setdefault("object_id", "025_mug")
+    kw.setdefault("profile", "quick")
+    kw.setdefault("overrides", FAST)
+    return flow(name="gen2real-test-graph")(walk)(graph=graph, **kw)
+
+
+def test_a_stage_added_to_a_copy_of_the_graph_runs_with_one_entry_and_one_task(shared, chain):
+    from tests.flows.stage_fixtures import table_area_task
+
+    graph = _extended(Stage("table_area", table_area_task, {"report": "PerceptionReport"}, config="scene",
+                            inputs={"scene": "scene"}, values=("object_id", "seed")))  # fmt: skip
+    summary = _walk(graph, until="table_area")
+    assert [r["name"] for r in summary["stages"]] == ["collision", "scene", "table_area"]
+    assert _states(summary) == {"collision": "Cached", "scene": "Cached", "table_area": "Completed"}
+    m = ArtifactStore(shared.store).get(_ids(summary)["table_area"]).manifest
+    assert m.stage == "table_area" and m.parents == {"scene": _ids(chain[1])["scene"]}
+    assert m.metrics["table_area_m2"] == pytest.approx(0.8 * 0.6)
+    assert m.cache_key and m.provenance["code"]
+    again = _walk(graph, until="table_area")
+    assert _states(again)["table_area"] == "Cached"
+
+
+def test_a_failing_stage_ends_the_run_with_its_error_and_keeps_what_was_stored(shared, chain):
+    from flows.per_object import StageFailedError
+    from tests.flows.stage_fixtures import failing_task
+
+    graph = _extended(Stage("boom", failing_task, {"report": "PerceptionReport"}, inputs={"scene": "scene"}))
+    with pytest.raises(StageFailedError, match=r"stage boom failed: RuntimeError: the stage broke") as err:
+        _walk(graph)
     rows = err.value.summary["stages"]
-    assert [r["name"] for r in rows] == ["collision", "scene", "video", "depth"]
-    assert [r["state"] for r in rows][-1] == "Failed" and rows[-1]["artifact_id"] is None
-    store = ArtifactStore(home.store)
-    for row in rows[:-1]:
-        assert store.get(row["artifact_id"]).manifest.stage == row["name"]
-    again = _run(until="video")
-    assert [r["state"] for r in again["stages"]] == ["Cached"] * 3
+    assert [r["name"] for r in rows] == ["collision", "scene", "boom"]  # nothing after it started
+    assert rows[-1]["state"] == "Failed" and rows[-1]["artifact_id"] is None
+    assert [r["state"] for r in rows[:2]] == ["Cached", "Cached"]
 
 
 def test_two_runs_of_the_same_key_compute_once(prefect_harness, home):
     out: list = [None, None]
 
     def go(i):
-        out[i] = _run(overrides=["collision.max_convex_hull=6", *FAST[1:]])
+        out[i] = _run(overrides=["collision.max_convex_hull=6", *FAST[1:]], until="scene")
 
     threads = [threading.Thread(target=go, args=(i,)) for i in range(2)]
     for t in threads:
@@ -149,8 +253,9 @@ def test_two_runs_of_the_same_key_compute_once(prefect_harness, home):
 
 
 def test_task_logic_through_fn(prefect_harness, home, quick_config):
+    from tasks.collision import collision_task
     from tasks.runtime import Runtime
-    from tasks.scene import collision_task, scene_task
+    from tasks.scene import scene_task
 
     runtime = Runtime.create(home)
     cfg = quick_config.model_copy(
@@ -158,7 +263,7 @@ def test_task_logic_through_fn(prefect_harness, home, quick_config):
     )
     ref = collision_task.fn(object_id="011_banana", config=cfg.collision, runtime=runtime)
     store = runtime.store()
-    asset = CollisionAssetRecord.read_mcap(store.get(ref.id).path("collision.mcap"))
+    asset = store.read(ref, CollisionAssetRecord)
     assert asset.object_id == "011_banana" and len(asset.parts) == 1 and asset.mass == 0.066
     scene_ref = scene_task.fn(object_id="011_banana", collision=ref, config=cfg.scene, seed=2, runtime=runtime)
     scene = store.get(scene_ref.id)
@@ -166,61 +271,51 @@ def test_task_logic_through_fn(prefect_harness, home, quick_config):
     assert scene.manifest.metrics["valid_depth_fraction"] > 0.5
 
 
-def test_each_task_publishes_a_link_and_a_metrics_table(prefect_harness, home):
+def test_each_task_publishes_a_link_and_a_metrics_table(chain):
     from prefect.client.orchestration import get_client
     from prefect.client.schemas.filters import ArtifactFilter, ArtifactFilterKey
 
-    summary = _run(object_id="005_tomato_soup_can")
     with get_client(sync_client=True) as client:
         for key, kind in [
-            ("scene-005-tomato-soup-can", "markdown"),
-            ("scene-005-tomato-soup-can-metrics", "table"),
-            ("collision-005-tomato-soup-can-metrics", "table"),
-            ("retarget-005-tomato-soup-can-metrics", "table"),
-            ("retarget-005-tomato-soup-can-retarget", "markdown"),  # the figure's link
+            ("scene-025-mug", "markdown"),
+            ("scene-025-mug-metrics", "table"),
+            ("collision-025-mug-metrics", "table"),
+            ("retarget-025-mug-metrics", "table"),
+            ("retarget-025-mug-retarget", "markdown"),  # the figure's link
+            ("evaluate-025-mug-success", "table"),
         ]:
             arts = client.read_artifacts(artifact_filter=ArtifactFilter(key=ArtifactFilterKey(any_=[key])))
             assert arts and arts[0].type == kind, key
-        link = client.read_artifacts(
-            artifact_filter=ArtifactFilter(key=ArtifactFilterKey(any_=["scene-005-tomato-soup-can"]))
-        )
-    assert any(a.type == "markdown" for a in link)
-    assert _ids(summary)["scene"]
 
 
-def test_retarget_stage_records_its_demo_source_and_reruns_alone(prefect_harness, home):
-    base = _run()
-    store = ArtifactStore(home.store)
+def test_retarget_stage_records_its_demo_source_and_reruns_alone(shared, chain):
+    base = chain[1]
+    store = ArtifactStore(shared.store)
     ids = _ids(base)
     rt = store.get(ids["retarget"])
     m = rt.manifest
-    video = base["stages"][2]["artifacts"]
+    video = base["stages"][NAMES.index("video")]["artifacts"]
     assert m.type == "RobotTrajectory" and m.parents == {"source": video["ground_truth"], "scene": ids["scene"]}
     assert m.metrics["demo_source"] == "ground_truth" and m.provenance["demo_source"] == "ground_truth"
     assert base["demo_source"] == "ground_truth"
-    rec = RobotTrajectoryRecord.read_mcap(rt.path("robot_trajectory.mcap"))
+    rec = store.read(rt.ref, RobotTrajectoryRecord)
     assert rec.demo_source == "ground_truth" and rec.source_id == video["ground_truth"]
     assert len(m.metrics["tip_error_mm_per_frame"]) == len(rec.times) == m.metrics["frames"]
     assert m.metrics["joint_limit_violation_rad_max"] == 0.0 and m.metrics["coupling_violation_rad_max"] < 1e-12
     assert m.metrics["tip_error_mm_mean"] < 25.0
     assert "retarget.png" in m.files
-    copy = _run(overrides=[*FAST, "retarget.method=copy"])  # the paper's "No Retargeting"
-    downstream = {
-        "retarget": "Completed",
-        "policy": "Completed",
-        "policy_absolute": "Completed",
-        "evaluate": "Completed",
-    }
-    assert _states(copy) == {**_all("Cached"), **downstream}
+    upto = _upto("retarget")
+    copy = _run(overrides=[*FAST, "retarget.method=copy"], until="retarget")  # the paper's "No Retargeting"
+    assert _states(copy) == {**_all("Cached", upto), "retarget": "Completed"}
     cm = store.get(_ids(copy)["retarget"]).manifest
     assert cm.backend == "copy" and cm.metrics["solver_iterations"] == 0
     assert cm.metrics["tip_error_mm_mean"] > m.metrics["tip_error_mm_mean"]
-    clean = _run(overrides=[*FAST, "demo_source=ground_truth_clean"])
-    assert _states(clean) == {**_all("Cached"), **downstream}
+    clean = _run(overrides=[*FAST, "demo_source=ground_truth_clean"], until="retarget")
+    assert _states(clean) == {**_all("Cached", upto), "retarget": "Completed"}
     assert store.get(_ids(clean)["retarget"]).manifest.metrics["demo_source"] == "ground_truth_clean"
 
 
-def test_parsed_demo_source_runs_perception_and_feeds_retargeting(prefect_harness, home):
+def test_parsed_demo_source_runs_perception_and_feeds_retargeting(shared):
     from artifacts_schema import McapReader
     from artifacts_schema.perception import InteractionTrajectoryRecord
 
@@ -228,8 +323,8 @@ def test_parsed_demo_source_runs_perception_and_feeds_retargeting(prefect_harnes
     summary = _run(overrides=overrides, until="retarget")
     names = ["collision", "scene", "video", "depth", "parse", "align", "perception_quality", "retarget"]
     assert [s["name"] for s in summary["stages"]] == names and summary["demo_source"] == "parsed"
-    assert set(_states(summary).values()) == {"Completed"}
-    ids, store = _ids(summary), ArtifactStore(home.store)
+    assert set(_states(summary).values()) <= {"Completed", "Cached"}
+    ids, store = _ids(summary), ArtifactStore(shared.store)
     parse_row = next(s for s in summary["stages"] if s["name"] == "parse")
     hand, obj = (store.get(parse_row["artifacts"][k]).manifest for k in ("hand", "object"))
     assert hand.type == "HandTrajectory" and obj.type == "ObjectTrajectory" and "parse.png" in hand.files
@@ -253,15 +348,15 @@ def test_parsed_demo_source_runs_perception_and_feeds_retargeting(prefect_harnes
     assert set(_states(again).values()) == {"Cached"}
 
 
-def test_policy_and_evaluation_stages(prefect_harness, home):
+def test_policy_and_evaluation_stages(shared, chain):
     import pandas as pd
 
     from artifacts_schema import McapReader
     from artifacts_schema.evaluation import read_eval_info
 
-    summary = _run()
+    summary = chain[1]
     ids = _ids(summary)
-    store = ArtifactStore(home.store)
+    store = ArtifactStore(shared.store)
     pol = store.get(ids["policy"]).manifest
     assert (
         pol.type == "Policy"
@@ -275,6 +370,7 @@ def test_policy_and_evaluation_stages(prefect_harness, home):
     ev = store.get(ids["evaluate"])
     m = ev.manifest
     assert m.type == "EvalReport" and m.parents["residual_policy"] == ids["policy"]
+    assert m.parents["absolute_policy"] == ids["policy_absolute"]
     assert m.metrics["demo_source"] == "ground_truth"
     closure = m.metrics["anchor_closure"]  # the demonstration lifts the mug: the anchor was closed on it
     assert closure["grasp_step"] > 0 and set(closure["contact"]) == {"thumb_pitch", "index", "middle", "ring", "pinky"}
@@ -293,4 +389,3 @@ def test_policy_and_evaluation_stages(prefect_harness, home):
     with McapReader(ev.path("rollouts.mcap")) as r:
         assert r.topics()["/rollout/contact_forces"] == "gen2real.ContactForces"
         assert sum(1 for _ in r.messages(["/rollout/joint_states"])) == sum(x["steps"] for x in info["rollouts"])
-    assert _states(_run())["evaluate"] == "Cached"

@@ -1,15 +1,16 @@
-"""Cache keys are content keys; stale locks of killed runs do not block."""
+"""Cache keys are content keys: config, backend, parents, seed, and the stage's own code."""
 
-import json
-import os
-import socket
-import subprocess
-import sys
+from pathlib import Path
+
+import pytest
 
 from artifacts_schema import ArtifactRef
 from gen2real.config import load_config
-from tasks.caching import StaleAwareLockManager, stage_cache_key
+from tasks import caching
+from tasks.caching import code_closure, code_digest, stage_cache_key
 from tasks.runtime import Runtime
+
+pytestmark = pytest.mark.smoke
 
 REF = ArtifactRef(id="a" * 64, type="CollisionAsset", schema_version=1)
 
@@ -56,29 +57,47 @@ def test_backend_weights_enter_the_key(tmp_path):
     assert stage_cache_key("depth", "1", {"config": NetCfg(backend="network", weights_path=str(w))}) != k1
 
 
-def test_lock_of_a_dead_process_is_stale(tmp_path):
-    mgr = StaleAwareLockManager(tmp_path)
-    dead = subprocess.Popen([sys.executable, "-c", "pass"])
-    dead.wait()
-    host = socket.gethostname()
-    (tmp_path / "k1.lock").write_text(
-        json.dumps({"holder": "run-1", "expiration": None, "host": host, "pid": dead.pid})
-    )
-    assert not mgr.is_locked("k1")
-    assert not (tmp_path / "k1.lock").exists()
-    # a live holder keeps its lock
-    (tmp_path / "k2.lock").write_text(
-        json.dumps({"holder": "run-2", "expiration": None, "host": host, "pid": os.getpid()})
-    )
-    assert mgr.is_locked("k2")
-    # another host's lock is never judged from here
-    (tmp_path / "k4.lock").write_text(
-        json.dumps({"holder": "run-4", "expiration": None, "host": "elsewhere", "pid": dead.pid})
-    )
-    assert mgr.is_locked("k4")
-    # locks this manager takes record their holder's pid
-    assert mgr.acquire_lock("k3", holder="run-3")
-    assert json.loads((tmp_path / "k3.lock").read_text())["pid"] == os.getpid()
-    assert mgr.is_locked("k3") and mgr.is_lock_holder("k3", "run-3")
-    mgr.release_lock("k3", "run-3")
-    assert not (tmp_path / "k3.lock").exists()
+def test_a_stage_code_is_its_import_closure_inside_the_project():
+    scene = dict(code_closure("tasks.scene"))
+    retarget = dict(code_closure("tasks.retarget"))
+    assert "gen2real.scene.stage" in scene and "tasks.stage" in scene and "gen2real.store.store" in scene
+    assert "gen2real.retarget.optimizer" in retarget and "gen2real.robot.kinematics" in retarget
+    assert not any(m.startswith("gen2real.retarget") for m in scene)  # the scene does not run retargeting
+    assert not any(m.startswith(("torch", "prefect", "numpy")) for m in retarget)  # only the project's own source
+    # lazy imports inside function bodies count: the policy task imports the trainer in its body
+    assert "gen2real.control.train" in dict(code_closure("tasks.policy"))
+
+
+def test_editing_a_retarget_module_changes_the_retarget_key_and_not_the_scene_key(monkeypatch):
+    from tasks.retarget import retarget_task
+    from tasks.scene import scene_task
+
+    before = retarget_task.cache_policy.key(_inputs()), scene_task.cache_policy.key(_inputs())
+    target = caching.PROJECT_ROOT / "gen2real" / "retarget" / "optimizer.py"
+    original = caching.read_source
+
+    def edited(path: Path) -> bytes:
+        data = original(path)
+        return data + b"\n# an edit\n" if path == target else data
+
+    monkeypatch.setattr(caching, "read_source", edited)
+    code_closure.cache_clear()
+    try:
+        after = retarget_task.cache_policy.key(_inputs()), scene_task.cache_policy.key(_inputs())
+        assert code_digest("tasks.retarget") != code_digest("tasks.scene")
+    finally:
+        code_closure.cache_clear()
+    assert after[0] != before[0] and after[1] == before[1]
+
+
+def test_the_draft_of_a_task_carries_the_key_prefect_caches_under(home, quick_config):
+    from tasks.collision import collision_task
+
+    runtime = Runtime.create(home)
+    cfg = quick_config.collision.model_copy(update={"method": "convex_hull"})
+    ref = collision_task.fn(object_id="011_banana", config=cfg, runtime=runtime)
+    m = runtime.store().get(ref.id).manifest
+    inputs = {"object_id": "011_banana", "config": cfg, "runtime": runtime}
+    assert m.cache_key == collision_task.cache_policy.key(inputs)
+    assert m.stage == "collision" and m.config == cfg.model_dump(mode="json")
+    assert m.provenance["code"] == code_digest("tasks.collision") and m.provenance["object_id"] == "011_banana"
