@@ -88,18 +88,24 @@ def run(
     except Gen2RealError as exc:
         _print_check_failure(exc, profile, overrides, until, as_json)
         raise typer.Exit(2) from None
+    from flows.lifetime import RunInterrupted, run_lifetime
     from flows.per_object import StageFailedError, object_flow
 
     try:
-        state = object_flow(object_id=object_id, instruction=instruction, profile=profile, seed=seed,
-                            overrides=overrides, until=until, return_state=True)  # fmt: skip
+        with run_lifetime():  # Ctrl-C ends the run within seconds; after kill -9 no process it started runs on
+            state = object_flow(object_id=object_id, instruction=instruction, profile=profile, seed=seed,
+                                overrides=overrides, until=until, return_state=True)  # fmt: skip
+            result = state.result(raise_on_failure=False)
+    except RunInterrupted as exc:  # during a stage: its row says Interrupted
+        result = exc
     except Exception as exc:  # Prefect itself failed (its server did not start, ...): one line, the rest logged
         import logging
 
         logging.getLogger("gen2real").exception("the flow could not run")
         _fail(f"the flow could not run: {type(exc).__name__}: {exc} (full log: {log_path})", 1)
-    result = state.result(raise_on_failure=False)
-    if isinstance(result, StageFailedError):
+    if isinstance(result, RunInterrupted):
+        summary, code = result.summary, 130
+    elif isinstance(result, StageFailedError):
         summary, code = result.summary, 1
     elif isinstance(result, BaseException):
         _fail(f"flow failed: {type(result).__name__}: {result} (full log: {log_path})", 1)
@@ -114,6 +120,8 @@ def run(
         sys.stdout.write(json.dumps(doc) + "\n")
     else:
         _print_summary(summary, plan, log_path)
+        if isinstance(result, RunInterrupted):
+            err.print(f"[bold yellow]interrupted:[/] {result}", highlight=False)
     raise typer.Exit(code)
 
 

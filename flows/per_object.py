@@ -16,6 +16,7 @@ from prefect import flow
 from prefect.runtime import flow_run
 from prefect.states import State
 
+from flows.lifetime import RunInterrupted
 from flows.stages import STAGES, Stage
 from flows.validate import validate_run
 from gen2real.home import Home
@@ -86,8 +87,12 @@ def walk(
     }
     made: dict[str, Any] = {}
     for stage in plan.stages:
-        kwargs = stage.kwargs(plan.cfg, plan.values, made)
-        row, result = _run_stage(stage, bind(stage.load(), runtime, storage), {**kwargs, "runtime": runtime})
+        started = time.perf_counter()
+        try:
+            kwargs = stage.kwargs(plan.cfg, plan.values, made)
+            row, result = _run_stage(stage, bind(stage.load(), runtime, storage), {**kwargs, "runtime": runtime})
+        except KeyboardInterrupt as exc:  # Ctrl-C: the stage's row says Interrupted, the run ends (flows/lifetime.py)
+            raise RunInterrupted.during(stage.name, started, summary, t0) from exc
         rows.append(row)
         if result is None:
             break

@@ -11,6 +11,7 @@ criterion's worst step is measured.
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ import pandas as pd
 
 from gen2real.config.schema import ControlConfig, EvaluateConfig, SuccessConfig
 from gen2real.control.env import GraspEnv, GraspTask, action_size, observation_size
+from gen2real.procs import worker_start
 
 CRITERIA = {
     "rotation": ("max_rotation_deg", "rotation_deg"),
@@ -81,7 +83,8 @@ def run_trials(task: GraspTask, control: ControlConfig, mode: str, policy_dir: P
     if n_envs == 1:
         rows = _worker_trials(*jobs[0])
     else:
-        with mp.get_context("spawn").Pool(n_envs) as pool:
+        # workers ignore Ctrl-C (this process ends them) and die with this process (gen2real.procs)
+        with mp.get_context("spawn").Pool(n_envs, initializer=worker_start, initargs=(os.getpid(),)) as pool:
             res = pool.map_async(_run, jobs)
             while not res.ready():
                 res.wait(2.0)

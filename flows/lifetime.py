@@ -1,0 +1,247 @@
+"""How a ``gen2real run`` ends: Ctrl-C stops it within seconds, ``kill -9`` leaves no process behind.
+
+Ctrl-C makes the terminal send SIGINT to its whole foreground process group. Left alone, that
+reached Prefect's embedded server too (a child process Prefect starts in the CLI's group): it
+shut down at once, and the run, still reporting its interrupted task to it, hung. So
+:func:`run_lifetime`
+
+* starts the run's Prefect server itself, in a process group of its own (Ctrl-C does not reach
+  it), the way Prefect's embedded server runs (``create_app(ephemeral=True)`` under uvicorn, on
+  a socket this process binds, so there is no port race), and points the run at it
+  (``PREFECT_API_URL``); it stops the server once the run's logs and events are sent, when the
+  run ends for whatever reason. With ``PREFECT_API_URL`` already set (a started
+  ``prefect server``), that server is used and left alone;
+* turns SIGTERM into the same ``KeyboardInterrupt`` as Ctrl-C while the run lasts.
+
+The library's worker processes ignore SIGINT and die with their owner
+(:func:`gen2real.procs.worker_start`); on the ``KeyboardInterrupt`` the stage ends them
+(``Pool.terminate``, ``VecEnv.close``), the flow records the stage as ``Interrupted``
+(:class:`RunInterrupted`) and the draft folders are removed on the way out. After ``kill -9``
+of the CLI the kernel signals each worker and the server (``PR_SET_PDEATHSIG``), so nothing it
+started keeps running; the next run removes the dead run's stale cache lock
+(:mod:`tasks.locking`) and resumes from the last stored stage.
+
+Run as ``python -m flows.lifetime serve FD OWNER_PID``, this module is the server process.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import urllib.error
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+#: seconds a stopped server gets to shut down before it is killed
+STOP_GRACE_S = 5.0
+#: the least time the server gets to start: a first start creates its database, which took
+#: 60 s on this project's 2-core machine while other runs shared it (Prefect's default is 20 s)
+MIN_STARTUP_S = 120.0
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) or SIGTERM ended the run during a stage.
+
+    Attributes:
+        summary: the run summary (see ``flows.per_object.object_flow``): its last row is the
+            interrupted stage, state ``Interrupted``; the rows before it are stored stages.
+        stage: the interrupted stage's name.
+    """
+
+    def __init__(self, summary: dict[str, Any], stage: str):
+        seconds = summary["stages"][-1].get("seconds") if summary.get("stages") else None
+        super().__init__(
+            f"stage {stage} was interrupted after {seconds:.1f} s; nothing of it was stored, the stages "
+            "before it are: run the same command again to resume from there"
+        )
+        self.summary = summary
+        self.stage = stage
+
+    @classmethod
+    def during(cls, stage: str, started: float, summary: dict[str, Any], run_started: float) -> RunInterrupted:
+        """The interruption of ``stage``: appends its ``Interrupted`` row to ``summary["stages"]``.
+
+        Args:
+            stage: the stage's name.
+            started: ``time.perf_counter()`` when the stage began.
+            summary: the run summary, its ``stages`` the rows of the stages that ran before.
+            run_started: ``time.perf_counter()`` when the run began.
+        """
+        now = time.perf_counter()
+        summary["stages"].append(
+            {"name": stage, "state": "Interrupted", "artifact_id": None, "seconds": round(now - started, 3)}
+        )
+        summary["seconds"] = round(now - run_started, 3)
+        return cls(summary, stage)
+
+
+class ServerStartError(RuntimeError):
+    """The run's Prefect server did not start."""
+
+
+class PrefectServer:
+    """A Prefect API server for one run, in a process group of its own.
+
+    Args:
+        log_path: where the server's output goes.
+        startup_timeout_s: seconds to wait for its health check.
+    """
+
+    def __init__(self, log_path: Path, startup_timeout_s: float):
+        self.log_path = Path(log_path)
+        self.startup_timeout_s = float(startup_timeout_s)
+        self.process: subprocess.Popen | None = None
+        self.port: int | None = None
+
+    @property
+    def api_url(self) -> str:
+        return f"http://127.0.0.1:{self.port}/api"
+
+    def start(self) -> PrefectServer:
+        """Start the server and wait until it answers; raises :class:`ServerStartError` if it does not."""
+        from prefect.settings import get_current_settings
+
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        sock.bind(("127.0.0.1", 0))  # the kernel's free port, held from here on: no race for it
+        sock.listen(128)
+        self.port = sock.getsockname()[1]
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        env = {**os.environ, **get_current_settings().to_environment_variables(exclude_unset=True)}
+        try:
+            with open(self.log_path, "ab") as log:
+                self.process = subprocess.Popen(
+                    [sys.executable, "-m", "flows.lifetime", "serve", str(sock.fileno()), str(os.getpid())],
+                    pass_fds=(sock.fileno(),),
+                    process_group=0,  # out of the terminal's foreground group: Ctrl-C is not for it
+                    stdin=subprocess.DEVNULL,
+                    stdout=log,
+                    stderr=subprocess.STDOUT,
+                    env=env,
+                )
+        finally:
+            sock.close()  # the server holds its own copy
+        self._wait_healthy()
+        return self
+
+    def _wait_healthy(self) -> None:
+        deadline = time.monotonic() + self.startup_timeout_s
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                self.stop()
+                raise ServerStartError(
+                    f"the run's Prefect server exited with code {self.process.returncode} while starting; "
+                    f"its log: {self.log_path}"
+                )
+            try:
+                with urllib.request.urlopen(f"{self.api_url}/health", timeout=2.0) as reply:
+                    if reply.status == 200:
+                        return
+            except (urllib.error.URLError, OSError):
+                pass
+            time.sleep(0.1)
+        self.stop()
+        raise ServerStartError(
+            f"the run's Prefect server did not answer within {self.startup_timeout_s:.0f} s (its log: "
+            f"{self.log_path}); raise PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS, or start one with "
+            "`prefect server start` and set PREFECT_API_URL"
+        )
+
+    def stop(self) -> None:
+        """Stop the server (SIGTERM, then SIGKILL after :data:`STOP_GRACE_S`) and wait for it."""
+        if self.process is None or self.process.poll() is not None:
+            return
+        self.process.terminate()
+        try:
+            self.process.wait(STOP_GRACE_S)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+
+
+def _drain_prefect_workers() -> None:
+    """Send the logs and events Prefect still queues (task states among them) to the server
+    before it stops, as ``prefect_test_harness`` does."""
+    from prefect.events.worker import EventsWorker
+    from prefect.logging.handlers import APILogHandler
+
+    with contextlib.suppress(Exception):  # a worker that never started has nothing to send
+        APILogHandler.flush()
+    with contextlib.suppress(Exception):
+        EventsWorker.drain_all(timeout=STOP_GRACE_S)
+
+
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+
+@contextlib.contextmanager
+def run_lifetime(log_path: Path | None = None) -> Iterator[PrefectServer | None]:
+    """The scope of one run in the CLI's process (see the module docstring).
+
+    Args:
+        log_path: the run's server log; default ``$GEN2REAL_HOME/logs/prefect-server.log``.
+
+    Yields:
+        The run's own server, or None when ``PREFECT_API_URL`` names one already.
+    """
+    from prefect.settings import (
+        PREFECT_API_URL,
+        PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS,
+        temporary_settings,
+    )
+
+    from gen2real.home import Home
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
+    server = None
+    try:
+        with contextlib.ExitStack() as stack:
+            if not PREFECT_API_URL.value():
+                path = log_path or Home.from_env().root / "logs" / "prefect-server.log"
+                timeout = max(PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS.value(), MIN_STARTUP_S)
+                server = PrefectServer(path, timeout)
+                stack.callback(server.stop)
+                server.start()
+                stack.enter_context(temporary_settings(updates={PREFECT_API_URL: server.api_url}))
+                stack.callback(_drain_prefect_workers)  # runs first: while the server still answers
+            yield server
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _serve(fd: int, owner: int) -> None:
+    """The server process: Prefect's API as its embedded server runs it, on socket ``fd``,
+    ended by SIGTERM from its owner or by its owner's death."""
+    from gen2real.procs import die_with, process_alive
+
+    die_with(owner, signal.SIGTERM)  # uvicorn shuts down cleanly on SIGTERM
+
+    def last_resort() -> None:  # the owner is gone and a clean shutdown hangs: end anyway
+        while process_alive(owner):
+            time.sleep(0.5)
+        time.sleep(STOP_GRACE_S)
+        os._exit(1)
+
+    threading.Thread(target=last_resort, name="owner-watchdog", daemon=True).start()
+    import uvicorn
+    from prefect.server.api.server import create_app
+
+    sock = socket.socket(fileno=fd)
+    config = uvicorn.Config(create_app(ephemeral=True, final=True), log_level="error", lifespan="on")
+    uvicorn.Server(config).run(sockets=[sock])
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 4 or sys.argv[1] != "serve":
+        sys.exit("usage: python -m flows.lifetime serve FD OWNER_PID")
+    _serve(int(sys.argv[2]), int(sys.argv[3]))
