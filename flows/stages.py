@@ -207,3 +207,14 @@ def describe(graph: tuple[Stage, ...] = STAGES) -> list[dict[str, Any]]:
             "runs when": s.when.__name__.replace("_", " ") if s.when is not always else "always",
         })  # fmt: skip
     return rows
+
+
+def markdown_table(graph: tuple[Stage, ...] = STAGES) -> str:
+    """The graph as the README's stage table (``gen2real stages --markdown`` prints it)."""
+    lines = ["| # | stage | reads | writes | config | runs when |", "|---|---|---|---|---|---|"]
+    for i, r in enumerate(describe(graph)):
+        reads = ", ".join(f"`{k}` ← `{v}`".replace("|", "\\|") for k, v in r["reads"].items()) or "-"
+        writes = ", ".join(f"`{k}`: {v}" for k, v in r["writes"].items())
+        config = ", ".join(f"`{c}`" for c in [r["config"], *r["also reads config"].values()] if c) or "-"
+        lines.append(f"| {i} | {r['stage']} | {reads} | {writes} | {config} | {r['runs when']} |")
+    return "\n".join(lines) + "\n"

@@ -216,3 +216,11 @@ def test_a_run_killed_mid_stage_loses_nothing_and_the_rerun_completes(tmp_path):
     assert rerun.returncode == 0, rerun.stderr[-2000:]
     assert all(s["state"] == "Completed" for s in json.loads(rerun.stdout)["stages"])
     assert not any(locks.glob("*.lock"))
+
+
+def test_the_readme_stage_table_is_the_graph():
+    from flows.stages import markdown_table
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    table = readme.split("<!-- stages:begin -->\n", 1)[1].split("<!-- stages:end -->", 1)[0]
+    assert table == markdown_table(STAGES), "README's stage table is stale: paste `gen2real stages --markdown`"
