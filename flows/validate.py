@@ -33,8 +33,7 @@ class RunPlan:
 
     @property
     def strategy_summary(self) -> dict[str, str]:
-        s = self.strategy
-        return {"name": s.name, "part": s.part.name, "grasp_type": s.grasp_type}
+        return self.strategy.summary()
 
 
 def validate_run(

@@ -14,11 +14,10 @@ from tasks.stage import current_run, stage_task
 
 
 def strategy_metrics(strategy: dict) -> dict[str, str]:
-    """The chosen strategy as the Video manifest's metrics (and the run summary) show it."""
+    """The chosen strategy as the Video manifest's metrics show it (the run summary shows the same)."""
     return {
-        "strategy": strategy["name"],
-        "strategy_part": strategy["part"],
-        "strategy_grasp_type": strategy["grasp_type"],
+        f"strategy_{k}" if k != "name" else "strategy": v
+        for k, v in GraspStrategy.from_dict(strategy).summary().items()
     }
 
 
