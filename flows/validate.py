@@ -67,6 +67,12 @@ def validate_run(
     if until is not None and until not in stage_names(stages):
         when = next(s for s in graph if s.name == until).when.__name__.replace("_", " ")
         raise RunCheckError(f"until={until!r}: stage {until} does not run in this config (it runs when {when})", until)
+    if {"policy", "policy_absolute", "evaluate"} & set(stage_names(stages)):
+        try:  # a hand that retargets may still not simulate (a URDF without the floating wrist)
+            robot.check_simulation()
+        except Gen2RealError as exc:
+            first = next(s.name for s in stages if s.name in ("policy", "policy_absolute", "evaluate"))
+            raise RunCheckError(f"stage {first}: {exc}", first) from exc
     for stage in stages:
         config = stage.stage_config(cfg)
         if config is None:
