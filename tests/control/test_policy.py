@@ -37,15 +37,33 @@ def test_residual_policy_improves_on_anchor_replay(tmp_path):
 
 
 def test_validation_keeps_the_anchor_when_training_only_makes_it_worse(tmp_path):
-    """Too large a learning rate, no KL stop: the updates move the policy's mean far from 0 and
-    every later checkpoint validates worse; the kept one is the untrained policy (the anchor
-    with a ~0 residual), not the last."""
+    """The hover task: the hand sways high above a box whose reference is to stay put, so the anchor
+    (replay plus the untrained ~0 residual) meets every success criterion on every validation trial.
+    Too large a learning rate with no KL stop drives the policy's mean onto the action bounds, and
+    residual scales 5x the profile's put a saturated residual's hand far outside the fingertip and joint
+    criteria (6 and 8 cm): every later checkpoint validates worse, and the kept one is the untrained
+    policy, not the last.
+
+    Measured (seeds 0-3, each with three floating-point code paths: native, ATEN_CPU_CAPABILITY=default,
+    MKL_CBWR=COMPATIBLE): the anchor 1.0 every time, each of the 36 later checkpoints 0.0. On the push
+    task, where the anchor fails every trial, the checkpoint after 1024 steps validated at 0.0, 0.06 or
+    0.31 by code path alone (seed 0): whether it beat the anchor depended on the machine's MKL / ATen
+    kernels, not on the code."""
     cfg = load_config("quick")
-    task = box_task(cfg.control, kind="push")
-    bad = {"total_timesteps": 2048, "validation_every": 1024, "learning_rate": 0.05, "learning_rate_final": None,
-           "target_kl": None, "log_std_init": 0.0}  # fmt: skip
+    control = cfg.control.model_copy(update={"residual_wrist_pos": 0.10, "residual_wrist_rot": 0.75,
+                                             "residual_joints": 1.5})  # fmt: skip
+    task = box_task(control, kind="hover")
+    bad = {"total_timesteps": 2048, "validation_every": 1024, "validation_trials": 8, "learning_rate": 0.05,
+           "learning_rate_final": None, "target_kl": None, "log_std_init": 0.0}  # fmt: skip
     bad = cfg.policy.model_copy(update=bad)
-    metrics = train_policy(task, cfg.control, bad, seed=0, out_dir=tmp_path)
+    metrics = train_policy(task, control, bad, seed=0, out_dir=tmp_path)
     val = pd.read_csv(tmp_path / "validation.csv")
+    assert val["timesteps"].iloc[0] == 0 and val["timesteps"].iloc[-1] == metrics["timesteps"] and len(val) >= 3
     assert metrics["kept_at_timesteps"] == 0 and metrics["kept"] == "best"
-    assert val["max_translation_m"].iloc[0] < val["max_translation_m"].iloc[1:].min()
+    # a margin no measured run came near: the anchor succeeds in every trial, no later checkpoint in most
+    assert val["success"].iloc[0] == 1.0 and val["success"].iloc[1:].max() <= 0.5, val
+    assert metrics["kept_validation_success"] == 1.0
+    # the saved policy and normalization are that checkpoint's: they reproduce its validation
+    again = run_trials(task, control, "residual", tmp_path, bad.validation_trials, seed=0 + VALIDATION_SEED, n_envs=1)
+    assert again["success"].mean() == 1.0
+    assert np.isclose(again["max_translation_m"].mean(), val["max_translation_m"].iloc[0], atol=1e-6)
