@@ -15,7 +15,10 @@ The library fans work out to processes of its own: SB3's ``SubprocVecEnv`` envir
   (``Pool.terminate``, ``VecEnv.close``).
 
 Call :func:`worker_start` first thing in every worker process, with the owner's pid taken in
-the owner (``os.getpid()`` where the pool is made).
+the owner (``os.getpid()`` where the pool is made): as a ``Pool`` initializer, or by handing the
+worker a :class:`WorkerFactory`, which runs it as soon as the worker unpickles it, before the
+wrapped callable and the modules it needs are loaded (a worker killed while still importing
+those notices its owner's death only once it runs :func:`worker_start`).
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
+from typing import Any
 
 #: ``PR_SET_PDEATHSIG`` from ``<linux/prctl.h>``
 PR_SET_PDEATHSIG = 1
@@ -102,3 +107,33 @@ def worker_start(owner_pid: int) -> None:
     with contextlib.suppress(ValueError):  # only the main thread may set handlers
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with(owner_pid)
+
+
+class WorkerFactory:
+    """A callable for a worker process of ``owner_pid``, e.g. an env factory for SB3's
+    ``SubprocVecEnv``: unpickling it in the worker first runs :func:`worker_start`, then loads
+    ``fn``; calling it calls ``fn``.
+
+    Args:
+        owner_pid: the process the worker works for (``os.getpid()`` where the workers are made).
+        fn: what the worker calls.
+    """
+
+    def __init__(self, owner_pid: int, fn: Callable[..., Any]):
+        self.owner_pid = owner_pid
+        self.fn = fn
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self.fn(*args, **kwargs)
+
+    def __reduce__(self) -> tuple:
+        # pickle calls _armed(owner_pid) before it unpickles the state, so before fn
+        return (_armed, (self.owner_pid,), {"fn": self.fn})
+
+
+def _armed(owner_pid: int) -> WorkerFactory:
+    if os.getpid() != owner_pid:  # a copy in the owner itself has nothing to set up
+        worker_start(owner_pid)
+    factory = WorkerFactory.__new__(WorkerFactory)
+    factory.owner_pid = owner_pid
+    return factory

@@ -29,7 +29,7 @@ import numpy as np
 
 from gen2real.config.schema import ControlConfig, PolicyConfig
 from gen2real.control.env import GraspEnv, GraspTask
-from gen2real.procs import worker_start
+from gen2real.procs import WorkerFactory
 
 POLICY_FILE = "policy.zip"
 NORMALIZATION_FILE = "vecnormalize.pkl"
@@ -56,16 +56,11 @@ def validate(model, env: GraspEnv, trials: int, seed: int) -> tuple[float, float
     return float(np.mean(success)), float(np.mean(worst))
 
 
-def _make(task: GraspTask, control: ControlConfig, mode: str, seed: int, owner: int | None = None):
-    """The env factory; ``owner``: the pid of the process that made a ``SubprocVecEnv`` of it,
-    whose death or Ctrl-C the worker process running the factory follows (:mod:`gen2real.procs`)."""
-
+def _make(task: GraspTask, control: ControlConfig, mode: str, seed: int):
     def build():
         import torch
         from stable_baselines3.common.monitor import Monitor
 
-        if owner is not None:
-            worker_start(owner)
         torch.set_num_threads(1)
         return Monitor(GraspEnv(task, control, mode=mode, seed=seed), info_keywords=("is_success",))
 
@@ -75,10 +70,10 @@ def _make(task: GraspTask, control: ControlConfig, mode: str, seed: int, owner: 
 def make_vec_env(task: GraspTask, control: ControlConfig, mode: str, n_envs: int, seed: int, kind: str = "subproc"):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    if kind == "subproc" and n_envs > 1:
-        return SubprocVecEnv([_make(task, control, mode, seed + i, os.getpid()) for i in range(n_envs)],
-                             start_method="spawn")  # fmt: skip
-    return DummyVecEnv([_make(task, control, mode, seed + i) for i in range(n_envs)])
+    fns = [_make(task, control, mode, seed + i) for i in range(n_envs)]
+    if kind == "subproc" and n_envs > 1:  # workers ignore Ctrl-C and die with this process (gen2real.procs)
+        return SubprocVecEnv([WorkerFactory(os.getpid(), fn) for fn in fns], start_method="spawn")
+    return DummyVecEnv(fns)
 
 
 def train_policy(

@@ -2,8 +2,9 @@
 
 Each run is a ``gen2real`` subprocess in a session of its own (as a terminal runs a command),
 so its processes are found by session id; processes whose environment names the test's
-``GEN2REAL_HOME`` are found too, wherever they went. The two tests share one home: the second
-finds the stages before ``policy`` cached.
+``GEN2REAL_HOME`` are found too, wherever they went. The two slow tests share one home: the
+second finds the stages before ``policy`` cached. The fast tests check the library's worker
+hook (:mod:`gen2real.procs`) on a plain ``multiprocessing`` pool.
 """
 
 from __future__ import annotations
@@ -20,8 +21,6 @@ from pathlib import Path
 import pytest
 
 from tasks.locking import StaleAwareLockManager
-
-pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[2]
 GEN2REAL = str(Path(sys.executable).parent / "gen2real")
@@ -88,7 +87,23 @@ class Run:
         return _processes(self.sid, f"GEN2REAL_HOME={self.home / 'g2r'}")
 
     def workers(self) -> list[int]:
-        return [pid for pid, cmd in self.processes().items() if "spawn_main" in cmd]
+        """The run's multiprocessing workers that have built their simulation (MuJoCo loaded):
+        past their start, so past :func:`gen2real.procs.worker_start`."""
+        found = []
+        for pid, cmd in self.processes().items():
+            with contextlib.suppress(OSError):
+                if "spawn_main" in cmd and "mujoco" in Path(f"/proc/{pid}/maps").read_text():
+                    found.append(pid)
+        return found
+
+    def wait_exit(self, timeout: float) -> int:
+        """The CLI's exit code; fails, with its process state, if it runs on after ``timeout`` s."""
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            pid = self.proc.pid
+            state = {n: Path(f"/proc/{pid}/{n}").read_text()[:200] for n in ("stat", "wchan")}
+            pytest.fail(f"{self.name}: the CLI still runs {timeout} s on: {state}\n{self.output()}")
 
 
 def _processes(sid: int, marker: str) -> dict[int, str]:
@@ -126,16 +141,139 @@ def _rows(stdout: str) -> dict[str, str]:
     return {r["name"]: r["state"] for r in doc["stages"]}
 
 
+# An owner process with a spawn Pool of two workers set up by worker_start, as the evaluation
+# makes one: prints the workers' pids, then waits on a long map (a trial each) until interrupted.
+_OWNER = """
+import multiprocessing as mp, os, sys, time
+from gen2real.procs import worker_start
+
+def trial(i):
+    time.sleep(600)
+
+if __name__ == "__main__":
+    with mp.get_context("spawn").Pool(2, initializer=worker_start, initargs=(os.getpid(),)) as pool:
+        res = pool.map_async(trial, range(2))
+        pids = [p.pid for p in mp.active_children()]
+        print(" ".join(map(str, pids)), flush=True)
+        try:
+            res.wait(600)
+        except KeyboardInterrupt:
+            print("interrupted", flush=True)
+            raise
+"""
+
+
+def _owner(tmp_path) -> tuple[subprocess.Popen, list[int]]:
+    script = tmp_path / "owner.py"
+    script.write_text(_OWNER)
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=ROOT, start_new_session=True)  # fmt: skip
+    workers = [int(p) for p in proc.stdout.readline().split()]
+    assert len(workers) == 2, proc.stderr.read()
+    time.sleep(1.0)  # the workers' start (imports, worker_start) and their trial
+    return proc, workers
+
+
+def _gone(pids: list[int], limit: float) -> float:
+    """Seconds until every process in ``pids`` has ended; fails after ``limit`` s."""
+    from gen2real.procs import process_alive
+
+    t0 = time.monotonic()
+    while alive := [p for p in pids if process_alive(p)]:
+        if time.monotonic() - t0 > limit:
+            for p in alive:
+                os.kill(p, signal.SIGKILL)
+            pytest.fail(f"worker processes {alive} still running {limit} s on")
+        time.sleep(0.02)
+    return time.monotonic() - t0
+
+
+def test_pool_workers_die_with_their_owner_on_kill_9(tmp_path):
+    proc, workers = _owner(tmp_path)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(10)
+    assert _gone(workers, 2.0) < 2.0
+
+
+def test_pool_workers_ignore_ctrl_c_and_their_owner_ends_them(tmp_path):
+    proc, workers = _owner(tmp_path)
+    os.killpg(proc.pid, signal.SIGINT)  # the whole group, as a terminal does
+    out, err = proc.communicate(timeout=10)
+    assert out.strip() == "interrupted" and "KeyboardInterrupt" in err
+    assert err.count("Traceback") == 1, err  # the owner's only: no worker died of the SIGINT
+    assert _gone(workers, 2.0) < 2.0
+
+
+# An owner process with one spawn worker handed a WorkerFactory, as SB3's SubprocVecEnv is: the
+# wrapped callable records, as it is unpickled, whether worker_start had already run.
+_FACTORY_OWNER = """
+import multiprocessing as mp, os, signal, time
+from gen2real.procs import WorkerFactory
+
+class Probe:
+    def __reduce__(self):
+        return (_loaded, ())
+
+    def __call__(self):
+        print("armed before the callable was loaded:", self.armed, flush=True)
+        time.sleep(600)
+
+def _loaded():
+    probe = Probe.__new__(Probe)
+    probe.armed = signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    return probe
+
+def work(factory):
+    factory()
+
+if __name__ == "__main__":
+    worker = mp.get_context("spawn").Process(target=work, args=(WorkerFactory(os.getpid(), Probe()),), daemon=True)
+    worker.start()
+    print(worker.pid, flush=True)
+    worker.join()
+"""
+
+
+def test_a_worker_factory_arms_the_worker_before_loading_its_callable(tmp_path):
+    script = tmp_path / "factory_owner.py"
+    script.write_text(_FACTORY_OWNER)
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)  # fmt: skip
+    worker = int(proc.stdout.readline())
+    assert proc.stdout.readline().strip() == "armed before the callable was loaded: True", proc.stderr.read()
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(10)
+    assert _gone([worker], 2.0) < 2.0
+
+
+def test_a_worker_factory_copied_in_its_owner_stays_usable():
+    import pickle
+
+    from gen2real.procs import WorkerFactory
+
+    copy = pickle.loads(pickle.dumps(WorkerFactory(os.getpid(), abs)))
+    assert copy(-3) == 3 and copy.owner_pid == os.getpid()
+    assert signal.getsignal(signal.SIGINT) is not signal.SIG_IGN  # the owner's Ctrl-C is untouched
+
+
+def test_worker_start_refuses_the_owner_itself():
+    from gen2real.procs import worker_start
+
+    with pytest.raises(RuntimeError, match="not in its owner"):
+        worker_start(os.getpid())
+
+
+@pytest.mark.slow
 def test_ctrl_c_during_evaluate_stops_the_run_and_the_rerun_resumes(run_home):
     run = Run(run_home, EVALUATE_LONG, "ctrl-c")
     try:
         run.wait_until("both policies stored", lambda: run.stored("policy") + run.stored("policy_absolute") >= 2)
-        run.wait_until("the evaluation's worker processes", lambda: len(run.workers()) >= 2, timeout=120)
-        time.sleep(2.0)  # into the trials
+        run.wait_until("the evaluation's worker processes", lambda: len(run.workers()) >= 2, timeout=300)
+        time.sleep(1.0)  # into the trials
         assert run.proc.poll() is None and run.stored("evaluate") == 0
         t0 = time.monotonic()
         os.killpg(run.sid, signal.SIGINT)  # what a terminal's Ctrl-C does
-        code = run.proc.wait(INTERRUPT_LIMIT_S + 20)
+        code = run.wait_exit(INTERRUPT_LIMIT_S + 20)
         ended = time.monotonic() - t0
     finally:
         if run.proc.poll() is None:
@@ -171,17 +309,18 @@ def test_ctrl_c_during_evaluate_stops_the_run_and_the_rerun_resumes(run_home):
     _no_process_left(again, 2.0)
 
 
+@pytest.mark.slow
 def test_kill_9_of_the_cli_during_policy_leaves_no_process(run_home):
     run = Run(run_home, POLICY_LONG, "kill-9")
     try:
         run.wait_until("the retargeted trajectory stored", lambda: run.stored("retarget") >= 1)
-        run.wait_until("PPO's worker processes", lambda: len(run.workers()) >= 2, timeout=120)
-        time.sleep(2.0)  # into the training
+        run.wait_until("PPO's worker processes", lambda: len(run.workers()) >= 2, timeout=300)
+        time.sleep(1.0)  # into the training
         before = run.processes()
         assert run.proc.poll() is None and len(before) >= 4, before  # the CLI, its server, 2 workers (+ tracker)
         t0 = time.monotonic()
         os.kill(run.proc.pid, signal.SIGKILL)
-        run.proc.wait(10)
+        run.wait_exit(10)
     finally:
         if run.proc.poll() is None:
             os.killpg(run.sid, signal.SIGKILL)
