@@ -204,12 +204,16 @@ def stages(
     profile: Annotated[str | None, typer.Option(help="mark the stages this profile's config runs")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="config override key.sub=value")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="one JSON array")] = False,
+    markdown: Annotated[bool, typer.Option("--markdown", help="the README's stage table")] = False,
 ) -> None:
     """The per-object flow's stage graph: each stage's task, what it reads and writes, its config
     section and when it runs."""
     _prepare_env(quiet=True)
-    from flows.stages import STAGES, describe, planned
+    from flows.stages import STAGES, describe, markdown_table, planned
 
+    if markdown:
+        sys.stdout.write(markdown_table(STAGES))
+        return
     rows = describe(STAGES)
     runs = None
     if profile is not None or set_:
