@@ -4,8 +4,6 @@ See :mod:`gen2real.hand.topology` for joint and keypoint orders, :mod:`gen2real.
 for the kinematics and skin, :mod:`gen2real.hand.limits` for joint limits.
 """
 
-from gen2real.hand.limits import JointLimits
-from gen2real.hand.model import HandModel, HandOutput, HandShape
 from gen2real.hand.topology import (
     FINGERS,
     JOINT_NAMES,
@@ -17,6 +15,18 @@ from gen2real.hand.topology import (
     mano_to_openpose,
     openpose_to_mano,
 )
+
+#: what loads torch, imported on first use: the topology alone (a robot config, a run's up-front
+#: check) must not pay for torch
+_LAZY = {"HandModel": "model", "HandOutput": "model", "HandShape": "model", "JointLimits": "limits"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f"gen2real.hand.{_LAZY[name]}"), name)
+    raise AttributeError(f"module 'gen2real.hand' has no attribute {name!r}")
 
 __all__ = [
     "FINGERS",
