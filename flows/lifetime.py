@@ -59,8 +59,8 @@ class RunInterrupted(KeyboardInterrupt):
     def __init__(self, summary: dict[str, Any], stage: str):
         seconds = summary["stages"][-1].get("seconds") if summary.get("stages") else None
         super().__init__(
-            f"stage {stage} was interrupted after {seconds:.1f} s; nothing of it was stored, the stages "
-            "before it are: run the same command again to resume from there"
+            f"stage {stage} was interrupted after {seconds:.1f} s and stored nothing; the stages before it "
+            "are stored: run the same command again to resume from there"
         )
         self.summary = summary
         self.stage = stage
