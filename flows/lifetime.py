@@ -10,8 +10,11 @@ shut down at once, and the run, still reporting its interrupted task to it, hung
   a socket this process binds, so there is no port race), and points the run at it
   (``PREFECT_API_URL``); it stops the server once the run's logs and events are sent, when the
   run ends for whatever reason. With ``PREFECT_API_URL`` already set (a started
-  ``prefect server``), that server is used and left alone;
-* turns SIGTERM into the same ``KeyboardInterrupt`` as Ctrl-C while the run lasts.
+  ``prefect server``), that server is used and left alone.
+
+SIGTERM stays Prefect's: during a flow run its engine turns it into a crash (or, sent by a
+runner, a cancellation) of the run; before and after, it ends the process, and the server and
+workers follow their parent's death as after ``kill -9``.
 
 The library's worker processes ignore SIGINT and die with their owner
 (:func:`gen2real.procs.worker_start`); on the ``KeyboardInterrupt`` the stage ends them
@@ -48,7 +51,7 @@ MIN_STARTUP_S = 120.0
 
 
 class RunInterrupted(KeyboardInterrupt):
-    """Ctrl-C (SIGINT) or SIGTERM ended the run during a stage.
+    """Ctrl-C (SIGINT) ended the run during a stage.
 
     Attributes:
         summary: the run summary (see ``flows.per_object.object_flow``): its last row is the
@@ -178,10 +181,6 @@ def _drain_prefect_workers() -> None:
         EventsWorker.drain_all(timeout=STOP_GRACE_S)
 
 
-def _raise_interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
-
-
 @contextlib.contextmanager
 def run_lifetime(log_path: Path | None = None) -> Iterator[PrefectServer | None]:
     """The scope of one run in the CLI's process (see the module docstring).
@@ -200,23 +199,17 @@ def run_lifetime(log_path: Path | None = None) -> Iterator[PrefectServer | None]
 
     from gen2real.home import Home
 
-    main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
-    server = None
-    try:
-        with contextlib.ExitStack() as stack:
-            if not PREFECT_API_URL.value():
-                path = log_path or Home.from_env().root / "logs" / "prefect-server.log"
-                timeout = max(PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS.value(), MIN_STARTUP_S)
-                server = PrefectServer(path, timeout)
-                stack.callback(server.stop)
-                server.start()
-                stack.enter_context(temporary_settings(updates={PREFECT_API_URL: server.api_url}))
-                stack.callback(_drain_prefect_workers)  # runs first: while the server still answers
-            yield server
-    finally:
-        if main:
-            signal.signal(signal.SIGTERM, previous)
+    if PREFECT_API_URL.value():
+        yield None
+        return
+    path = log_path or Home.from_env().root / "logs" / "prefect-server.log"
+    server = PrefectServer(path, max(PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS.value(), MIN_STARTUP_S))
+    with contextlib.ExitStack() as stack:
+        stack.callback(server.stop)
+        server.start()
+        stack.enter_context(temporary_settings(updates={PREFECT_API_URL: server.api_url}))
+        stack.callback(_drain_prefect_workers)  # runs first: while the server still answers
+        yield server
 
 
 def _serve(fd: int, owner: int) -> None:
