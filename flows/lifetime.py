@@ -2,7 +2,9 @@
 
 Ctrl-C makes the terminal send SIGINT to its whole foreground process group. Left alone, that
 reached Prefect's embedded server too (a child process Prefect starts in the CLI's group): it
-shut down at once, and the run, still reporting its interrupted task to it, hung. So
+shut down at once, the run's report of its interrupted stage failed (``ConnectError:
+Connection refused``) and the process did not end (measured during ``evaluate``: still running
+120 s after Ctrl-C, its queued events still addressed to the dead server). So
 :func:`run_lifetime`
 
 * starts the run's Prefect server itself, in a process group of its own (Ctrl-C does not reach
