@@ -15,7 +15,7 @@ from artifacts_schema.perception import HandTrajectoryRecord, InteractionTraject
 from artifacts_schema.registry import KNOWN_VERSIONS, check_version, current_version
 from artifacts_schema.robot import RobotTrajectoryRecord
 from artifacts_schema.scene import CameraModel, CollisionAssetRecord, SceneRecord
-from artifacts_schema.video import GroundTruthRecord, HandTrack, VideoRecord
+from artifacts_schema.video import GroundTruthRecord, VideoRecord
 
 __all__ = [
     "KNOWN_VERSIONS",
@@ -25,7 +25,6 @@ __all__ = [
     "CorruptMcapError",
     "FileEntry",
     "GroundTruthRecord",
-    "HandTrack",
     "HandTrajectoryRecord",
     "InteractionTrajectoryRecord",
     "Manifest",

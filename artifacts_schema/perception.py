@@ -249,11 +249,6 @@ class InteractionTrajectoryRecord:
                    T_world_camera=np.asarray(T_world_camera, dtype=np.float64), hand_points=tuple(hand_points),
                    object_points=tuple(object_points), alignment=dict(alignment or {}))  # fmt: skip
 
-    @property
-    def T_world_object(self) -> np.ndarray:
-        """(T, 4, 4) the object's pose in the world."""
-        return self.object.T_object
-
     def write_mcap(self, path: Path, provenance: dict[str, Any], config: dict[str, Any]) -> None:
         prov = {**provenance, "artifact_type": "InteractionTrajectory", "schema_version": PERCEPTION_SCHEMA_VERSION}
         n = len(self.times)

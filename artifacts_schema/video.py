@@ -109,21 +109,6 @@ def hand_from_states(msgs: list[dict[str, Any]], fps: float, frame: str = "world
                           valid=np.asarray([m["valid"] for m in msgs], dtype=bool), confidence=conf)  # fmt: skip
 
 
-@dataclass(frozen=True)
-class HandTrack:
-    """compat: tasks/ switches to HandTrajectory (``gen2real.trajectory``). A world-frame hand's
-    four arrays without their timing: wrist (T, 3) axis-angle + (T, 3) position, pose (T, 45),
-    keypoints (T, 21, 3)."""
-
-    global_orient: np.ndarray
-    transl: np.ndarray
-    pose: np.ndarray
-    keypoints: np.ndarray
-
-    def trajectory(self, fps: float) -> HandTrajectory:
-        return HandTrajectory(self.global_orient, self.transl, self.pose, self.keypoints, fps, "world")
-
-
 @dataclass(frozen=True, eq=False)
 class GroundTruthRecord:
     """What the synthetic demonstrator really rendered. For evaluation and training only.
@@ -158,9 +143,6 @@ class GroundTruthRecord:
         n = len(self.times)
         for name in ("hand_clean", "hand_rendered"):
             hand = getattr(self, name)
-            if isinstance(hand, HandTrack):  # compat: tasks/ switches to HandTrajectory
-                hand = hand.trajectory(self.fps)
-                object.__setattr__(self, name, hand)
             if not isinstance(hand, HandTrajectory) or hand.frame != "world" or hand.frames != n:
                 raise SchemaError(f"GroundTruth.{name} must be a world-frame HandTrajectory of {n} frames")
             if hand.fps != float(self.fps) or not np.allclose(self.times, hand.times):

@@ -11,7 +11,6 @@ import numpy as np
 
 
 def bench_perception(profile: str, object_id: str, demo, scene) -> dict:
-    from artifacts_schema.perception import HandTrajectoryRecord, ObjectTrajectoryRecord
     from gen2real.config import load_config
     from gen2real.depth.align import align_depth
     from gen2real.depth.mono_sim import emulate_network_depth
@@ -25,15 +24,9 @@ def bench_perception(profile: str, object_id: str, demo, scene) -> dict:
     rel, _ = emulate_network_depth(demo.depth, cfg.depth.mono_sim, 0)
     K, n = scene.camera.K, len(demo.rgb)
     depth, _ = align_depth(rel, scene.depth, cfg.depth.align, 0, K=K)
-    parsed = parse_video(demo.rgb, depth, K, m, cfg.parse, 0)  # the parse stage's own path
-    track, fit = parsed.object, parsed.hand
-    t_obj, t_hand = track.seconds, fit.seconds
-    hand = HandTrajectoryRecord(object_id=object_id, video_id="bench", backend="fit", fps=cfg.video.fps, frame="camera",
-                                global_orient=fit.global_orient, transl=fit.transl, pose=fit.pose,
-                                keypoints=fit.keypoints, scale=fit.scale, valid=fit.valid, confidence=fit.confidence)  # fmt: skip  # noqa: E501
-    obj = ObjectTrajectoryRecord(object_id=object_id, video_id="bench", backend="register", fps=cfg.video.fps,
-                                 frame="camera", T_object=track.T_camera_object, valid=track.valid,
-                                 fitness=track.fitness)  # fmt: skip
+    parsed = parse_video(demo.rgb, depth, K, m, cfg.parse, 0, fps=demo.fps)  # the parse stage's own path
+    hand, obj = parsed.hand.trajectory, parsed.object.trajectory
+    t_obj, t_hand = parsed.object.seconds, parsed.hand.seconds
     truth = np.linalg.inv(demo.camera_poses[0]) @ demo.camera_poses
     out = {"frames": n, "object_s_per_frame": t_obj / n, "hand_s_per_frame": t_hand / n}
     for refine in ("none", "gicp"):

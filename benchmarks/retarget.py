@@ -19,11 +19,12 @@ import torch
 
 from benchmarks.timing import repeat_seconds
 from gen2real.robot import INSPIRE_ACTUATED, INSPIRE_COUPLINGS, INSPIRE_TIPS
+from gen2real.trajectory import HandTrajectory
 
 DEX_URDF = Path(__file__).resolve().parents[2] / "shared" / "assets" / "inspire_hand" / "inspire_hand_right.urdf"
 
 
-def human_trajectory(object_id: str, profile: str, frames: int = 120, seed: int = 0) -> dict[str, np.ndarray]:
+def human_trajectory(object_id: str, profile: str, frames: int = 120, seed: int = 0) -> HandTrajectory:
     """A ``frames``-long human grasp of ``object_id`` as the synthetic demonstrator plans it,
     with its default defects (jitter, penetration); world frame, MANO-order keypoints."""
     import trimesh
@@ -56,12 +57,7 @@ def human_trajectory(object_id: str, profile: str, frames: int = 120, seed: int 
                          cfg.video.lift_height, open_pose)  # fmt: skip
     rendered, _, _ = apply_defects(motion, np.eye(4), T_obj[:3, :3] @ np.asarray(strategy.approach),
                                    cfg.video.defects, np.random.default_rng(seed))  # fmt: skip
-    h64 = HandModel(dtype=torch.float64)
-    to = lambda x: torch.as_tensor(np.asarray(x), dtype=torch.float64)  # noqa: E731
-    with torch.no_grad():
-        kp = h64(to(rendered.global_orient), to(rendered.pose), to(rendered.transl), with_points=False).keypoints
-    return {"global_orient": rendered.global_orient, "transl": rendered.transl, "pose": rendered.pose,
-            "keypoints": kp.numpy()}  # fmt: skip
+    return rendered.hand  # its keypoints are the jittered motion's own
 
 
 def bench_retarget(profile: str = "default", object_id: str = "025_mug", repeats: int = 5) -> dict:
@@ -72,11 +68,11 @@ def bench_retarget(profile: str = "default", object_id: str = "025_mug", repeats
     from gen2real.robot.kinematics import HandKinematics
 
     human = human_trajectory(object_id, profile)
-    T = len(human["transl"])
+    T = human.frames
     cfg = load_config(profile).retarget
     robot = RobotConfig.load(cfg.robot)
     kin = robot.build()
-    args = (human["global_orient"], human["transl"], human["pose"], human["keypoints"], robot, cfg)
+    args = (human, robot, cfg)
     full_out = retarget_hand(*args, kin=kin)  # warm-up, and the wrist poses for the hand-only task
     full = repeat_seconds(lambda: retarget_hand(*args, kin=kin), repeats)
     out: dict = {"frames": T, "object": object_id,

@@ -255,11 +255,3 @@ class ObjectTrajectory:
     def transformed(self, T_new_old: np.ndarray, frame: str) -> ObjectTrajectory:
         """The trajectory in another frame: ``T_new_old`` (4, 4) or (T, 4, 4) maps this ``frame`` to ``frame``."""
         return replace(self, T_object=_per_frame(T_new_old, self.frames, "T_new_old") @ self.T_object, frame=frame)
-
-
-# compat: tasks/ switches to HandTrajectory (and ObjectTrajectory); then this and its uses go.
-def compat_field(owner: str, name: str) -> property:
-    """A read-only attribute that reads ``self.<owner>.<name>``: how a type that now carries a
-    trajectory keeps the field names its callers read before."""
-    return property(lambda self: getattr(getattr(self, owner), name),
-                    doc=f"compat: read ``.{owner}.{name}`` instead")  # fmt: skip

@@ -38,9 +38,8 @@ def main() -> None:
         if isinstance(man, tuple) or man.type != "GroundTruth":
             continue
         gt = GroundTruthRecord.read_mcap(store.get(man.id).path("ground_truth.mcap"))
-        h = gt.hand_clean
-        out = retarget_hand(h.global_orient, h.transl, h.pose, h.keypoints, robot, cfg, kin=kin)
-        local = JointLimits(dtype=torch.float64).to_local(torch.as_tensor(h.pose)).numpy()
+        out = retarget_hand(gt.hand_clean, robot, cfg, kin=kin)
+        local = JointLimits(dtype=torch.float64).to_local(torch.as_tensor(gt.hand_clean.pose)).numpy()
         for e in robot.joint_map:
             xs[e.robot].append(sum(local[:, JOINT_NAMES.index(j) - 1, _COMPONENT[e.component]] for j in e.human))
             ys[e.robot].append(out.actuators[:, robot.actuated.index(e.robot)])

@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from artifacts_schema import ArtifactRef, SceneRecord, VideoRecord
 from artifacts_schema.depth import DepthVideoRecord
 from artifacts_schema.perception import HandTrajectoryRecord, InteractionTrajectoryRecord, ObjectTrajectoryRecord
@@ -40,29 +38,20 @@ def align_task(
     progress = run.progress(description=f"aligning {object_id} in the world")
     al = align_interaction(vid.rgb, dep.depth, vid.camera.K, sc.T_world_camera, h, o, (mesh.vertices, mesh.faces),
                            config, seed, progress=lambda f: progress.update(100 * f))  # fmt: skip
-    times = np.arange(len(vid.rgb)) / vid.fps
-    metrics = align_metrics(al, h.valid, o.valid)
-    hand_w = HandTrajectoryRecord(
-        object_id=object_id, video_id=video.id, backend=h.backend, fps=vid.fps, frame="world",
-        global_orient=al.hand_orient, transl=al.hand_transl, pose=h.pose, keypoints=al.hand_keypoints,
-        scale=h.scale, valid=h.valid, confidence=h.confidence, extra={},
-    )  # fmt: skip
-    obj_w = ObjectTrajectoryRecord(object_id=object_id, video_id=video.id, backend=o.backend, fps=vid.fps,
-                                   frame="world", T_object=al.T_world_object, valid=o.valid,
-                                   fitness=o.fitness)  # fmt: skip
+    metrics = align_metrics(al)
     alignment = {"hand_icp": al.icp, "camera_translation_mm_final": metrics["camera_translation_mm_final"],
                  "camera_mode": config.camera.mode}  # fmt: skip
-    record = InteractionTrajectoryRecord(
-        object_id=object_id, video_id=video.id, backend="parsed", fps=vid.fps, times=times, hand=hand_w,
-        object=obj_w, T_world_camera=al.T_world_camera, hand_points=tuple(al.hand_points),
-        object_points=tuple(al.object_points), alignment=alignment,
+    record = InteractionTrajectoryRecord.from_trajectories(
+        al.hand, al.object, object_id=object_id, video_id=video.id, backend="parsed", hand_backend=h.backend,
+        object_backend=o.backend, T_world_camera=al.T_world_camera, hand_points=al.hand_points,
+        object_points=al.object_points, alignment=alignment,
     )  # fmt: skip
     with run.draft("InteractionTrajectory", backend=f"kiss-icp-{config.camera.mode}", metrics=metrics) as draft:
         run.write(draft, record)
-        camera_motion_figure(draft.path("camera_motion.png"), times, al.camera.T_cam0_cam)
+        camera_motion_figure(draft.path("camera_motion.png"), record.times, al.camera.T_cam0_cam)
         draft.timings.update(**al.seconds)
         stored = run.put(draft, f"camera moved {metrics['camera_translation_mm_max']:.1f} mm / "
                          f"{metrics['camera_rotation_deg_max']:.2f}° (removed); hand ICP corrected "
-                         f"{al.icp['frames_corrected']} of {len(times)} frames")  # fmt: skip
+                         f"{al.icp['frames_corrected']} of {al.hand.frames} frames")  # fmt: skip
     progress.update(100.0)
     return stored.ref

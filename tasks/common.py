@@ -5,28 +5,26 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from artifacts_schema import ArtifactRef, CollisionAssetRecord, GroundTruthRecord, HandTrack, SceneRecord
+from artifacts_schema import ArtifactRef, CollisionAssetRecord, GroundTruthRecord, SceneRecord
 from artifacts_schema.perception import InteractionTrajectoryRecord
 from artifacts_schema.robot import RobotTrajectoryRecord
 from gen2real.config.schema import ControlConfig, SceneConfig
 from gen2real.errors import MissingResourceError
 from gen2real.store import ArtifactStore
+from gen2real.trajectory import HandTrajectory, ObjectTrajectory
 
-#: demo_source → which GroundTruth hand track it reads
-GROUND_TRUTH_TRACKS = {"ground_truth": "hand_rendered", "ground_truth_clean": "hand_clean"}
+#: demo_source → which GroundTruth hand and object trajectories it reads
+GROUND_TRUTH_TRACKS = {"ground_truth": ("hand_rendered", "object_rendered"),
+                       "ground_truth_clean": ("hand_clean", "object_clean")}  # fmt: skip
 
 
 @dataclass(frozen=True)
 class HumanDemo:
-    """The human hand trajectory a stage starts from, with its timing and the object poses that
-    go with it (world frame)."""
+    """The human hand trajectory a stage starts from and the object's that goes with it (both
+    world frame, one frame rate: ``hand.times`` are the demonstration's)."""
 
-    times: np.ndarray  # (T,) s
-    fps: float
-    hand: HandTrack
-    T_world_object: np.ndarray  # (T, 4, 4)
+    hand: HandTrajectory
+    object: ObjectTrajectory
 
 
 def human_demo(store: ArtifactStore, demo_source: str, source: ArtifactRef | str) -> HumanDemo:
@@ -34,15 +32,14 @@ def human_demo(store: ArtifactStore, demo_source: str, source: ArtifactRef | str
     (the evaluation modes ``ground_truth`` and ``ground_truth_clean``) of artifact ``source``."""
     if demo_source == "parsed":
         it = store.read(source, InteractionTrajectoryRecord)
-        h = it.hand
-        return HumanDemo(it.times, it.fps, HandTrack(h.global_orient, h.transl, h.pose, h.keypoints), it.T_world_object)
+        return HumanDemo(it.hand, it.object)
     if demo_source not in GROUND_TRUTH_TRACKS:
         raise MissingResourceError(
             f"demo_source={demo_source!r} is not known (parsed | {' | '.join(GROUND_TRUTH_TRACKS)})"
         )
     gt = store.read(source, GroundTruthRecord)
-    T_obj = gt.T_world_object_rendered if demo_source == "ground_truth" else gt.T_world_object_clean
-    return HumanDemo(np.asarray(gt.times, np.float64), gt.fps, getattr(gt, GROUND_TRUTH_TRACKS[demo_source]), T_obj)
+    hand, obj = GROUND_TRUTH_TRACKS[demo_source]
+    return HumanDemo(getattr(gt, hand), getattr(gt, obj))
 
 
 def load_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: ArtifactRef, scene: ArtifactRef,
@@ -64,7 +61,7 @@ def load_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: Ar
     if demo_source == "parsed":  # the Scene's true pose is GroundTruth: place the object where perception found it
         from gen2real.scene.stage import settle_on_table
 
-        T_rest = settle_on_table(obj, scene_config, demo.T_world_object[0])
+        T_rest = settle_on_table(obj, scene_config, demo.object.T_object[0])
     else:
         T_rest = sc.T_world_object
-    return grasp_task(robot, rt, demo.T_world_object, obj, scene_config, T_rest, control), rt
+    return grasp_task(robot, rt, demo.object.T_object, obj, scene_config, T_rest, control), rt

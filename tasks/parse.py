@@ -36,31 +36,29 @@ def parse_task(
     mesh = ObjectCatalog().get(object_id).load_mesh()
     progress = run.progress(description=f"parsing hand and object of {object_id}")
     res = parse_video(vid.rgb, dep.depth, vid.camera.K, (mesh.vertices, mesh.faces), config, seed,
-                      progress=lambda f: progress.update(100 * f))  # fmt: skip
+                      progress=lambda f: progress.update(100 * f), fps=vid.fps)  # fmt: skip
     hand, obj, n = res.hand, res.object, len(vid.rgb)
     hand_metrics, obj_metrics = parse_metrics(res, n)
-    hand_rec = HandTrajectoryRecord(
-        object_id=object_id, video_id=video.id, backend=config.hand.backend, fps=vid.fps, frame="camera",
-        global_orient=hand.global_orient, transl=hand.transl, pose=hand.pose, keypoints=hand.keypoints,
-        scale=hand.scale, valid=hand.valid, confidence=hand.confidence,
-        extra={"method": hand.method, "residual_m": [float(r) if np.isfinite(r) else None for r in hand.residual]},
-    )  # fmt: skip
-    obj_rec = ObjectTrajectoryRecord(
-        object_id=object_id, video_id=video.id, backend=config.object.backend, fps=vid.fps, frame="camera",
-        T_object=obj.T_camera_object, valid=obj.valid, fitness=obj.fitness,
-        extra={"method": obj.method, "free_space": obj.free_space.tolist()},
-    )  # fmt: skip
+    ids = {"object_id": object_id, "video_id": video.id}
+    hand_extra = {"method": hand.method, "residual_m": [float(r) if np.isfinite(r) else None for r in hand.residual]}
+    obj_extra = {"method": obj.method, "free_space": obj.free_space.tolist()}
+    hand_rec = HandTrajectoryRecord.from_trajectory(
+        hand.trajectory, **ids, backend=config.hand.backend, extra=hand_extra
+    )
+    obj_rec = ObjectTrajectoryRecord.from_trajectory(
+        obj.trajectory, **ids, backend=config.object.backend, extra=obj_extra
+    )
     with run.draft("HandTrajectory", backend=config.hand.backend, metrics=hand_metrics) as draft:
         run.write(draft, hand_rec)
-        parse_figure(draft.path("parse.png"), vid.rgb, res.hand_masks, res.object_masks, hand.keypoints, hand.valid,
-                     vid.camera.K)  # fmt: skip
+        parse_figure(draft.path("parse.png"), vid.rgb, res.hand_masks, res.object_masks, hand_rec.keypoints,
+                     hand_rec.valid, vid.camera.K)  # fmt: skip
         draft.timings["fit"] = hand.seconds
-        stored_hand = run.put(draft, f"{config.hand.backend}: {hand.valid.mean():.0%} of {n} frames valid, "
+        stored_hand = run.put(draft, f"{config.hand.backend}: {hand_rec.valid.mean():.0%} of {n} frames valid, "
                               f"{hand.seconds / n:.2f} s/frame", name="parse-hand")  # fmt: skip
     with run.draft("ObjectTrajectory", backend=config.object.backend, metrics=obj_metrics) as draft:
         run.write(draft, obj_rec)
         draft.timings["track"] = obj.seconds
-        stored_obj = run.put(draft, f"{config.object.backend}: {obj.valid.mean():.0%} of {n} frames valid, "
+        stored_obj = run.put(draft, f"{config.object.backend}: {obj_rec.valid.mean():.0%} of {n} frames valid, "
                              f"{obj.seconds / n:.2f} s/frame", name="parse-object")  # fmt: skip
     progress.update(100.0)
     return {"hand": stored_hand.ref, "object": stored_obj.ref}

@@ -41,16 +41,14 @@ def retarget_task(
     if robot.digest() != robot_digest:
         raise RuntimeError(f"robot {robot.name} changed on disk while the flow ran; rerun it")
     demo = human_demo(run.store, demo_source, source)
-    track = demo.hand
     t0 = time.perf_counter()
-    out = retarget_hand(track.global_orient, track.transl, track.pose, track.keypoints, robot, config,
-                        kin=robot.build(), wrist_frame=WRIST, link_frame=link_frame)  # fmt: skip
+    out = retarget_hand(demo.hand, robot, config, kin=robot.build(), wrist_frame=WRIST, link_frame=link_frame)
     t_solve = time.perf_counter() - t0
     record = RobotTrajectoryRecord(
         object_id=object_id, robot=robot.name, demo_source=demo_source, source_id=source.id, method=config.method,
-        fps=demo.fps, joint_names=tuple(robot.joints), actuator_names=tuple(robot.actuators),
+        fps=demo.hand.fps, joint_names=tuple(robot.joints), actuator_names=tuple(robot.actuators),
         actuated_joints=tuple(robot.actuated), tip_names=out.tip_names,
-        human_keypoints=tuple(robot.fingertips[t] for t in out.tip_names), scale=out.scale, times=demo.times,
+        human_keypoints=tuple(robot.fingertips[t] for t in out.tip_names), scale=out.scale, times=demo.hand.times,
         T_world_wrist=out.T_world_wrist, joints=out.joints, actuators=out.actuators, tips=out.tips,
         tip_targets=out.tip_targets, tip_error=out.tip_error, frames_tf=out.frames_tf, T_parent_link=out.T_parent_link,
     )  # fmt: skip
@@ -61,7 +59,7 @@ def retarget_task(
         draft.timings["solve"] = t_solve
         if config.render_frames > 0:
             _figure(draft.path("retarget.png"), run.read(scene, SceneRecord), scene_config, robot, record,
-                    demo.T_world_object, config)  # fmt: skip
+                    demo.object.T_object, config)  # fmt: skip
         stored = run.put(draft, f"{config.method} to {robot.name} from `{demo_source}`: mean fingertip error "
                          f"{metrics['tip_error_mm_mean']:.1f} mm (p95 {metrics['tip_error_mm_p95']:.1f} mm), "
                          f"joint limits exceeded by {metrics['joint_limit_violation_rad_max']:.1e} rad "

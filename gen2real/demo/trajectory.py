@@ -13,7 +13,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from gen2real.demo.grasp import Grasp
-from gen2real.trajectory import HandTrajectory, ObjectTrajectory, compat_field
+from gen2real.trajectory import HandTrajectory, ObjectTrajectory
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,12 +38,6 @@ class DemoMotion:
     def times(self) -> np.ndarray:
         """(T,) s."""
         return self.hand.times
-
-    # compat: tasks/ switches to HandTrajectory (motion.hand.<field>, motion.object.T_object)
-    global_orient = compat_field("hand", "global_orient")
-    transl = compat_field("hand", "transl")
-    pose = compat_field("hand", "pose")
-    T_world_object = compat_field("object", "T_object")
 
 
 def _smooth(x: np.ndarray) -> np.ndarray:

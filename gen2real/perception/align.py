@@ -29,7 +29,7 @@ from gen2real.perception.camera_motion import CameraMotion, estimate_camera_moti
 from gen2real.perception.hand_fit import hand_cloud
 from gen2real.perception.object_track import sample_model, splat_spacing
 from gen2real.perception.segment import skin_mask
-from gen2real.trajectory import HandTrajectory, ObjectTrajectory, compat_field
+from gen2real.trajectory import HandTrajectory, ObjectTrajectory
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,12 +54,6 @@ class Aligned:
     icp: dict
     camera: CameraMotion
     seconds: dict
-
-    # compat: tasks/ switches to HandTrajectory / ObjectTrajectory (al.hand, al.object)
-    hand_orient = compat_field("hand", "global_orient")
-    hand_transl = compat_field("hand", "transl")
-    hand_keypoints = compat_field("hand", "keypoints")
-    T_world_object = compat_field("object", "T_object")
 
 
 def _rigid(T: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -160,17 +154,15 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand: HandTrajectory, obj: Ob
                    {"hand_icp": t_hand, "camera_motion": cam.seconds, "total": time.perf_counter() - t0})  # fmt: skip
 
 
-def align_metrics(al: Aligned, hand_valid: np.ndarray, object_valid: np.ndarray) -> dict:
+def align_metrics(al: Aligned) -> dict:
     """What the InteractionTrajectory's manifest reports of an alignment (mm, degrees)."""
-    from scipy.spatial.transform import Rotation
-
-    n = len(hand_valid)
+    n = al.hand.frames
     cam_t = np.linalg.norm(al.camera.T_cam0_cam[:, :3, 3], axis=1)
     cam_r = np.degrees(Rotation.from_matrix(al.camera.T_cam0_cam[:, :3, :3]).magnitude())
     return {
         "frames": n,
-        "hand_valid_fraction": float(np.mean(hand_valid)),
-        "object_valid_fraction": float(np.mean(object_valid)),
+        "hand_valid_fraction": float(np.mean(al.hand.valid)),
+        "object_valid_fraction": float(np.mean(al.object.valid)),
         "hand_icp_frames": al.icp["frames_corrected"],
         "hand_icp_mean_gain_mm": al.icp["mean_gain_mm"],
         "camera_translation_mm_max": float(cam_t.max() * 1000),

@@ -38,7 +38,7 @@ from scipy.spatial.transform import Rotation
 from gen2real.config.schema import HandParseConfig
 from gen2real.geometry.camera import backproject
 from gen2real.hand import HandModel, HandShape, JointLimits
-from gen2real.trajectory import HandTrajectory, compat_field
+from gen2real.trajectory import HandTrajectory
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,15 +58,6 @@ class HandFit:
     clouds: list[np.ndarray]
     method: list[str]
     seconds: float = 0.0
-
-    # compat: tasks/ switches to HandTrajectory (fit.trajectory.<field>)
-    global_orient = compat_field("trajectory", "global_orient")
-    transl = compat_field("trajectory", "transl")
-    pose = compat_field("trajectory", "pose")
-    keypoints = compat_field("trajectory", "keypoints")
-    scale = compat_field("trajectory", "scale")
-    valid = compat_field("trajectory", "valid")
-    confidence = compat_field("trajectory", "confidence")
 
 
 class _Frame:

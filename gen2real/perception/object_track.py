@@ -32,7 +32,7 @@ from scipy.spatial.transform import Rotation
 from gen2real.config.schema import ObjectParseConfig
 from gen2real.geometry.camera import backproject, project_mask
 from gen2real.perception.segment import FrameMasks, Plane, segment_frame
-from gen2real.trajectory import ObjectTrajectory, compat_field
+from gen2real.trajectory import ObjectTrajectory
 
 
 class ObjectNotFoundError(ValueError):
@@ -61,11 +61,6 @@ class ObjectTrack:
     clouds: list[np.ndarray]
     masks: list[FrameMasks] = field(repr=False, default_factory=list)
     seconds: float = 0.0
-
-    # compat: tasks/ switches to ObjectTrajectory (track.trajectory.<field>)
-    T_camera_object = compat_field("trajectory", "T_object")
-    valid = compat_field("trajectory", "valid")
-    fitness = compat_field("trajectory", "fitness")
 
 
 def splat_spacing(vertices: np.ndarray, faces: np.ndarray, n: int) -> float:

@@ -50,13 +50,11 @@ def object_surfaces(obj: ObjectTrajectory, mesh, n: int, seed: int) -> list[tupl
 
 
 def parse_video(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, mesh: tuple[np.ndarray, np.ndarray],
-                cfg: ParseConfig, seed: int = 0, progress=None, fps: float | None = None) -> ParseResult:  # fmt: skip
+                cfg: ParseConfig, seed: int = 0, progress=None, *, fps: float) -> ParseResult:  # fmt: skip
     """Parse the object (mesh ``(vertices, faces)``) and the hand from RGB-D frames: ``rgb``
     (T, H, W, 3) uint8 and metric ``depth`` (T, H, W) m of a video at ``fps``, intrinsics ``K``
     (3, 3). Both trajectories come out in each frame's camera."""
     _check_inputs(rgb, depth)
-    if fps is None:  # compat: tasks/ passes fps=video.fps; then fps becomes required
-        fps = 1.0
 
     def part(lo, hi):
         return None if progress is None else (lambda f: progress(lo + (hi - lo) * f))

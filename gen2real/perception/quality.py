@@ -151,8 +151,8 @@ def report_against_ground_truth(it, gt, mesh, seed: int, figure=None) -> tuple[d
     if len(gt.times) != len(it.times):
         raise ValueError(f"GroundTruth has {len(gt.times)} frames, the parsed trajectory {len(it.times)}")
     model_pts, _ = sample_model(*mesh, 2000, seed)
-    q = perception_quality(it.hand.keypoints, it.hand.valid, it.T_world_object, it.object.valid,
-                           gt.hand_rendered.keypoints, gt.T_world_object_rendered, model_pts, it.T_world_camera,
+    q = perception_quality(it.hand.keypoints, it.hand.valid, it.object.T_object, it.object.valid,
+                           gt.hand_rendered.keypoints, gt.object_rendered.T_object, model_pts, it.T_world_camera,
                            gt.T_world_camera)  # fmt: skip
     per_frame = q.pop("per_frame")
     q["defects_on"] = any(float(v) > 0 for v in gt.defects.values())

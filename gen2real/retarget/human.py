@@ -17,7 +17,6 @@
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,23 +61,6 @@ def robot_chain_length(kin: HandKinematics, tip: str) -> float:
     return float(kin.compiled.chain_lengths()[kin.tips.index(tip)])
 
 
-def accepts_arrays(fn):
-    """Let ``fn(hand: HandTrajectory, ...)`` also be called the old way, ``fn(global_orient, transl,
-    pose, keypoints, ...)`` with the four world-frame arrays first.
-    # compat: tasks/ switches to HandTrajectory; then this decorator goes."""
-
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        if args and not isinstance(args[0], HandTrajectory):
-            global_orient, transl, pose, keypoints, *rest = args
-            # the timing is not read by retargeting: any frame rate will do
-            args = (HandTrajectory(global_orient, transl, pose, keypoints, fps=1.0, frame="world"), *rest)
-        return fn(*args, **kwargs)
-
-    return wrapper
-
-
-@accepts_arrays
 def human_targets(hand: HandTrajectory, robot: RobotConfig, kin: HandKinematics,
                   scale: float | str = 1.0) -> HumanTargets:  # fmt: skip
     """Targets for ``kin`` from a world-frame human ``hand`` (its wrist, pose and MANO-order

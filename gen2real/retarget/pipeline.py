@@ -11,7 +11,7 @@ import roma
 import torch
 
 from gen2real.config.schema import RetargetConfig
-from gen2real.retarget.human import accepts_arrays, human_targets
+from gen2real.retarget.human import human_targets
 from gen2real.retarget.optimizer import Retargeter, RetargetWeights
 from gen2real.robot.config import RobotConfig
 from gen2real.trajectory import HandTrajectory
@@ -72,7 +72,6 @@ def _keypoint_metrics(kin, robot, full, R, x, ht) -> dict[str, Any]:
                                                for m, f in enumerate(robot.keypoints)}}  # fmt: skip
 
 
-@accepts_arrays
 def retarget_hand(
     hand: HandTrajectory,
     robot: RobotConfig,

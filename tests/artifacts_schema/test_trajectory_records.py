@@ -13,7 +13,6 @@ from scipy.spatial.transform import Rotation
 
 from artifacts_schema import (
     GroundTruthRecord,
-    HandTrack,
     HandTrajectoryRecord,
     InteractionTrajectoryRecord,
     McapReader,
@@ -189,7 +188,7 @@ def test_interaction_record_from_world_trajectories_round_trips(tmp_path: Path):
     it.write_mcap(tmp_path / "i.mcap", {}, {})
     back = InteractionTrajectoryRecord.read_mcap(tmp_path / "i.mcap")
     assert back.hand.keypoints.tobytes() == hand.keypoints.tobytes() and back.hand.scale == hand.scale
-    assert back.T_world_object.tobytes() == obj.T_object.tobytes() and back.hand.extra == {"method": ["track"] * n}
+    assert back.object.T_object.tobytes() == obj.T_object.tobytes() and back.hand.extra == {"method": ["track"] * n}
     assert back.hand.backend == "fit" and back.object.backend == "register" and back.alignment == it.alignment
     assert all(np.array_equal(a, b) for a, b in zip(back.hand_points, clouds, strict=True))
     with pytest.raises(SchemaError, match="world-frame"):
@@ -227,10 +226,9 @@ def test_ground_truth_holds_world_trajectories_and_round_trips(tmp_path: Path):
         assert b.frame == "world" and b.fps == FPS and b.valid.all()  # GroundTruth has no invalid frame
     assert back.object_rendered.T_object.tobytes() == gt.T_world_object_rendered.tobytes()
     assert back.object_clean.valid.all() and np.array_equal(back.times, np.arange(4) / FPS)
-    # the old constructor (HandTrack: four arrays, no timing) still works and gets the record's timing
     h = gt.hand_clean
-    old = GroundTruthRecord(**{**gt.__dict__, "hand_clean": HandTrack(h.global_orient, h.transl, h.pose, h.keypoints)})
-    assert isinstance(old.hand_clean, HandTrajectory) and old.hand_clean.fps == FPS
+    with pytest.raises(SchemaError, match="world-frame HandTrajectory of 4 frames"):  # four loose arrays are no hand
+        GroundTruthRecord(**{**gt.__dict__, "hand_clean": (h.global_orient, h.transl, h.pose, h.keypoints)})
     with pytest.raises(SchemaError, match="world-frame HandTrajectory of 4 frames"):
         GroundTruthRecord(**{**gt.__dict__, "hand_clean": gt.hand_clean.transformed(np.eye(4), "camera")})
     with pytest.raises(SchemaError, match=r"T_world_camera must have shape \(4, 4, 4\)"):

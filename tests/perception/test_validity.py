@@ -44,8 +44,8 @@ def test_empty_or_nan_depth_fails_clearly():
     depth = c.depth.copy()
     depth[1] = 0.0
     with pytest.raises(ValueError, match="empty in frame"):
-        parse_video(c.rgb, depth, c.K, c.mesh, ParseConfig())
+        parse_video(c.rgb, depth, c.K, c.mesh, ParseConfig(), fps=c.fps)
     depth = c.depth.copy()
     depth[0, 5, 5] = np.nan
     with pytest.raises(ValueError, match="NaN"):
-        parse_video(c.rgb, depth, c.K, c.mesh, ParseConfig())
+        parse_video(c.rgb, depth, c.K, c.mesh, ParseConfig(), fps=c.fps)

@@ -4,6 +4,7 @@ smoothness, the copy variant, bad input, and the RobotTrajectory record."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from gen2real.hand.limits import JointLimits
 from gen2real.retarget.human import human_chain_length, human_targets, robot_chain_length
 from gen2real.retarget.pipeline import retarget_hand
 from gen2real.robot.config import RobotConfig, robot_names
+from gen2real.trajectory import HandTrajectory
 
 #: the robot / human wrist-to-middle-fingertip ratio ``scale: auto`` gives each hand
 AUTO_SCALE = {"inspire_right": (1.05, 1.3), "tri_right": (0.95, 1.05)}  # the Inspire is the larger hand
@@ -32,7 +34,7 @@ def kin(robot):
     return robot.build()
 
 
-def _human(T=40, noise=0.0, seed=0):
+def _human(T=40, noise=0.0, seed=0, fps=15.0) -> HandTrajectory:
     """A human hand closing from flat to 70 % flexion while it turns and moves, in the world."""
     g = np.random.default_rng(seed)
     limits = JointLimits(dtype=torch.float64)
@@ -45,25 +47,25 @@ def _human(T=40, noise=0.0, seed=0):
     transl = torch.stack([torch.linspace(0.0, 0.1, T), torch.zeros(T), torch.full((T,), 0.15)], 1).double()
     transl = transl + noise * 0.05 * torch.as_tensor(g.normal(size=transl.shape))
     kp = HandModel(dtype=torch.float64)(orient, pose, transl, with_points=False).keypoints
-    return orient.numpy(), transl.numpy(), pose.numpy(), kp.numpy()
+    return HandTrajectory(orient.numpy(), transl.numpy(), pose.numpy(), kp.numpy(), fps, "world")
 
 
 def test_joint_map_follows_the_human_flexion(robot, kin):
-    orient, transl, pose, kp = _human()
-    ht = human_targets(orient, transl, pose, kp, robot, kin, 1.0)
+    hand = _human()
+    ht = human_targets(hand, robot, kin, 1.0)
     index = list(kin.actuated).index("index_proximal_joint")
     assert torch.all(ht.joints[1:, index] > ht.joints[:-1, index])  # the hand closes, so does the map
     assert torch.allclose(ht.tips, ht.tips_unscaled)  # scale 1 keeps the human's contact points
-    wide = human_targets(orient, transl, pose, kp, robot, kin, 1.5)
+    wide = human_targets(hand, robot, kin, 1.5)
     d0 = (ht.tips - ht.wrist_t[:, None]).norm(dim=-1)
     assert torch.allclose((wide.tips - wide.wrist_t[:, None]).norm(dim=-1), 1.5 * d0)
 
 
 def test_auto_scale_is_the_chain_length_ratio(robot, kin):
-    orient, transl, pose, kp = _human()
-    human = human_chain_length(kp)
+    hand = _human()
+    human = human_chain_length(hand.keypoints)
     assert human == pytest.approx(0.092 + 0.0445 + 0.027 + 0.023, abs=2e-3)  # the model's middle finger
-    ht = human_targets(orient, transl, pose, kp, robot, kin, "auto")
+    ht = human_targets(hand, robot, kin, "auto")
     assert ht.scale == pytest.approx(robot_chain_length(kin, "middle_tip") / human)
     lo, hi = AUTO_SCALE[robot.name]
     assert lo < ht.scale < hi
@@ -71,7 +73,7 @@ def test_auto_scale_is_the_chain_length_ratio(robot, kin):
 
 def test_retargeting_respects_limits_and_couplings(robot, kin):
     cfg = load_config("default").retarget
-    out = retarget_hand(*_human(), robot, cfg, kin=kin)
+    out = retarget_hand(_human(), robot, cfg, kin=kin)
     lo, hi = kin.joint_lower.numpy(), kin.joint_upper.numpy()
     order = [kin.names.index(j) for j in robot.joints]
     assert np.all(out.joints >= lo[order] - 1e-12) and np.all(out.joints <= hi[order] + 1e-12)
@@ -89,8 +91,8 @@ def test_retargeting_respects_limits_and_couplings(robot, kin):
 def test_smoothness_term_calms_a_noisy_trajectory(robot, kin):
     noisy = _human(noise=0.08, seed=3)
     base = load_config("default").retarget
-    rough = retarget_hand(*noisy, robot, base.model_copy(update={"smooth_weight": 0.0}), kin=kin)
-    smooth = retarget_hand(*noisy, robot, base.model_copy(update={"smooth_weight": 0.05}), kin=kin)
+    rough = retarget_hand(noisy, robot, base.model_copy(update={"smooth_weight": 0.0}), kin=kin)
+    smooth = retarget_hand(noisy, robot, base.model_copy(update={"smooth_weight": 0.05}), kin=kin)
 
     def accel(out):
         return float(np.abs(np.diff(out.actuators, 2, axis=0)).mean())
@@ -100,34 +102,42 @@ def test_smoothness_term_calms_a_noisy_trajectory(robot, kin):
 
 
 def test_copy_variant_is_the_joint_map_and_the_wrist(robot, kin):
-    orient, transl, pose, kp = _human()
+    hand = _human()
     cfg = load_config("default", ["retarget.method=copy"]).retarget
-    out = retarget_hand(orient, transl, pose, kp, robot, cfg, kin=kin)
-    ht = human_targets(orient, transl, pose, kp, robot, kin, 1.0)
+    out = retarget_hand(hand, robot, cfg, kin=kin)
+    ht = human_targets(hand, robot, kin, 1.0)
     idx = [list(kin.actuated).index(j) for j in robot.actuated]
     assert np.allclose(out.actuators, ht.joints.clamp(kin.lower, kin.upper).numpy()[:, idx])
-    assert np.allclose(out.T_world_wrist[:, :3, 3], transl)
+    assert np.allclose(out.T_world_wrist[:, :3, 3], hand.transl)
     assert np.allclose(out.T_world_wrist[:, :3, :3], ht.wrist_R.numpy())
-    optimized = retarget_hand(orient, transl, pose, kp, robot, load_config("default").retarget, kin=kin)
+    optimized = retarget_hand(hand, robot, load_config("default").retarget, kin=kin)
     assert optimized.metrics["tip_error_mm_mean"] < 0.5 * out.metrics["tip_error_mm_mean"]
 
 
 def test_nan_in_the_human_trajectory_is_refused(robot, kin):
-    orient, transl, pose, kp = _human()
-    kp = kp.copy()
+    """A NaN keypoint never reaches the solver: the hand trajectory refuses it, naming the field."""
+    hand = _human()
+    kp = hand.keypoints.copy()
     kp[5, 17, 0] = np.nan
     with pytest.raises(ValueError, match="non-finite values in keypoints"):
-        retarget_hand(orient, transl, pose, kp, robot, load_config("default").retarget, kin=kin)
+        retarget_hand(replace(hand, keypoints=kp), robot, load_config("default").retarget, kin=kin)
+
+
+def test_a_camera_frame_hand_is_refused(robot, kin):
+    hand = _human(T=4).transformed(np.eye(4), "camera")
+    with pytest.raises(ValueError, match="world-frame hand trajectory"):
+        retarget_hand(hand, robot, load_config("quick").retarget, kin=kin)
 
 
 def _record(robot, kin):
-    out = retarget_hand(*_human(T=12), robot, load_config("default").retarget, kin=kin)
+    hand = _human(T=12)
+    out = retarget_hand(hand, robot, load_config("default").retarget, kin=kin)
     return RobotTrajectoryRecord(
         object_id="025_mug", robot=robot.name, demo_source="ground_truth", source_id="ab" * 32, method="optimize",
-        fps=15.0, joint_names=tuple(robot.joints), actuator_names=tuple(robot.actuators),
+        fps=hand.fps, joint_names=tuple(robot.joints), actuator_names=tuple(robot.actuators),
         actuated_joints=tuple(robot.actuated), tip_names=out.tip_names,
         human_keypoints=tuple(robot.fingertips[t] for t in out.tip_names), scale=out.scale,
-        times=np.arange(12) / 15.0, T_world_wrist=out.T_world_wrist, joints=out.joints, actuators=out.actuators,
+        times=hand.times, T_world_wrist=out.T_world_wrist, joints=out.joints, actuators=out.actuators,
         tips=out.tips, tip_targets=out.tip_targets, tip_error=out.tip_error, frames_tf=out.frames_tf,
         T_parent_link=out.T_parent_link,
     )  # fmt: skip
@@ -173,8 +183,8 @@ def test_robot_trajectory_refuses_bad_arrays(robot, kin):
 def test_finger_shape_keypoints_pull_the_links_onto_the_human_joints(robot, kin):
     cfg = load_config("default").retarget
     human = _human(noise=0.02)
-    with_shape = retarget_hand(*human, robot, cfg, kin=kin).metrics
-    tips_only = retarget_hand(*human, robot, cfg.model_copy(update={"shape_weight": 0.0}), kin=kin).metrics
+    with_shape = retarget_hand(human, robot, cfg, kin=kin).metrics
+    tips_only = retarget_hand(human, robot, cfg.model_copy(update={"shape_weight": 0.0}), kin=kin).metrics
     assert robot.keypoints and with_shape["keypoint_error_mm_mean"] < 0.7 * tips_only["keypoint_error_mm_mean"]
     assert with_shape["tip_error_mm_mean"] < tips_only["tip_error_mm_mean"] + 10.0  # the tips stay close
     assert set(with_shape["keypoint_error_mm_per_keypoint"]) == set(robot.keypoints)
@@ -183,8 +193,7 @@ def test_finger_shape_keypoints_pull_the_links_onto_the_human_joints(robot, kin)
 def test_keypoint_solver_needs_keypoint_targets(robot, kin):
     from gen2real.retarget.optimizer import Retargeter, RetargetWeights
 
-    orient, transl, pose, kp = _human(T=4)
-    ht = human_targets(orient, transl, pose, kp, robot, kin, 1.0)
+    ht = human_targets(_human(T=4), robot, kin, 1.0)
     solver = Retargeter(kin, RetargetWeights(shape=0.5), keypoint_frames=tuple(robot.keypoints))
     with pytest.raises(ValueError, match="keypoints"):
         solver(ht.tips, ht.wrist_R)

@@ -109,7 +109,7 @@ def test_a_hand_from_a_urdf_goes_through_the_same_code(tmp_path):
 
     cfg = load_config("quick").retarget
     human = _human(T=10)
-    o1, o2 = retarget_hand(*human, ours, cfg, kin=k1), retarget_hand(*human, theirs, cfg, kin=k2)
+    o1, o2 = retarget_hand(human, ours, cfg, kin=k1), retarget_hand(human, theirs, cfg, kin=k2)
     assert abs(o1.metrics["tip_error_mm_mean"] - o2.metrics["tip_error_mm_mean"]) < 0.01
     assert o2.metrics["joint_limit_violation_rad_max"] == 0.0
 
