@@ -201,3 +201,37 @@ def test_a_subproc_vec_env_worker_takes_its_share_at_its_start(monkeypatch):
     assert len({r["pid"] for r in reports}) == 3
     for r in reports:
         assert r["torch"] == 2 and r["budget"] == "2" and r["omp"] == "2" and r["pools"] == [2], r
+
+
+# -- the control stages' own worker starts -----------------------------------------------------------
+def _call_and_report(pickled_factory: bytes) -> dict:
+    import cloudpickle
+
+    cloudpickle.loads(pickled_factory)()
+    return _worker_report()
+
+
+def test_the_ppo_env_factory_takes_its_share_in_a_spawned_worker(monkeypatch, quick_config):
+    import cloudpickle
+
+    from gen2real.control.synthetic import box_task
+    from gen2real.control.train import _make
+
+    _thread_env(monkeypatch, 6)
+    task = box_task(quick_config.control)
+    in_process, in_worker = (_make(task, quick_config.control, "residual", 0, workers=n) for n in (0, 2))
+    with mp.get_context("spawn").Pool(1) as pool:  # one worker: first the in-process factory, then the worker's
+        plain = pool.apply(_call_and_report, (cloudpickle.dumps(in_process),))
+        shared = pool.apply(_call_and_report, (cloudpickle.dumps(in_worker),))
+    assert plain["torch"] == min(6, threads.available_cores()) != 3 and plain["budget"] == "6"
+    assert shared["torch"] == 3 and shared["budget"] == "3" and shared["pools"] == [3], shared
+
+
+def test_the_evaluation_pool_workers_take_their_share(monkeypatch):
+    from gen2real.control.evaluate import _start_worker
+
+    _thread_env(monkeypatch, 6)
+    with mp.get_context("spawn").Pool(2, initializer=_start_worker, initargs=(os.getpid(), 2)) as pool:
+        reports = pool.map(_worker_report, range(2))
+    for r in reports:
+        assert r["torch"] == 3 and r["budget"] == "3" and r["pools"] == [3], r

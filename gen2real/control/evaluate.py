@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from gen2real import threads
 from gen2real.config.schema import ControlConfig, EvaluateConfig, SuccessConfig
 from gen2real.control.env import GraspEnv, GraspTask, action_size, observation_size
 from gen2real.procs import worker_start
@@ -72,6 +73,13 @@ def _run(args):
     return _worker_trials(*args)
 
 
+def _start_worker(owner_pid: int, workers: int) -> None:
+    """A trial worker's start: it ignores Ctrl-C and dies with its owner (gen2real.procs), and
+    takes its share of the owner's threads (gen2real.threads)."""
+    worker_start(owner_pid)
+    threads.start_worker(workers)
+
+
 def run_trials(task: GraspTask, control: ControlConfig, mode: str, policy_dir: Path | None, trials: int,
                seed: int, n_envs: int = 2, progress=None) -> pd.DataFrame:  # fmt: skip
     """One row per trial: the motion, success, and each criterion's worst and mean error."""
@@ -83,8 +91,8 @@ def run_trials(task: GraspTask, control: ControlConfig, mode: str, policy_dir: P
     if n_envs == 1:
         rows = _worker_trials(*jobs[0])
     else:
-        # workers ignore Ctrl-C (this process ends them) and die with this process (gen2real.procs)
-        with mp.get_context("spawn").Pool(n_envs, initializer=worker_start, initargs=(os.getpid(),)) as pool:
+        # workers ignore Ctrl-C (this process ends them), die with this process and share its threads
+        with mp.get_context("spawn").Pool(n_envs, initializer=_start_worker, initargs=(os.getpid(), n_envs)) as pool:
             res = pool.map_async(_run, jobs)
             while not res.ready():
                 res.wait(2.0)

@@ -30,6 +30,7 @@ import numpy as np
 from gen2real.config.schema import ControlConfig, PolicyConfig
 from gen2real.control.env import GraspEnv, GraspTask
 from gen2real.procs import WorkerFactory
+from gen2real.threads import limited, start_worker
 
 POLICY_FILE = "policy.zip"
 NORMALIZATION_FILE = "vecnormalize.pkl"
@@ -56,12 +57,15 @@ def validate(model, env: GraspEnv, trials: int, seed: int) -> tuple[float, float
     return float(np.mean(success)), float(np.mean(worst))
 
 
-def _make(task: GraspTask, control: ControlConfig, mode: str, seed: int):
+def _make(task: GraspTask, control: ControlConfig, mode: str, seed: int, workers: int = 0):
+    """An env factory; ``workers``: how many worker processes run such envs at once (0: the env
+    runs in this process and keeps its threads)."""
+
     def build():
-        import torch
         from stable_baselines3.common.monitor import Monitor
 
-        torch.set_num_threads(1)
+        if workers:  # this worker's share of its owner's threads (gen2real.threads)
+            start_worker(workers)
         return Monitor(GraspEnv(task, control, mode=mode, seed=seed), info_keywords=("is_success",))
 
     return build
@@ -70,12 +74,16 @@ def _make(task: GraspTask, control: ControlConfig, mode: str, seed: int):
 def make_vec_env(task: GraspTask, control: ControlConfig, mode: str, n_envs: int, seed: int, kind: str = "subproc"):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    fns = [_make(task, control, mode, seed + i) for i in range(n_envs)]
-    if kind == "subproc" and n_envs > 1:  # workers ignore Ctrl-C and die with this process (gen2real.procs)
+    subproc = kind == "subproc" and n_envs > 1
+    fns = [_make(task, control, mode, seed + i, n_envs if subproc else 0) for i in range(n_envs)]
+    if subproc:  # workers ignore Ctrl-C and die with this process (gen2real.procs)
         return SubprocVecEnv([WorkerFactory(os.getpid(), fn) for fn in fns], start_method="spawn")
     return DummyVecEnv(fns)
 
 
+# one torch thread for PPO whatever the budget: its MLP is far too small to gain from more, and the
+# trained policy does not depend on the machine's thread count; the env workers take their share
+@limited(1)
 def train_policy(
     task: GraspTask,
     control: ControlConfig,
@@ -146,8 +154,6 @@ def train_policy(
             return True
 
     torch.manual_seed(seed)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
     vec = make_vec_env(task, control, cfg.mode, cfg.n_envs, seed, cfg.vec_env)
     try:
         vec = VecNormalize(vec, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=cfg.gamma)
@@ -179,7 +185,6 @@ def train_policy(
             shutil.rmtree(best_dir)
     finally:
         vec.close()
-        torch.set_num_threads(threads)
     curve = pd.DataFrame(rows, columns=["timesteps", "return", "length", "success"])
     curve.to_csv(out_dir / "learning_curve.csv", index=False)
     validation = pd.DataFrame(vals, columns=["timesteps", "success", "max_translation_m"])

@@ -54,6 +54,7 @@ import torch
 
 from gen2real.robot.compiled import _skew
 from gen2real.robot.kinematics import HandKinematics
+from gen2real.threads import limited
 
 
 @dataclass(frozen=True)
@@ -291,13 +292,9 @@ class Retargeter:
 
     def __call__(self, *args, **kwargs) -> RetargetResult:
         """See :meth:`solve`; runs with one intra-op thread: these tensors are far too small
-        to gain from more, and on a busy machine spinning worker threads cost 5x."""
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)
-        try:
+        to gain from more (and the result does not depend on the machine's thread count)."""
+        with limited(1):
             return self.solve(*args, **kwargs)
-        finally:
-            torch.set_num_threads(threads)
 
     def solve(self, tips, wrist_R, joint_targets=None, init_actuated=None, init_wrist_R=None,
               init_wrist_t=None, wrist_t=None, keypoints=None) -> RetargetResult:  # fmt: skip
