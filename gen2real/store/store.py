@@ -235,18 +235,21 @@ class ArtifactStore:
         staging_root = Path(self.root) / ".staging"
         staging_root.mkdir(parents=True, exist_ok=True)
         staging = staging_root / uuid.uuid4().hex
-        shutil.copytree(folder, staging)  # same filesystem as the store: rename below is atomic
-        for p in staging.iterdir():  # durable before it becomes visible
-            with open(p, "rb") as f:
-                os.fsync(f.fileno())
-        Path(final).parent.mkdir(parents=True, exist_ok=True)
         try:
+            shutil.copytree(folder, staging)  # same filesystem as the store: rename below is atomic
+            for p in staging.iterdir():  # durable before it becomes visible
+                with open(p, "rb") as f:
+                    os.fsync(f.fileno())
+            Path(final).parent.mkdir(parents=True, exist_ok=True)
             os.rename(staging, final)
         except OSError:
             # Someone committed the same id meanwhile: theirs is identical content.
             shutil.rmtree(staging, ignore_errors=True)
             if not Path(final, MANIFEST).exists():
                 raise
+        except BaseException:  # Ctrl-C mid-copy: nothing half-written stays behind
+            shutil.rmtree(staging, ignore_errors=True)
+            raise
 
     def _commit_remote(self, folder: Path, final: str, names: list[str]) -> None:
         self.fs.makedirs(final, exist_ok=True)
