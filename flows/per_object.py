@@ -2,8 +2,8 @@
 (:mod:`flows.stages`).
 
 Each stage is a cached task; the flow only wires artifact references between them and records,
-per stage, its final state (``Completed``, ``Cached``, ``Failed`` or, after Ctrl-C, ``Interrupted``), artifact ids and wall
-seconds. A failed stage ends the run: the stages after it do not start.
+per stage, its final state (``Completed``, ``Cached``, ``Failed`` or, after Ctrl-C,
+``Interrupted``), artifact ids and wall seconds. A failed stage ends the run: the stages after it do not start.
 """
 
 from __future__ import annotations
