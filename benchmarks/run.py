@@ -8,6 +8,8 @@
   KISS-ICP alone beside KISS-ICP + GICP, with errors (``benchmarks/perception.py``).
 * Retargeting, ms per frame, beside dex-retargeting when installed (``benchmarks/retarget.py``).
 * The grasping environment against bare ``mj_step``, and PPO with 1 and 2 workers (``benchmarks/control.py``).
+* Only when asked for (``--only parallel``, minutes): two quick flows at once against one alone,
+  as ``gen2real run`` subprocesses (``benchmarks/parallel.py``).
 """
 
 from __future__ import annotations
@@ -145,21 +147,36 @@ def bench_demo(profile: str, object_id: str) -> dict[str, float]:
             "depth_s": t_depth, "depth_s_per_frame": t_depth / n, "_demo": (demo, scene)}  # fmt: skip
 
 
-SECTIONS = ("flow", "mcap", "demo", "perception", "retarget", "control")
+SECTIONS = ("flow", "mcap", "demo", "perception", "retarget", "control", "parallel")
+#: sections run only when named in ``only``
+OPT_IN = ("parallel",)
+
+
+def selected_sections(only: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """The sections a run with ``only`` runs, in order: all but :data:`OPT_IN` when ``only`` is
+    empty; ``demo`` with ``perception`` (which runs on the demo's clip).
+
+    Raises:
+        ValueError: a name in ``only`` is no section (the message lists them).
+    """
+    unknown = set(only) - set(SECTIONS)
+    if unknown:
+        raise ValueError(f"unknown bench section(s) {sorted(unknown)}; sections: {', '.join(SECTIONS)}")
+    wanted = set(only) or set(SECTIONS) - set(OPT_IN)
+    if "perception" in wanted:
+        wanted.add("demo")
+    return tuple(name for name in SECTIONS if name in wanted)
 
 
 def run_benchmarks(profile: str, object_id: str, repeats: int, console: Console | None = None,
                    only: tuple[str, ...] = ()) -> dict:  # fmt: skip
-    """Run and print every benchmark section, or those in ``only`` (see :data:`SECTIONS`)."""
-    unknown = set(only) - set(SECTIONS)
-    if unknown:
-        raise ValueError(f"unknown bench section(s) {sorted(unknown)}; sections: {', '.join(SECTIONS)}")
+    """Run and print the sections :func:`selected_sections` picks for ``only``."""
+    sections = selected_sections(only)
     console = console or Console()
     console.print(f"[bold]gen2real bench[/] · flow profile {profile} · object {object_id} · {repeats} repeats (median)")
     results: dict = {}
-    for name in SECTIONS:
-        if not only or name in only or (name == "demo" and "perception" in only):  # perception runs on the demo's clip
-            results.update(_SECTION_RUNNERS[name](profile, object_id, repeats, console, results))
+    for name in sections:
+        results.update(_SECTION_RUNNERS[name](profile, object_id, repeats, console, results))
     results.pop("_demo_scene", None)  # the demo's clip, handed to the perception section only
     return results
 
@@ -279,6 +296,26 @@ def _section_control(profile, object_id, repeats, console, results) -> dict:
     return {"control": c}
 
 
+def _section_parallel(profile, object_id, repeats, console, results) -> dict:
+    from benchmarks.parallel import bench_parallel
+
+    console.print(f"two quick flows of {object_id} at once vs one alone (fresh homes; a few minutes) ...")
+    p = bench_parallel(object_id)
+    t = Table(title=f"quick flow through {p['until']}: one alone, then two started together "
+                    f"({p['threads']} threads each, {p['cores']} cores)")  # fmt: skip
+    for c in ("run", "wall s", *p["stages"]["alone"]):
+        t.add_column(c, justify="right")
+    walls = [p["alone_s"], *p["together_s"]]
+    for (label, stages), wall in zip(p["stages"].items(), walls, strict=True):
+        t.add_row(label, f"{wall:.1f}", *(f"{s:.1f}" if s is not None else "-" for s in stages.values()))
+    console.print(t)
+    verdict = "[green]within[/]" if p["ratio"] <= p["target"] else "[red]over[/]"
+    console.print(f"two together / one alone: {p['ratio']:.2f}x (the slower of the two), {verdict} the "
+                  f"{p['target']}x target; 1-min load average {p['load_before']:.1f} before, "
+                  f"{p['load_after']:.1f} after (what else ran)")  # fmt: skip
+    return {"parallel": p}
+
+
 _SECTION_RUNNERS = {
     "flow": _section_flow,
     "mcap": _section_mcap,
@@ -286,4 +323,5 @@ _SECTION_RUNNERS = {
     "perception": _section_perception,
     "retarget": _section_retarget,
     "control": _section_control,
+    "parallel": _section_parallel,
 }

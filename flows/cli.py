@@ -50,6 +50,20 @@ def _fail(message: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
+_THREADS_HELP = "threads for this process and its workers (sets GEN2REAL_THREADS; default: the cores it may use)"
+
+
+def _apply_threads(threads: int | None) -> None:
+    """The one thread setting (gen2real.threads), applied before the libraries that read it load."""
+    from gen2real import threads as thread_setting
+    from gen2real.errors import Gen2RealError
+
+    try:
+        thread_setting.apply(threads)
+    except Gen2RealError as exc:
+        _fail(str(exc))
+
+
 def _store(profile: str = "default", overrides: list[str] | None = None):
     from gen2real.config import load_config
     from gen2real.home import Home
@@ -70,12 +84,14 @@ def run(
     as_json: Annotated[bool, typer.Option("--json", help="print only one JSON object")] = False,
     until: Annotated[str | None, typer.Option(help="stop after this stage, e.g. perception_quality")] = None,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Prefect's log and tracebacks shown")] = False,
+    threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
 ) -> None:
     """Run the per-object flow; print each stage's state, artifact and seconds.
 
     Everything knowable up front is checked before the first stage (and before Prefect starts);
     the full log, tracebacks included, goes to a file under GEN2REAL_HOME/logs.
     """
+    _apply_threads(threads)  # first: open3d and torch read it when they load
     from gen2real.errors import Gen2RealError
 
     overrides = list(set_ or [])
@@ -375,11 +391,16 @@ def bench(
     repeats: Annotated[int, typer.Option(help="timed repetitions per figure")] = 9,
     only: Annotated[
         list[str] | None,
-        typer.Option(help="run only these sections (repeatable): flow, mcap, demo, perception, retarget, control"),
+        typer.Option(
+            help="run only these sections (repeatable): flow, mcap, demo, perception, retarget, control, parallel"
+        ),
     ] = None,
+    threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
 ) -> None:
     """Print benchmark figures: cached vs no-op flow, MCAP, demonstrator and depth, perception,
-    retargeting vs dex-retargeting, the grasping environment and PPO."""
+    retargeting vs dex-retargeting, the grasping environment and PPO; with --only parallel (minutes),
+    two quick flows at once against one alone."""
+    _apply_threads(threads)
     _prepare_env(quiet=True)
     from benchmarks.run import run_benchmarks
 
