@@ -92,19 +92,24 @@ def worker_share(budget: int, workers: int) -> int:
 
 
 def library_threads(budget: int, environ: Mapping[str, str] | None = None) -> dict[str, int]:
-    """Per library variable, the threads it gets for ``budget``: the budget, capped where the
-    variable is already set lower (``{"OMP_NUM_THREADS": 2, ...}``). MKL runs inside torch on its
-    OpenMP pool, and torch reads ``MKL_NUM_THREADS`` over ``OMP_NUM_THREADS``: MKL's cap is
-    OpenMP's as well, so that ``OMP_NUM_THREADS=1`` alone keeps torch at one thread."""
+    """Per library variable, the threads it gets for ``budget`` (``{"OMP_NUM_THREADS": 2, ...}``).
+
+    A variable already set lower caps its library. MKL (inside torch, which reads
+    ``MKL_NUM_THREADS`` over ``OMP_NUM_THREADS``) and OpenBLAS (which falls back to
+    ``OMP_NUM_THREADS``) follow OpenMP's count unless their own variable is set, as the libraries
+    themselves do: ``OMP_NUM_THREADS=1`` alone keeps every pool at one thread.
+    """
     env = os.environ if environ is None else environ
 
-    def capped(var: str, limit: int) -> int:
+    def capped(var: str, default: int) -> int:
         value = env.get(var, "").strip()
-        return min(limit, _positive(var, value, f"fix or unset it (the thread setting is {ENV})")) if value else limit
+        if not value:
+            return default
+        return min(budget, _positive(var, value, f"fix or unset it (the thread setting is {ENV})"))
 
     omp = capped("OMP_NUM_THREADS", budget)
     return {"OMP_NUM_THREADS": omp, "MKL_NUM_THREADS": capped("MKL_NUM_THREADS", omp),
-            "OPENBLAS_NUM_THREADS": capped("OPENBLAS_NUM_THREADS", budget)}  # fmt: skip
+            "OPENBLAS_NUM_THREADS": capped("OPENBLAS_NUM_THREADS", omp)}  # fmt: skip
 
 
 def apply(threads: int | None = None) -> int:

@@ -52,8 +52,10 @@ def test_a_bad_gen2real_threads_names_the_variable_and_the_fix(value):
 def test_a_library_variable_set_before_caps_its_library():
     env = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "8"}
     assert threads.library_threads(4, env) == {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 4}
-    assert threads.library_threads(4, {"MKL_NUM_THREADS": "2"})["MKL_NUM_THREADS"] == 2
-    assert threads.library_threads(4, {})["MKL_NUM_THREADS"] == 4
+    one = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
+    assert threads.library_threads(4, {"OMP_NUM_THREADS": "1"}) == one  # as the tests set it: every pool at one
+    assert threads.library_threads(4, {"MKL_NUM_THREADS": "2"}) == {**dict.fromkeys(one, 4), "MKL_NUM_THREADS": 2}
+    assert threads.library_threads(4, {}) == dict.fromkeys(one, 4)
     assert threads.library_threads(2, {"OMP_NUM_THREADS": "3,1"})["OMP_NUM_THREADS"] == 2  # nested levels: the outer
     with pytest.raises(ConfigError, match=r"MKL_NUM_THREADS='many'.*fix or unset it"):
         threads.library_threads(2, {"MKL_NUM_THREADS": "many"})
@@ -108,11 +110,11 @@ def test_apply_after_the_imports_resets_the_loaded_pools():
     assert got["pools"] and all(n == 3 for _, _, n in got["pools"]), got["pools"]
 
 
-def test_the_tests_omp_num_threads_1_keeps_torch_and_openmp_at_one_thread():
+def test_the_tests_omp_num_threads_1_keeps_every_pool_at_one_thread():
     got = _fresh_python(_APPLY_THEN_IMPORT, {"GEN2REAL_THREADS": "3", "OMP_NUM_THREADS": "1"})
-    assert got["torch"] == 1 and got["env"]["OMP_NUM_THREADS"] == "1" and got["env"]["MKL_NUM_THREADS"] == "1"
-    assert got["env"]["OPENBLAS_NUM_THREADS"] == "3"
-    assert all(n == 1 for api, _, n in got["pools"] if api == "openmp"), got["pools"]
+    assert got["torch"] == 1
+    assert got["env"]["OMP_NUM_THREADS"] == got["env"]["MKL_NUM_THREADS"] == got["env"]["OPENBLAS_NUM_THREADS"] == "1"
+    assert all(n == 1 for _, _, n in got["pools"]), got["pools"]
 
 
 def test_a_wait_policy_the_user_set_is_kept():
@@ -178,29 +180,18 @@ def _thread_env(monkeypatch, budget: int) -> None:
         monkeypatch.delenv(var, raising=False)
 
 
-def test_a_spawned_pool_worker_takes_its_share_at_its_start(monkeypatch):
-    _thread_env(monkeypatch, 6)  # 6 threads, 2 workers: 3 each (neither the budget nor this machine's cores)
-    with mp.get_context("spawn").Pool(2, initializer=threads.start_worker, initargs=(2,)) as pool:
-        reports = pool.map(_worker_report, range(2))
-    for r in reports:
-        assert r["torch"] == 3 and r["budget"] == "3" and r["omp"] == "3" and r["pools"] == [3], r
-    with mp.get_context("spawn").Pool(1) as pool:  # no start_worker: the owner's budget, unsplit
-        (plain,) = pool.map(_worker_report, [0])
-    assert plain["torch"] == min(6, threads.available_cores()) != 3 and plain["budget"] == "6"
-
-
 def test_a_subproc_vec_env_worker_takes_its_share_at_its_start(monkeypatch):
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
     _thread_env(monkeypatch, 6)
-    vec = SubprocVecEnv([_report_env_in_worker_of(3)] * 3, start_method="spawn")
+    vec = SubprocVecEnv([_report_env_in_worker_of(2)] * 2, start_method="spawn")
     try:
         reports = vec.env_method("report")
     finally:
         vec.close()
-    assert len({r["pid"] for r in reports}) == 3
-    for r in reports:
-        assert r["torch"] == 2 and r["budget"] == "2" and r["omp"] == "2" and r["pools"] == [2], r
+    assert len({r["pid"] for r in reports}) == 2
+    for r in reports:  # 6 threads, 2 workers: 3 each (neither the budget nor this machine's cores)
+        assert r["torch"] == 3 and r["budget"] == "3" and r["omp"] == "3" and r["pools"] == [3], r
 
 
 # -- the control stages' own worker starts -----------------------------------------------------------
@@ -220,7 +211,7 @@ def test_the_ppo_env_factory_takes_its_share_in_a_spawned_worker(monkeypatch, qu
     _thread_env(monkeypatch, 6)
     task = box_task(quick_config.control)
     in_process, in_worker = (_make(task, quick_config.control, "residual", 0, workers=n) for n in (0, 2))
-    with mp.get_context("spawn").Pool(1) as pool:  # one worker: first the in-process factory, then the worker's
+    with mp.get_context("spawn").Pool(1) as pool:  # one worker: first the in-process factory (no share), then the other
         plain = pool.apply(_call_and_report, (cloudpickle.dumps(in_process),))
         shared = pool.apply(_call_and_report, (cloudpickle.dumps(in_worker),))
     assert plain["torch"] == min(6, threads.available_cores()) != 3 and plain["budget"] == "6"
