@@ -123,24 +123,26 @@ class StaleAwareLockManager:
             True if ``holder`` now holds the lock, False if ``acquire_timeout`` passed first.
         """
         deadline = None if acquire_timeout is None else time.monotonic() + acquire_timeout
-        while True:
-            if self._try_acquire(key, holder, hold_timeout):
-                return True
-            if deadline is not None and time.monotonic() >= deadline:
-                return False
+        while (done := self._attempt(key, holder, hold_timeout, deadline)) is None:
             time.sleep(self.poll_s)
+        return done
 
     async def aacquire_lock(
         self, key: str, holder: str, acquire_timeout: float | None = None, hold_timeout: float | None = None
     ) -> bool:
         """:meth:`acquire_lock`, waiting without blocking the event loop."""
         deadline = None if acquire_timeout is None else time.monotonic() + acquire_timeout
-        while True:
-            if self._try_acquire(key, holder, hold_timeout):
-                return True
-            if deadline is not None and time.monotonic() >= deadline:
-                return False
+        while (done := self._attempt(key, holder, hold_timeout, deadline)) is None:
             await asyncio.sleep(self.poll_s)
+        return done
+
+    def _attempt(self, key: str, holder: str, hold_timeout: float | None, deadline: float | None) -> bool | None:
+        """One try of an acquire loop: True, taken; False, ``deadline`` (monotonic s) passed; None, wait."""
+        if self._try_acquire(key, holder, hold_timeout):
+            return True
+        if deadline is not None and time.monotonic() >= deadline:
+            return False
+        return None
 
     def release_lock(self, key: str, holder: str) -> None:
         """Release ``holder``'s lock on ``key``; a no-op if the lock is gone, expired or stale.
@@ -279,20 +281,18 @@ class StaleAwareLockManager:
     def _live(self, key: str) -> LockInfo | bytes | None:
         """The live lock on ``key`` (raw bytes: being written), removing a stale one."""
         path = self._path(key)
-        info = self._read(path)
-        if info is None:
-            return None
-        reason = self._stale_reason(path, info)
-        if reason is None:
-            return info
-        with self._guard():  # re-read: the same stale lock, not a fresh one taken meanwhile
-            again = self._read(path)
-            if again is None:
-                return None
-            reason = self._stale_reason(path, again)
-            if reason is None:
-                return again
-            path.unlink(missing_ok=True)
+        # a stale lock is re-read under the guard before it goes: the same stale lock, not a
+        # fresh one taken meanwhile
+        for guard in (contextlib.nullcontext, self._guard):
+            with guard():
+                info = self._read(path)
+                if info is None:
+                    return None
+                reason = self._stale_reason(path, info)
+                if reason is None:
+                    return info
+                if guard is not contextlib.nullcontext:
+                    path.unlink(missing_ok=True)
         logger.warning("removed the stale cache lock %s: %s", key[:12], reason)
         return None
 
