@@ -21,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
@@ -92,7 +93,8 @@ def _run_together(n: int, object_id: str, until: str | None, root: Path, timeout
             home = root / f"run-{i}"
             home.mkdir(parents=True)
             running.append(_start(home, object_id, until))
-        return [_finish(r, timeout_s) for r in running]
+        with ThreadPoolExecutor(len(running)) as pool:  # each run's exit timed as it happens
+            return list(pool.map(lambda r: _finish(r, timeout_s), running))
     finally:  # an error or Ctrl-C here: no run goes on alone
         for r in running:
             if r.proc.poll() is None:
