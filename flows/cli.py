@@ -190,10 +190,7 @@ def _print_check_failure(exc: Exception, profile: str, overrides: list[str], unt
     except Exception:  # the config itself is what failed: no plan to show
         names = []
     rows = [{"name": n, "state": "check failed" if n == stage else "not run"} for n in names]
-    if as_json:
-        sys.stdout.write(json.dumps({"error": str(exc), "stage": stage, "stages": rows}) + "\n")
-        return
-    if rows:
+    if rows and not as_json:  # --json: stdout stays empty, the one line goes to stderr
         out.print(_stage_table("nothing ran: the run failed its check before the first stage", rows))
     err.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
 
