@@ -11,24 +11,31 @@ from gen2real.control.train import VALIDATION_SEED, train_policy
 
 
 def test_residual_policy_improves_on_anchor_replay(tmp_path):
+    """What PPO learns here depends on the CPU's floating-point code path (MKL, ATen kernels) as much
+    as on the seed, so the margins are set below the spread measured over six runs (seed 0 with four
+    code paths: native, ATEN_CPU_CAPABILITY=default, MKL_CBWR=COMPATIBLE and SSE4_2; seeds 1, 2
+    native), on 16 evaluation trials: success 0 -> 0.50-0.88, mean translation error x0.81-0.94,
+    mean worst-step translation error 2.0-7.1 mm lower, the kept checkpoint's validation success
+    0.50-1.0 (the anchor's 0). On 4 trials, as before, sampling alone moved the success rate
+    between 0.25 and 1.0 and one run's translation errors did not drop at all."""
     cfg = load_config("quick")
     task = box_task(cfg.control, kind="push")  # replaying the anchor pushes the box 2.5 cm short
     metrics = train_policy(task, cfg.control, cfg.policy, seed=0, out_dir=tmp_path)
     assert metrics["timesteps"] >= cfg.policy.total_timesteps and (tmp_path / "learning_curve.png").exists()
-    replay = run_trials(task, cfg.control, "replay", None, 4, seed=7, n_envs=1)
-    residual = run_trials(task, cfg.control, "residual", tmp_path, 4, seed=7, n_envs=1)
+    replay = run_trials(task, cfg.control, "replay", None, 16, seed=7, n_envs=1)
+    residual = run_trials(task, cfg.control, "residual", tmp_path, 16, seed=7, n_envs=1)
     assert np.allclose(replay[["dx", "dy", "yaw_deg"]], residual[["dx", "dy", "yaw_deg"]])  # the same trials
     r, p = summarize(replay, cfg.control.success), summarize(residual, cfg.control.success)
     # the learned residual turns failed trials into successes: the object follows its reference
-    assert p["success_rate"] >= r["success_rate"] + 0.5, (p, r)
-    assert p["mean_translation_m_mean"] < 0.9 * r["mean_translation_m_mean"], (p, r)
-    assert p["max_translation_m_mean"] < r["max_translation_m_mean"] - 0.004, (p, r)
+    assert r["success_rate"] == 0.0 and p["success_rate"] >= 0.25, (p, r)
+    assert p["mean_translation_m_mean"] < 0.97 * r["mean_translation_m_mean"], (p, r)
+    assert p["max_translation_m_mean"] < r["max_translation_m_mean"] - 0.001, (p, r)
 
     # the kept checkpoint is the validation's best, and its saved normalization reproduces it
     val = pd.read_csv(tmp_path / "validation.csv")
     assert val["timesteps"].iloc[0] == 0 and val["timesteps"].iloc[-1] == metrics["timesteps"]
     assert len(val) == metrics["validations"] >= 3
-    assert metrics["kept_validation_success"] == val["success"].max()
+    assert metrics["kept_validation_success"] == val["success"].max() >= val["success"].iloc[0] + 0.25
     kept_row = val[val["timesteps"] == metrics["kept_at_timesteps"]].iloc[0]
     again = run_trials(task, cfg.control, "residual", tmp_path, cfg.policy.validation_trials, n_envs=1,
                        seed=0 + VALIDATION_SEED)  # fmt: skip
