@@ -22,7 +22,7 @@ def test_an_absent_file_skips_naming_it_and_its_source(tmp_path, monkeypatch):
     message = str(skipped.value)
     assert f"assets/{URDF}" in message and str(tmp_path) in message
     assert "github.com/dexsuite/dex-urdf" in message and "GEN2REAL_SHARED_DIR" in message
-    with pytest.raises(pytest.skip.Exception, match="assets/not/listed.bin.*ASSETS.md"):
+    with pytest.raises(pytest.skip.Exception, match=r"assets/not/listed\.bin.*ASSETS\.md"):
         shared_asset("not/listed.bin")
 
 
