@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
-
 from artifacts_schema import ArtifactRef, SceneRecord
 from artifacts_schema.robot import WRIST, RobotTrajectoryRecord, link_frame
 from gen2real.config.schema import RetargetConfig, SceneConfig
 from gen2real.objects import ObjectCatalog
 from gen2real.retarget import RETARGET_STAGE_VERSION
 from gen2real.retarget.pipeline import retarget_hand
+from gen2real.retarget.plot import retarget_overview
 from gen2real.robot.config import RobotConfig
 from tasks.common import human_demo
 from tasks.runtime import Runtime
@@ -58,30 +57,13 @@ def retarget_task(
         run.write(draft, record)
         draft.timings["solve"] = t_solve
         if config.render_frames > 0:
-            _figure(draft.path("retarget.png"), run.read(scene, SceneRecord), scene_config, robot, record,
-                    demo.object.T_object, config)  # fmt: skip
+            mesh = ObjectCatalog().get(object_id).load_mesh()
+            retarget_overview(draft.path("retarget.png"), run.read(scene, SceneRecord).T_world_camera,
+                              (mesh.vertices, mesh.faces), scene_config, robot, record, demo.object.T_object,
+                              config.render_frames)  # fmt: skip
         stored = run.put(draft, f"{config.method} to {robot.name} from `{demo_source}`: mean fingertip error "
                          f"{metrics['tip_error_mm_mean']:.1f} mm (p95 {metrics['tip_error_mm_p95']:.1f} mm), "
                          f"joint limits exceeded by {metrics['joint_limit_violation_rad_max']:.1e} rad "
                          "at most")  # fmt: skip
     return stored.ref
 
-
-def _figure(path, sc: SceneRecord, scene_config, robot, record, T_obj, config) -> None:
-    """Fingertip errors over time beside a few frames of the robot hand over the object."""
-    from gen2real.retarget.plot import retarget_figure
-    from gen2real.robot.render import render_robot_over_object
-
-    mesh = ObjectCatalog().get(record.object_id).load_mesh()
-    T = len(record.times)
-    frames = sorted({round(x) for x in np.linspace(0, T - 1, config.render_frames + 2)[1:-1]} or {0})
-    poses = [(T_obj[f], record.T_world_wrist[f], dict(zip(record.joint_names, record.joints[f], strict=True)))
-             for f in frames]  # fmt: skip
-    if robot.model_path.suffix.lower() == ".urdf":  # no floating wrist to pose: the plot alone
-        renders, frames = np.zeros((0, 1, 1, 3), np.uint8), []
-    else:
-        renders = render_robot_over_object(robot.model_path, (mesh.vertices, mesh.faces), scene_config,
-                                           sc.T_world_camera, poses)  # fmt: skip
-    per_tip = np.linalg.norm(record.tips - record.tip_targets, axis=-1)
-    retarget_figure(path, record.times, per_tip, record.tip_names, renders, frames,
-                    f"{record.object_id}: {record.method} → {record.robot} ({record.demo_source})")  # fmt: skip

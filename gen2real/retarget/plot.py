@@ -37,3 +37,29 @@ def retarget_figure(path: Path, times: np.ndarray, tip_error_per_tip: np.ndarray
         a.axis("off")
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def retarget_overview(path: Path, T_world_camera: np.ndarray, mesh, scene_config, robot, record, T_world_object,
+                      render_frames: int) -> None:  # fmt: skip
+    """The retarget stage's figure: fingertip errors over time beside ``render_frames`` frames of
+    the robot hand over the object, seen from the Scene's camera.
+
+    Args:
+        T_world_camera: (4, 4) the Scene's camera.
+        mesh: the object's ``(vertices (V, 3) m, faces (F, 3))``.
+        record: the RobotTrajectoryRecord.
+        T_world_object: (T, 4, 4) the object poses of the demonstration.
+    """
+    from gen2real.robot.render import render_robot_over_object
+
+    T = len(record.times)
+    frames = sorted({round(x) for x in np.linspace(0, T - 1, render_frames + 2)[1:-1]} or {0})
+    poses = [(T_world_object[f], record.T_world_wrist[f], dict(zip(record.joint_names, record.joints[f], strict=True)))
+             for f in frames]  # fmt: skip
+    if robot.model_path.suffix.lower() == ".urdf":  # no floating wrist to pose: the plot alone
+        renders, frames = np.zeros((0, 1, 1, 3), np.uint8), []
+    else:
+        renders = render_robot_over_object(robot.model_path, mesh, scene_config, T_world_camera, poses)
+    per_tip = np.linalg.norm(record.tips - record.tip_targets, axis=-1)
+    retarget_figure(path, record.times, per_tip, record.tip_names, renders, frames,
+                    f"{record.object_id}: {record.method} → {record.robot} ({record.demo_source})")  # fmt: skip
