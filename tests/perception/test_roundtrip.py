@@ -23,15 +23,17 @@ def test_object_pose_recovered_within_1cm_5deg(clean_clip):
     assert track.method[0] == "global" and set(track.method[1:]) <= {"icp", "reregistered"}
 
 
-# The hand fit on the demonstrator's clip (defects off, rendered depth), measured on 19 variants of the same code
-# that differ only in float rounding (this AMD EPYC, AVX2; ATEN_CPU_CAPABILITY=default, MKL_CBWR=COMPATIBLE and
-# both, float64, fitter seeds 0-2, 1 um of depth noise; /work/notes/h10-hand-fit-spread.md): the per-frame mean
-# fingertip error falls either near the truth (2-12 mm) or into a local minimum with the wrist right and the
-# fingers off by 16-25 mm, whose data loss is 3-9x the truth's; which frames do is chaotic (1 um of depth noise
-# moves the share of frames under 15 mm from 56 % to 81 %; over the 19 it spans 25-81 %). So no per-frame count
-# is asserted, and each bound sits outside the measured spread by a margin:
-RESIDUAL_MEDIAN_M = 0.003  # the fit explains the depth: measured 1.3-2.1 mm; 4.1-4.8 mm with the chamfer term off
-TIPS_MEDIAN_M = 0.025  # measured 6.8-18.3 mm: above the fingers' wrong basin (16-25 mm a frame), below a wrong hand
+# The hand fit on the demonstrator's clip (defects off, rendered depth), measured on variants of the same code that
+# differ only in float rounding (this AMD EPYC, AVX2: ATEN_CPU_CAPABILITY=default, MKL_CBWR=COMPATIBLE and both,
+# float64, fitter seeds 0-2, 1 um of depth noise; 12 with the default config, 6 with reinit_every=4): a frame's
+# mean fingertip error falls either near the truth (2-12 mm) or into a local minimum, the wrist right and the
+# fingers off by 16-25 mm, whose data loss is 3-9x the truth's. Which frames do is chaotic: 1 um of depth noise
+# moves the share of frames under 15 mm from 56 % to 81 %; over the 12 it spans 25-81 %. So no per-frame share is
+# asserted, and each bound sits outside the measured spread:
+RESIDUAL_MEDIAN_M = 0.003  # the fit explains the depth: measured 0.9-2.1 mm; 4.1-4.8 mm with the chamfer term off
+# fingertips measured 6.8-18.3 mm, above the fingers' wrong basin; a wrong hand is far off (one initial orientation:
+# 124 mm, the chamfer term alone without reverse chamfer and silhouette: 89 mm)
+TIPS_MEDIAN_M = 0.025
 WRIST_MEDIAN_M = 0.02  # measured 1.9-7.1 mm
 
 
@@ -68,8 +70,8 @@ def test_hand_fit_explains_the_depth_and_recovers_the_hand(demo_clip):
 def test_periodic_reinitialisation_runs_and_keeps_the_clean_fit(demo_clip, monkeypatch):
     """``reinit_every``: the initialisation runs again every that many tracked frames, and a
     re-initialised fit only replaces the tracked one where it explains the frame better, so the
-    clean clip stays within the round trip's bounds (measured at 4: fingertips 7.5-16.9 mm, wrist 1.9-2.5 mm
-    over six float-rounding variants)."""
+    clean clip stays within the round trip's bounds (measured at 4: fingertips 7.5-16.9 mm, wrist 1.9-2.5 mm,
+    residual 0.9-1.3 mm over six float-rounding variants)."""
     calls = []
     original = HandFitter._initialise
 
