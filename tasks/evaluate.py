@@ -63,7 +63,7 @@ def evaluate_task(
         success_figure(draft.path("success.png"), summary,
                        f"{object_id}: {config.trials} trials per variant ({control.action_space})")  # fmt: skip
         stored = run.put(draft, " · ".join(f"{v}: {s['success_rate']:.1%}" for v, s in summary.items()))
-    publish_table(artifact_key("evaluate", object_id, "success"), success_rows(summary),
+    publish_table(artifact_key("evaluate", object_id, "success-rates"), success_rows(summary),
                   f"success per variant for {object_id}")  # fmt: skip
     progress.update(100.0)
     return stored.ref

@@ -282,7 +282,8 @@ def test_each_task_publishes_a_link_and_a_metrics_table(chain):
             ("collision-025-mug-metrics", "table"),
             ("retarget-025-mug-metrics", "table"),
             ("retarget-025-mug-retarget", "markdown"),  # the figure's link
-            ("evaluate-025-mug-success", "table"),
+            ("evaluate-025-mug-success-rates", "table"),  # not -success: success.png's link has that key
+            ("evaluate-025-mug-success", "markdown"),
         ]:
             arts = client.read_artifacts(artifact_filter=ArtifactFilter(key=ArtifactFilterKey(any_=[key])))
             assert arts and arts[0].type == kind, key
