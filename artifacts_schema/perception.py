@@ -13,6 +13,10 @@ t = frame / fps:
 * InteractionTrajectory (``interaction.mcap``, ns ``interaction``): everything of both in the
   world frame, plus ``/tf`` world → ``camera`` (the estimated camera of each frame), and the
   observed clouds, world frame, on ``/hand/points`` and ``/object/points`` (foxglove.PointCloud).
+  A refined trajectory (stage 5, PIOM) also carries *overlays*, other hand-object trajectories of
+  the same frames drawn beside it (``parsed``, ``ground_truth``): ``/<name>/hand/state``,
+  ``/<name>/hand/skeleton``, ``/<name>/object/pose`` and ``/tf`` world → ``<name>/wrist``,
+  ``<name>/object``; their exact arrays are ``overlay.<name>.*`` on ``/interaction/arrays``.
 
 ``frame`` is ``camera`` (each frame's own camera, optical axes) or ``world``. A frame whose
 ``valid`` is false holds the last valid estimate (or the first valid one before it); readers
@@ -217,9 +221,15 @@ class InteractionTrajectoryRecord:
     object_points: tuple[np.ndarray, ...]
     alignment: dict[str, Any] = field(default_factory=dict)
     frame: str = "world"
+    #: ``(name, HandTrajectory, ObjectTrajectory)`` drawn beside the trajectory (world frame, same frames)
+    overlays: tuple[tuple[str, HandTrajectory, ObjectTrajectory], ...] = ()
 
     def __post_init__(self) -> None:
         n = len(self.times)
+        for name, hand, obj in self.overlays:
+            if not name.isidentifier() or hand.frames != n or obj.frames != n or hand.frame != "world" \
+                    or obj.frame != "world":  # fmt: skip
+                raise SchemaError(f"InteractionTrajectory overlay {name!r} must be a world-frame pair of {n} frames")
         if self.hand.frames != n or self.object.frames != n or np.asarray(self.T_world_camera).shape != (n, 4, 4):
             raise SchemaError(f"InteractionTrajectory parts disagree on the frame count ({n})")
         if self.hand.frame != "world" or self.object.frame != "world":
@@ -238,7 +248,8 @@ class InteractionTrajectoryRecord:
                           backend: str, hand_backend: str, object_backend: str, T_world_camera: np.ndarray,
                           hand_points, object_points, alignment: dict[str, Any] | None = None,
                           hand_extra: dict[str, Any] | None = None,
-                          object_extra: dict[str, Any] | None = None) -> InteractionTrajectoryRecord:  # fmt: skip
+                          object_extra: dict[str, Any] | None = None,
+                          overlays: tuple = ()) -> InteractionTrajectoryRecord:  # fmt: skip
         """The record of a world-frame ``hand`` and ``obj`` (the one conversion from the library's
         types): ``T_world_camera`` (T, 4, 4) the estimated camera of each frame, the observed
         ``hand_points`` and ``object_points`` (one (N, 3) world-frame cloud per frame)."""
@@ -247,7 +258,8 @@ class InteractionTrajectoryRecord:
         o = ObjectTrajectoryRecord.from_trajectory(obj, **ids, backend=object_backend, extra=object_extra)
         return cls(**ids, backend=backend, fps=hand.fps, times=hand.times, hand=h, object=o,
                    T_world_camera=np.asarray(T_world_camera, dtype=np.float64), hand_points=tuple(hand_points),
-                   object_points=tuple(object_points), alignment=dict(alignment or {}))  # fmt: skip
+                   object_points=tuple(object_points), alignment=dict(alignment or {}),
+                   overlays=tuple(overlays))  # fmt: skip
 
     def write_mcap(self, path: Path, provenance: dict[str, Any], config: dict[str, Any]) -> None:
         prov = {**provenance, "artifact_type": "InteractionTrajectory", "schema_version": PERCEPTION_SCHEMA_VERSION}
@@ -257,11 +269,12 @@ class InteractionTrajectoryRecord:
             _info(w, "interaction", "InteractionTrajectory", self, n, {
                 "alignment": self.alignment, "scale": self.hand.scale, "hand_backend": self.hand.backend,
                 "object_backend": self.object.backend, "hand_extra": self.hand.extra,
-                "object_extra": self.object.extra})  # fmt: skip
+                "object_extra": self.object.extra,
+                "overlays": [{"name": n, "scale": h.scale} for n, h, _ in self.overlays]})  # fmt: skip
             _arrays(w, "interaction", {"times": self.times, "T_world_camera": self.T_world_camera,
                                        **{f"hand.{k}": v for k, v in self.hand._arrays().items()},
                                        "object.T_object": self.object.T_object, "object.valid": self.object.valid,
-                                       "object.fitness": self.object.fitness})  # fmt: skip
+                                       "object.fitness": self.object.fitness, **self._overlay_arrays()})  # fmt: skip
             self.hand.write_channels(w, WORLD)
             self.object.write_channels(w, WORLD)
             wrists = self.hand.wrist_poses()
@@ -272,6 +285,29 @@ class InteractionTrajectoryRecord:
                     (WORLD, "wrist", wrists[i])], t), t)  # fmt: skip
                 w.add_protobuf("/hand/points", fx.point_cloud(self.hand_points[i], WORLD, t), t)
                 w.add_protobuf("/object/points", fx.point_cloud(self.object_points[i], WORLD, t), t)
+            for name, hand, obj in self.overlays:
+                self._write_overlay(w, name, hand, obj)
+
+    _TRACKS: ClassVar[tuple[str, ...]] = ("global_orient", "transl", "pose", "keypoints", "valid", "confidence")
+
+    def _overlay_arrays(self) -> dict[str, np.ndarray]:
+        out = {}
+        for name, hand, obj in self.overlays:
+            out.update({f"overlay.{name}.hand.{k}": np.asarray(getattr(hand, k)) for k in self._TRACKS})
+            out.update({f"overlay.{name}.object.T_object": obj.T_object, f"overlay.{name}.object.valid": obj.valid,
+                        f"overlay.{name}.object.fitness": obj.fitness})  # fmt: skip
+        return out
+
+    def _write_overlay(self, w: McapWriter, name: str, hand: HandTrajectory, obj: ObjectTrajectory) -> None:
+        wrists = hand.wrist_poses()
+        for i in range(len(self.times)):
+            t = _ns(i, self.fps)
+            w.add_json(f"/{name}/hand/state", "gen2real.HandState", hand_state(hand, i, confidence=True), t)
+            w.add_protobuf(f"/{name}/hand/skeleton",
+                           fx.skeleton_update(f"{name}_hand", WORLD, t, hand.keypoints[i], HAND_EDGES), t)  # fmt: skip
+            w.add_protobuf(f"/{name}/object/pose", fx.pose_in_frame(obj.T_object[i], WORLD, t), t)
+            w.add_protobuf("/tf", fx.frame_transforms([(WORLD, f"{name}/wrist", wrists[i]),
+                                                       (WORLD, f"{name}/object", obj.T_object[i])], t), t)  # fmt: skip
 
     @classmethod
     def read_mcap(cls, path: Path) -> InteractionTrajectoryRecord:
@@ -291,7 +327,18 @@ class InteractionTrajectoryRecord:
             {**base, "backend": extra["object_backend"], "frame": "world", "extra": extra["object_extra"]},
             {k.split(".", 1)[1]: v for k, v in arrays.items() if k.startswith("object.")},
         )
+        overlays = []
+        for o in extra.get("overlays", []):
+            pre = f"overlay.{o['name']}."
+            h = {k: arrays[pre + "hand." + k] for k in cls._TRACKS}
+            overlays.append((o["name"],
+                             HandTrajectory(h["global_orient"], h["transl"], h["pose"], h["keypoints"],
+                                            float(info["fps"]), "world", h["valid"].astype(bool), h["confidence"],
+                                            float(o["scale"])),
+                             ObjectTrajectory(arrays[pre + "object.T_object"], float(info["fps"]), "world",
+                                              arrays[pre + "object.valid"].astype(bool),
+                                              arrays[pre + "object.fitness"])))  # fmt: skip
         return cls(object_id=info["object_id"], video_id=info["video_id"], backend=info["backend"],
                    fps=float(info["fps"]), times=arrays["times"], hand=hand, object=obj,
                    T_world_camera=arrays["T_world_camera"], hand_points=hand_pts, object_points=obj_pts,
-                   alignment=extra["alignment"])  # fmt: skip
+                   alignment=extra["alignment"], overlays=tuple(overlays))  # fmt: skip

@@ -18,6 +18,11 @@ KNOWN_VERSIONS: dict[str, tuple[int, ...]] = {
     "RobotTrajectory": (1,),
     "Policy": (1,),
     "EvalReport": (1,),
+    "PIOMSequence": (1,),
+    "PIOMDataset": (1,),
+    "PIOMWeights": (1,),
+    "PIOMReport": (1,),
+    "AblationReport": (1,),
 }
 
 #: artifact type → the payload file its record is stored in (``store.read(ref, SceneRecord)``)
@@ -33,6 +38,8 @@ PAYLOAD_FILES: dict[str, str] = {
     "RobotTrajectory": "robot_trajectory.mcap",
     "EvalReport": "rollouts.mcap",
     "Policy": "policy.zip",
+    "PIOMSequence": "sequence.mcap",
+    "PIOMDataset": "dataset.json",
 }
 
 

@@ -7,6 +7,7 @@
     gen2real objects
     gen2real config [--profile P] [--set k=v ...] [--json]
     gen2real bench [--profile P]
+    gen2real piom dataset KIND | train [--variant V] [--ship] | evaluate [--profile P]
 
 Prefect's home defaults to ``$GEN2REAL_HOME/prefect`` and its embedded server is used
 unless ``PREFECT_API_URL`` points at a started ``prefect server``.
@@ -405,6 +406,108 @@ def bench(
         run_benchmarks(profile=profile, object_id=object_id, repeats=repeats, console=out, only=tuple(only or ()))
     except ValueError as e:
         raise typer.BadParameter(str(e), param_hint="--only") from e
+
+
+piom_app = typer.Typer(add_completion=False, no_args_is_help=True,
+                       help="PIOM (stage 5): its datasets, training and Table III.")
+app.add_typer(piom_app, name="piom")
+
+
+def _run_flow(label: str, fn, kwargs: dict[str, Any], as_json: bool, verbose: bool) -> dict[str, Any]:
+    """Run a flow other than the per-object one inside the run lifetime (own Prefect server, Ctrl-C
+    within seconds); its result, or one error line and exit 1 (130 after Ctrl-C)."""
+    from gen2real.errors import Gen2RealError
+
+    _prepare_env(quiet=as_json)
+    log_path = _log_to_file(verbose)
+    from flows.lifetime import run_lifetime
+
+    try:
+        with run_lifetime():
+            state = fn(**kwargs, return_state=True)
+            result = state.result(raise_on_failure=False)
+    except KeyboardInterrupt:
+        err.print(f"[bold yellow]interrupted:[/] {label}; what was stored stays (full log: {log_path})")
+        raise typer.Exit(130) from None
+    if isinstance(result, BaseException):
+        known = isinstance(result, Gen2RealError)
+        _fail(f"{label} failed: {type(result).__name__}: {result}" + ("" if known else f" (full log: {log_path})"), 1)
+    return result
+
+
+def _show(doc: dict[str, Any], as_json: bool) -> None:
+    if as_json:
+        sys.stdout.write(json.dumps(doc, default=str) + "\n")
+    else:
+        out.print_json(json.dumps(doc, default=str))
+
+
+_PROFILE = Annotated[str, typer.Option(help="quick | default | paper")]
+_SET = Annotated[list[str] | None, typer.Option("--set", help="config override key.sub=value")]
+_JSON = Annotated[bool, typer.Option("--json", help="print only one JSON object")]
+_VERBOSE = Annotated[bool, typer.Option("--verbose", "-v", help="Prefect's log and tracebacks shown")]
+_WORKERS = Annotated[int | None, typer.Option(min=1, help="worker processes (default piom.data.workers)")]
+
+
+@piom_app.command("dataset")
+def piom_dataset(
+    kind: Annotated[str, typer.Argument(help="pretrain | finetune | test")],
+    profile: _PROFILE = "default", set_: _SET = None, workers: _WORKERS = None, as_json: _JSON = False,
+    verbose: _VERBOSE = False, threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
+) -> None:  # fmt: skip
+    """Build one PIOM dataset (cached per sequence: a rerun or a run after a kill redoes only what is missing)."""
+    _apply_threads(threads)
+    from flows.piom import piom_dataset_flow
+
+    doc = _run_flow(f"PIOM {kind} dataset", piom_dataset_flow,
+                    {"kind": kind, "profile": profile, "overrides": list(set_ or []), "workers": workers}, as_json,
+                    verbose)  # fmt: skip
+    _show(doc, as_json)
+
+
+@piom_app.command("train")
+def piom_train(
+    profile: _PROFILE = "default", set_: _SET = None,
+    variant: Annotated[str, typer.Option(help="full | no_perturbation | no_cross_attention | no_pgca")] = "full",
+    ship: Annotated[bool, typer.Option(help="copy the checkpoint to gen2real/piom/assets/piom.pt (the shipped one)")] = False,  # noqa: E501
+    workers: _WORKERS = None, as_json: _JSON = False, verbose: _VERBOSE = False,
+    threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
+) -> None:  # fmt: skip
+    """Build the datasets and train PIOM: a PIOMWeights artifact (checkpoint, loss curve PNG and CSV)."""
+    _apply_threads(threads)
+    from flows.piom import piom_train_flow
+
+    kwargs = {"profile": profile, "overrides": list(set_ or []), "variant": variant, "workers": workers}
+    doc = _run_flow("PIOM training", piom_train_flow, kwargs, as_json, verbose)
+    if ship:
+        import shutil
+
+        from gen2real.piom.stage import SHIPPED_WEIGHTS
+
+        store = _store(profile, list(set_ or []))
+        SHIPPED_WEIGHTS.parent.mkdir(parents=True, exist_ok=True)
+        tmp = SHIPPED_WEIGHTS.with_suffix(".tmp")
+        shutil.copyfile(store.local_path(doc["weights"], "piom.pt"), tmp)
+        os.replace(tmp, SHIPPED_WEIGHTS)
+        doc["shipped"] = str(SHIPPED_WEIGHTS)
+    _show(doc, as_json)
+
+
+@piom_app.command("evaluate")
+def piom_evaluate(
+    profile: _PROFILE = "default", set_: _SET = None, workers: _WORKERS = None, as_json: _JSON = False,
+    verbose: _VERBOSE = False, threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
+) -> None:  # fmt: skip
+    """Table III: the held-out set, PIOM and its three ablations (trained as needed), the PIOMReport."""
+    _apply_threads(threads)
+    from flows.piom import piom_evaluate_flow
+
+    kwargs = {"profile": profile, "overrides": list(set_ or []), "workers": workers}
+    doc = _run_flow("PIOM evaluation", piom_evaluate_flow, kwargs, as_json, verbose)
+    if not as_json:
+        store = _store(profile, list(set_ or []))
+        out.print(store.local_path(doc["report"], "table.md").read_text())
+    _show(doc, as_json)
 
 
 def main() -> None:

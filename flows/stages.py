@@ -38,6 +38,11 @@ def parsed_with_ground_truth(cfg: Gen2RealConfig) -> bool:
     return parsed(cfg) and cfg.video.backend == "synthetic"
 
 
+def refined_by_piom(cfg: Gen2RealConfig) -> bool:
+    """PIOM refines the parsed trajectory (``piom.backend`` model or offset; off: retarget reads the parse)."""
+    return parsed(cfg) and cfg.piom.backend != "off"
+
+
 def trains(mode: str) -> Callable[[Gen2RealConfig], bool]:
     """The policy variant ``mode`` is trained: the evaluation compares it."""
 
@@ -157,8 +162,11 @@ STAGES: tuple[Stage, ...] = (
     Stage("perception_quality", "tasks.perception_quality:perception_quality_task", {"report": "PerceptionReport"},
           inputs={"interaction": "align", "ground_truth": "video.ground_truth"}, values=("object_id", "seed"),
           when=parsed_with_ground_truth),
+    Stage("piom", "tasks.piom:piom_task", {"interaction": "InteractionTrajectory"}, config="piom",
+          inputs={"interaction": "align", "scene": "scene", "ground_truth": "video.ground_truth?"},
+          values=("object_id", "seed"), when=refined_by_piom),
     Stage("retarget", "tasks.retarget:retarget_task", {"robot_trajectory": "RobotTrajectory"}, config="retarget",
-          inputs={"source": "align | video.ground_truth", "scene": "scene"}, sections={"scene_config": "scene"},
+          inputs={"source": "piom | align | video.ground_truth", "scene": "scene"}, sections={"scene_config": "scene"},
           values=("object_id", "demo_source", "robot_digest")),
     Stage("policy", "tasks.policy:policy_task", {"policy": "Policy"}, config="policy",
           config_update={"mode": "residual"},

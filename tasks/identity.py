@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
 
-from gen2real.config.schema import AdapterConfig, DepthConfig, ParseConfig, VideoConfig
+from gen2real.config.schema import AdapterConfig, DepthConfig, ParseConfig, PIOMConfig, VideoConfig
 from gen2real.errors import ConfigError, MissingResourceError
 from gen2real.home import Home
 
@@ -184,6 +184,7 @@ def backend_identity(stage: str, config: Any, memo_dir: str | os.PathLike | None
       ``foundationpose`` also ``"service_url"`` (when set: the adapter calls the service) or else
       ``"weights"``, the identity of the checkout named by ``weights_path``.
     * video: ``{"backend"}``; for ``kling`` also ``model_name``, ``mode``, ``duration``, ``api_base``.
+    * piom: ``{"backend"}``; for ``model`` also ``"weights"`` (the checkpoint's content identity).
     * any other config: ``{"backend": ...}`` or ``{"method": ...}`` from its field of that name,
       ``{}`` when it has neither; plus ``"weights"`` where it names a ``weights_path``.
 
@@ -216,6 +217,8 @@ def backend_identity(stage: str, config: Any, memo_dir: str | os.PathLike | None
         k = config.kling
         return {"backend": "kling", "model_name": k.model_name, "mode": k.mode, "duration": k.duration,
                 "api_base": _service_url(k.api_base)}  # fmt: skip
+    if isinstance(config, PIOMConfig):  # the data and training tasks read no checkpoint
+        return _piom_identity(config, memo) if stage == "piom" else {}
     found: dict[str, Any] = {}
     for field in ("backend", "method"):
         value = getattr(config, field, None)
@@ -226,6 +229,24 @@ def backend_identity(stage: str, config: Any, memo_dir: str | os.PathLike | None
     if weights:  # a stage config of another kind that reads weights (e.g. a trained model's)
         found["weights"] = weights_identity(weights, memo, key=f"{stage}.weights_path")
     return found
+
+
+def _piom_weights_is_artifact(setting: str) -> bool:
+    """``piom.weights`` names a PIOMWeights artifact (a hex id or prefix that is no file here)."""
+    return len(setting) >= 12 and all(c in "0123456789abcdef" for c in setting) and not Path(setting).exists()
+
+
+def _piom_identity(config: PIOMConfig, memo: Path | None) -> dict[str, Any]:
+    """PIOM: ``{"backend"}``; for ``model`` also ``"weights"``: a PIOMWeights artifact's id (its content
+    hash already), or the content identity of the checkpoint file (``shipped`` or a path)."""
+    if config.backend != "model":
+        return {"backend": config.backend}
+    if _piom_weights_is_artifact(config.weights):
+        return {"backend": "model", "weights": f"artifact:{config.weights}"}
+    from gen2real.piom.stage import resolve_weights
+
+    path, _ = resolve_weights(config.weights)
+    return {"backend": "model", "weights": weights_identity(path, memo, key="piom.weights")}
 
 
 # -- up-front checks -----------------------------------------------------------------------------
@@ -351,6 +372,7 @@ def check_backend(stage: str, config: Any, environ: Mapping[str, str] = os.envir
     * parse ``hamer`` / ``foundationpose``: a service URL that is http(s) with a host, or (HaMeR
       only) a readable checkout holding its checkpoint and the ``hamer`` package installed.
     * video ``kling``: ``video.kling.api_base`` an http(s) URL, KLING_ACCESS_KEY and KLING_SECRET_KEY set.
+    * piom ``model``: the checkpoint ``piom.weights`` names exists (``shipped`` or a path).
     * any other config naming a ``weights_path``: that file or folder exists and is readable.
 
     The messages name the config key, not the stage: the caller says which stage failed.
@@ -373,6 +395,11 @@ def check_backend(stage: str, config: Any, environ: Mapping[str, str] = os.envir
             _check_adapter("foundationpose", config.object.foundationpose, "parse.object.foundationpose")
     elif isinstance(config, VideoConfig):
         _check_video(config, environ)
+    elif isinstance(config, PIOMConfig):
+        if config.backend == "model" and not _piom_weights_is_artifact(config.weights):
+            from gen2real.piom.stage import resolve_weights
+
+            resolve_weights(config.weights)  # a PIOMWeights id is checked against the store when the stage runs
     elif getattr(config, "weights_path", None):  # another stage config that reads weights
         _check_weights_path(config.weights_path, f"{stage}.weights_path")
 

@@ -17,3 +17,11 @@ policy:
   total_timesteps: 1000000
 evaluate:
   trials: 1000
+piom:
+  data:
+    pretrain_seeds: 24
+    finetune_seeds: 4
+    test_seeds: 3
+  train:
+    pretrain_epochs: 100
+    finetune_epochs: 50

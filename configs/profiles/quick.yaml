@@ -35,3 +35,15 @@ parse:
 align:
   camera:
     refine_points: 2000
+piom:  # the model's architecture is the shipped checkpoint's in every profile: only data and epochs shrink
+  data:
+    max_train_objects: 3
+    max_test_objects: 2
+    max_strategies: 1
+    pretrain_seeds: 2
+    finetune_seeds: 0
+    test_seeds: 1
+    workers: 1
+  train:
+    pretrain_epochs: 2
+    finetune_epochs: 1

@@ -9,33 +9,12 @@ Units: metres, seconds, radians; degrees where the field name ends in ``_deg``.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
-
-class _Config(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
-
-    def canonical_json(self) -> str:
-        """Key-sorted, whitespace-free JSON: the form that enters cache keys."""
-        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
-
-    def digest(self) -> str:
-        """SHA-256 of :meth:`canonical_json`."""
-        return hashlib.sha256(self.canonical_json().encode()).hexdigest()
-
-
-Range = tuple[float, float]
-RGBA = tuple[float, float, float, float]
-Friction = tuple[float, float, float]
-
-
-def _check_range(name: str, r: Range) -> None:
-    if r[0] > r[1]:
-        raise ValueError(f"{name}: lower bound {r[0]} exceeds upper bound {r[1]}")
+from gen2real.config_base import RGBA, Friction, Range, _Config, check_range
+from gen2real.piom.configuration import PIOMConfig
 
 
 class StoreConfig(_Config):
@@ -90,7 +69,7 @@ class PlacementConfig(_Config):
     @model_validator(mode="after")
     def _ranges(self) -> PlacementConfig:
         for name in ("x_range", "y_range", "yaw_range_deg"):
-            _check_range(name, getattr(self, name))
+            check_range(name, getattr(self, name))
         return self
 
 
@@ -595,7 +574,7 @@ class ControlConfig(_Config):
     @model_validator(mode="after")
     def _ranges(self) -> ControlConfig:
         for name in ("x_range", "y_range", "yaw_range_deg"):
-            _check_range(name, getattr(self, name))
+            check_range(name, getattr(self, name))
         return self
 
 
@@ -667,6 +646,7 @@ class Gen2RealConfig(_Config):
     depth: DepthConfig = Field(DepthConfig(), description="stage 2: metric depth for every video frame")
     parse: ParseConfig = Field(ParseConfig(), description="stage 3: the hand and the object parsed from the video")
     align: AlignConfig = Field(AlignConfig(), description="stage 4: hand and object in the world frame")
+    piom: PIOMConfig = Field(PIOMConfig(), description="stage 5: the parsed trajectory refined by PIOM")
     retarget: RetargetConfig = Field(RetargetConfig(), description="stage 6: the human hand retargeted to the robot")
     control: ControlConfig = Field(ControlConfig(), description="the MuJoCo grasping environment (stages 7 and 8)")
     policy: PolicyConfig = Field(PolicyConfig(), description="stage 7: residual PPO")

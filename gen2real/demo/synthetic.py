@@ -81,18 +81,16 @@ def apply_defects(
     return rendered, cams, scale
 
 
-def make_demonstration(
+def plan_demonstration(
     strategy: GraspStrategy,
     visual: tuple[np.ndarray, np.ndarray],
     parts,
     T_world_object: np.ndarray,
-    T_world_camera: np.ndarray,
-    scene_cfg: SceneConfig,
     cfg: VideoConfig,
     seed: int,
-) -> Demonstration:
-    """Synthesize the grasp, the motion, render it and add the configured defects."""
-    rng = np.random.default_rng(seed)
+) -> tuple[DemoMotion, Grasp]:
+    """The demonstrator's clean plan, not rendered: the grasp synthesized for ``strategy`` and the
+    motion approach → pre-shape → close → lift (what GroundTruth calls ``clean``; PIOM pretrains on it)."""
     mesh = trimesh.Trimesh(*visual, process=False)
     pts, fi = trimesh.sample.sample_surface(mesh, 6000, seed=seed)
     surface = (np.asarray(pts), np.asarray(mesh.face_normals[fi]))
@@ -111,6 +109,22 @@ def make_demonstration(
         cfg.lift_height,
         open_pose,
     )
+    return motion, grasp
+
+
+def make_demonstration(
+    strategy: GraspStrategy,
+    visual: tuple[np.ndarray, np.ndarray],
+    parts,
+    T_world_object: np.ndarray,
+    T_world_camera: np.ndarray,
+    scene_cfg: SceneConfig,
+    cfg: VideoConfig,
+    seed: int,
+) -> Demonstration:
+    """Synthesize the grasp, the motion (:func:`plan_demonstration`), render it and add the configured defects."""
+    motion, grasp = plan_demonstration(strategy, visual, parts, T_world_object, cfg, seed)
+    rng = np.random.default_rng(seed)
     approach_world = T_world_object[:3, :3] @ np.asarray(strategy.approach)
     rendered, cams, scale = apply_defects(motion, T_world_camera, approach_world, cfg.defects, rng)
     hand64 = HandModel(n_points=cfg.hand_points, dtype=torch.float64)

@@ -44,6 +44,20 @@ class GridSDF:
         self._lo = torch.as_tensor(self.lo, dtype=dtype)
         self._hi = torch.as_tensor(self.hi, dtype=dtype)
 
+    @classmethod
+    def from_grid(cls, values: np.ndarray, lo: np.ndarray, hi: np.ndarray, dtype=torch.float32) -> GridSDF:
+        """The grid :meth:`to_grid` gave: ``values`` (nx, ny, nz) over the box ``lo``..``hi``."""
+        self = cls.__new__(cls)
+        self.lo, self.hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+        self.values = torch.as_tensor(np.asarray(values).transpose(2, 1, 0)[None, None].copy(), dtype=dtype)
+        self._lo = torch.as_tensor(self.lo, dtype=dtype)
+        self._hi = torch.as_tensor(self.hi, dtype=dtype)
+        return self
+
+    def to_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(values (nx, ny, nz) float32, lo (3,), hi (3,))``: what :meth:`from_grid` takes."""
+        return self.values[0, 0].numpy().transpose(2, 1, 0).astype(np.float32), self.lo.copy(), self.hi.copy()
+
     def __call__(self, points: torch.Tensor) -> torch.Tensor:
         """Signed distance (...,) at ``points`` (..., 3); beyond the grid, the nearest border value
         plus the distance to the grid box (a lower bound, always positive out there)."""

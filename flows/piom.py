@@ -1,0 +1,299 @@
+"""PIOM's flows: its datasets, its training and its evaluation (the paper's Table III).
+
+* :func:`piom_dataset_flow` (``gen2real piom dataset KIND``): one sequence per (object, strategy,
+  seed) of the split's objects, fanned out over worker processes, each a flow run of its own whose
+  tasks are cached (a rerun, or a run after a kill, redoes only the sequences not stored yet):
+
+  - ``pretrain``: the train objects' collision → scene → the demonstrator's clean plan (PIOMSequence);
+  - ``finetune``: the train objects through the real stages, video → depth → parse → align (and
+    the PerceptionReport), supervised by their GroundTruth;
+  - ``test``: the held-out objects the same way (Table III's sequences).
+
+  Then one PIOMDataset of them (object assets; the finetune set's measured perturbation sizes).
+* :func:`piom_train_flow` (``gen2real piom train``): the datasets, then PIOMWeights of a variant.
+* :func:`piom_evaluate_flow` (``gen2real piom evaluate``): the test set, PIOM and its three
+  ablations trained, then the PIOMReport (Table III).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from typing import Any
+
+from prefect import flow
+
+from gen2real.errors import ConfigError, Gen2RealError
+
+#: dataset kind → (the split's objects, the seeds config, the first seed, where the sequence flow stops)
+KINDS = {
+    "pretrain": ("train_objects", "pretrain_seeds", 1000, "scene"),
+    "finetune": ("train_objects", "finetune_seeds", 2000, "perception_quality"),
+    "test": ("test_objects", "test_seeds", 0, "perception_quality"),
+}
+
+
+def instruction_for(object_id: str, strategy) -> str:
+    """An instruction that selects ``strategy`` on ``object_id`` (its first cue that does).
+
+    Raises:
+        ConfigError: none of its cues selects it alone.
+    """
+    from gen2real.demo.language import StrategyBook, StrategyError
+    from gen2real.objects import ObjectCatalog
+
+    book = StrategyBook()
+    name = ObjectCatalog().get(object_id).name
+    for cue in (*strategy.cues, strategy.name.replace("_", " ")):
+        text = f"grasp it, {cue}"
+        try:
+            if book.choose(object_id, text, name).name == strategy.name:
+                return text
+        except StrategyError:
+            continue
+    raise ConfigError(f"no instruction selects strategy {strategy.name} of {object_id}: give it a cue of its own")
+
+
+def jobs(kind: str, cfg) -> list[dict[str, Any]]:
+    """The sequences of dataset ``kind``: one dict (object, strategy, instruction, seed) each."""
+    from gen2real.demo.language import StrategyBook
+    from gen2real.objects import ObjectCatalog
+
+    if kind not in KINDS:
+        raise ConfigError(f"PIOM dataset kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    objects_key, seeds_key, first, _ = KINDS[kind]
+    data = cfg.piom.data
+    catalog = ObjectCatalog()
+    leaked = sorted(set(catalog.paper_objects) & set(data.train_objects))
+    if leaked:
+        raise ConfigError(f"piom.data.train_objects holds paper objects {leaked}: they are held out for testing")
+    held = sorted(set(catalog.paper_objects) - set(data.test_objects))
+    if held:
+        raise ConfigError(f"piom.data.test_objects must hold every paper object; missing {held}")
+    out = []
+    book = StrategyBook()
+    objects = list(getattr(data, objects_key))
+    limit = data.max_test_objects if kind == "test" else data.max_train_objects
+    for oid in objects[:limit] if limit else objects:
+        catalog.get(oid)  # an unknown id fails here, with the closest ids
+        strategies = book.strategies(oid)
+        for s in strategies[: data.max_strategies] if data.max_strategies else strategies:
+            for k in range(getattr(data, seeds_key)):
+                out.append(
+                    {"object_id": oid, "strategy": s.name, "instruction": instruction_for(oid, s), "seed": first + k}
+                )
+    return out
+
+
+@flow(name="gen2real-piom-sequence", log_prints=True)
+def piom_sequence_flow(kind: str, job: dict[str, Any], profile: str, overrides: list[str]) -> dict[str, Any]:
+    """One dataset sequence: the per-object stages up to ``scene`` (pretrain, then the clean plan)
+    or to ``perception_quality`` (finetune / test). Returns its entry (artifact ids)."""
+    from flows.per_object import walk
+    from flows.validate import validate_run
+    from gen2real.home import Home
+    from tasks import Runtime, bind
+    from tasks.piom_data import piom_clean_task
+    from tasks.runtime import result_storage
+
+    until = KINDS[kind][3]
+    summary = walk(job["object_id"], job["instruction"], profile, job["seed"], overrides, until)
+    made = {r["name"]: r for r in summary["stages"]}
+    entry = {
+        "object_id": job["object_id"],
+        "strategy": job["strategy"],
+        "seed": job["seed"],
+        "collision": made["collision"]["artifact_id"],
+    }
+    if kind == "pretrain":
+        plan = validate_run(job["object_id"], job["instruction"], profile, job["seed"], overrides, until)
+        runtime = Runtime.create(Home.from_env(), plan.cfg.store.root)
+        task = bind(piom_clean_task, runtime, result_storage(runtime))
+        scene = runtime.store().get(made["scene"]["artifact_id"]).ref
+        ref = task(
+            object_id=job["object_id"],
+            strategy=plan.strategy.as_dict(),
+            scene=scene,
+            config=plan.cfg.video,
+            seed=job["seed"],
+            runtime=runtime,
+        )
+        return {**entry, "kind": "clean", "sequence": ref.id}
+    return {
+        **entry,
+        "kind": "parsed",
+        "interaction": made["align"]["artifact_id"],
+        "ground_truth": made["video"]["artifacts"]["ground_truth"],
+        "report": made.get("perception_quality", {}).get("artifact_id"),
+    }
+
+
+def _start_worker(owner: int, workers: int, environ: dict[str, str]) -> None:
+    from gen2real import threads
+    from gen2real.procs import worker_start
+
+    worker_start(owner)
+    os.environ.update(environ)
+    threads.start_worker(workers)
+
+
+def _run_job(args: tuple) -> tuple[dict[str, Any], dict[str, Any] | None, str | None]:
+    kind, job, profile, overrides = args
+    try:
+        return job, piom_sequence_flow(kind, job, profile, overrides), None
+    except Exception as exc:  # one sequence failing (a grasp the demonstrator cannot find) skips it
+        return job, None, f"{type(exc).__name__}: {exc}"
+
+
+def run_sequences(
+    kind: str, todo: list[dict[str, Any]], profile: str, overrides: list[str], workers: int, on_done=None
+) -> tuple[list[dict], list[dict]]:
+    """Run every job of ``todo`` (in ``workers`` processes; 1: here); ``(entries, skipped)``."""
+    from prefect.settings import PREFECT_API_URL
+
+    entries, skipped = [], []
+    args = [(kind, j, profile, overrides) for j in todo]
+
+    def collect(job, entry, error):
+        if entry is not None:
+            entries.append(entry)
+        else:
+            skipped.append({**job, "error": error})
+        if on_done is not None:
+            on_done(len(entries) + len(skipped), len(todo), job, error)
+
+    if workers <= 1 or len(todo) <= 1:
+        for a in args:
+            collect(*_run_job(a))
+    else:
+        environ = {k: v for k, v in os.environ.items() if k.startswith(("PREFECT_", "GEN2REAL_"))}
+        if PREFECT_API_URL.value():
+            environ["PREFECT_API_URL"] = PREFECT_API_URL.value()
+        ctx = mp.get_context("spawn")
+        with ctx.Pool(workers, initializer=_start_worker, initargs=(os.getpid(), workers, environ)) as pool:
+            try:
+                for result in pool.imap_unordered(_run_job, args):
+                    collect(*result)
+            except KeyboardInterrupt:
+                pool.terminate()
+                raise
+    order = {(j["object_id"], j["strategy"], j["seed"]): i for i, j in enumerate(todo)}
+    entries.sort(key=lambda e: order[(e["object_id"], e["strategy"], e["seed"])])
+    return entries, skipped
+
+
+@flow(name="gen2real-piom-dataset", log_prints=True, validate_parameters=True)
+def piom_dataset_flow(
+    kind: str, profile: str = "default", overrides: list[str] | None = None, workers: int | None = None
+) -> dict[str, Any]:
+    """Build PIOM dataset ``kind`` (pretrain | finetune | test); returns its summary (dataset id)."""
+    from gen2real.config import load_config
+    from gen2real.home import Home
+    from tasks import Runtime, bind
+    from tasks.piom_data import piom_dataset_task
+    from tasks.runtime import result_storage
+    from tasks.ui import Progress, artifact_key
+
+    overrides = list(overrides or [])
+    cfg = load_config(profile, overrides)
+    todo = jobs(kind, cfg)
+    n_workers = min(workers or cfg.piom.data.workers, max(len(todo), 1))
+    progress = Progress(artifact_key("piom", kind, "dataset", "progress"), f"PIOM {kind} dataset: sequences")
+    t0 = time.perf_counter()
+
+    def on_done(done, total, job, error):
+        progress.update(95.0 * done / max(total, 1))
+        state = f"skipped ({error})" if error else "done"
+        print(f"[{done}/{total}] {job['object_id']} {job['strategy']} seed {job['seed']}: {state}")
+
+    entries, skipped = run_sequences(kind, todo, profile, overrides, n_workers, on_done)
+    seq_seconds = time.perf_counter() - t0
+    if not entries:
+        raise Gen2RealError(
+            f"PIOM {kind} dataset: every sequence failed; first: {skipped[0]['error'] if skipped else '-'}"
+        )
+    runtime = Runtime.create(Home.from_env(), cfg.store.root)
+    task = bind(piom_dataset_task, runtime, result_storage(runtime))
+    collision = {e["object_id"]: e["collision"] for e in entries}
+    split = {
+        "train_objects": list(cfg.piom.data.train_objects),
+        "test_objects": list(cfg.piom.data.test_objects),
+        "profile": profile,
+    }
+    keep = [{k: v for k, v in e.items() if k != "collision"} for e in entries]
+    ref = task(kind=kind, entries=keep, collision=collision, split=split, config=cfg.piom, runtime=runtime)
+    progress.update(100.0)
+    return {
+        "kind": kind,
+        "dataset": ref.id,
+        "pairs": len(entries),
+        "skipped": skipped,
+        "workers": n_workers,
+        "sequence_seconds": round(seq_seconds, 1),
+        "seconds": round(time.perf_counter() - t0, 1),
+    }
+
+
+@flow(name="gen2real-piom-train", log_prints=True, validate_parameters=True)
+def piom_train_flow(
+    profile: str = "default", overrides: list[str] | None = None, variant: str = "full", workers: int | None = None
+) -> dict[str, Any]:
+    """The pretraining and fine-tuning datasets, then PIOM (``variant``) trained on them."""
+    from gen2real.config import load_config
+    from gen2real.home import Home
+    from tasks import Runtime, bind
+    from tasks.piom_data import VARIANTS, piom_train_task
+    from tasks.runtime import result_storage
+
+    if variant not in VARIANTS:
+        raise ConfigError(f"PIOM variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
+    overrides = list(overrides or [])
+    cfg = load_config(profile, overrides)
+    t0 = time.perf_counter()
+    pre = piom_dataset_flow("pretrain", profile, overrides, workers)
+    fine = piom_dataset_flow("finetune", profile, overrides, workers) if cfg.piom.data.finetune_seeds else None
+    data_seconds = time.perf_counter() - t0
+    runtime = Runtime.create(Home.from_env(), cfg.store.root)
+    task = bind(piom_train_task, runtime, result_storage(runtime))
+    t1 = time.perf_counter()
+    store = runtime.store()
+    ref = task(
+        pretrain=store.get(pre["dataset"]).ref,
+        finetune=store.get(fine["dataset"]).ref if fine else None,
+        variant=variant,
+        config=cfg.piom,
+        runtime=runtime,
+    )
+    return {
+        "variant": variant,
+        "weights": ref.id,
+        "pretrain": pre,
+        "finetune": fine,
+        "dataset_seconds": round(data_seconds, 1),
+        "train_seconds": round(time.perf_counter() - t1, 1),
+    }
+
+
+@flow(name="gen2real-piom-evaluate", log_prints=True, validate_parameters=True)
+def piom_evaluate_flow(
+    profile: str = "default",
+    overrides: list[str] | None = None,
+    variants: tuple[str, ...] = ("full", "no_perturbation", "no_cross_attention", "no_pgca"),
+    workers: int | None = None,
+) -> dict[str, Any]:
+    """Table III: the held-out test set, PIOM and its ablations, the PIOMReport."""
+    from gen2real.config import load_config
+    from gen2real.home import Home
+    from tasks import Runtime, bind
+    from tasks.piom_data import piom_report_task
+    from tasks.runtime import result_storage
+
+    overrides = list(overrides or [])
+    cfg = load_config(profile, overrides)
+    test = piom_dataset_flow("test", profile, overrides, workers)
+    weights = {v: piom_train_flow(profile, overrides, v, workers)["weights"] for v in variants}
+    runtime = Runtime.create(Home.from_env(), cfg.store.root)
+    task = bind(piom_report_task, runtime, result_storage(runtime))
+    ref = task(test=runtime.store().get(test["dataset"]).ref, weights=weights, config=cfg.piom, runtime=runtime)
+    return {"report": ref.id, "test": test, "weights": weights}

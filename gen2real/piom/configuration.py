@@ -1,0 +1,230 @@
+"""PIOM's configuration: the model's architecture, its losses' weights, the perturbations and
+augmentations of its training data, its training and the stage's backend. Every setting has its
+default and its description here (``gen2real config piom`` prints them); profiles overlay sizes
+and counts.
+
+The paper's section "Physics-aware Interaction Optimization Model" is the specification; where a
+setting is the paper's, its description says so, and where the paper leaves a number open (the
+scaling range, the perturbation sizes) the description says where ours comes from.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from gen2real.config_base import Range, _Config, check_range
+
+
+class PIOMModelConfig(_Config):
+    """The network (gen2real/piom/modeling.py). Changing any of these makes a new model: a
+    checkpoint records the one it was trained with and loading checks it."""
+
+    hand_points: int = Field(128, ge=16, description="V, skin points of the hand cloud (input and loss)")
+    object_points: int = Field(256, ge=16, description="M, mesh surface points of the object cloud (input and loss)")
+    hand_keypoints: int = Field(16, ge=1, description="K^H, farthest-point-sampled centres of the hand's tokens")
+    object_keypoints: int = Field(16, ge=1, description="K^O, farthest-point-sampled centres of the object's tokens")
+    neighbours: int = Field(8, ge=1, description="points gathered by each ball query")
+    radius_m: float = Field(0.04, gt=0.0, description="m, ball-query radius around each centre")
+    dim: int = Field(64, ge=8, description="d, the hidden feature width of every token")
+    heads: int = Field(4, ge=1, description="attention heads of the cross-attention, PGCA and temporal layers")
+    pgca_layers: int = Field(1, ge=0, description="self-attention layers of PGCA inside each frame")
+    temporal_layers: int = Field(2, ge=1, description="encoder layers of the temporal transformer")
+    feedforward: int = Field(128, ge=8, description="width of every transformer layer's feed-forward block")
+    local_window: int = Field(
+        5,
+        ge=1,
+        description="frames of the linear view of the neighbours' poses added to the temporal transformer's output "
+        "(odd; our addition to the paper's architecture: without it a CPU-sized model took ~100 steps to start "
+        "smoothing at all)",
+    )
+    dropout: float = Field(0.0, ge=0.0, lt=1.0, description="dropout in the transformer layers")
+    cross_attention: bool = Field(True, description="hand→object and object→hand cross-attention (Table III ablation)")
+    pgca: bool = Field(True, description="pose-geometry correspondence attention (Table III ablation)")
+    translation_step_m: float = Field(0.05, gt=0.0, description="m per unit of the translation outputs (residuals)")
+    joint_step_rad: float = Field(0.3, gt=0.0, description="rad per unit of the joint-angle outputs (residuals)")
+
+    @model_validator(mode="after")
+    def _heads_divide(self) -> PIOMModelConfig:
+        if self.local_window % 2 == 0:
+            raise ValueError(f"piom.model.local_window must be odd, got {self.local_window}")
+        if self.dim % self.heads:
+            raise ValueError(f"piom.model.dim ({self.dim}) must be a multiple of piom.model.heads ({self.heads})")
+        return self
+
+
+class PIOMLossConfig(_Config):
+    """The paper's loss weights (L_total = λ_rec L_rec + λ_smooth L_smooth + λ_pene L_pene)."""
+
+    object_points: float = Field(1.0, ge=0.0, description="λ^O, object point-cloud reconstruction (per m)")
+    hand_points: float = Field(1.0, ge=0.0, description="λ^H, hand point-cloud reconstruction (per m)")
+    joint_angles: float = Field(0.01, ge=0.0, description="λ_JA, squared joint-angle error (per rad²)")
+    reconstruction: float = Field(1.0, ge=0.0, description="λ_rec")
+    smooth: float = Field(0.001, ge=0.0, description="λ_smooth: reversals of rotation and velocity between frames")
+    penetration: float = Field(1.0, ge=0.0, description="λ_pene: depth of hand points inside the object (per m)")
+    smooth_eps_m: float = Field(
+        0.001,
+        gt=0.0,
+        description="m per frame; velocities this small count as still in the velocity-direction term (its "
+        "cosine's denominator), so noise on a resting object is not a reversal (our addition: the paper's "
+        "cosine is undefined at rest)",
+    )
+
+
+class PIOMPerturbConfig(_Config):
+    """The paper's perturbations of a clean trajectory (pretraining inputs). The sizes are sigmas; a
+    data flow that has parsed fine-tuning pairs replaces them by what the parse stage really gets
+    wrong (:func:`gen2real.piom.data.measure_perturbation`); these defaults are that measurement
+    on the six paper objects with the defects on (issue 15), rounded."""
+
+    wrist_noise_m: float = Field(0.006, ge=0.0, description="m, Gaussian noise on the wrist position per frame")
+    wrist_noise_rad: float = Field(0.06, ge=0.0, description="rad, Gaussian noise on the wrist rotation per frame")
+    object_noise_m: float = Field(0.002, ge=0.0, description="m, Gaussian noise on the object position per frame")
+    object_noise_rad: float = Field(0.03, ge=0.0, description="rad, Gaussian noise on the object rotation per frame")
+    drift_m: float = Field(0.01, ge=0.0, description="m, sigma of the accumulated drift at the clip's end")
+    drift_rad: float = Field(0.05, ge=0.0, description="rad, sigma of the accumulated rotation drift at the end")
+    bias_m: float = Field(0.012, ge=0.0, description="m, sigma of the constant hand-object position bias")
+    bias_rad: float = Field(0.08, ge=0.0, description="rad, sigma of the constant hand-object rotation bias")
+    bias_jitter: float = Field(0.2, ge=0.0, description="the bias's slight per-frame jitter, a fraction of the bias")
+    joint_noise_rad: float = Field(0.12, ge=0.0, description="rad, Gaussian noise on each joint angle per frame")
+    joint_bias_rad: float = Field(0.08, ge=0.0, description="rad, a constant per-sequence error of each joint angle")
+    invalid_fraction: Range = Field((0.0, 0.3), description="range of the share of frames marked invalid")
+    invalid_burst: int = Field(6, ge=1, description="frames, the longest run of invalid frames")
+
+    @model_validator(mode="after")
+    def _ranges(self) -> PIOMPerturbConfig:
+        check_range("invalid_fraction", self.invalid_fraction)
+        return self
+
+
+class PIOMAugmentConfig(_Config):
+    """The paper's augmentations, applied alike to a training pair's input and target."""
+
+    rotation: Literal["so3", "yaw", "none"] = Field(
+        "yaw",
+        description="so3: a uniform random rotation (the paper's); yaw: about the vertical only (the default: "
+        "aligned trajectories are in a gravity-aligned world frame, and a CPU-sized model learned slower under so3)",
+    )
+    translation_m: float = Field(0.2, ge=0.0, description="m, sigma of a random translation (the paper's 0.2 m)")
+    scale: Range = Field(
+        (0.9, 1.1), description="range of the synchronised hand-object scaling (the paper gives none; ±10 % here)"
+    )
+    time_scale: Range = Field((0.7, 1.3), description="range of the temporal resampling factor (the paper's ×0.7-1.3)")
+
+    @model_validator(mode="after")
+    def _ranges(self) -> PIOMAugmentConfig:
+        check_range("scale", self.scale)
+        check_range("time_scale", self.time_scale)
+        return self
+
+
+class PIOMDataConfig(_Config):
+    """The datasets: which objects, how many sequences, the held-out split."""
+
+    train_objects: tuple[str, ...] = Field(
+        (
+            "002_master_chef_can",
+            "004_sugar_box",
+            "007_tuna_fish_can",
+            "008_pudding_box",
+            "009_gelatin_box",
+            "013_apple",
+            "014_lemon",
+            "017_orange",
+            "019_pitcher_base",
+            "022_windex_bottle",
+            "026_sponge",
+            "036_wood_block",
+            "040_large_marker",
+            "054_softball",
+            "061_foam_brick",
+            "065-a_cups",
+        ),
+        description="YCB ids the datasets are built from (never the test objects)",
+    )
+    test_objects: tuple[str, ...] = Field(
+        (
+            "003_cracker_box",
+            "005_tomato_soup_can",
+            "011_banana",
+            "021_bleach_cleanser",
+            "025_mug",
+            "035_power_drill",
+            "006_mustard_bottle",
+            "010_potted_meat_can",
+            "024_bowl",
+            "077_rubiks_cube",
+        ),
+        description="held-out YCB ids: the six paper objects (configs/objects.yaml) and four others; no dataset "
+        "trains on them (the data flows check it against the catalogue)",
+    )
+    strategies: tuple[str, ...] = Field(
+        (
+            "pick up the {object}",
+            "grasp the {object} from the side",
+            "pick up the {object} from the top",
+            "pinch the {object}",
+        ),
+        description="instructions of the demonstrations ({object}: the object's name)",
+    )
+    max_train_objects: int = Field(0, ge=0, description="build from the first N train objects only (0: all)")
+    max_test_objects: int = Field(0, ge=0, description="evaluate on the first N test objects only (0: all)")
+    max_strategies: int = Field(0, ge=0, description="the first N grasp strategies of each object only (0: all)")
+    pretrain_seeds: int = Field(8, ge=1, description="seeds per (object, strategy) of the clean pretraining set")
+    finetune_seeds: int = Field(1, ge=0, description="seeds per (object, strategy) run through video..align")
+    test_seeds: int = Field(1, ge=1, description="seeds per test object of the held-out evaluation")
+    workers: int = Field(2, ge=1, description="worker processes the sequences fan out over")
+    sdf_spacing_m: float = Field(0.004, gt=0.0, description="m, grid step of each object's signed-distance grid")
+
+    @model_validator(mode="after")
+    def _split(self) -> PIOMDataConfig:
+        leak = sorted(set(self.train_objects) & set(self.test_objects))
+        if leak:
+            raise ValueError(f"piom.data: objects both trained on and held out: {leak}")
+        return self
+
+
+class PIOMTrainConfig(_Config):
+    """Training (the paper's Adam 1e-4, batch 16, sequences up to 120 frames)."""
+
+    lr: float = Field(
+        5e-4,
+        gt=0.0,
+        description="Adam learning rate (the paper's is 1e-4, for a GPU's many steps; an hour on a 2-core CPU "
+        "is about two thousand steps)",
+    )
+    batch_size: int = Field(16, ge=1, description="sequences per batch (the paper's 16)")
+    max_frames: int = Field(120, ge=8, description="longest training sequence, frames (the paper's 120)")
+    pretrain_epochs: int = Field(60, ge=0, description="epochs over the clean set with fresh perturbations")
+    finetune_epochs: int = Field(30, ge=0, description="epochs over the parsed pairs")
+    finetune_lr: float = Field(5e-5, gt=0.0, description="Adam learning rate of fine-tuning")
+    grad_clip: float = Field(1.0, gt=0.0, description="gradient norm clip")
+    seed: int = Field(0, description="seed of initialisation, batching, perturbation and augmentation")
+    threads: int = Field(0, ge=0, description="torch threads while training (0: the process's share)")
+
+
+class PIOMConfig(_Config):
+    """Stage 5: the parsed InteractionTrajectory refined by PIOM."""
+
+    backend: Literal["model", "offset", "off"] = Field(
+        "model",
+        description="model: the trained PIOM; offset: the paper's 'No PIOM (+Offset)', one constant translation "
+        "correcting the hand-object offset at the grasp; off: 'No PIOM' (retarget reads the parsed trajectory)",
+    )
+    weights: str = Field(
+        "shipped",
+        description="the model's checkpoint: shipped (gen2real/piom/assets/piom.pt, trained by `gen2real piom "
+        "train --profile default`), a .pt path, or a PIOMWeights artifact id in the store",
+    )
+    offset_contact_m: float = Field(
+        0.0,
+        ge=0.0,
+        description="offset backend: m left between the hand's nearest skin point and the object at the grasp",
+    )
+    model: PIOMModelConfig = Field(PIOMModelConfig(), description="the network")
+    loss: PIOMLossConfig = Field(PIOMLossConfig(), description="the paper's losses and their weights")
+    perturb: PIOMPerturbConfig = Field(PIOMPerturbConfig(), description="pretraining perturbations")
+    augment: PIOMAugmentConfig = Field(PIOMAugmentConfig(), description="training augmentations")
+    data: PIOMDataConfig = Field(PIOMDataConfig(), description="datasets and the held-out split")
+    train: PIOMTrainConfig = Field(PIOMTrainConfig(), description="training")

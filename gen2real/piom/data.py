@@ -1,0 +1,404 @@
+"""PIOM's training data: trajectory pairs, the paper's perturbations and augmentations, and batches.
+
+A :class:`Poses` holds one sequence's hand and object (numpy, world frame). A :class:`Pair` is a
+training example: the ``target`` (GroundTruth, the demonstrator's clean plan) and either a parsed
+``source`` (fine-tuning: the real stages' output) or none (pretraining: :func:`perturb` makes one
+afresh every epoch). :class:`ObjectAsset` is what a batch needs of each object: surface points, their
+farthest-point centres and the signed-distance grid of the penetration loss.
+
+Perturbations (the paper's "Gaussian noise on poses, accumulated drift, relative pose bias with
+slight jitter, and noise on the hand joint angle"), plus invalid frames, which the parse marks and
+holds (an invalid frame repeats the last valid estimate). Their sizes: :class:`PIOMPerturbConfig`,
+or :func:`measure_perturbation` of parsed pairs (what the parse stage really gets wrong).
+
+Augmentations (applied alike to source and target): a uniform SO(3) rotation, a 0.2 m Gaussian
+translation, a synchronised hand-object scaling, and a temporal resampling ×0.7-1.3 (positions
+and joint angles interpolated linearly, rotations by slerp, validity by nearest neighbour).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+from scipy.spatial.transform import Rotation, Slerp
+
+from gen2real.piom.configuration import PIOMAugmentConfig, PIOMPerturbConfig
+from gen2real.piom.modeling import PoseBatch
+from gen2real.trajectory import HandTrajectory, ObjectTrajectory
+
+
+@dataclass(frozen=True, eq=False)
+class Poses:
+    """One sequence's hand and object poses over T frames (float64, one frame of reference)."""
+
+    wrist_t: np.ndarray  # (T, 3)
+    wrist_R: np.ndarray  # (T, 3, 3)
+    joints: np.ndarray  # (T, 45)
+    object_t: np.ndarray  # (T, 3)
+    object_R: np.ndarray  # (T, 3, 3)
+    hand_valid: np.ndarray  # (T,) bool: the hand was observed
+    object_valid: np.ndarray  # (T,) bool: the object was observed
+    hand_scale: float = 1.0
+    object_scale: float = 1.0
+
+    @property
+    def frames(self) -> int:
+        return len(self.wrist_t)
+
+    @classmethod
+    def from_trajectories(cls, hand: HandTrajectory, obj: ObjectTrajectory) -> Poses:
+        if hand.frames != obj.frames:
+            raise ValueError(f"hand ({hand.frames} frames) and object ({obj.frames}) disagree")
+        return cls(
+            hand.transl.copy(),
+            Rotation.from_rotvec(hand.global_orient).as_matrix(),
+            hand.pose.copy(),
+            obj.T_object[:, :3, 3].copy(),
+            obj.T_object[:, :3, :3].copy(),
+            hand.valid.copy(),
+            obj.valid.copy(),
+            float(hand.scale),
+        )
+
+    def trajectories(
+        self,
+        fps: float,
+        frame: str = "world",
+        like_hand: HandTrajectory | None = None,
+        like_object: ObjectTrajectory | None = None,
+    ) -> tuple[HandTrajectory, ObjectTrajectory]:
+        """The hand (keypoints by forward kinematics) and the object as the library's types; validity
+        and confidence taken from ``like_*`` when given (a refined trajectory keeps its source's)."""
+        T = np.repeat(np.eye(4)[None], self.frames, axis=0)
+        T[:, :3, :3] = _orthonormal(self.object_R)
+        T[:, :3, 3] = self.object_t
+        orient = Rotation.from_matrix(_orthonormal(self.wrist_R)).as_rotvec()
+        hv = like_hand.valid if like_hand is not None else self.hand_valid
+        hc = like_hand.confidence if like_hand is not None else None
+        hand = HandTrajectory.from_motion(
+            orient, self.wrist_t, self.joints, fps=fps, frame=frame, valid=hv, confidence=hc, scale=self.hand_scale
+        )
+        ov = like_object.valid if like_object is not None else self.object_valid
+        of = like_object.fitness if like_object is not None else None
+        return hand, ObjectTrajectory(T, fps, frame, ov, of)
+
+    def take(self, idx: np.ndarray) -> Poses:
+        """Frames ``idx`` (nearest-neighbour resampling / cropping)."""
+        return replace(
+            self,
+            wrist_t=self.wrist_t[idx],
+            wrist_R=self.wrist_R[idx],
+            joints=self.joints[idx],
+            object_t=self.object_t[idx],
+            object_R=self.object_R[idx],
+            hand_valid=self.hand_valid[idx],
+            object_valid=self.object_valid[idx],
+        )
+
+
+def _orthonormal(R: np.ndarray) -> np.ndarray:
+    """The nearest rotation of each (..., 3, 3) matrix (SVD), for float32 round trips."""
+    u, _, vt = np.linalg.svd(R)
+    u = u.copy()
+    u[..., :, 2] *= np.sign(np.linalg.det(u @ vt))[..., None]
+    return u @ vt
+
+
+@dataclass(frozen=True, eq=False)
+class Pair:
+    """A training example: ``target`` poses, and the parsed ``source`` (None: perturb the target)."""
+
+    object_id: str
+    target: Poses
+    source: Poses | None = None
+    name: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectAsset:
+    """One object's points (object frame, scale 1), their farthest-point centres and its SDF."""
+
+    object_id: str
+    points: np.ndarray  # (M, 3) float32
+    centres: np.ndarray  # (K, 3) float32
+    sdf: object  # callable: torch (..., 3) object-frame points → (...,) signed distance, m
+
+
+def object_asset(
+    object_id: str, vertices: np.ndarray, faces: np.ndarray, n_points: int, n_centres: int, sdf=None, seed: int = 0
+) -> ObjectAsset:
+    """Surface samples of the mesh and their farthest-point sampling (open3d)."""
+    from gen2real.perception.object_track import sample_model
+    from gen2real.piom.modeling import farthest_point_indices
+
+    pts = sample_model(vertices, faces, n_points, seed)[0].astype(np.float32)
+    return ObjectAsset(object_id, pts, pts[farthest_point_indices(pts, n_centres)], sdf)
+
+
+# -- perturbations ------------------------------------------------------------------------------
+def _rot_noise(rng: np.random.Generator, sigma: float, shape: tuple[int, ...]) -> np.ndarray:
+    return Rotation.from_rotvec(rng.normal(0.0, sigma, (*shape, 3)).reshape(-1, 3)).as_matrix().reshape(*shape, 3, 3)
+
+
+def _walk(rng: np.random.Generator, sigma_end: float, n: int, dim: int = 3) -> np.ndarray:
+    """A random walk from 0 whose end has standard deviation ``sigma_end``."""
+    steps = rng.normal(0.0, sigma_end / np.sqrt(max(n - 1, 1)), (n, dim))
+    steps[0] = 0.0
+    return np.cumsum(steps, axis=0)
+
+
+def invalid_frames(rng: np.random.Generator, n: int, fraction: float, burst: int) -> np.ndarray:
+    """(n,) bool, about ``fraction`` of the frames invalid in runs of 1..``burst`` (frame 0 stays valid)."""
+    valid = np.ones(n, bool)
+    want = round(fraction * n)
+    while (~valid).sum() < want:
+        length = int(rng.integers(1, burst + 1))
+        start = int(rng.integers(1, max(n - length, 2)))
+        valid[start : start + length] = False
+    valid[0] = True
+    return valid
+
+
+def _held(v: np.ndarray) -> np.ndarray:
+    """Frame index each frame takes its value from: itself if valid, else the last valid frame
+    (the first valid one before it); all frames when none is valid."""
+    if v.all() or not v.any():
+        return np.arange(len(v))
+    last = np.maximum.accumulate(np.where(v, np.arange(len(v)), -1))
+    return np.where(last < 0, np.flatnonzero(v)[0], last)
+
+
+def hold_invalid(p: Poses) -> Poses:
+    """Invalid frames repeat the last valid estimate (the first valid one before it), as the parse does."""
+    h, o = _held(p.hand_valid), _held(p.object_valid)
+    return replace(
+        p,
+        wrist_t=p.wrist_t[h],
+        wrist_R=p.wrist_R[h],
+        joints=p.joints[h],
+        object_t=p.object_t[o],
+        object_R=p.object_R[o],
+    )
+
+
+def perturb(target: Poses, cfg: PIOMPerturbConfig, rng: np.random.Generator) -> Poses:
+    """A parsed-looking trajectory made from a clean one with the paper's four perturbations
+    (Gaussian pose noise, accumulated drift, relative hand-object bias with jitter, joint-angle
+    noise) and invalid frames held at the last valid estimate."""
+    n = target.frames
+    # Gaussian noise on the poses
+    wt = target.wrist_t + rng.normal(0.0, cfg.wrist_noise_m, (n, 3))
+    wR = _rot_noise(rng, cfg.wrist_noise_rad, (n,)) @ target.wrist_R
+    ot = target.object_t + rng.normal(0.0, cfg.object_noise_m, (n, 3))
+    oR = _rot_noise(rng, cfg.object_noise_rad, (n,)) @ target.object_R
+    # accumulated drift (the camera / the tracker wandering: hand and object together, and apart)
+    common = _walk(rng, cfg.drift_m, n)
+    wt = wt + common + _walk(rng, cfg.drift_m * 0.5, n)
+    ot = ot + common + _walk(rng, cfg.drift_m * 0.5, n)
+    drift_R = Rotation.from_rotvec(_walk(rng, cfg.drift_rad, n)).as_matrix()
+    oR = drift_R @ oR
+    # relative hand-object bias, with slight jitter
+    bias_t = rng.normal(0.0, cfg.bias_m, 3)
+    bias_r = rng.normal(0.0, cfg.bias_rad, 3)
+    wt = wt + bias_t + rng.normal(0.0, cfg.bias_m * cfg.bias_jitter, (n, 3))
+    jitter = rng.normal(0.0, cfg.bias_rad * cfg.bias_jitter, (n, 3))
+    wR = Rotation.from_rotvec(bias_r + jitter).as_matrix() @ wR
+    # joint angles
+    j = target.joints + rng.normal(0.0, cfg.joint_bias_rad, (1, 45)) + rng.normal(0.0, cfg.joint_noise_rad, (n, 45))
+    lo, hi = cfg.invalid_fraction
+    hv = invalid_frames(rng, n, float(rng.uniform(lo, hi)), cfg.invalid_burst) & target.hand_valid
+    ov = invalid_frames(rng, n, float(rng.uniform(lo, hi)), cfg.invalid_burst) & target.object_valid
+    out = Poses(wt, wR, j, ot, oR, hv, ov, target.hand_scale, target.object_scale)
+    return hold_invalid(out)
+
+
+def measure_perturbation(
+    pairs: Sequence[tuple[Poses, Poses]], base: PIOMPerturbConfig, window: int = 7
+) -> tuple[PIOMPerturbConfig, dict]:
+    """The perturbation sizes of ``(parsed, true)`` pairs: what the parse stage gets wrong.
+
+    Over the valid frames of each pair, the wrist and object position errors are split into a
+    slow part (a moving average over ``window`` frames) and the rest: the rest's spread is the
+    Gaussian noise, the slow part's mean the bias (hand relative to object) and its change over the
+    clip the drift; joint angles likewise (the mean error per joint: bias; the rest: noise); the
+    share of invalid frames (the hand's and the object's) gives the range. Rotation sizes come from
+    the geodesic errors the same way. Returns the config and the raw measurements."""
+    if not pairs:
+        return base, {}
+    keys = (
+        "wrist_noise",
+        "object_noise",
+        "drift",
+        "bias",
+        "joint_noise",
+        "joint_bias",
+        "wrist_rot",
+        "object_rot",
+        "invalid",
+    )
+    acc: dict[str, list[float]] = {k: [] for k in keys}
+    kernel = np.ones(window) / window
+    for parsed, true in pairs:
+        v = parsed.hand_valid & parsed.object_valid & true.hand_valid & true.object_valid
+        if v.sum() < window + 2:
+            continue
+        ew = (parsed.wrist_t - true.wrist_t)[v]
+        eo = (parsed.object_t - true.object_t)[v]
+        rel = ew - eo
+        slow_w = np.stack([np.convolve(ew[:, k], kernel, mode="same") for k in range(3)], 1)
+        slow_o = np.stack([np.convolve(eo[:, k], kernel, mode="same") for k in range(3)], 1)
+        acc["wrist_noise"].append(float((ew - slow_w)[window:-window].std()))
+        acc["object_noise"].append(float((eo - slow_o)[window:-window].std()))
+        acc["bias"].append(float(np.linalg.norm(rel.mean(0)) / np.sqrt(3)))
+        acc["drift"].append(float(np.linalg.norm(slow_o[-window] - slow_o[window]) / np.sqrt(3)))
+        ej = (parsed.joints - true.joints)[v]
+        acc["joint_bias"].append(float(np.sqrt((ej.mean(0) ** 2).mean())))
+        acc["joint_noise"].append(float((ej - ej.mean(0)).std()))
+        for name, a, b in (("wrist_rot", parsed.wrist_R, true.wrist_R), ("object_rot", parsed.object_R, true.object_R)):
+            ang = Rotation.from_matrix(a[v] @ np.swapaxes(b[v], 1, 2)).magnitude()
+            acc[name].append(float(np.sqrt((ang**2).mean()) / np.sqrt(3)))
+        acc["invalid"].append(float(1.0 - min(parsed.hand_valid.mean(), parsed.object_valid.mean())))
+    if not acc["wrist_noise"]:
+        return base, {}
+    m = {k: float(np.median(v)) for k, v in acc.items()}
+    worst_invalid = float(max(acc["invalid"]))
+    cfg = base.model_copy(
+        update={
+            "wrist_noise_m": m["wrist_noise"],
+            "object_noise_m": m["object_noise"],
+            "bias_m": m["bias"],
+            "drift_m": m["drift"],
+            "joint_noise_rad": m["joint_noise"],
+            "joint_bias_rad": m["joint_bias"],
+            "wrist_noise_rad": m["wrist_rot"],
+            "object_noise_rad": m["object_rot"],
+            "invalid_fraction": (0.0, min(0.9, max(worst_invalid, base.invalid_fraction[0]))),
+        }
+    )
+    return cfg, {**m, "invalid_max": worst_invalid, "pairs": len(acc["wrist_noise"])}
+
+
+# -- augmentations -----------------------------------------------------------------------------
+def _resample(p: Poses, u: np.ndarray) -> Poses:
+    """``p`` at fractional frame positions ``u`` (linear / slerp; validity nearest)."""
+    n = p.frames
+    i = np.arange(n)
+
+    def lin(x):
+        return np.stack([np.interp(u, i, x[:, k]) for k in range(x.shape[1])], 1)
+
+    near = np.clip(np.rint(u).astype(int), 0, n - 1)
+    if n < 2:
+        return p.take(near)
+    wR = Slerp(i, Rotation.from_matrix(_orthonormal(p.wrist_R)))(u).as_matrix()
+    oR = Slerp(i, Rotation.from_matrix(_orthonormal(p.object_R)))(u).as_matrix()
+    return replace(
+        p,
+        wrist_t=lin(p.wrist_t),
+        wrist_R=wR,
+        joints=lin(p.joints),
+        object_t=lin(p.object_t),
+        object_R=oR,
+        hand_valid=p.hand_valid[near],
+        object_valid=p.object_valid[near],
+    )
+
+
+def augment(
+    source: Poses, target: Poses, cfg: PIOMAugmentConfig, rng: np.random.Generator, max_frames: int
+) -> tuple[Poses, Poses]:
+    """The paper's augmentations, one draw applied to both; at most ``max_frames`` (a random window)."""
+    n = target.frames
+    r = float(rng.uniform(*cfg.time_scale))
+    m = max(2, round(n * r))
+    u = np.linspace(0.0, n - 1, m)
+    source, target = _resample(source, u), _resample(target, u)
+    if m > max_frames:
+        start = int(rng.integers(0, m - max_frames + 1))
+        idx = np.arange(start, start + max_frames)
+        source, target = source.take(idx), target.take(idx)
+    s = float(rng.uniform(*cfg.scale))
+    if cfg.rotation == "so3":
+        Q = Rotation.random(random_state=rng).as_matrix()
+    elif cfg.rotation == "yaw":
+        Q = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix()
+    else:
+        Q = np.eye(3)
+    c = target.object_t.mean(0)
+    shift = rng.normal(0.0, cfg.translation_m, 3)
+
+    def move(p: Poses) -> Poses:
+        return replace(
+            p,
+            wrist_t=(s * (p.wrist_t - c)) @ Q.T + c + shift,
+            wrist_R=Q @ p.wrist_R,
+            object_t=(s * (p.object_t - c)) @ Q.T + c + shift,
+            object_R=Q @ p.object_R,
+            hand_scale=p.hand_scale * s,
+            object_scale=p.object_scale * s,
+        )
+
+    return move(source), move(target)
+
+
+# -- batches ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Batch:
+    """Padded tensors of B pairs: ``source`` / ``target`` poses, ``valid`` (B, T, 2: the source's
+    hand and object observed), ``mask`` (B, T: real frames, the target's valid ones), the objects'
+    points and centres, one SDF per sequence."""
+
+    source: PoseBatch
+    target: PoseBatch
+    valid: torch.Tensor
+    mask: torch.Tensor
+    object_points: torch.Tensor
+    object_centres: torch.Tensor
+    sdfs: tuple
+    object_ids: tuple[str, ...]
+
+
+def poses_batch(items: Sequence[Poses], T: int) -> PoseBatch:
+    """Stack ``items`` padded to ``T`` frames (a padded frame repeats the last one)."""
+
+    def pad(x):
+        x = np.asarray(x)
+        if len(x) < T:
+            x = np.concatenate([x, np.repeat(x[-1:], T - len(x), axis=0)])
+        return x
+
+    def stack(name):
+        return torch.as_tensor(np.stack([pad(getattr(p, name)) for p in items]), dtype=torch.float32)
+
+    return PoseBatch(
+        stack("wrist_t"),
+        stack("wrist_R"),
+        stack("joints"),
+        stack("object_t"),
+        stack("object_R"),
+        torch.tensor([p.hand_scale for p in items], dtype=torch.float32),
+        torch.tensor([p.object_scale for p in items], dtype=torch.float32),
+    )
+
+
+def collate(pairs: Sequence[tuple[Poses, Poses]], assets: Sequence[ObjectAsset]) -> Batch:
+    """A batch of ``(source, target)`` pairs of the objects ``assets`` (one per pair)."""
+    T = max(t.frames for _, t in pairs)
+    mask = torch.zeros((len(pairs), T), dtype=torch.bool)
+    valid = torch.zeros((len(pairs), T, 2), dtype=torch.bool)
+    for b, (s, t) in enumerate(pairs):
+        mask[b, : t.frames] = torch.as_tensor(t.hand_valid & t.object_valid)
+        valid[b, : s.frames] = torch.as_tensor(np.stack([s.hand_valid, s.object_valid], 1))
+    return Batch(
+        poses_batch([s for s, _ in pairs], T),
+        poses_batch([t for _, t in pairs], T),
+        valid,
+        mask,
+        torch.as_tensor(np.stack([a.points for a in assets])),
+        torch.as_tensor(np.stack([a.centres for a in assets])),
+        tuple(a.sdf for a in assets),
+        tuple(a.object_id for a in assets),
+    )

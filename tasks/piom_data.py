@@ -1,0 +1,346 @@
+"""PIOM's data and training tasks (run by ``flows/piom.py``): a clean pretraining sequence, a
+dataset, trained weights and the evaluation table. Each is cached like a stage: the key holds its
+code, config and inputs, so a rerun recomputes only what changed."""
+
+from __future__ import annotations
+
+import json
+import time
+from typing import Any
+
+from artifacts_schema import ArtifactRef, CollisionAssetRecord, GroundTruthRecord, SceneRecord
+from artifacts_schema.perception import InteractionTrajectoryRecord
+from artifacts_schema.piom import PIOMDatasetRecord, PIOMSequenceRecord
+from gen2real.config.schema import PIOMConfig, VideoConfig
+from gen2real.objects import ObjectCatalog
+from gen2real.piom import PIOM_STAGE_VERSION
+from tasks.runtime import Runtime
+from tasks.stage import current_run, stage_task
+
+
+@stage_task("piom_clean", PIOM_STAGE_VERSION)
+def piom_clean_task(
+    object_id: str, strategy: dict, scene: ArtifactRef, config: VideoConfig, seed: int, runtime: Runtime
+) -> ArtifactRef:
+    """The demonstrator's clean plan for ``strategy`` on the Scene's object (PIOMSequence), not rendered."""
+    from gen2real.demo.language import GraspStrategy
+    from gen2real.demo.synthetic import plan_demonstration
+
+    run = current_run()
+    sc = run.read(scene, SceneRecord)
+    parts = run.store.read(sc.collision_asset_id, CollisionAssetRecord).parts
+    mesh = ObjectCatalog().get(object_id).load_mesh()
+    gs = GraspStrategy.from_dict(strategy)
+    motion, grasp = plan_demonstration(gs, (mesh.vertices, mesh.faces), parts, sc.T_world_object, config, seed)
+    record = PIOMSequenceRecord(
+        object_id=object_id,
+        strategy=gs.name,
+        seed=seed,
+        scene_id=scene.id,
+        hand=motion.hand,
+        object=motion.object,
+        grasp=dict(grasp.metrics),
+    )
+    with run.draft(
+        "PIOMSequence",
+        backend="synthetic-clean",
+        metrics={f"grasp_{k}": v for k, v in grasp.metrics.items()},
+        provenance={"strategy": gs.name},
+    ) as draft:
+        run.write(draft, record)
+        stored = run.put(draft, f"{gs.name}, seed {seed}: {motion.hand.frames} frames", subject=object_id)
+    return stored.ref
+
+
+@stage_task("piom_dataset", PIOM_STAGE_VERSION)
+def piom_dataset_task(
+    kind: str, entries: list[dict], collision: dict[str, str], split: dict, config: PIOMConfig, runtime: Runtime
+) -> ArtifactRef:
+    """The PIOMDataset of ``entries`` (artifact ids per pair): each object's points, centres and
+    signed-distance grid (from its collision parts, ``collision`` {object: CollisionAsset id}), and
+    for parsed pairs the perturbation sizes they show (what the parse gets wrong)."""
+    from gen2real.objects.sdf import GridSDF
+    from gen2real.piom.data import Poses, measure_perturbation, object_asset
+
+    run = current_run()
+    store = run.store
+    progress = run.progress(kind, description=f"PIOM {kind} dataset: object assets")
+    objects: dict[str, dict[str, Any]] = {}
+    t0 = time.perf_counter()
+    ids = sorted({e["object_id"] for e in entries})
+    for i, oid in enumerate(ids):
+        mesh = ObjectCatalog().get(oid).load_mesh()
+        parts = store.read(collision[oid], CollisionAssetRecord).parts
+        asset = object_asset(oid, mesh.vertices, mesh.faces, config.model.object_points, config.model.object_keypoints)
+        values, lo, hi = GridSDF(parts, spacing=config.data.sdf_spacing_m).to_grid()
+        objects[oid] = {"points": asset.points, "centres": asset.centres, "sdf": values, "sdf_lo": lo, "sdf_hi": hi}
+        progress.update(80.0 * (i + 1) / len(ids))
+    seconds = {"assets": time.perf_counter() - t0}
+    perturbation: dict[str, Any] = {}
+    pairs = []
+    for e in entries:
+        if e["kind"] == "parsed":
+            it = store.read(e["interaction"], InteractionTrajectoryRecord)
+            gt = store.read(e["ground_truth"], GroundTruthRecord)
+            pairs.append(
+                (Poses.from_trajectories(it.hand, it.object), Poses.from_trajectories(gt.hand_clean, gt.object_clean))
+            )
+    if pairs:
+        measured, raw = measure_perturbation(pairs, config.perturb)
+        perturbation = {"config": measured.model_dump(mode="json"), "measured": raw}
+    parents = {
+        f"{e['kind']}:{e['object_id']}:{e['strategy']}:{e['seed']}": e.get("sequence") or e["interaction"]
+        for e in entries
+    }
+    record = PIOMDatasetRecord(kind, tuple(entries), split, perturbation, objects)
+    metrics = {
+        "pairs": len(entries),
+        "objects": len(ids),
+        **{f"perturb_{k}": v for k, v in perturbation.get("measured", {}).items()},
+    }
+    with run.draft("PIOMDataset", backend=kind, metrics=metrics, parents=parents) as draft:
+        run.write(draft, record)
+        draft.timings.update(seconds)
+        stored = run.put(draft, f"{kind}: {len(entries)} pairs of {len(ids)} objects", subject=kind)
+    progress.update(100.0)
+    return stored.ref
+
+
+def load_pairs(store, dataset: PIOMDatasetRecord):
+    """``(pairs, assets)`` of a dataset: :class:`~gen2real.piom.data.Pair` per entry (clean: no
+    source; parsed: the aligned trajectory as source) and :class:`ObjectAsset` per object."""
+    from gen2real.objects.sdf import GridSDF
+    from gen2real.piom.data import ObjectAsset, Pair, Poses
+
+    assets = {
+        oid: ObjectAsset(oid, o["points"], o["centres"], GridSDF.from_grid(o["sdf"], o["sdf_lo"], o["sdf_hi"]))
+        for oid, o in dataset.objects.items()
+    }
+    pairs = []
+    for e in dataset.entries:
+        name = f"{e['object_id']}/{e['strategy']}/{e['seed']}"
+        if e["kind"] == "clean":
+            seq = store.read(e["sequence"], PIOMSequenceRecord)
+            pairs.append(Pair(e["object_id"], Poses.from_trajectories(seq.hand, seq.object), None, name))
+        else:
+            it = store.read(e["interaction"], InteractionTrajectoryRecord)
+            gt = store.read(e["ground_truth"], GroundTruthRecord)
+            pairs.append(
+                Pair(
+                    e["object_id"],
+                    Poses.from_trajectories(gt.hand_clean, gt.object_clean),
+                    Poses.from_trajectories(it.hand, it.object),
+                    name,
+                )
+            )
+    return pairs, assets
+
+
+#: Table III's ablations: variant → (config update of piom.model, perturbation pretraining on)
+VARIANTS = {
+    "full": ({}, True),
+    "no_perturbation": ({}, False),
+    "no_cross_attention": ({"cross_attention": False}, True),
+    "no_pgca": ({"pgca": False}, True),
+}
+
+
+def variant_config(config: PIOMConfig, variant: str) -> PIOMConfig:
+    update, _ = VARIANTS[variant]
+    return config.model_copy(update={"model": config.model.model_copy(update=update)})
+
+
+@stage_task("piom_train", PIOM_STAGE_VERSION)
+def piom_train_task(
+    pretrain: ArtifactRef, finetune: ArtifactRef | None, variant: str, config: PIOMConfig, runtime: Runtime
+) -> ArtifactRef:
+    """Train PIOM (``variant``: full or a Table III ablation) on the datasets (PIOMWeights): the
+    checkpoint, the loss curve (PNG and CSV), the measured perturbation used."""
+    import torch
+
+    from gen2real import threads
+    from gen2real.piom.train import save_checkpoint, train_piom
+
+    run = current_run()
+    store = run.store
+    pre = store.read(pretrain, PIOMDatasetRecord)
+    pre_pairs, assets = load_pairs(store, pre)
+    fine_pairs = []
+    perturb = config.perturb
+    if finetune is not None:
+        fine = store.read(finetune, PIOMDatasetRecord)
+        fine_pairs, fine_assets = load_pairs(store, fine)
+        assets.update(fine_assets)
+        if fine.perturbation:
+            perturb = type(config.perturb).model_validate(fine.perturbation["config"])
+    cfg = variant_config(config, variant).model_copy(update={"perturb": perturb})
+    _, perturbed = VARIANTS[variant]
+    steps_per_epoch = -(-len(pre_pairs) // cfg.train.batch_size)
+    total = cfg.train.pretrain_epochs * steps_per_epoch + cfg.train.finetune_epochs * -(
+        -len(fine_pairs) // cfg.train.batch_size
+    )
+    progress = run.progress(variant, description=f"training PIOM ({variant})")
+    done = {"n": 0}
+
+    def on_step(phase, step, steps, terms):
+        done["n"] += 1
+        if done["n"] % 5 == 0 or done["n"] == total:
+            progress.update(100.0 * done["n"] / max(total, 1))
+
+    t0 = time.perf_counter()
+    with threads.limited(cfg.train.threads or torch.get_num_threads()):
+        model, log = train_piom(pre_pairs, fine_pairs, assets, cfg, on_step=on_step, perturbed=perturbed)
+    seconds = time.perf_counter() - t0
+    frame = log.frame()
+    last = (
+        {
+            f"final_{k}": float(frame[frame.phase == frame.phase.iloc[-1]][k].iloc[-1])
+            for k in ("total", "object_points", "hand_points", "joint_angles", "smooth", "penetration")
+        }
+        if len(frame)
+        else {}
+    )
+    metrics = {
+        "variant": variant,
+        "pretrain_pairs": len(pre_pairs),
+        "finetune_pairs": len(fine_pairs),
+        "steps": done["n"],
+        "train_seconds": seconds,
+        "parameters": sum(p.numel() for p in model.parameters()),
+        **last,
+    }
+    meta = {
+        "variant": variant,
+        "datasets": {"pretrain": pretrain.id, "finetune": finetune.id if finetune else None},
+        "perturb": perturb.model_dump(mode="json"),
+        "train": cfg.train.model_dump(mode="json"),
+    }
+    with run.draft("PIOMWeights", backend=variant, metrics=metrics, provenance={"variant": variant}) as draft:
+        save_checkpoint(draft.path("piom.pt"), model, meta)
+        frame.to_csv(draft.path("loss.csv"), index=False)
+        loss_figure(draft.path("loss.png"), frame, f"PIOM ({variant})")
+        draft.path("train.json").write_text(json.dumps(meta, indent=1, sort_keys=True))
+        draft.timings["train"] = seconds
+        stored = run.put(
+            draft,
+            f"{variant}: {done['n']} steps in {seconds / 60:.1f} min, final loss "
+            f"{last.get('final_total', float('nan')):.4f} (`loss.png`)",
+            subject=variant,
+        )
+    progress.update(100.0)
+    return stored.ref
+
+
+def loss_figure(path, frame, title: str) -> None:
+    """Every loss term per epoch, pretraining then fine-tuning."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    x = range(len(frame))
+    for k in ("total", "object_points", "hand_points"):
+        ax[0].plot(x, frame[k], label=k)
+    for k in ("joint_angles", "smooth", "penetration"):
+        ax[1].plot(x, frame[k], label=k)
+    for a in ax:
+        a.set(xlabel="epoch (pretrain, then finetune)", yscale="log")
+        a.legend(fontsize=8)
+        if "finetune" in set(frame.phase):
+            a.axvline(int((frame.phase == "pretrain").sum()) - 0.5, color="k", lw=0.8, ls=":")
+    ax[0].set(title="total and point-cloud terms (m)")
+    ax[1].set(title="joint angles (rad²), smoothness, penetration (m)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+@stage_task("piom_report", PIOM_STAGE_VERSION)
+def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMConfig, runtime: Runtime) -> ArtifactRef:
+    """Table III (PIOMReport): on the held-out pairs of ``test``, the parsed trajectory and PIOM's
+    refinement by each of ``weights`` (variant → PIOMWeights id) scored against the GroundTruth's
+    clean trajectories (mm), per object and on average; markdown, parquet and a Prefect table."""
+    import numpy as np
+    import pandas as pd
+
+    from gen2real.hand import HandModel
+    from gen2real.objects.sdf import GridSDF
+    from gen2real.perception.object_track import sample_model
+    from gen2real.piom.data import ObjectAsset
+    from gen2real.piom.metrics import TABLE_III_COLUMNS, physical_metrics, trajectory_errors
+    from gen2real.piom.refine import refine_with_model
+    from gen2real.piom.train import load_checkpoint
+    from tasks.ui import publish_table
+
+    run = current_run()
+    store = run.store
+    ds = store.read(test, PIOMDatasetRecord)
+    models = {v: load_checkpoint(store.local_path(wid, "piom.pt")) for v, wid in weights.items()}
+    hand_model = HandModel(n_points=config.model.hand_points)
+    progress = run.progress("table-iii", description="PIOM Table III")
+    rows = []
+    for i, e in enumerate(ds.entries):
+        it = store.read(e["interaction"], InteractionTrajectoryRecord)
+        gt = store.read(e["ground_truth"], GroundTruthRecord)
+        o = ds.objects[e["object_id"]]
+        sdf = GridSDF.from_grid(o["sdf"], o["sdf_lo"], o["sdf_hi"])
+        mesh = ObjectCatalog().get(e["object_id"]).load_mesh()
+        model_points = sample_model(mesh.vertices, mesh.faces, 2000, 0)[0]
+        candidates = {"Parsed": (it.hand.trajectory(), it.object.trajectory())}
+        for v, m in models.items():
+            asset = ObjectAsset(e["object_id"], o["points"], o["centres"], sdf)
+            t0 = time.perf_counter()
+            candidates[v] = refine_with_model(it.hand.trajectory(), it.object.trajectory(), m, asset)
+            candidates[v + ":seconds"] = time.perf_counter() - t0
+        for name, value in candidates.items():
+            if name.endswith(":seconds"):
+                continue
+            h, ob = value
+            row = {
+                "variant": name,
+                "object_id": e["object_id"],
+                "strategy": e["strategy"],
+                "seed": e["seed"],
+                **trajectory_errors(h, ob, gt.hand_clean, gt.object_clean, model_points),
+                **physical_metrics(h, ob, sdf, hand_model, gt.hand_clean, gt.object_clean),
+            }
+            row["seconds"] = candidates.get(name + ":seconds")
+            rows.append(row)
+        progress.update(100.0 * (i + 1) / len(ds.entries))
+    frame = pd.DataFrame(rows)
+    cols = [k for k, _ in TABLE_III_COLUMNS]
+    order = ["Parsed", *[v for v in ("no_perturbation", "no_cross_attention", "no_pgca", "full") if v in models]]
+    mean = frame.groupby("variant")[cols].mean().reindex(order)
+    names = {
+        "Parsed": "Parsed Trajectory",
+        "no_perturbation": "No Perturbation Pretraining",
+        "no_cross_attention": "No Cross-Attention",
+        "no_pgca": "No PGCA",
+        "full": "PIOM",
+    }
+    header = "| Variant | " + " | ".join(t for _, t in TABLE_III_COLUMNS) + " |"
+    lines = [header, "|" + "---|" * (len(TABLE_III_COLUMNS) + 1)]
+    for v, r in mean.iterrows():
+        lines.append(
+            f"| {names.get(v, v)} | " + " | ".join("—" if not np.isfinite(x) else f"{x:.2f}" for x in r) + " |"
+        )
+    md = "\n".join(lines)
+    metrics = {f"{v}_{k}": (None if not np.isfinite(x) else float(x)) for v, r in mean.iterrows() for k, x in r.items()}
+    with run.draft(
+        "PIOMReport",
+        backend="ground-truth",
+        metrics=metrics,
+        parents={"test": test.id, **{f"weights_{v}": w for v, w in weights.items()}},
+    ) as draft:
+        draft.path("table.md").write_text(
+            md + "\n\nAll errors in mm against the GroundTruth's clean trajectories, "
+            "over every frame of each held-out sequence, mean over sequences.\n"
+        )
+        frame.to_parquet(draft.path("table.parquet"))
+        draft.path("table.json").write_text(mean.reset_index().to_json(orient="records", indent=1))
+        stored = run.put(draft, md, subject="table-iii")
+    publish_table("piom-table-iii", mean.reset_index().round(2).to_dict(orient="records"), "PIOM Table III (mm)")
+    progress.update(100.0)
+    return stored.ref

@@ -1,0 +1,132 @@
+"""PIOM's losses (each term does what the paper says) and its data (perturbations, augmentations)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from gen2real.hand import HandModel
+from gen2real.piom.configuration import PIOMAugmentConfig, PIOMLossConfig, PIOMPerturbConfig
+from gen2real.piom.data import augment, collate, hold_invalid, measure_perturbation, perturb
+from gen2real.piom.losses import penetration_depths, piom_loss, smoothness
+from gen2real.piom.modeling import hand_points
+from tests.piom.synthetic import RADIUS, clean_sequence, sphere_asset
+
+
+def _pair(rng, frames=30):
+    t = clean_sequence(rng, frames)
+    return collate([(t, t)], [sphere_asset()])
+
+
+def test_the_reconstruction_terms_vanish_on_the_truth_and_grow_with_the_error():
+    b = _pair(np.random.default_rng(0))
+    hand = HandModel(n_points=128)
+    cfg = PIOMLossConfig()
+    _, same = piom_loss(b.target, b.target, b.mask, b.object_points, b.sdfs, hand, cfg)
+    assert same["object_points"] == same["hand_points"] == same["joint_angles"] == 0.0
+    moved = replace(b.target, object_t=b.target.object_t + torch.tensor([0.01, 0.0, 0.0]),
+                    joints=b.target.joints + 0.1)  # fmt: skip
+    _, off = piom_loss(moved, b.target, b.mask, b.object_points, b.sdfs, hand, cfg)
+    assert off["object_points"] == pytest.approx(0.01, rel=1e-4)  # every point 1 cm off
+    assert off["joint_angles"] == pytest.approx(45 * 0.01, rel=1e-4)  # squared norm of 45 × 0.1 rad
+    assert off["hand_points"] > 0.0
+
+
+def test_a_masked_frame_does_not_count():
+    b = _pair(np.random.default_rng(1))
+    hand = HandModel(n_points=128)
+    t = b.target.object_t.clone()
+    t[0, 5] += 1.0  # a metre off, in one frame
+    mask = b.mask.clone()
+    mask[0, 5] = False
+    _, terms = piom_loss(replace(b.target, object_t=t), b.target, mask, b.object_points, b.sdfs, hand,
+                         PIOMLossConfig())  # fmt: skip
+    assert terms["object_points"] == 0.0
+
+
+def test_smoothness_penalises_reversals_not_steady_motion():
+    n = 20
+    R = torch.eye(3).expand(1, n, 3, 3)
+    m = torch.ones(1, n, dtype=torch.bool)
+    steady = torch.linspace(0, 0.2, n)[None, :, None] * torch.tensor([1.0, 0.0, 0.0])
+    assert float(smoothness(steady, R, m, 1e-3)) == 0.0
+    zigzag = steady.clone()
+    zigzag[0, 1::2, 1] += 0.02  # sideways back and forth, 2 cm
+    assert float(smoothness(zigzag, R, m, 1e-3)) > 0.5
+    still = 1e-5 * torch.randn(1, n, 3)  # noise on a resting object: speeds far under eps
+    assert float(smoothness(still, R, m, 1e-3)) < 1e-3
+    turn = torch.as_tensor(Rotation.from_rotvec(np.outer((-1.0) ** np.arange(n), [0, 0, 0.2])).as_matrix(),
+                           dtype=torch.float32)[None]  # fmt: skip
+    assert float(smoothness(torch.zeros(1, n, 3), turn, m, 1e-3)) > 0.0  # rotation flipping back and forth
+
+
+def test_penetration_is_the_depth_inside_the_object():
+    b = _pair(np.random.default_rng(2))
+    hand = HandModel(n_points=128)
+    pts = hand_points(hand, b.target)
+    depth = penetration_depths(pts, b.target, b.sdfs)
+    local = pts - b.target.object_t[:, :, None]
+    expected = torch.relu(RADIUS - local.norm(dim=-1))
+    assert torch.allclose(depth, expected, atol=1e-6)
+
+
+def test_perturbation_sizes_are_the_configured_ones():
+    rng = np.random.default_rng(3)
+    cfg = PIOMPerturbConfig(drift_m=0.0, bias_m=0.0, bias_rad=0.0, drift_rad=0.0, joint_bias_rad=0.0,
+                            invalid_fraction=(0.0, 0.0))  # fmt: skip
+    t = clean_sequence(rng, 400)
+    p = perturb(t, cfg, rng)
+    assert np.std(p.wrist_t - t.wrist_t) == pytest.approx(cfg.wrist_noise_m, rel=0.1)
+    assert np.std(p.joints - t.joints) == pytest.approx(cfg.joint_noise_rad, rel=0.1)
+    ang = Rotation.from_matrix(p.object_R @ np.swapaxes(t.object_R, 1, 2)).magnitude()
+    assert np.sqrt(np.mean(ang**2) / 3) == pytest.approx(cfg.object_noise_rad, rel=0.1)
+
+
+def test_invalid_frames_hold_the_last_valid_estimate():
+    t = clean_sequence(np.random.default_rng(4), 10)
+    v = np.array([1, 1, 0, 0, 1, 0, 1, 1, 1, 0], bool)
+    held = hold_invalid(replace(t, hand_valid=v))
+    assert np.array_equal(held.wrist_t[[2, 3]], t.wrist_t[[1, 1]])
+    assert np.array_equal(held.wrist_t[9], t.wrist_t[8])
+    assert np.array_equal(held.object_t, t.object_t)  # the object stayed valid
+
+
+def test_measured_perturbation_recovers_what_was_applied():
+    rng = np.random.default_rng(5)
+    cfg = PIOMPerturbConfig(wrist_noise_m=0.004, object_noise_m=0.002, joint_noise_rad=0.1, joint_bias_rad=0.05,
+                            drift_m=0.0, bias_m=0.0, invalid_fraction=(0.0, 0.0))  # fmt: skip
+    pairs = []
+    for _ in range(12):
+        t = clean_sequence(rng, 120)
+        pairs.append((perturb(t, cfg, rng), t))
+    got, raw = measure_perturbation(pairs, PIOMPerturbConfig())
+    assert raw["pairs"] == 12
+    # the moving-average split keeps most of white noise in the fast part
+    assert got.wrist_noise_m == pytest.approx(0.004, rel=0.25)
+    assert got.joint_noise_rad == pytest.approx(0.1, rel=0.25)
+    assert got.joint_bias_rad == pytest.approx(0.05, rel=0.35)
+
+
+def test_augmentation_moves_hand_and_object_together():
+    rng = np.random.default_rng(6)
+    t = clean_sequence(rng, 40)
+    src, tgt = augment(t, t, PIOMAugmentConfig(), rng, 120)
+    assert 28 <= tgt.frames <= 52  # resampled ×0.7-1.3
+    # the hand's pose relative to the object is scaled by the same factor, not rotated or moved
+    rel0 = np.linalg.norm(t.wrist_t[0] - t.object_t[0])
+    rel1 = np.linalg.norm(tgt.wrist_t[0] - tgt.object_t[0])
+    assert rel1 / rel0 == pytest.approx(tgt.hand_scale, rel=1e-6)
+    assert tgt.hand_scale == tgt.object_scale
+    assert np.allclose(src.wrist_t, tgt.wrist_t)  # one draw for both
+    assert np.allclose(np.einsum("tij,tkj->tik", tgt.wrist_R, tgt.wrist_R), np.eye(3), atol=1e-9)
+
+
+def test_a_long_sequence_is_cut_to_the_longest_training_window():
+    rng = np.random.default_rng(7)
+    t = clean_sequence(rng, 150)
+    _, tgt = augment(t, t, PIOMAugmentConfig(time_scale=(1.0, 1.0)), rng, 120)
+    assert tgt.frames == 120

@@ -1,0 +1,122 @@
+"""PIOM's model: identity at start, the ablations it builds, checkpoints and their errors, bad inputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from gen2real.errors import MissingResourceError
+from gen2real.piom.configuration import PIOMConfig, PIOMModelConfig
+from gen2real.piom.data import collate, perturb
+from gen2real.piom.modeling import PIOM, from_6d, to_6d
+from gen2real.piom.refine import RefineError, refine_with_model
+from gen2real.piom.train import CheckpointError, load_checkpoint, save_checkpoint
+from gen2real.trajectory import TrajectoryError
+from tests.piom.synthetic import clean_sequence, sphere_asset
+
+SMALL = PIOMModelConfig(dim=32, heads=4, temporal_layers=1, feedforward=32, hand_points=64, object_points=64,
+                        hand_keypoints=8, object_keypoints=8, neighbours=8)  # fmt: skip
+
+
+def _batch(rng, n=2, frames=24):
+    cfg = PIOMConfig()
+    asset = sphere_asset(SMALL.object_points, SMALL.object_keypoints)
+    items = []
+    for _ in range(n):
+        t = clean_sequence(rng, frames)
+        items.append((perturb(t, cfg.perturb, rng), t))
+    return collate(items, [asset] * n)
+
+
+def test_6d_round_trip_is_exact_for_rotations():
+    from scipy.spatial.transform import Rotation
+
+    R = torch.as_tensor(Rotation.random(50, random_state=0).as_matrix())
+    assert torch.allclose(from_6d(to_6d(R)), R, atol=1e-12)
+
+
+def test_an_untrained_model_returns_its_input():
+    # the heads start at zero: the parsed trajectory itself, so training starts from "no harm"
+    torch.manual_seed(0)
+    b = _batch(np.random.default_rng(0))
+    out = PIOM(SMALL)(b.source, b.valid, b.mask, b.object_points, b.object_centres)
+    for name in ("wrist_t", "wrist_R", "joints", "object_t", "object_R"):
+        assert torch.allclose(getattr(out, name), getattr(b.source, name), atol=1e-5), name
+
+
+@pytest.mark.parametrize("update", [{"cross_attention": False}, {"pgca": False}])
+def test_each_ablation_builds_a_smaller_model_that_runs(update):
+    full, ablated = PIOM(SMALL), PIOM(SMALL.model_copy(update=update))
+    assert sum(p.numel() for p in ablated.parameters()) < sum(p.numel() for p in full.parameters())
+    b = _batch(np.random.default_rng(1))
+    out = ablated(b.source, b.valid, b.mask, b.object_points, b.object_centres)
+    assert out.wrist_t.shape == b.source.wrist_t.shape
+
+
+def test_a_checkpoint_round_trips_and_refuses_another_model(tmp_path):
+    torch.manual_seed(0)
+    model = PIOM(SMALL)
+    with torch.no_grad():
+        model.head[1].weight.normal_(0.0, 0.01)  # not the identity any more
+    path = tmp_path / "piom.pt"
+    save_checkpoint(path, model, {"datasets": {"pretrain": "x"}})
+    back = load_checkpoint(path, expect=SMALL)
+    assert back.meta == {"datasets": {"pretrain": "x"}}
+    for k, v in model.state_dict().items():
+        assert torch.equal(v, back.state_dict()[k]), k
+    with pytest.raises(CheckpointError, match=r"another piom.model config.*dim"):
+        load_checkpoint(path, expect=SMALL.model_copy(update={"dim": 64}))
+
+
+def test_a_checkpoint_with_wrong_shapes_names_the_tensor(tmp_path):
+    model = PIOM(SMALL)
+    path = tmp_path / "piom.pt"
+    save_checkpoint(path, model, {})
+    ck = torch.load(path, weights_only=True)
+    ck["state_dict"]["pose_token.weight"] = torch.zeros(3, 3)
+    torch.save(ck, path)
+    with pytest.raises(CheckpointError, match=r"wrong shape: pose_token.weight \(3, 3\)"):
+        load_checkpoint(path)
+
+
+def test_a_missing_or_foreign_checkpoint_says_what_to_do(tmp_path):
+    with pytest.raises(MissingResourceError, match=r"piom.weights: no PIOM checkpoint.*gen2real piom train"):
+        load_checkpoint(tmp_path / "nope.pt")
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(CheckpointError, match="not a readable PIOM checkpoint"):
+        load_checkpoint(junk)
+    torch.save({"something": 1}, tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="not a PIOM checkpoint"):
+        load_checkpoint(tmp_path / "other.pt")
+
+
+def _trajectories(rng, frames=24):
+    t = clean_sequence(rng, frames)
+    return t.trajectories(15.0)
+
+
+def test_a_trajectory_with_no_valid_frame_is_refused_with_the_counts():
+    h, o = _trajectories(np.random.default_rng(2))
+    from dataclasses import replace
+
+    o = replace(o, valid=np.zeros(o.frames, bool), fitness=np.zeros(o.frames))
+    with pytest.raises(RefineError, match="object in 0 of 24 frames"):
+        refine_with_model(h, o, PIOM(SMALL), sphere_asset(SMALL.object_points, SMALL.object_keypoints))
+
+
+def test_nan_poses_never_reach_the_model():
+    h, _ = _trajectories(np.random.default_rng(3))
+    bad = h.transl.copy()
+    bad[5, 1] = np.nan
+    with pytest.raises(TrajectoryError, match="non-finite values in transl"):
+        type(h)(h.global_orient, bad, h.pose, h.keypoints, h.fps)
+
+
+def test_an_object_the_model_never_saw_is_refined_all_the_same():
+    # the model reads the object's points, not its name: any mesh works
+    h, o = _trajectories(np.random.default_rng(4))
+    asset = sphere_asset(SMALL.object_points, SMALL.object_keypoints, object_id="never_seen_object")
+    rh, ro = refine_with_model(h, o, PIOM(SMALL), asset)
+    assert rh.frames == h.frames and np.isfinite(rh.keypoints).all() and ro.valid.all()
