@@ -7,6 +7,8 @@
 * Perception: object tracking, hand fitting and alignment, seconds per frame; camera motion by
   KISS-ICP alone beside KISS-ICP + GICP, with errors (``benchmarks/perception.py``).
 * Retargeting, ms per frame, beside dex-retargeting when installed (``benchmarks/retarget.py``).
+* PIOM, ms per 120-frame trajectory against the 50 ms target, beside its ablations and the
+  offset backend, at 1 thread and at the process's share (``benchmarks/piom.py``).
 * The grasping environment against bare ``mj_step``, and PPO with 1 and 2 workers (``benchmarks/control.py``).
 * Only when asked for (``--only parallel``, minutes): two quick flows at once against one alone,
   as ``gen2real run`` subprocesses (``benchmarks/parallel.py``).
@@ -147,7 +149,7 @@ def bench_demo(profile: str, object_id: str) -> dict[str, float]:
             "depth_s": t_depth, "depth_s_per_frame": t_depth / n, "_demo": (demo, scene)}  # fmt: skip
 
 
-SECTIONS = ("flow", "mcap", "demo", "perception", "retarget", "control", "parallel")
+SECTIONS = ("flow", "mcap", "demo", "perception", "retarget", "piom", "control", "parallel")
 #: sections run only when named in ``only``
 OPT_IN = ("parallel",)
 
@@ -316,12 +318,28 @@ def _section_parallel(profile, object_id, repeats, console, results) -> dict:
     return {"parallel": p}
 
 
+def _section_piom(profile, object_id, repeats, console, results) -> dict:
+    from benchmarks.piom import bench_piom
+
+    p = bench_piom(repeats=repeats)
+    t = Table(title=f"PIOM on one {p['frames']}-frame trajectory ({p['parameters']:,} parameters; target "
+              f"{p['target_ms']:.0f} ms)")  # fmt: skip
+    for c in ("backend", "threads", "ms (median)", "ms (best)", "vs target"):
+        t.add_column(c, justify="right")
+    for r in p["rows"]:
+        t.add_row(r["backend"], str(r["threads"]), f"{r['ms']:.1f}", f"{r['best_ms']:.1f}",
+                  f"{r['ms'] / p['target_ms']:.2f}x")  # fmt: skip
+    console.print(t)
+    return {"piom": p}
+
+
 _SECTION_RUNNERS = {
     "flow": _section_flow,
     "mcap": _section_mcap,
     "demo": _section_demo,
     "perception": _section_perception,
     "retarget": _section_retarget,
+    "piom": _section_piom,
     "control": _section_control,
     "parallel": _section_parallel,
 }

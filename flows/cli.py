@@ -8,6 +8,7 @@
     gen2real config [--profile P] [--set k=v ...] [--json]
     gen2real bench [--profile P]
     gen2real piom dataset KIND | train [--variant V] [--ship] | evaluate [--profile P]
+    gen2real ablate [--profile P] [--object ID ...]
 
 Prefect's home defaults to ``$GEN2REAL_HOME/prefect`` and its embedded server is used
 unless ``PREFECT_API_URL`` points at a started ``prefect server``.
@@ -246,7 +247,7 @@ def stages(
         reads = ", ".join(f"{k} ← {v}" for k, v in r["reads"].items()) or "-"
         writes = ", ".join(f"{k}: {v}" for k, v in r["writes"].items())
         config = ", ".join([r["config"] or "-", *r["also reads config"].values()])
-        extra = (["yes" if r["runs"] else "no"] if runs is not None else [])
+        extra = ["yes" if r["runs"] else "no"] if runs is not None else []
         table.add_row(str(i), r["stage"], reads, writes, config, r["runs when"], *extra)
     out.print(table)
 
@@ -390,7 +391,7 @@ def bench(
     only: Annotated[
         list[str] | None,
         typer.Option(
-            help="run only these sections (repeatable): flow, mcap, demo, perception, retarget, control, parallel"
+            help="run only these sections (repeatable): flow, mcap, demo, perception, retarget, piom, control, parallel"
         ),
     ] = None,
     threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
@@ -408,8 +409,9 @@ def bench(
         raise typer.BadParameter(str(e), param_hint="--only") from e
 
 
-piom_app = typer.Typer(add_completion=False, no_args_is_help=True,
-                       help="PIOM (stage 5): its datasets, training and Table III.")
+piom_app = typer.Typer(
+    add_completion=False, no_args_is_help=True, help="PIOM (stage 5): its datasets, training and Table III."
+)
 app.add_typer(piom_app, name="piom")
 
 
@@ -507,6 +509,28 @@ def piom_evaluate(
     if not as_json:
         store = _store(profile, list(set_ or []))
         out.print(store.local_path(doc["report"], "table.md").read_text())
+    _show(doc, as_json)
+
+
+@app.command()
+def ablate(
+    profile: _PROFILE = "default", set_: _SET = None,
+    object_ids: Annotated[list[str] | None, typer.Option("--object", help="objects (default the paper's six)")] = None,
+    seed: Annotated[int, typer.Option(help="run seed")] = 0,
+    workers: Annotated[int, typer.Option(min=1, help="per-object runs at once")] = 1,
+    as_json: _JSON = False, verbose: _VERBOSE = False,
+    threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
+) -> None:  # fmt: skip
+    """Table II: the full pipeline, No PIOM, No PIOM (+Offset), No Residual and No Retargeting on the
+    paper's objects, with the anchor's lift test off and on (every stage cached and reused)."""
+    _apply_threads(threads)
+    from flows.ablate import ablate_flow
+
+    kwargs = {"profile": profile, "overrides": list(set_ or []), "objects": list(object_ids or []) or None,
+              "seed": seed, "workers": workers}  # fmt: skip
+    doc = _run_flow("Table II", ablate_flow, kwargs, as_json, verbose)
+    if not as_json:
+        out.print(_store(profile, list(set_ or [])).local_path(doc["report"], "table.md").read_text())
     _show(doc, as_json)
 
 

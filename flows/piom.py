@@ -17,8 +17,6 @@
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
 import time
 from typing import Any
 
@@ -129,57 +127,20 @@ def piom_sequence_flow(kind: str, job: dict[str, Any], profile: str, overrides: 
     }
 
 
-def _start_worker(owner: int, workers: int, environ: dict[str, str]) -> None:
-    from gen2real import threads
-    from gen2real.procs import worker_start
-
-    worker_start(owner)
-    os.environ.update(environ)
-    threads.start_worker(workers)
+def _sequence_job(job: dict[str, Any]) -> dict[str, Any]:
+    return piom_sequence_flow(job["kind"], job["job"], job["profile"], job["overrides"])
 
 
-def _run_job(args: tuple) -> tuple[dict[str, Any], dict[str, Any] | None, str | None]:
-    kind, job, profile, overrides = args
-    try:
-        return job, piom_sequence_flow(kind, job, profile, overrides), None
-    except Exception as exc:  # one sequence failing (a grasp the demonstrator cannot find) skips it
-        return job, None, f"{type(exc).__name__}: {exc}"
+def run_sequences(kind: str, todo: list[dict[str, Any]], profile: str, overrides: list[str], workers: int,
+                  on_done=None) -> tuple[list[dict], list[dict]]:  # fmt: skip
+    """Every sequence of ``todo`` as its own flow run, in ``workers`` processes; ``(entries, skipped)``."""
+    from flows.fanout import run_jobs
 
-
-def run_sequences(
-    kind: str, todo: list[dict[str, Any]], profile: str, overrides: list[str], workers: int, on_done=None
-) -> tuple[list[dict], list[dict]]:
-    """Run every job of ``todo`` (in ``workers`` processes; 1: here); ``(entries, skipped)``."""
-    from prefect.settings import PREFECT_API_URL
-
-    entries, skipped = [], []
-    args = [(kind, j, profile, overrides) for j in todo]
-
-    def collect(job, entry, error):
-        if entry is not None:
-            entries.append(entry)
-        else:
-            skipped.append({**job, "error": error})
-        if on_done is not None:
-            on_done(len(entries) + len(skipped), len(todo), job, error)
-
-    if workers <= 1 or len(todo) <= 1:
-        for a in args:
-            collect(*_run_job(a))
-    else:
-        environ = {k: v for k, v in os.environ.items() if k.startswith(("PREFECT_", "GEN2REAL_"))}
-        if PREFECT_API_URL.value():
-            environ["PREFECT_API_URL"] = PREFECT_API_URL.value()
-        ctx = mp.get_context("spawn")
-        with ctx.Pool(workers, initializer=_start_worker, initargs=(os.getpid(), workers, environ)) as pool:
-            try:
-                for result in pool.imap_unordered(_run_job, args):
-                    collect(*result)
-            except KeyboardInterrupt:
-                pool.terminate()
-                raise
-    order = {(j["object_id"], j["strategy"], j["seed"]): i for i, j in enumerate(todo)}
-    entries.sort(key=lambda e: order[(e["object_id"], e["strategy"], e["seed"])])
+    jobs = [{"kind": kind, "job": j, "profile": profile, "overrides": overrides} for j in todo]
+    done = run_jobs(_sequence_job, jobs, workers,
+                    None if on_done is None else (lambda d, n, j, e: on_done(d, n, j["job"], e)))  # fmt: skip
+    entries = [r for _, r, e in done if e is None]
+    skipped = [{**j["job"], "error": e} for j, _, e in done if e is not None]
     return entries, skipped
 
 

@@ -344,3 +344,60 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
     publish_table("piom-table-iii", mean.reset_index().round(2).to_dict(orient="records"), "PIOM Table III (mm)")
     progress.update(100.0)
     return stored.ref
+
+
+@stage_task("ablate", PIOM_STAGE_VERSION)
+def ablation_report_task(results: list[dict], rows: dict[str, list], runtime: Runtime) -> ArtifactRef:
+    """Table II (AblationReport) from the per-object runs' EvalReports: each row's success rate per
+    object and setting, and the mean over objects; markdown, parquet and a Prefect table."""
+    import pandas as pd
+
+    from tasks.ui import publish_table
+
+    run = current_run()
+    store = run.store
+    records = []
+    for row, (overrides, variant, title) in rows.items():
+        for r in results:
+            if list(r["row_overrides"]) != list(overrides):
+                continue
+            rate = None
+            if r.get("evaluate"):
+                rate = store.manifest(r["evaluate"]).metrics.get(f"{variant}.success_rate")
+            records.append(
+                {
+                    "row": row,
+                    "title": title,
+                    "object_id": r["object_id"],
+                    "setting": r["setting"],
+                    "variant": variant,
+                    "success_rate": rate,
+                    "evaluate": r.get("evaluate"),
+                    "error": r.get("error"),
+                }
+            )
+    frame = pd.DataFrame(records)
+    table = frame.pivot_table(index="title", columns="setting", values="success_rate", aggfunc="mean", sort=False)
+    lines = [
+        "| Model variant | " + " | ".join(f"SR ({c})" for c in table.columns) + " |",
+        "|---|" + "---|" * len(table.columns),
+    ]
+    for title, r in table.iterrows():
+        lines.append(f"| {title} | " + " | ".join("—" if pd.isna(x) else f"{100 * x:.1f}%" for x in r) + " |")
+    md = "\n".join(lines)
+    metrics = {
+        f"{row}.{setting}": (None if pd.isna(x) else float(x))
+        for (row, setting), x in frame.groupby(["row", "setting"]).success_rate.mean().items()
+    }
+    parents = {
+        f"{r['object_id']}:{r['setting']}:{'+'.join(r['row_overrides']) or 'full'}": r["evaluate"]
+        for r in results
+        if r.get("evaluate")
+    }
+    with run.draft("AblationReport", backend="mujoco", metrics=metrics, parents=parents) as draft:
+        draft.path("table.md").write_text(md + "\n\nMean success rate over the objects; per object in table.parquet.\n")
+        frame.to_parquet(draft.path("table.parquet"))
+        draft.path("table.json").write_text(frame.to_json(orient="records", indent=1))
+        stored = run.put(draft, md, subject="table-ii")
+    publish_table("ablate-table-ii", table.reset_index().to_dict(orient="records"), "Table II: success rates")
+    return stored.ref

@@ -13,9 +13,9 @@ The layout read is the one DexYCB documents (its toolkit's ``dex_ycb.py`` and RE
 The hand pose is stored in MANO's PCA space; turning it into the 45 joint axis-angles needs MANO's
 ``hands_components`` and ``hands_mean`` (flat_hand_mean off, as DexYCB fits it), which are under
 MANO's licence: pass ``mano_path``, a pickle or ``.npz`` holding those two arrays as plain numpy
-(the official ``MANO_RIGHT.pkl`` holds chumpy objects: convert it first). The wrist position and
-the keypoints come from ``joint_3d`` (reordered to MANO's order); a frame whose joints are not
-labelled is invalid. Only right hands are read (the project's hand is a right hand).
+(the official ``MANO_RIGHT.pkl`` holds chumpy objects: convert it first). The wrist position comes
+from ``joint_3d`` (its wrist joint; the keypoints follow from the pose by the hand model); a frame
+whose joints are not labelled is invalid. Only right hands are read (the project's hand is a right hand).
 """
 
 from __future__ import annotations
@@ -39,8 +39,6 @@ YCB_CLASSES = {
     13: "024_bowl", 14: "025_mug", 15: "035_power_drill", 16: "036_wood_block", 17: "037_scissors",
     18: "040_large_marker", 19: "051_large_clamp", 20: "052_extra_large_clamp", 21: "061_foam_brick",
 }  # fmt: skip
-#: MANO keypoint index → OpenPose index (DexYCB's joint_3d order)
-OPENPOSE_TO_MANO = (0, 5, 6, 7, 9, 10, 11, 17, 18, 19, 13, 14, 15, 1, 2, 3, 4, 8, 12, 16, 20)
 #: DexYCB's capture rate
 FPS = 30.0
 

@@ -102,7 +102,8 @@ def refine_with_offset(
     (grad,) = torch.autograd.grad(d[i], local)
     n = (R @ grad[i].double()).numpy()
     n = n / max(np.linalg.norm(n), 1e-9)
-    shift = -(float(d[i]) - contact_m) * n  # world frame, m
+    depth = float(d[i].detach())
+    shift = -(depth - contact_m) * n  # world frame, m
     moved = HandTrajectory(
         hand.global_orient,
         hand.transl + shift,
@@ -118,5 +119,5 @@ def refine_with_offset(
         "grasp_frame": f,
         "offset_m": shift.tolist(),
         "offset_mm": float(np.linalg.norm(shift) * 1e3),
-        "signed_distance_mm_before": float(d[i]) * 1e3,
+        "signed_distance_mm_before": depth * 1e3,
     }

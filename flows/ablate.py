@@ -1,0 +1,94 @@
+"""The paper's Table II (``gen2real ablate``): success rates of the full pipeline and its ablations
+on the paper's six objects, from the parsed video, once with the anchor's lift test off (the
+paper's pipeline has none: ``control.anchor.search_candidates=0``) and once with this project's
+default. Every row is per-object flows whose stages are cached: rows that share stages share them
+(No Residual is the full run's absolute policy), and a rerun recomputes nothing.
+
+=================  =========================================  =================
+row                the per-object flow's overrides            variant scored
+=================  =========================================  =================
+full               (none: piom.backend=model)                 residual
+No PIOM            piom.backend=off                           residual
+No PIOM (+Offset)  piom.backend=offset                        residual
+No Residual        (the full run)                             absolute
+No Retargeting     retarget.method=copy                       residual
+=================  =========================================  =================
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from prefect import flow
+
+#: row → (its runs' extra overrides, the evaluated variant scored, the paper's name)
+ROWS = {
+    "full": ((), "residual", "Gen2Real (full)"),
+    "no_piom": (("piom.backend=off",), "residual", "No PIOM"),
+    "no_piom_offset": (("piom.backend=offset",), "residual", "No PIOM (+Offset)"),
+    "no_residual": ((), "absolute", "No Residual"),
+    "no_retargeting": (("retarget.method=copy",), "residual", "No Retargeting"),
+}
+#: setting → its overrides
+SETTINGS = {"lift_test_off": ("control.anchor.search_candidates=0",), "default": ()}
+
+
+def _run_job(job: dict[str, Any]) -> dict[str, Any]:
+    from flows.per_object import object_flow
+
+    summary = object_flow(object_id=job["object_id"], profile=job["profile"], seed=job["seed"],
+                          overrides=list(job["overrides"]))  # fmt: skip
+    report = next(r for r in summary["stages"] if r["name"] == "evaluate")
+    return {"evaluate": report["artifact_id"], "seconds": summary["seconds"]}
+
+
+def ablation_runs(objects: list[str], profile: str, overrides: list[str], seed: int) -> list[dict[str, Any]]:
+    """One per-object run per (object, distinct override set, setting)."""
+    runs = []
+    for setting, s_over in SETTINGS.items():
+        seen = set()
+        for r_over, _, _ in ROWS.values():
+            if r_over in seen:
+                continue
+            seen.add(r_over)
+            for oid in objects:
+                runs.append({"object_id": oid, "profile": profile, "seed": seed, "setting": setting,
+                             "row_overrides": list(r_over),
+                             "overrides": [*overrides, *s_over, *r_over]})  # fmt: skip
+    return runs
+
+
+@flow(name="gen2real-ablate", log_prints=True, validate_parameters=True)
+def ablate_flow(profile: str = "default", overrides: list[str] | None = None, objects: list[str] | None = None,
+                seed: int = 0, workers: int = 1) -> dict[str, Any]:  # fmt: skip
+    """Table II: every row on every object in both settings; an AblationReport artifact."""
+    from flows.fanout import run_jobs
+    from gen2real.config import load_config
+    from gen2real.home import Home
+    from gen2real.objects import ObjectCatalog
+    from tasks import Runtime, bind
+    from tasks.piom_data import ablation_report_task
+    from tasks.runtime import result_storage
+    from tasks.ui import Progress, artifact_key
+
+    overrides = list(overrides or [])
+    cfg = load_config(profile, overrides)
+    objects = list(objects or ObjectCatalog().paper_objects)
+    runs = ablation_runs(objects, profile, overrides, seed)
+    progress = Progress(artifact_key("ablate", "table-ii", "progress"), "Table II: per-object runs")
+    t0 = time.perf_counter()
+
+    def on_done(done, total, job, error):
+        progress.update(95.0 * done / total)
+        print(f"[{done}/{total}] {job['object_id']} {job['setting']} {job['row_overrides']}: {error or 'done'}")
+
+    done = run_jobs(_run_job, runs, workers, on_done)
+    results = [{**{k: j[k] for k in ("object_id", "setting", "row_overrides")}, **(r or {}), "error": e}
+               for j, r, e in done]  # fmt: skip
+    runtime = Runtime.create(Home.from_env(), cfg.store.root)
+    task = bind(ablation_report_task, runtime, result_storage(runtime))
+    ref = task(results=results, rows={k: [list(v[0]), v[1], v[2]] for k, v in ROWS.items()}, runtime=runtime)
+    progress.update(100.0)
+    return {"report": ref.id, "runs": len(runs), "failed": [r for r in results if r["error"]],
+            "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip

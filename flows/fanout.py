@@ -1,0 +1,70 @@
+"""Jobs fanned out over worker processes, each a flow run of its own on the owner's Prefect server.
+
+The workers are spawned, die with the owner (:func:`gen2real.procs.worker_start`), ignore Ctrl-C
+(the owner ends them), take their share of the owner's threads (:func:`gen2real.threads.start_worker`)
+and get the owner's Prefect API URL and Gen2Real settings. A job that raises is reported with its
+error and the others go on; its stored artifacts stay (its flow's tasks are cached).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from collections.abc import Callable
+from typing import Any
+
+
+def _start_worker(owner: int, workers: int, environ: dict[str, str]) -> None:
+    from gen2real import threads
+    from gen2real.procs import worker_start
+
+    worker_start(owner)
+    os.environ.update(environ)
+    threads.start_worker(workers)
+
+
+def _call(args: tuple[Callable[[dict], Any], dict]) -> tuple[dict, Any, str | None]:
+    fn, job = args
+    try:
+        return job, fn(job), None
+    except Exception as exc:  # one job failing (a grasp the demonstrator cannot find) skips it
+        return job, None, f"{type(exc).__name__}: {exc}"
+
+
+def run_jobs(fn: Callable[[dict], Any], jobs: list[dict], workers: int,
+             on_done: Callable[[int, int, dict, str | None], None] | None = None) -> list[tuple[dict, Any, str | None]]:  # fmt: skip  # noqa: E501
+    """``fn(job)`` for every job (``fn`` a module-level function), in ``workers`` processes (1: here);
+    ``(job, result, error)`` per job, in the order of ``jobs``; ``on_done(done, total, job, error)``."""
+    from prefect.settings import PREFECT_API_URL
+
+    results: list[tuple[dict, Any, str | None]] = []
+
+    def collect(out):
+        results.append(out)
+        if on_done is not None:
+            on_done(len(results), len(jobs), out[0], out[2])
+
+    if workers <= 1 or len(jobs) <= 1:
+        for j in jobs:
+            collect(_call((fn, j)))
+    else:
+        environ = {k: v for k, v in os.environ.items() if k.startswith(("PREFECT_", "GEN2REAL_"))}
+        if PREFECT_API_URL.value():
+            environ["PREFECT_API_URL"] = PREFECT_API_URL.value()
+        ctx = mp.get_context("spawn")
+        with ctx.Pool(workers, initializer=_start_worker, initargs=(os.getpid(), workers, environ)) as pool:
+            try:
+                for out in pool.imap_unordered(_call, [(fn, j) for j in jobs]):
+                    collect(out)
+            except KeyboardInterrupt:
+                pool.terminate()
+                raise
+    order = {_key(j): i for i, j in enumerate(jobs)}
+    results.sort(key=lambda r: order[_key(r[0])])
+    return results
+
+
+def _key(job: dict) -> str:
+    import json
+
+    return json.dumps(job, sort_keys=True, default=str)

@@ -1,0 +1,94 @@
+"""Stage 5's pieces: the offset backend, the refined record's overlays in MCAP, the checkpoint in the key."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from gen2real.hand import HandModel
+from gen2real.piom.metrics import physical_metrics
+from gen2real.piom.refine import grasp_frame, refine_with_offset
+from tests.piom.synthetic import clean_sequence, sphere_sdf
+
+
+def _hand_object(rng, frames=40):
+    return clean_sequence(rng, frames).trajectories(15.0)
+
+
+def test_the_offset_backend_moves_the_whole_hand_to_touch_the_object_at_the_grasp():
+    hand, obj = _hand_object(np.random.default_rng(0))
+    model = HandModel(n_points=128)
+    up = np.array([0.0, 0.0, 0.02])
+    lifted = replace(hand, transl=hand.transl + up, keypoints=hand.keypoints + up)
+    (moved, same_obj), info = refine_with_offset(lifted, obj, sphere_sdf, model)
+    f = info["grasp_frame"]
+    assert f == grasp_frame(lifted, obj)
+    assert same_obj is obj
+    shift = moved.transl - lifted.transl
+    assert np.allclose(shift, shift[0]) and np.allclose(moved.keypoints - lifted.keypoints, shift[0])  # one constant
+    from gen2real.piom.metrics import signed_distances
+
+    d = signed_distances(moved, obj, sphere_sdf, model)[f]
+    assert abs(d.min()) < 1e-3  # touching at the grasp
+    assert info["signed_distance_mm_before"] > d.min() * 1e3
+
+
+def test_penetration_and_contact_distance_of_a_hand_pushed_into_the_object():
+    hand, obj = _hand_object(np.random.default_rng(1))
+    model = HandModel(n_points=128)
+    clean = physical_metrics(hand, obj, sphere_sdf, model, hand, obj, contact_m=0.06)
+    down = np.array([0.0, 0.0, 0.03])
+    pushed = replace(hand, transl=hand.transl - down, keypoints=hand.keypoints - down)
+    deep = physical_metrics(pushed, obj, sphere_sdf, model, hand, obj, contact_m=0.06)
+    assert deep["penetration_mm"] > clean["penetration_mm"]
+    assert deep["contact_fingers"] == clean["contact_fingers"] > 0  # contact is judged on the truth
+
+
+def test_the_refined_record_carries_its_overlays_through_mcap(tmp_path):
+    from artifacts_schema.mcap_io import McapReader
+    from artifacts_schema.perception import InteractionTrajectoryRecord
+
+    hand, obj = _hand_object(np.random.default_rng(2), 12)
+    other_h, other_o = _hand_object(np.random.default_rng(3), 12)
+    clouds = tuple(np.zeros((3, 3), np.float32) for _ in range(12))
+    rec = InteractionTrajectoryRecord.from_trajectories(
+        hand, obj, object_id="x", video_id="v", backend="piom-model", hand_backend="fit", object_backend="register",
+        T_world_camera=np.repeat(np.eye(4)[None], 12, 0), hand_points=clouds, object_points=clouds,
+        overlays=(("parsed", other_h, other_o),))  # fmt: skip
+    path = tmp_path / "interaction.mcap"
+    rec.write_mcap(path, {"stage": "piom"}, {})
+    back = InteractionTrajectoryRecord.read_mcap(path)
+    ((name, h, o),) = back.overlays
+    assert name == "parsed"
+    assert np.array_equal(h.transl, other_h.transl) and np.array_equal(o.T_object, other_o.T_object)  # bit-exact
+    with McapReader(path) as r:
+        assert {"/parsed/hand/skeleton", "/parsed/object/pose", "/parsed/hand/state"} <= set(r.topics())
+
+
+def test_the_checkpoint_enters_the_stage_key(tmp_path):
+    from gen2real.config.schema import PIOMConfig
+    from gen2real.piom.modeling import PIOM
+    from gen2real.piom.train import save_checkpoint
+    from tasks.identity import backend_identity
+
+    a, b = tmp_path / "a.pt", tmp_path / "b.pt"
+    torch.manual_seed(0)
+    save_checkpoint(a, PIOM(PIOMConfig().model), {})
+    torch.manual_seed(1)
+    save_checkpoint(b, PIOM(PIOMConfig().model), {})
+    ida = backend_identity("piom", PIOMConfig(weights=str(a)), tmp_path / "memo")
+    idb = backend_identity("piom", PIOMConfig(weights=str(b)), tmp_path / "memo")
+    assert ida["weights"] != idb["weights"] and ida["weights"].startswith("sha256:")
+    assert backend_identity("piom", PIOMConfig(backend="offset", weights=str(a))) == {"backend": "offset"}
+    assert backend_identity("piom_train", PIOMConfig(weights=str(a))) == {}  # training reads no checkpoint
+
+
+def test_a_missing_checkpoint_fails_the_run_before_the_first_stage(tmp_path):
+    from flows.validate import validate_run
+    from gen2real.errors import RunCheckError
+
+    with pytest.raises(RunCheckError, match=r"stage piom: piom.weights=./nope.pt.: no checkpoint"):
+        validate_run("025_mug", None, "quick", 0, ["piom.weights=/nope.pt"], None)
