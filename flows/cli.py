@@ -497,7 +497,9 @@ def piom_train(
 
 @piom_app.command("evaluate")
 def piom_evaluate(
-    profile: _PROFILE = "default", set_: _SET = None, workers: _WORKERS = None, as_json: _JSON = False,
+    profile: _PROFILE = "default", set_: _SET = None,
+    variant: Annotated[list[str] | None, typer.Option(help="rows to train and score (repeatable; default: all four)")] = None,  # noqa: E501
+    workers: _WORKERS = None, as_json: _JSON = False,
     verbose: _VERBOSE = False, threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
 ) -> None:  # fmt: skip
     """Table III: the held-out set, PIOM and its three ablations (trained as needed), the PIOMReport."""
@@ -505,6 +507,8 @@ def piom_evaluate(
     from flows.piom import piom_evaluate_flow
 
     kwargs = {"profile": profile, "overrides": list(set_ or []), "workers": workers}
+    if variant:
+        kwargs["variants"] = tuple(variant)
     doc = _run_flow("PIOM evaluation", piom_evaluate_flow, kwargs, as_json, verbose)
     if not as_json:
         store = _store(profile, list(set_ or []))

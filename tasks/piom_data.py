@@ -270,7 +270,7 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
     from gen2real.perception.object_track import sample_model
     from gen2real.piom.data import ObjectAsset
     from gen2real.piom.metrics import TABLE_III_COLUMNS, physical_metrics, trajectory_errors
-    from gen2real.piom.refine import refine_with_model
+    from gen2real.piom.refine import RefineError, refine_with_model
     from gen2real.piom.train import load_checkpoint
     from tasks.ui import publish_table
 
@@ -280,7 +280,7 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
     models = {v: load_checkpoint(store.local_path(wid, "piom.pt")) for v, wid in weights.items()}
     hand_model = HandModel(n_points=config.model.hand_points)
     progress = run.progress("table-iii", description="PIOM Table III")
-    rows = []
+    rows, skipped = [], []
     for i, e in enumerate(ds.entries):
         it = store.read(e["interaction"], InteractionTrajectoryRecord)
         gt = store.read(e["ground_truth"], GroundTruthRecord)
@@ -289,11 +289,16 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
         mesh = ObjectCatalog().get(e["object_id"]).load_mesh()
         model_points = sample_model(mesh.vertices, mesh.faces, 2000, 0)[0]
         candidates = {"Parsed": (it.hand.trajectory(), it.object.trajectory())}
-        for v, m in models.items():
-            asset = ObjectAsset(e["object_id"], o["points"], o["centres"], sdf)
-            t0 = time.perf_counter()
-            candidates[v] = refine_with_model(it.hand.trajectory(), it.object.trajectory(), m, asset)
-            candidates[v + ":seconds"] = time.perf_counter() - t0
+        try:
+            for v, m in models.items():
+                asset = ObjectAsset(e["object_id"], o["points"], o["centres"], sdf)
+                t0 = time.perf_counter()
+                candidates[v] = refine_with_model(it.hand.trajectory(), it.object.trajectory(), m, asset)
+                candidates[v + ":seconds"] = time.perf_counter() - t0
+        except RefineError as exc:  # every row scores the same sequences: this one is left out of all
+            skipped.append({"object_id": e["object_id"], "strategy": e["strategy"], "seed": e["seed"],
+                            "error": str(exc)})  # fmt: skip
+            continue
         for name, value in candidates.items():
             if name.endswith(":seconds"):
                 continue
@@ -328,6 +333,7 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
         )
     md = "\n".join(lines)
     metrics = {f"{v}_{k}": (None if not np.isfinite(x) else float(x)) for v, r in mean.iterrows() for k, x in r.items()}
+    metrics.update(sequences=len(ds.entries) - len(skipped), skipped=len(skipped))
     with run.draft(
         "PIOMReport",
         backend="ground-truth",
@@ -340,6 +346,7 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
         )
         frame.to_parquet(draft.path("table.parquet"))
         draft.path("table.json").write_text(mean.reset_index().to_json(orient="records", indent=1))
+        draft.path("skipped.json").write_text(json.dumps(skipped, indent=1))
         stored = run.put(draft, md, subject="table-iii")
     publish_table("piom-table-iii", mean.reset_index().round(2).to_dict(orient="records"), "PIOM Table III (mm)")
     progress.update(100.0)

@@ -1,0 +1,53 @@
+"""PIOM's data and training flows on the quick profile: one object, one strategy, one seed."""
+
+from __future__ import annotations
+
+import pytest
+
+from gen2real.errors import ConfigError
+
+TINY = ["piom.data.max_train_objects=1", "piom.data.max_strategies=1", "piom.data.pretrain_seeds=1",
+        "piom.train.pretrain_epochs=1"]  # fmt: skip
+
+
+def test_the_split_never_trains_on_a_paper_object():
+    from flows.piom import jobs
+    from gen2real.config import load_config
+
+    cfg = load_config("quick", ['piom.data.train_objects=["025_mug", "013_apple"]', "piom.data.test_objects=[]"])
+    with pytest.raises(ConfigError, match=r"train_objects holds paper objects \['025_mug'\]"):
+        jobs("pretrain", cfg)
+    cfg = load_config("quick", ['piom.data.test_objects=["025_mug"]'])
+    with pytest.raises(ConfigError, match="test_objects must hold every paper object; missing"):
+        jobs("test", cfg)
+    with pytest.raises(ConfigError, match="kind must be one of pretrain, finetune, test"):
+        jobs("train", load_config("quick", []))
+
+
+def test_every_strategy_of_an_object_gets_an_instruction_that_selects_it():
+    from flows.piom import instruction_for
+    from gen2real.demo.language import StrategyBook
+
+    book = StrategyBook()
+    for oid in ("025_mug", "035_power_drill", "013_apple"):
+        for s in book.strategies(oid):
+            assert book.choose(oid, instruction_for(oid, s)).name == s.name
+
+
+def test_a_dataset_is_cached_per_sequence_and_trains_a_checkpoint(prefect_harness, home):
+    from flows.piom import piom_dataset_flow, piom_train_flow
+    from gen2real.piom.train import load_checkpoint
+    from gen2real.store import ArtifactStore
+
+    first = piom_dataset_flow("pretrain", "quick", TINY)
+    assert first["pairs"] == 1 and not first["skipped"]
+    again = piom_dataset_flow("pretrain", "quick", TINY)
+    assert again["dataset"] == first["dataset"]  # every task cached: the same artifact
+    trained = piom_train_flow("quick", TINY)
+    assert trained["pretrain"]["dataset"] == first["dataset"] and trained["finetune"] is None
+    store = ArtifactStore(home.store_url(None), cache_dir=home.root / "cache")
+    art = store.get(trained["weights"])
+    assert {"piom.pt", "loss.csv", "loss.png", "train.json"} <= set(art.manifest.files)
+    assert art.manifest.parents == {"pretrain": first["dataset"]}
+    model = load_checkpoint(art.path("piom.pt"))
+    assert model.meta["datasets"]["pretrain"] == first["dataset"]
