@@ -322,7 +322,7 @@ def test_parsed_demo_source_runs_perception_and_feeds_retargeting(shared):
 
     overrides = ["collision.method=convex_hull"]  # demo_source defaults to parsed
     summary = _run(overrides=overrides, until="retarget")
-    names = ["collision", "scene", "video", "depth", "parse", "align", "perception_quality", "retarget"]
+    names = ["collision", "scene", "video", "depth", "parse", "align", "perception_quality", "piom", "retarget"]
     assert [s["name"] for s in summary["stages"]] == names and summary["demo_source"] == "parsed"
     assert set(_states(summary).values()) <= {"Completed", "Cached"}
     ids, store = _ids(summary), ArtifactStore(shared.store)
@@ -343,10 +343,17 @@ def test_parsed_demo_source_runs_perception_and_feeds_retargeting(shared):
     # quick profile, convex-hull grasp: measured ADD-S 4.3 mm, MPJPE 106 mm (24 mm on the coacd video): the
     # bounds catch a lost object or hand, not the quality, which the perception tests and the note measure
     assert quality.metrics["add_s_mm"] < 15.0 and quality.metrics["mpjpe_world_mm"] < 150.0
+    refined = store.get(ids["piom"]).manifest  # stage 5 sits between them
+    assert refined.type == "InteractionTrajectory" and refined.parents["interaction"] == ids["align"]
+    assert refined.backend == "piom-model" and "piom.png" in refined.files
+    assert refined.metrics["mpjpe_mm_before"] == pytest.approx(quality.metrics["mpjpe_world_mm"], rel=0.5)
     rt = store.get(ids["retarget"]).manifest
-    assert rt.metrics["demo_source"] == "parsed" and rt.parents["source"] == ids["align"]
+    assert rt.metrics["demo_source"] == "parsed" and rt.parents["source"] == ids["piom"]
     again = _run(overrides=overrides, until="retarget")
     assert set(_states(again).values()) == {"Cached"}
+    off = _run(overrides=[*overrides, "piom.backend=off"], until="retarget")  # the paper's "No PIOM"
+    assert "piom" not in _states(off) and _states(off)["retarget"] == "Completed"
+    assert store.get(_ids(off)["retarget"]).manifest.parents["source"] == ids["align"]
 
 
 def test_policy_and_evaluation_stages(shared, chain):
