@@ -7,7 +7,8 @@ import pytest
 from gen2real.errors import ConfigError
 
 TINY = ["piom.data.max_train_objects=1", "piom.data.max_strategies=1", "piom.data.pretrain_seeds=1",
-        "piom.train.pretrain_epochs=1"]  # fmt: skip
+        "piom.train.pretrain_epochs=1", "collision.method=convex_hull", "video.grasp.restarts=2",
+        "video.grasp.iterations=20"]  # fmt: skip
 
 
 def test_the_split_never_trains_on_a_paper_object():
