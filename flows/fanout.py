@@ -2,8 +2,9 @@
 
 The workers are spawned, die with the owner (:func:`gen2real.procs.worker_start`), ignore Ctrl-C
 (the owner ends them), take their share of the owner's threads (:func:`gen2real.threads.start_worker`)
-and get the owner's Prefect API URL and Gen2Real settings. A job that raises is reported with its
-error and the others go on; its stored artifacts stay (its flow's tasks are cached).
+and get the owner's Prefect API URL and Gen2Real settings. A job that fails in the domain is reported
+with its error and the others go on; a busy Prefect server (5xx, no connection) is retried; any
+other error ends the run. Stored artifacts stay either way (every task is cached).
 """
 
 from __future__ import annotations
@@ -23,12 +24,39 @@ def _start_worker(owner: int, workers: int, environ: dict[str, str]) -> None:
     threads.start_worker(workers)
 
 
+#: tries of a job whose Prefect server answered 5xx or could not be reached (it was busy, not the job wrong)
+TRIES = 4
+
+
+def _transient(exc: BaseException) -> bool:
+    import httpx
+
+    if isinstance(exc, httpx.HTTPStatusError):
+        return exc.response.status_code >= 500
+    return isinstance(exc, httpx.TransportError)
+
+
 def _call(args: tuple[Callable[[dict], Any], dict]) -> tuple[dict, Any, str | None]:
+    """``(job, result, None)``, or ``(job, None, error)`` for a job that failed in the domain (a
+    :class:`~gen2real.errors.Gen2RealError`, or a stage that failed: a grasp the demonstrator cannot
+    find). A busy server is retried; any other error is raised: a dataset must not quietly lose a
+    sequence to it."""
+    import time
+
+    from flows.per_object import StageFailedError
+    from gen2real.errors import Gen2RealError
+
     fn, job = args
-    try:
-        return job, fn(job), None
-    except Exception as exc:  # one job failing (a grasp the demonstrator cannot find) skips it
-        return job, None, f"{type(exc).__name__}: {exc}"
+    for attempt in range(TRIES):
+        try:
+            return job, fn(job), None
+        except (Gen2RealError, StageFailedError) as exc:  # a stage of the job failed: its error says why
+            return job, None, f"{type(exc).__name__}: {exc}"
+        except Exception as exc:
+            if not _transient(exc) or attempt == TRIES - 1:
+                raise
+            time.sleep(2.0 * (attempt + 1))
+    raise AssertionError("unreachable")
 
 
 def run_jobs(fn: Callable[[dict], Any], jobs: list[dict], workers: int,
