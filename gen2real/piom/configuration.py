@@ -36,8 +36,8 @@ class PIOMModelConfig(_Config):
         5,
         ge=1,
         description="frames of the linear view of the neighbours' poses added to the temporal transformer's output "
-        "(odd; our addition to the paper's architecture: without it a CPU-sized model took ~100 steps to start "
-        "smoothing at all)",
+        "(odd; our addition to the paper's architecture, meant to let the heads smooth before attention has "
+        "learned to; in 80-step trials it made no measurable difference yet: an ablation to run)",
     )
     dropout: float = Field(0.0, ge=0.0, lt=1.0, description="dropout in the transformer layers")
     cross_attention: bool = Field(True, description="hand→object and object→hand cross-attention (Table III ablation)")

@@ -186,8 +186,8 @@ class PIOM(nn.Module):
         self.pgca = _encoder(cfg, cfg.pgca_layers) if cfg.pgca and cfg.pgca_layers > 0 else None
         self.frame = nn.Sequential(nn.LayerNorm(3 * d), nn.Linear(3 * d, d))
         self.temporal = _encoder(cfg, cfg.temporal_layers)
-        # the frame's neighbours' poses, linearly: the head's direct view of the local motion (a
-        # smoother it can learn in a few steps, while attention learns the longer range)
+        # the frame's neighbours' poses, linearly: the heads' direct view of the local motion
+        # (our addition; see PIOMModelConfig.local_window)
         self.local_motion = nn.Conv1d(POSE_FEATURES, d, kernel_size=cfg.local_window, padding=cfg.local_window // 2)
         self.head = nn.Sequential(nn.LayerNorm(d), nn.Linear(d, POSE_OUTPUTS))
         nn.init.zeros_(self.head[1].weight)  # start as the identity: the parsed trajectory itself
