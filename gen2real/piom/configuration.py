@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from gen2real.config_base import Range, _Config, check_range
 
@@ -217,6 +217,12 @@ class PIOMConfig(_Config):
         description="the model's checkpoint: shipped (gen2real/piom/assets/piom.pt, trained by `gen2real piom "
         "train --profile default`), a .pt path, or a PIOMWeights artifact id in the store",
     )
+    @field_validator("backend", mode="before")
+    @classmethod
+    def _off_from_yaml(cls, value):
+        """``--set piom.backend=off``: YAML reads a bare ``off`` as false; it means the backend ``off``."""
+        return "off" if value is False else value
+
     offset_contact_m: float = Field(
         0.0,
         ge=0.0,

@@ -92,3 +92,13 @@ def test_a_missing_checkpoint_fails_the_run_before_the_first_stage(tmp_path):
 
     with pytest.raises(RunCheckError, match=r"stage piom: piom.weights=./nope.pt.: no checkpoint"):
         validate_run("025_mug", None, "quick", 0, ["piom.weights=/nope.pt"], None)
+
+
+def test_off_on_the_command_line_turns_the_stage_off():
+    # YAML reads a bare `off` as false: --set piom.backend=off must still mean the backend `off`
+    from flows.stages import planned, stage_names
+    from gen2real.config import load_config
+
+    off = load_config("quick", ["piom.backend=off"])
+    assert off.piom.backend == "off" and "piom" not in stage_names(planned(off))
+    assert "piom" in stage_names(planned(load_config("quick", [])))
