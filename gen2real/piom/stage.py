@@ -104,7 +104,7 @@ def refine_interaction(
 
     Raises:
         MissingResourceError / CheckpointError: the checkpoint (``model``).
-        RefineError: no valid hand or object frame.
+        RefineError: no valid hand or object frame (the backends check it).
     """
     import torch
 
@@ -113,16 +113,11 @@ def refine_interaction(
     from gen2real.objects.sdf import GridSDF
     from gen2real.perception.object_track import sample_model
     from gen2real.piom.data import object_asset
-    from gen2real.piom.refine import RefineError, refine_with_model, refine_with_offset
+    from gen2real.piom.refine import refine_with_model, refine_with_offset
 
     progress = progress or (lambda f: None)
     seconds: dict[str, float] = {}
     hand, obj = it.hand.trajectory(), it.object.trajectory()
-    if not hand.valid.any() or not obj.valid.any():
-        raise RefineError(
-            f"nothing to refine: the parse found the hand in {int(hand.valid.sum())} and the object in "
-            f"{int(obj.valid.sum())} of {hand.frames} frames; see the perception_quality stage's report"
-        )
     t0 = time.perf_counter()
     sdf = GridSDF(parts, spacing=cfg.data.sdf_spacing_m)
     hand_model = HandModel(n_points=cfg.model.hand_points)
@@ -184,7 +179,6 @@ def refine_interaction(
         "title": f"{it.object_id}: PIOM ({cfg.backend})",
     }
     progress(1.0)
-    del torch
     return StageOutput(record, metrics, seconds, weights_id, plot)
 
 
