@@ -39,8 +39,8 @@ def bench_piom(frames: int = 120, repeats: int = 9) -> dict:
     from gen2real.piom.data import ObjectAsset
     from gen2real.piom.modeling import PIOM, farthest_point_indices
     from gen2real.piom.refine import refine_with_model, refine_with_offset
-    from gen2real.piom.stage import resolve_weights
     from gen2real.piom.train import load_checkpoint
+    from gen2real.piom.weights import resolve_weights
 
     cfg = PIOMConfig()
     path, _ = resolve_weights(cfg.weights)

@@ -484,7 +484,7 @@ def piom_train(
     if ship:
         import shutil
 
-        from gen2real.piom.stage import SHIPPED_WEIGHTS
+        from gen2real.piom.weights import SHIPPED_WEIGHTS
 
         store = _store(profile, list(set_ or []))
         SHIPPED_WEIGHTS.parent.mkdir(parents=True, exist_ok=True)

@@ -92,7 +92,7 @@ def piom_sequence_flow(kind: str, job: dict[str, Any], profile: str, overrides: 
     from flows.validate import validate_run
     from gen2real.home import Home
     from tasks import Runtime, bind
-    from tasks.piom_data import piom_clean_task
+    from tasks.piom_clean import piom_clean_task
     from tasks.runtime import result_storage
 
     until = KINDS[kind][3]

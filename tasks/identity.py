@@ -243,7 +243,7 @@ def _piom_identity(config: PIOMConfig, memo: Path | None) -> dict[str, Any]:
         return {"backend": config.backend}
     if _piom_weights_is_artifact(config.weights):
         return {"backend": "model", "weights": f"artifact:{config.weights}"}
-    from gen2real.piom.stage import resolve_weights
+    from gen2real.piom.weights import resolve_weights
 
     path, _ = resolve_weights(config.weights)
     return {"backend": "model", "weights": weights_identity(path, memo, key="piom.weights")}
@@ -397,7 +397,7 @@ def check_backend(stage: str, config: Any, environ: Mapping[str, str] = os.envir
         _check_video(config, environ)
     elif isinstance(config, PIOMConfig):
         if config.backend == "model" and not _piom_weights_is_artifact(config.weights):
-            from gen2real.piom.stage import resolve_weights
+            from gen2real.piom.weights import resolve_weights
 
             resolve_weights(config.weights)  # a PIOMWeights id is checked against the store when the stage runs
     elif getattr(config, "weights_path", None):  # another stage config that reads weights

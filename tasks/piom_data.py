@@ -1,6 +1,6 @@
-"""PIOM's data and training tasks (run by ``flows/piom.py``): a clean pretraining sequence, a
-dataset, trained weights and the evaluation table. Each is cached like a stage: the key holds its
-code, config and inputs, so a rerun recomputes only what changed."""
+"""PIOM's data and training tasks (run by ``flows/piom.py``): a dataset, trained weights and the
+evaluation tables (the clean pretraining sequence is :mod:`tasks.piom_clean`'s). Each is cached
+like a stage: the key holds its code, config and inputs, so a rerun recomputes only what changed."""
 
 from __future__ import annotations
 
@@ -8,48 +8,14 @@ import json
 import time
 from typing import Any
 
-from artifacts_schema import ArtifactRef, CollisionAssetRecord, GroundTruthRecord, SceneRecord
+from artifacts_schema import ArtifactRef, CollisionAssetRecord, GroundTruthRecord
 from artifacts_schema.perception import InteractionTrajectoryRecord
 from artifacts_schema.piom import PIOMDatasetRecord, PIOMSequenceRecord
-from gen2real.config.schema import PIOMConfig, VideoConfig
+from gen2real.config.schema import PIOMConfig
 from gen2real.objects import ObjectCatalog
 from gen2real.piom import PIOM_STAGE_VERSION
 from tasks.runtime import Runtime
 from tasks.stage import current_run, stage_task
-
-
-@stage_task("piom_clean", PIOM_STAGE_VERSION)
-def piom_clean_task(
-    object_id: str, strategy: dict, scene: ArtifactRef, config: VideoConfig, seed: int, runtime: Runtime
-) -> ArtifactRef:
-    """The demonstrator's clean plan for ``strategy`` on the Scene's object (PIOMSequence), not rendered."""
-    from gen2real.demo.language import GraspStrategy
-    from gen2real.demo.synthetic import plan_demonstration
-
-    run = current_run()
-    sc = run.read(scene, SceneRecord)
-    parts = run.store.read(sc.collision_asset_id, CollisionAssetRecord).parts
-    mesh = ObjectCatalog().get(object_id).load_mesh()
-    gs = GraspStrategy.from_dict(strategy)
-    motion, grasp = plan_demonstration(gs, (mesh.vertices, mesh.faces), parts, sc.T_world_object, config, seed)
-    record = PIOMSequenceRecord(
-        object_id=object_id,
-        strategy=gs.name,
-        seed=seed,
-        scene_id=scene.id,
-        hand=motion.hand,
-        object=motion.object,
-        grasp=dict(grasp.metrics),
-    )
-    with run.draft(
-        "PIOMSequence",
-        backend="synthetic-clean",
-        metrics={f"grasp_{k}": v for k, v in grasp.metrics.items()},
-        provenance={"strategy": gs.name},
-    ) as draft:
-        run.write(draft, record)
-        stored = run.put(draft, f"{gs.name}, seed {seed}: {motion.hand.frames} frames", subject=object_id)
-    return stored.ref
 
 
 @stage_task("piom_dataset", PIOM_STAGE_VERSION)
@@ -269,7 +235,7 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
     from gen2real.objects.sdf import GridSDF
     from gen2real.perception.object_track import sample_model
     from gen2real.piom.data import ObjectAsset
-    from gen2real.piom.metrics import TABLE_III_COLUMNS, physical_metrics, trajectory_errors
+    from gen2real.piom.metrics import TABLE_III_COLUMNS, physical_metrics, table_iii_goals, trajectory_errors
     from gen2real.piom.refine import RefineError, refine_with_model
     from gen2real.piom.train import load_checkpoint
     from tasks.ui import publish_table
@@ -331,9 +297,14 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
         lines.append(
             f"| {names.get(v, v)} | " + " | ".join("—" if not np.isfinite(x) else f"{x:.2f}" for x in r) + " |"
         )
+    goals = table_iii_goals(mean)
+    if goals:
+        lines += ["", "| Goal (issue 15) | Figure | Met |", "|---|---|---|"]
+        lines += [f"| {g['goal']} | {g['figure']} | {'yes' if g['met'] else 'no'} |" for g in goals]
     md = "\n".join(lines)
     metrics = {f"{v}_{k}": (None if not np.isfinite(x) else float(x)) for v, r in mean.iterrows() for k, x in r.items()}
-    metrics.update(sequences=len(ds.entries) - len(skipped), skipped=len(skipped))
+    metrics.update(sequences=len(ds.entries) - len(skipped), skipped=len(skipped),
+                   goals_met=sum(g["met"] for g in goals), goals=len(goals))  # fmt: skip
     with run.draft(
         "PIOMReport",
         backend="ground-truth",

@@ -118,3 +118,35 @@ def jerk_mm(x: np.ndarray) -> float:
         return 0.0
     j = np.linalg.norm(np.diff(np.asarray(x), n=3, axis=0), axis=-1)
     return float(j.mean() * 1e3)
+
+
+def table_iii_goals(mean) -> list[dict]:
+    """Issue 15's goals for Table III, each with its figure and whether it is met: ``mean`` is the
+    table (a pandas frame, variant → column means) with rows ``Parsed`` and ``full`` and any ablations."""
+    import math
+
+    if "Parsed" not in mean.index or "full" not in mean.index:
+        return []
+    p, f = mean.loc["Parsed"], mean.loc["full"]
+
+    def cut(col):
+        return 1.0 - f[col] / p[col] if p[col] > 0 else math.nan
+
+    goals = [
+        ("hand MPJPE ≤ 10 mm", f"{f.mpjpe_mm:.2f} mm", f.mpjpe_mm <= 10.0),
+        ("hand jerk error cut by ≥ 70 %", f"{100 * cut('jerk_hand_mm'):.0f} %", cut("jerk_hand_mm") >= 0.7),
+        ("penetration depth cut by ≥ 50 %", f"{100 * cut('penetration_mm'):.0f} %", cut("penetration_mm") >= 0.5),
+        ("ADD-S lower than Parsed", f"{f.add_s_mm:.2f} vs {p.add_s_mm:.2f} mm", f.add_s_mm < p.add_s_mm),
+        ("FD (hand) lower than Parsed", f"{f.fd_hand_mm:.2f} vs {p.fd_hand_mm:.2f} mm", f.fd_hand_mm < p.fd_hand_mm),
+        (
+            "FD (obj) lower than Parsed",
+            f"{f.fd_object_mm:.2f} vs {p.fd_object_mm:.2f} mm",
+            f.fd_object_mm < p.fd_object_mm,
+        ),
+    ]
+    for v in mean.index:
+        if v not in ("Parsed", "full"):
+            r = mean.loc[v]
+            goals.append((f"{v} worse than PIOM on MPJPE", f"{r.mpjpe_mm:.2f} vs {f.mpjpe_mm:.2f} mm",
+                          r.mpjpe_mm > f.mpjpe_mm))  # fmt: skip
+    return [{"goal": g, "figure": x, "met": bool(m)} for g, x, m in goals]

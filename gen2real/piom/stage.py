@@ -6,7 +6,6 @@ The per-object flow's task (``tasks/piom.py``) only reads the parents and stores
 
 from __future__ import annotations
 
-import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -15,46 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from gen2real.errors import MissingResourceError
-
-#: the checkpoint that ships with the project (``gen2real piom train --profile default --ship``)
-SHIPPED_WEIGHTS = Path(__file__).parent / "assets" / "piom.pt"
-_ARTIFACT_ID = re.compile(r"[0-9a-f]{12,64}")
-
-
-def resolve_weights(setting: str, store=None) -> tuple[Path, str]:
-    """``(path, label)`` of the checkpoint that ``piom.weights`` names: ``shipped``, a PIOMWeights
-    artifact id (or a unique prefix of one) in ``store``, or a path.
-
-    Raises:
-        MissingResourceError: nothing there.
-    """
-    if setting == "shipped":
-        path, label = SHIPPED_WEIGHTS, "shipped"
-    elif _ARTIFACT_ID.fullmatch(setting) and store is not None and not Path(setting).exists():
-        artifact_id = store.resolve(setting)
-        manifest = store.manifest(artifact_id)
-        if manifest.type != "PIOMWeights":
-            raise MissingResourceError(
-                f"piom.weights: artifact {artifact_id[:12]} is a {manifest.type}, not PIOMWeights"
-            )
-        path, label = store.local_path(artifact_id, "piom.pt"), artifact_id
-    else:
-        path, label = Path(setting).expanduser(), str(Path(setting).expanduser())
-    if not path.is_file():
-        hint = (
-            (
-                " (the project's checkpoint is missing from this checkout: `gen2real piom train --profile default "
-                "--ship` makes it)"
-            )
-            if setting == "shipped"
-            else ""
-        )
-        raise MissingResourceError(
-            f"piom.weights={setting!r}: no checkpoint at {path}{hint}; set piom.weights to a .pt file or a PIOMWeights "
-            "artifact id, or run with piom.backend=offset or piom.backend=off"
-        )
-    return path, label
+from gen2real.piom.weights import SHIPPED_WEIGHTS, resolve_weights  # noqa: F401 (re-exported)
 
 
 @dataclass

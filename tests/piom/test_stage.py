@@ -102,3 +102,20 @@ def test_off_on_the_command_line_turns_the_stage_off():
     off = load_config("quick", ["piom.backend=off"])
     assert off.piom.backend == "off" and "piom" not in stage_names(planned(off))
     assert "piom" in stage_names(planned(load_config("quick", [])))
+
+
+def test_table_iii_goals_are_judged_against_the_parsed_row():
+    import pandas as pd
+
+    from gen2real.piom.metrics import TABLE_III_COLUMNS, table_iii_goals
+
+    cols = [k for k, _ in TABLE_III_COLUMNS]
+    parsed = dict.fromkeys(cols, 20.0)
+    full = {**dict.fromkeys(cols, 5.0), "mpjpe_mm": 9.0, "penetration_mm": 12.0}  # penetration cut 40 %: missed
+    worse = {**full, "mpjpe_mm": 11.0}
+    mean = pd.DataFrame([parsed, worse, full], index=["Parsed", "no_pgca", "full"])
+    goals = {g["goal"]: g["met"] for g in table_iii_goals(mean)}
+    assert goals["hand MPJPE ≤ 10 mm"] and goals["hand jerk error cut by ≥ 70 %"]
+    assert not goals["penetration depth cut by ≥ 50 %"]
+    assert goals["no_pgca worse than PIOM on MPJPE"]
+    assert table_iii_goals(mean.drop(index="full")) == []
