@@ -68,6 +68,16 @@ def test_a_stage_code_is_its_import_closure_inside_the_project():
     assert "gen2real.control.train" in dict(code_closure("tasks.policy"))
 
 
+@pytest.mark.parametrize("task", ["tasks.video", "tasks.parse", "tasks.align", "tasks.piom_clean"])
+def test_the_piom_model_is_in_no_key_but_its_own(task):
+    # the cache machinery reads piom.weights through a torch-free module: a change to PIOM's network,
+    # losses or training re-keys its training and its stage, not the stored videos, parses and the
+    # clean pretraining sequences (it once re-keyed all 128 of them)
+    names = {n for n, _ in code_closure(task)}
+    assert not names & {"gen2real.piom.modeling", "gen2real.piom.train", "gen2real.piom.losses", "gen2real.piom.data"}
+    assert "gen2real.piom.modeling" in {n for n, _ in code_closure("tasks.piom")}
+
+
 def test_editing_a_retarget_module_changes_the_retarget_key_and_not_the_scene_key(monkeypatch):
     from tasks.retarget import retarget_task
     from tasks.scene import scene_task
