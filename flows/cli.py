@@ -467,11 +467,17 @@ def piom_dataset(
     _show(doc, as_json)
 
 
+_DATASET = Annotated[
+    str | None, typer.Option(help="a stored PIOMDataset (id or prefix) of that kind, used instead of building one")
+]
+
+
 @piom_app.command("train")
 def piom_train(
     profile: _PROFILE = "default", set_: _SET = None,
     variant: Annotated[str, typer.Option(help="full | no_perturbation | no_cross_attention | no_pgca")] = "full",
     ship: Annotated[bool, typer.Option(help="copy the checkpoint to gen2real/piom/assets/piom.pt (the shipped one)")] = False,  # noqa: E501
+    pretrain: _DATASET = None, finetune: _DATASET = None,
     workers: _WORKERS = None, as_json: _JSON = False, verbose: _VERBOSE = False,
     threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
 ) -> None:  # fmt: skip
@@ -479,7 +485,8 @@ def piom_train(
     _apply_threads(threads)
     from flows.piom import piom_train_flow
 
-    kwargs = {"profile": profile, "overrides": list(set_ or []), "variant": variant, "workers": workers}
+    kwargs = {"profile": profile, "overrides": list(set_ or []), "variant": variant, "workers": workers,
+              "pretrain": pretrain, "finetune": finetune}  # fmt: skip
     doc = _run_flow("PIOM training", piom_train_flow, kwargs, as_json, verbose)
     if ship:
         import shutil
@@ -499,6 +506,7 @@ def piom_train(
 def piom_evaluate(
     profile: _PROFILE = "default", set_: _SET = None,
     variant: Annotated[list[str] | None, typer.Option(help="rows to train and score (repeatable; default: all four)")] = None,  # noqa: E501
+    test: _DATASET = None, pretrain: _DATASET = None, finetune: _DATASET = None,
     workers: _WORKERS = None, as_json: _JSON = False,
     verbose: _VERBOSE = False, threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
 ) -> None:  # fmt: skip
@@ -506,7 +514,8 @@ def piom_evaluate(
     _apply_threads(threads)
     from flows.piom import piom_evaluate_flow
 
-    kwargs = {"profile": profile, "overrides": list(set_ or []), "workers": workers}
+    kwargs = {"profile": profile, "overrides": list(set_ or []), "workers": workers, "test": test,
+              "pretrain": pretrain, "finetune": finetune}  # fmt: skip
     if variant:
         kwargs["variants"] = tuple(variant)
     doc = _run_flow("PIOM evaluation", piom_evaluate_flow, kwargs, as_json, verbose)

@@ -196,11 +196,39 @@ def piom_dataset_flow(
     }
 
 
+def stored_dataset(store, artifact_id: str, kind: str) -> dict[str, Any]:
+    """The summary of a PIOMDataset of ``kind`` already in ``store`` (an id or a unique prefix),
+    in the form :func:`piom_dataset_flow` returns.
+
+    Raises:
+        ConfigError: it is no PIOMDataset, or one of another kind.
+    """
+    from gen2real.errors import MissingResourceError
+
+    try:
+        full = store.resolve(artifact_id)
+    except (KeyError, MissingResourceError) as exc:
+        raise ConfigError(f"--{kind} {artifact_id}: no such artifact in the store ({exc})") from None
+    manifest = store.manifest(full)
+    if manifest.type != "PIOMDataset" or manifest.backend != kind:
+        raise ConfigError(
+            f"--{kind} {artifact_id}: artifact {full[:12]} is a {manifest.type} ({manifest.backend}), not a {kind} "
+            "PIOMDataset"
+        )
+    return {"kind": kind, "dataset": full, "pairs": manifest.metrics.get("pairs"), "stored": True}
+
+
 @flow(name="gen2real-piom-train", log_prints=True, validate_parameters=True)
 def piom_train_flow(
-    profile: str = "default", overrides: list[str] | None = None, variant: str = "full", workers: int | None = None
+    profile: str = "default",
+    overrides: list[str] | None = None,
+    variant: str = "full",
+    workers: int | None = None,
+    pretrain: str | None = None,
+    finetune: str | None = None,
 ) -> dict[str, Any]:
-    """The pretraining and fine-tuning datasets, then PIOM (``variant``) trained on them."""
+    """The pretraining and fine-tuning datasets, then PIOM (``variant``) trained on them.
+    ``pretrain`` / ``finetune``: a stored PIOMDataset's id to train on instead of building one."""
     from gen2real.config import load_config
     from gen2real.home import Home
     from tasks import Runtime, bind
@@ -212,13 +240,21 @@ def piom_train_flow(
     overrides = list(overrides or [])
     cfg = load_config(profile, overrides)
     t0 = time.perf_counter()
-    pre = piom_dataset_flow("pretrain", profile, overrides, workers)
-    fine = piom_dataset_flow("finetune", profile, overrides, workers) if cfg.piom.data.finetune_seeds else None
-    data_seconds = time.perf_counter() - t0
     runtime = Runtime.create(Home.from_env(), cfg.store.root)
+    store = runtime.store()
+    if pretrain:
+        pre = stored_dataset(store, pretrain, "pretrain")
+    else:
+        pre = piom_dataset_flow("pretrain", profile, overrides, workers)
+    if finetune:
+        fine = stored_dataset(store, finetune, "finetune")
+    elif cfg.piom.data.finetune_seeds:
+        fine = piom_dataset_flow("finetune", profile, overrides, workers)
+    else:
+        fine = None
+    data_seconds = time.perf_counter() - t0
     task = bind(piom_train_task, runtime, result_storage(runtime))
     t1 = time.perf_counter()
-    store = runtime.store()
     ref = task(
         pretrain=store.get(pre["dataset"]).ref,
         finetune=store.get(fine["dataset"]).ref if fine else None,
@@ -242,8 +278,12 @@ def piom_evaluate_flow(
     overrides: list[str] | None = None,
     variants: tuple[str, ...] = ("full", "no_perturbation", "no_cross_attention", "no_pgca"),
     workers: int | None = None,
+    test: str | None = None,
+    pretrain: str | None = None,
+    finetune: str | None = None,
 ) -> dict[str, Any]:
-    """Table III: the held-out test set, PIOM and its ablations, the PIOMReport."""
+    """Table III: the held-out test set, PIOM and its ablations, the PIOMReport. ``test`` /
+    ``pretrain`` / ``finetune``: stored PIOMDatasets to use instead of building them."""
     from gen2real.config import load_config
     from gen2real.home import Home
     from tasks import Runtime, bind
@@ -252,9 +292,10 @@ def piom_evaluate_flow(
 
     overrides = list(overrides or [])
     cfg = load_config(profile, overrides)
-    test = piom_dataset_flow("test", profile, overrides, workers)
-    weights = {v: piom_train_flow(profile, overrides, v, workers)["weights"] for v in variants}
     runtime = Runtime.create(Home.from_env(), cfg.store.root)
+    store = runtime.store()
+    test_set = stored_dataset(store, test, "test") if test else piom_dataset_flow("test", profile, overrides, workers)
+    weights = {v: piom_train_flow(profile, overrides, v, workers, pretrain, finetune)["weights"] for v in variants}
     task = bind(piom_report_task, runtime, result_storage(runtime))
-    ref = task(test=runtime.store().get(test["dataset"]).ref, weights=weights, config=cfg.piom, runtime=runtime)
-    return {"report": ref.id, "test": test, "weights": weights}
+    ref = task(test=store.get(test_set["dataset"]).ref, weights=weights, config=cfg.piom, runtime=runtime)
+    return {"report": ref.id, "test": test_set, "weights": weights}

@@ -23,10 +23,15 @@ class PIOMModelConfig(_Config):
 
     hand_points: int = Field(128, ge=16, description="V, skin points of the hand cloud (input and loss)")
     object_points: int = Field(256, ge=16, description="M, mesh surface points of the object cloud (input and loss)")
-    hand_keypoints: int = Field(16, ge=1, description="K^H, farthest-point-sampled centres of the hand's tokens")
-    object_keypoints: int = Field(16, ge=1, description="K^O, farthest-point-sampled centres of the object's tokens")
-    neighbours: int = Field(8, ge=1, description="points gathered by each ball query")
-    radius_m: float = Field(0.04, gt=0.0, description="m, ball-query radius around each centre")
+    hand_keypoints: int = Field(
+        8,
+        ge=1,
+        description="K^H, farthest-point-sampled centres of the hand's tokens (8: 16 cost 1.6× the time of a "
+        "training step and of inference, measured; the per-frame attention dominates)",
+    )
+    object_keypoints: int = Field(8, ge=1, description="K^O, farthest-point-sampled centres of the object's tokens")
+    neighbours: int = Field(16, ge=1, description="points gathered by each ball query")
+    radius_m: float = Field(0.05, gt=0.0, description="m, ball-query radius around each centre")
     dim: int = Field(64, ge=8, description="d, the hidden feature width of every token")
     heads: int = Field(4, ge=1, description="attention heads of the cross-attention, PGCA and temporal layers")
     pgca_layers: int = Field(1, ge=0, description="self-attention layers of PGCA inside each frame")
@@ -38,6 +43,15 @@ class PIOMModelConfig(_Config):
         description="frames of the linear view of the neighbours' poses added to the temporal transformer's output "
         "(odd; our addition to the paper's architecture, meant to let the heads smooth before attention has "
         "learned to; in 80-step trials it made no measurable difference yet: an ablation to run)",
+    )
+    smooth_frames: float = Field(
+        1.5,
+        ge=0.0,
+        description="frames, sigma of the Gaussian the parsed trajectory is smoothed with (weighted by frame "
+        "validity, so an unobserved frame is filled from its observed neighbours) before the network sees it; the "
+        "heads' residuals apply to the smoothed trajectory (0: to the parsed one). Our addition to the paper's "
+        "architecture: per-frame noise is then removed from the first step, and the steps a CPU can afford go to "
+        "what needs the geometry (bias, drift, contact)",
     )
     dropout: float = Field(0.0, ge=0.0, lt=1.0, description="dropout in the transformer layers")
     cross_attention: bool = Field(True, description="hand→object and object→hand cross-attention (Table III ablation)")
@@ -199,6 +213,13 @@ class PIOMTrainConfig(_Config):
     pretrain_epochs: int = Field(80, ge=0, description="epochs over the clean set with fresh perturbations")
     finetune_epochs: int = Field(30, ge=0, description="epochs over the parsed pairs")
     finetune_lr: float = Field(5e-5, gt=0.0, description="Adam learning rate of fine-tuning")
+    schedule: Literal["cosine", "constant"] = Field(
+        "cosine",
+        description="learning rate over each phase's steps: cosine (a linear warm-up over warmup_fraction of "
+        "them, then a cosine decay to min_lr_fraction of the rate) or constant",
+    )
+    warmup_fraction: float = Field(0.05, ge=0.0, lt=1.0, description="share of a phase's steps spent warming up")
+    min_lr_fraction: float = Field(0.05, ge=0.0, le=1.0, description="the cosine's final rate, a fraction of lr")
     grad_clip: float = Field(1.0, gt=0.0, description="gradient norm clip")
     seed: int = Field(0, description="seed of initialisation, batching, perturbation and augmentation")
     threads: int = Field(0, ge=0, description="torch threads while training (0: the process's share)")
@@ -217,6 +238,7 @@ class PIOMConfig(_Config):
         description="the model's checkpoint: shipped (gen2real/piom/assets/piom.pt, trained by `gen2real piom "
         "train --profile default`), a .pt path, or a PIOMWeights artifact id in the store",
     )
+
     @field_validator("backend", mode="before")
     @classmethod
     def _off_from_yaml(cls, value):

@@ -2,6 +2,8 @@
 
     parsed trajectory (wrist, joint angles, object pose per frame)
       │  hand cloud = the hand model's skin under the parsed pose; object cloud = mesh points under it
+      ├─ smoothed over time (a Gaussian weighted by frame validity: unobserved frames filled from their
+      │  neighbours; our addition, see PIOMModelConfig.smooth_frames): the trajectory the heads correct
       ├─ TokenPointNet (one, shared by hand and object): K centres by farthest point sampling,
       │  ball query of each centre's neighbourhood, a PointNet per neighbourhood → K tokens
       ├─ cross-attention: hand tokens attend to object tokens, object tokens to hand tokens
@@ -10,7 +12,7 @@
       ├─ temporal transformer over the frames (sinusoidal positional encoding), plus a linear view of
       │  each frame's neighbours' poses (a 1-D convolution: our addition, see PIOMModelConfig.local_window)
       └─ heads: per frame a residual of the wrist (translation, 6-D rotation), the 45 joint angles
-         and the object (translation, 6-D rotation), applied to the parsed pose
+         and the object (translation, 6-D rotation), applied to the smoothed pose
 
 The object being rigid, its neighbourhoods' PointNet runs once per sequence in the object's frame
 (each frame then embeds where the centres are); the hand's runs per frame.
@@ -22,8 +24,8 @@ skin as the fingers move, which is also what the temporal transformer wants to c
 sampling cost 1.7 ms a cloud with open3d, 2 s of a 16 × 75-frame batch; this way it costs nothing.
 
 Rotations in and out are 6-D (Zhou et al. 2019, the first two columns of the matrix), never
-Euler angles; a residual rotation is composed with the parsed one, so the zero-initialised heads
-start the model as the identity. Positions are taken relative to the sequence's centre (the mean
+Euler angles; a residual rotation is composed with the smoothed one, so the zero-initialised heads
+start the model as the smoothing alone. Positions are taken relative to the sequence's centre (the mean
 object position over the valid frames), so the model does not depend on where the scene is.
 
 Shapes: B sequences of T frames; ``mask`` (B, T) marks real (not padded) frames; ``valid`` (B, T, 2)
@@ -226,7 +228,8 @@ class PIOM(nn.Module):
         count = w.sum(1, keepdim=True)
         w = torch.where(count > 0, w, mask.to(w.dtype))  # no valid frame: centre on all of them
         centre = (pose.object_t * w[..., None]).sum(1) / w.sum(1, keepdim=True).clamp_min(1.0)
-        local = pose.shifted(-centre)
+        raw = pose.shifted(-centre)
+        local = smooth_poses(raw, valid & mask[..., None], self.cfg.smooth_frames)
 
         feats = pose_features(local, valid, POSITION_UNIT_M)  # (B, T, F)
         hand_pts = self.hand_cloud(local).reshape(B * T, -1, 3)
@@ -249,8 +252,52 @@ class PIOM(nn.Module):
         frame = torch.cat([z[:, -1], z[:, :kh].amax(1), z[:, kh:-1].amax(1)], dim=-1)
         x = self.frame(frame).reshape(B, T, -1) + sinusoidal_encoding(T, self.cfg.dim, frame.dtype)
         x = self.temporal(x, src_key_padding_mask=~mask)
-        x = x + self.local_motion(feats.transpose(1, 2)).transpose(1, 2)
+        raw_feats = pose_features(raw, valid, POSITION_UNIT_M)  # what smoothing removed is in view too
+        x = x + self.local_motion(raw_feats.transpose(1, 2)).transpose(1, 2)
         return apply_residual(local, self.head(x), self.cfg).shifted(centre)
+
+
+def gaussian_smooth(x: torch.Tensor, w: torch.Tensor, sigma: float) -> torch.Tensor:
+    """(B, T, C) signals smoothed over T: at each frame, the value at that frame of a straight line
+    fitted to the frames around it, each weighted by a Gaussian of ``sigma`` frames and by ``w``
+    (B, T) (0: unobserved, filled from its neighbours). A line, not a mean, so that a steady
+    motion is kept at the clip's ends and across a gap; where the weighted frames do not spread
+    enough to fit a line (one side of a frame, one frame) the weighted mean; a frame with no weight
+    within three sigmas keeps its own value."""
+    r = max(1, math.ceil(3.0 * sigma))
+    u = torch.arange(-r, r + 1, dtype=x.dtype)
+    g = torch.exp(-0.5 * (u / sigma) ** 2)
+    B, T, C = x.shape
+    w = w.to(x.dtype)[:, None]  # (B, 1, T)
+    kernels = torch.stack([g, g * u, g * u * u])[:, None]  # (3, 1, 2r+1): moments 0, 1, 2
+    s0, s1, s2 = nn.functional.conv1d(w, kernels, padding=r).unbind(1)  # (B, T) each
+    wx = (x * w[:, 0, :, None]).transpose(1, 2).reshape(B * C, 1, T)
+    t0, t1 = nn.functional.conv1d(wx, kernels[:2], padding=r).reshape(B, C, 2, T).unbind(2)  # (B, C, T)
+    s0, s1, s2 = s0[:, None], s1[:, None], s2[:, None]
+    det = s0 * s2 - s1 * s1
+    line = (s2 * t0 - s1 * t1) / det.clamp_min(1e-9)
+    mean = t0 / s0.clamp_min(1e-9)
+    out = torch.where(det > 0.05 * s0 * s2, line, mean)
+    return torch.where(s0 > 1e-3, out, x.transpose(1, 2)).transpose(1, 2)
+
+
+def smooth_poses(pose: PoseBatch, valid: torch.Tensor, sigma: float) -> PoseBatch:
+    """The validity-weighted Gaussian smoothing of a batch's poses (:func:`gaussian_smooth`;
+    ``valid`` (B, T, 2): hand, object): positions and joint angles directly, rotations through
+    their 6-D form and back to the nearest rotation (Gram-Schmidt). ``sigma`` 0: ``pose`` itself."""
+    if sigma <= 0:
+        return pose
+    hw, ow = valid[..., 0], valid[..., 1]
+    hand = gaussian_smooth(torch.cat([pose.wrist_t, to_6d(pose.wrist_R), pose.joints], -1), hw, sigma)
+    obj = gaussian_smooth(torch.cat([pose.object_t, to_6d(pose.object_R)], -1), ow, sigma)
+    return replace(
+        pose,
+        wrist_t=hand[..., :3],
+        wrist_R=from_6d(hand[..., 3:9]),
+        joints=hand[..., 9:],
+        object_t=obj[..., :3],
+        object_R=from_6d(obj[..., 3:]),
+    )
 
 
 def pose_features(pose: PoseBatch, valid: torch.Tensor, unit: float = 0.1) -> torch.Tensor:

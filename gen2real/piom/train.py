@@ -3,7 +3,8 @@
 Stage 1, pretraining: clean trajectories, a fresh perturbation of each every epoch
 (:func:`gen2real.piom.data.perturb`). Stage 2, fine-tuning: the trajectories the real stages parsed,
 supervised by their GroundTruth. Both draw the paper's augmentations afresh every epoch. Adam,
-gradient-norm clipping; one seed drives initialisation, batching, perturbation and augmentation.
+gradient-norm clipping, a warm-up then cosine learning rate per phase (``piom.train.schedule``);
+one seed drives initialisation, batching, perturbation and augmentation.
 
 A checkpoint (``.pt``) holds the model config it was trained with, the state dict and what it was
 trained on; :func:`load_checkpoint` refuses one whose format, config or tensor shapes do not match,
@@ -12,6 +13,7 @@ naming what differs.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -55,6 +57,18 @@ def _batches(n: int, size: int, rng: np.random.Generator) -> list[np.ndarray]:
     return [order[i : i + size] for i in range(0, n, size)]
 
 
+def lr_factor(step: int, steps: int, tc) -> float:
+    """The learning rate at ``step`` of ``steps``, a fraction of the phase's rate (``tc``: the
+    training config's schedule, warm-up and floor)."""
+    if tc.schedule == "constant":
+        return 1.0
+    warm = int(tc.warmup_fraction * steps)
+    if step < warm:
+        return (step + 1) / warm
+    x = (step - warm) / max(steps - warm, 1)
+    return tc.min_lr_fraction + (1.0 - tc.min_lr_fraction) * 0.5 * (1.0 + math.cos(math.pi * min(x, 1.0)))
+
+
 def run_epochs(
     model: PIOM,
     pairs: Sequence[Pair],
@@ -77,6 +91,7 @@ def run_epochs(
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     tc = cfg.train
     steps = epochs * -(-len(pairs) // tc.batch_size)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, steps, tc))
     step = 0
     model.train()
     for epoch in range(epochs):
@@ -105,13 +120,20 @@ def run_epochs(
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
             opt.step()
+            sched.step()
             for k, v in terms.items():
                 sums[k] = sums.get(k, 0.0) + v
             nb += 1
             step += 1
             if on_step is not None:
                 on_step(step, steps, terms)
-        log.add(phase=phase, epoch=epoch, seconds=time.perf_counter() - t0, **{k: v / nb for k, v in sums.items()})
+        log.add(
+            phase=phase,
+            epoch=epoch,
+            seconds=time.perf_counter() - t0,
+            lr=opt.param_groups[0]["lr"],
+            **{k: v / nb for k, v in sums.items()},
+        )
     model.eval()
 
 

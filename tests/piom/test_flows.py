@@ -52,3 +52,12 @@ def test_a_dataset_is_cached_per_sequence_and_trains_a_checkpoint(prefect_harnes
     assert art.manifest.parents == {"pretrain": first["dataset"]}
     model = load_checkpoint(art.path("piom.pt"))
     assert model.meta["datasets"]["pretrain"] == first["dataset"]
+    # a stored dataset given by id prefix trains the same weights without building anything; one of
+    # another kind, or no artifact at all, is refused by name
+    by_id = piom_train_flow("quick", TINY, pretrain=first["dataset"][:12])
+    assert by_id["weights"] == trained["weights"] and by_id["pretrain"]["stored"]
+    with pytest.raises(ConfigError, match="is a PIOMWeights .*not a pretrain PIOMDataset"):
+        piom_train_flow("quick", TINY, pretrain=trained["weights"][:12])
+    with pytest.raises(ConfigError, match="no such artifact"):
+        piom_train_flow("quick", TINY, pretrain="beef" * 3)
+

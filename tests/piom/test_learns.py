@@ -37,7 +37,7 @@ def test_a_few_steps_lower_the_loss_and_bring_a_perturbed_trajectory_closer_to_t
     log = TrainLog()
     run_epochs(model, pairs, {"sphere": asset}, cfg, epochs=60, lr=3e-3, phase="pretrain", rng=rng, log=log)
     first, last = log.frame().total.iloc[0], log.frame().total.iloc[-1]
-    assert last < 0.6 * first, (first, last)  # measured: 0.037 → 0.014
+    assert last < 0.6 * first, (first, last)  # measured: 0.018 → 0.008 (the smoothed start is already lower)
 
     for clean in cleans[:2]:  # a perturbation it never saw
         noisy = perturb(clean, NOISE, np.random.default_rng(5))
@@ -45,4 +45,4 @@ def test_a_few_steps_lower_the_loss_and_bring_a_perturbed_trajectory_closer_to_t
         nh, no = noisy.trajectories(15.0)
         rh, ro = refine_with_model(nh, no, model, asset)
         before, after = _errors(nh, no, th, to), _errors(rh, ro, th, to)
-        assert after[0] < before[0] and after[1] < before[1], (before, after)  # measured: 17.4 → 16.3, 8.2 → 5.2 mm
+        assert after[0] < before[0] and after[1] < before[1], (before, after)  # measured: 17.4 → 11.4, 8.2 → 4.9 mm

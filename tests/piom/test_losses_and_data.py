@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import replace
 
 import numpy as np
@@ -130,3 +131,15 @@ def test_a_long_sequence_is_cut_to_the_longest_training_window():
     t = clean_sequence(rng, 150)
     _, tgt = augment(t, t, PIOMAugmentConfig(time_scale=(1.0, 1.0)), rng, 120)
     assert tgt.frames == 120
+
+
+def test_the_learning_rate_warms_up_then_decays_to_its_floor():
+    from gen2real.piom.configuration import PIOMTrainConfig
+    from gen2real.piom.train import lr_factor
+
+    tc = PIOMTrainConfig(warmup_fraction=0.1, min_lr_fraction=0.05)
+    f = [lr_factor(s, 100, tc) for s in range(100)]
+    assert f[0] < f[5] < f[9] == 1.0 and max(f) == 1.0  # linear warm-up over 10 steps
+    assert all(a >= b for a, b in itertools.pairwise(f[9:]))  # then never rises
+    assert abs(lr_factor(100, 100, tc) - 0.05) < 1e-9
+    assert lr_factor(50, 100, PIOMTrainConfig(schedule="constant")) == 1.0

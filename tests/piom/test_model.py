@@ -9,7 +9,7 @@ import torch
 from gen2real.errors import MissingResourceError
 from gen2real.piom.configuration import PIOMConfig, PIOMModelConfig
 from gen2real.piom.data import collate, perturb
-from gen2real.piom.modeling import PIOM, from_6d, to_6d
+from gen2real.piom.modeling import PIOM, from_6d, gaussian_smooth, smooth_poses, to_6d
 from gen2real.piom.refine import RefineError, refine_with_model
 from gen2real.piom.train import CheckpointError, load_checkpoint, save_checkpoint
 from gen2real.trajectory import TrajectoryError
@@ -36,13 +36,36 @@ def test_6d_round_trip_is_exact_for_rotations():
     assert torch.allclose(from_6d(to_6d(R)), R, atol=1e-12)
 
 
-def test_an_untrained_model_returns_its_input():
-    # the heads start at zero: the parsed trajectory itself, so training starts from "no harm"
+def test_an_untrained_model_returns_its_input_smoothed():
+    # the heads start at zero: the parsed trajectory itself (smooth_frames=0), or its validity-weighted
+    # smoothing, so training starts from "no harm"
     torch.manual_seed(0)
     b = _batch(np.random.default_rng(0))
-    out = PIOM(SMALL)(b.source, b.valid, b.mask, b.object_points, b.object_centres)
+    raw = PIOM(SMALL.model_copy(update={"smooth_frames": 0.0}))
+    out = raw(b.source, b.valid, b.mask, b.object_points, b.object_centres)
     for name in ("wrist_t", "wrist_R", "joints", "object_t", "object_R"):
         assert torch.allclose(getattr(out, name), getattr(b.source, name), atol=1e-5), name
+    out = PIOM(SMALL)(b.source, b.valid, b.mask, b.object_points, b.object_centres)
+    want = smooth_poses(b.source, b.valid & b.mask[..., None], SMALL.smooth_frames)
+    for name in ("wrist_t", "wrist_R", "joints", "object_t", "object_R"):
+        assert torch.allclose(getattr(out, name), getattr(want, name), atol=1e-5), name
+    assert not torch.allclose(out.wrist_t, b.source.wrist_t, atol=1e-4)
+
+
+def test_smoothing_fills_an_unobserved_frame_from_its_neighbours_and_keeps_a_line():
+    # a straight constant-speed path is kept, to its ends (a fitted line, not a mean);
+    # a frame marked invalid holding a wrong value is replaced by its neighbours' values
+    T = 12
+    x = torch.linspace(0.0, 0.11, T)[None, :, None].repeat(1, 1, 3)
+    w = torch.ones(1, T)
+    assert torch.allclose(gaussian_smooth(x, w, 1.5), x, atol=1e-6)
+    bad = x.clone()
+    bad[0, 6] = 5.0
+    w[0, 6] = 0.0
+    out = gaussian_smooth(bad, w, 1.5)
+    assert abs(float(out[0, 6, 0]) - float(x[0, 6, 0])) < 1e-6
+    none = torch.zeros(1, T)  # no observed frame at all: every frame keeps its value
+    assert torch.equal(gaussian_smooth(bad, none, 1.5), bad)
 
 
 @pytest.mark.parametrize("update", [{"cross_attention": False}, {"pgca": False}])
