@@ -56,8 +56,7 @@ def test_a_dataset_is_cached_per_sequence_and_trains_a_checkpoint(prefect_harnes
     # another kind, or no artifact at all, is refused by name
     by_id = piom_train_flow("quick", TINY, pretrain=first["dataset"][:12])
     assert by_id["weights"] == trained["weights"] and by_id["pretrain"]["stored"]
-    with pytest.raises(ConfigError, match="is a PIOMWeights .*not a pretrain PIOMDataset"):
+    with pytest.raises(ConfigError, match=r"is a PIOMWeights .*not a pretrain PIOMDataset"):
         piom_train_flow("quick", TINY, pretrain=trained["weights"][:12])
     with pytest.raises(ConfigError, match="no such artifact"):
         piom_train_flow("quick", TINY, pretrain="beef" * 3)
-
