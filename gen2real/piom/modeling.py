@@ -15,7 +15,8 @@
          and the object (translation, 6-D rotation), applied to the smoothed pose
 
 The object being rigid, its neighbourhoods' PointNet runs once per sequence in the object's frame
-(each frame then embeds where the centres are); the hand's runs per frame.
+(each frame then embeds where the centres are); the hand's runs per frame, on neighbourhoods
+fixed once on the rest pose (its skin points correspond from frame to frame: no ball query per frame).
 
 Farthest point sampling is done once per cloud *topology*, not per frame: on the object's surface
 samples (a rigid cloud's sampling moves with it, exactly) and on the hand model's skin in its rest
@@ -102,13 +103,18 @@ def farthest_point_indices(points: np.ndarray, k: int) -> np.ndarray:
     return np.linalg.norm(picked[:, None] - pts[None], axis=-1).argmin(1)  # the same points: exact matches
 
 
-def ball_query(points: torch.Tensor, centres: torch.Tensor, radius: float, n: int) -> torch.Tensor:
-    """(N, P, 3), (N, K, 3) → (N, K, n, 3): each centre's ``n`` nearest points, those beyond
-    ``radius`` replaced by the nearest one (a ball query padded the usual way), relative to it."""
+def ball_query_indices(points: torch.Tensor, centres: torch.Tensor, radius: float, n: int) -> torch.Tensor:
+    """(N, P, 3), (N, K, 3) → (N, K, n) indices of each centre's ``n`` nearest points, those beyond
+    ``radius`` replaced by the nearest one (a ball query padded the usual way)."""
     d = torch.cdist(centres, points)  # (N, K, P)
     n = min(n, points.shape[1])
     dist, idx = d.topk(n, dim=-1, largest=False)
-    idx = torch.where(dist <= radius, idx, idx[..., :1])
+    return torch.where(dist <= radius, idx, idx[..., :1])
+
+
+def ball_query(points: torch.Tensor, centres: torch.Tensor, radius: float, n: int) -> torch.Tensor:
+    """(N, P, 3), (N, K, 3) → (N, K, n, 3): :func:`ball_query_indices`' points, relative to their centre."""
+    idx = ball_query_indices(points, centres, radius, n)
     group = torch.gather(points[:, None].expand(-1, centres.shape[1], -1, -1), 2, idx[..., None].expand(-1, -1, -1, 3))
     return group - centres[:, :, None]
 
@@ -125,8 +131,13 @@ class TokenPointNet(nn.Module):
 
     def local(self, points: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
         """(N, P, 3), (N, K, 3) → (N, K, d): the PointNet of each centre's neighbourhood."""
-        group = ball_query(points, centres, self.radius, self.neighbours)
-        return self.point_mlp(group / self.radius).amax(dim=2)
+        return self.grouped(ball_query(points, centres, self.radius, self.neighbours))
+
+    def grouped(self, group: torch.Tensor, centres: torch.Tensor | None = None) -> torch.Tensor:
+        """(N, K, n, 3) neighbourhoods relative to their centres → (N, K, d) their PointNet (plus the
+        embedding of the ``centres`` when given)."""
+        out = self.point_mlp(group / self.radius).amax(dim=2)
+        return out if centres is None else out + self.centre_mlp(centres / POSITION_UNIT_M)
 
     def forward(self, points: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
         """``points`` (N, P, 3) and their farthest-point ``centres`` (N, K, 3) → tokens (N, K, d)."""
@@ -178,6 +189,11 @@ class PIOM(nn.Module):
         rest = self.hand(*zeros).points.detach().numpy()
         idx = farthest_point_indices(rest, cfg.hand_keypoints)
         self.register_buffer("hand_centres", torch.as_tensor(idx, dtype=torch.long), persistent=False)
+        # the skin's points correspond from frame to frame: each centre's ball query is done once, on the
+        # rest pose (a patch of skin stays that patch as the fingers move), then only gathered per frame
+        rest_t = torch.as_tensor(rest)[None]
+        groups = ball_query_indices(rest_t, rest_t[:, idx], cfg.radius_m, cfg.neighbours)[0]
+        self.register_buffer("hand_groups", groups, persistent=False)
         d = cfg.dim
         self.tokens = TokenPointNet(d, cfg.radius_m, cfg.neighbours)  # shared by hand and object
         self.type_embedding = nn.Parameter(torch.zeros(3, d))  # hand, object, pose
@@ -235,7 +251,8 @@ class PIOM(nn.Module):
         hand_pts = self.hand_cloud(local).reshape(B * T, -1, 3)
         hand_centres = hand_pts[:, self.hand_centres]
         s = local.object_scale[:, None, None]
-        h = self.tokens(hand_pts, hand_centres) + self.type_embedding[0]
+        h = self.tokens.grouped(hand_pts[:, self.hand_groups] - hand_centres[:, :, None], hand_centres)
+        h = h + self.type_embedding[0]
         # a rigid object's neighbourhoods do not change in its own frame: their PointNet runs once per
         # sequence there, and each frame adds the embedding of where its centres are
         o_local = self.tokens.local(object_model * s, object_centres * s)  # (B, K, d)

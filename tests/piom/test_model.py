@@ -143,3 +143,18 @@ def test_an_object_the_model_never_saw_is_refined_all_the_same():
     asset = sphere_asset(SMALL.object_points, SMALL.object_keypoints, object_id="never_seen_object")
     rh, ro = refine_with_model(h, o, PIOM(SMALL), asset)
     assert rh.frames == h.frames and np.isfinite(rh.keypoints).all() and ro.valid.all()
+
+
+def test_the_hand_neighbourhoods_are_the_rest_poses_and_follow_the_skin():
+    # at rest, the fixed neighbourhoods are exactly a ball query's; moved rigidly, the same patches of
+    # skin come along (a per-frame query on a moved hand would give the same points too)
+    model = PIOM(SMALL)
+    zeros = model.hand.zeros(())
+    rest = model.hand(*zeros).points.detach()[None].float()
+    centres = rest[:, model.hand_centres]
+    fixed = model.tokens.grouped(rest[:, model.hand_groups] - centres[:, :, None])
+    assert torch.allclose(fixed, model.tokens.local(rest, centres), atol=1e-6)
+    R = from_6d(torch.tensor([[0.0, 1.0, 0.0, -1.0, 0.0, 0.0]]))[0]
+    moved = rest @ R.T + 0.1
+    assert torch.allclose((moved[:, model.hand_groups] - moved[:, model.hand_centres][:, :, None]),
+                          (rest[:, model.hand_groups] - centres[:, :, None]) @ R.T, atol=1e-6)  # fmt: skip
