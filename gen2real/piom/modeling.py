@@ -141,7 +141,7 @@ class TokenPointNet(nn.Module):
 
     def forward(self, points: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
         """``points`` (N, P, 3) and their farthest-point ``centres`` (N, K, 3) → tokens (N, K, d)."""
-        return self.local(points, centres) + self.centre_mlp(centres / POSITION_UNIT_M)
+        return self.grouped(ball_query(points, centres, self.radius, self.neighbours), centres)
 
 
 class CrossAttention(nn.Module):

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from gen2real.piom.weights import SHIPPED_WEIGHTS, resolve_weights  # noqa: F401 (re-exported)
+from gen2real.piom.weights import resolve_weights
 
 
 @dataclass
