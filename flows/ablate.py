@@ -68,7 +68,7 @@ def ablate_flow(profile: str = "default", overrides: list[str] | None = None, ob
     from gen2real.home import Home
     from gen2real.objects import ObjectCatalog
     from tasks import Runtime, bind
-    from tasks.piom_data import ablation_report_task
+    from tasks.piom_report import ablation_report_task
     from tasks.runtime import result_storage
     from tasks.ui import Progress, artifact_key
 

@@ -287,7 +287,7 @@ def piom_evaluate_flow(
     from gen2real.config import load_config
     from gen2real.home import Home
     from tasks import Runtime, bind
-    from tasks.piom_data import piom_report_task
+    from tasks.piom_report import piom_report_task
     from tasks.runtime import result_storage
 
     overrides = list(overrides or [])

@@ -42,8 +42,13 @@ def trajectory_errors(
     gt_obj: ObjectTrajectory,
     model_points: np.ndarray,
 ) -> dict[str, float]:
-    """MPJPE, ADD-S, FD and jerk errors (mm) over every frame."""
+    """MPJPE, ADD-S, FD and jerk errors (mm) over every frame, and the wrist's mean rotation error
+    (degrees: a hand fitted reversed or turned over shows as ~180, which no refiner of small errors
+    is expected to mend)."""
+    from scipy.spatial.transform import Rotation
+
     ones = np.ones(hand.frames, bool)
+    turn = Rotation.from_rotvec(hand.global_orient).inv() * Rotation.from_rotvec(gt_hand.global_orient)
     q = perception_quality(hand.keypoints, ones, obj.T_object, ones, gt_hand.keypoints, gt_obj.T_object, model_points)
     return {
         "mpjpe_mm": q["mpjpe_world_mm"],
@@ -53,6 +58,7 @@ def trajectory_errors(
         "jerk_hand_mm": q["jerk_hand_mm"],
         "jerk_object_mm": q["jerk_object_mm"],
         "fingertip_error_mm": q["fingertip_error_mm"],
+        "wrist_rotation_deg": float(np.degrees(np.mean(turn.magnitude()))),
     }
 
 

@@ -119,3 +119,29 @@ def test_table_iii_goals_are_judged_against_the_parsed_row():
     assert not goals["penetration depth cut by ≥ 50 %"]
     assert goals["no_pgca worse than PIOM on MPJPE"]
     assert table_iii_goals(mean.drop(index="full")) == []
+
+
+def test_a_reversed_hand_shows_as_half_a_turn_of_wrist_error():
+    """Table III's per-sequence rows carry the parse's wrist rotation error: a hand fitted
+    reversed (the wrist where the fingers are) is ~180 degrees, which a refiner is not for."""
+    from scipy.spatial.transform import Rotation
+
+    from gen2real.perception.object_track import sample_model
+    from gen2real.piom.metrics import trajectory_errors
+
+    hand, obj = _hand_object(np.random.default_rng(2))
+    points = sample_model(*_cube(), 200, 0)[0]
+    same = trajectory_errors(hand, obj, hand, obj, points)
+    assert same["wrist_rotation_deg"] < 1e-6 and same["mpjpe_mm"] < 1e-6
+    flip = Rotation.from_rotvec(hand.global_orient) * Rotation.from_rotvec([0.0, 0.0, np.pi])  # about the palm normal
+    reversed_hand = replace(hand, global_orient=flip.as_rotvec()).with_keypoints()
+    bad = trajectory_errors(reversed_hand, obj, hand, obj, points)
+    assert bad["wrist_rotation_deg"] == pytest.approx(180.0, abs=1e-3)
+    assert bad["mpjpe_mm"] > 50.0
+
+
+def _cube():
+    import trimesh
+
+    box = trimesh.creation.box((0.05, 0.05, 0.05))
+    return np.asarray(box.vertices), np.asarray(box.faces)

@@ -78,6 +78,14 @@ def test_the_piom_model_is_in_no_key_but_its_own(task):
     assert "gen2real.piom.modeling" in {n for n, _ in code_closure("tasks.piom")}
 
 
+def test_the_tables_code_is_not_in_the_training_key():
+    # Table III / II live in tasks/piom_report.py: a change to a table (its metrics, its markdown)
+    # re-keys the report, not the 13-minute training of each weights it reads
+    train = {n for n, _ in code_closure("tasks.piom_data")}
+    assert not train & {"tasks.piom_report", "gen2real.piom.metrics"}
+    assert {"tasks.piom_report", "gen2real.piom.metrics"} <= {n for n, _ in code_closure("tasks.piom_report")}
+
+
 def test_editing_a_retarget_module_changes_the_retarget_key_and_not_the_scene_key(monkeypatch):
     from tasks.retarget import retarget_task
     from tasks.scene import scene_task
