@@ -215,6 +215,26 @@ def perturb(target: Poses, cfg: PIOMPerturbConfig, rng: np.random.Generator) -> 
     return hold_invalid(out)
 
 
+#: median of the chi distribution with 3 degrees of freedom (the length of a standard normal 3-vector)
+_CHI3_MEDIAN = 1.5382
+
+
+def rotation_noise(parsed_R: np.ndarray, true_R: np.ndarray) -> float:
+    """rad, the per-axis sigma of the frame-to-frame rotation noise of ``parsed_R`` (T, 3, 3)
+    against ``true_R``, from how the error rotation in the body's own frame, E_t = R_t^T R̂_t,
+    changes between consecutive frames: with E_t = N_t B (N_t independent isotropic noise, per-axis
+    sigma σ; B any constant offset in the body's frame) the step E_t^T E_{t+1} has per-axis sigma
+    σ√2, so σ = median |step| / (√2 · median of χ₃). The offset B drops out: a symmetric object (a can, a ball) tracked at another of its equivalent rotations,
+    or a hand fitted reversed, is an offset, not noise (the absolute geodesic error read 1.27 rad on
+    the fine-tuning set's mostly symmetric objects); the median keeps a few frames where the
+    tracker jumps between equivalent rotations from counting."""
+    if len(parsed_R) < 2:
+        return 0.0
+    err = np.swapaxes(true_R, 1, 2) @ parsed_R
+    step = Rotation.from_matrix(np.swapaxes(err[:-1], 1, 2) @ err[1:]).magnitude()
+    return float(np.median(step) / (np.sqrt(2.0) * _CHI3_MEDIAN))
+
+
 def measure_perturbation(
     pairs: Sequence[tuple[Poses, Poses]], base: PIOMPerturbConfig, window: int = 7
 ) -> tuple[PIOMPerturbConfig, dict]:
@@ -224,8 +244,8 @@ def measure_perturbation(
     slow part (a moving average over ``window`` frames) and the rest: the rest's spread is the
     Gaussian noise, the slow part's mean the bias (hand relative to object) and its change over the
     clip the drift; joint angles likewise (the mean error per joint: bias; the rest: noise); the
-    share of invalid frames (the hand's and the object's) gives the range. Rotation sizes come from
-    the geodesic errors the same way. Returns the config and the raw measurements."""
+    share of invalid frames (the hand's and the object's) gives the range. The rotation noise sizes come
+    from the error rotation's frame-to-frame steps (:func:`rotation_noise`). Returns the config and the raw measurements."""
     if not pairs:
         return base, {}
     keys = (
@@ -258,8 +278,7 @@ def measure_perturbation(
         acc["joint_bias"].append(float(np.sqrt((ej.mean(0) ** 2).mean())))
         acc["joint_noise"].append(float((ej - ej.mean(0)).std()))
         for name, a, b in (("wrist_rot", parsed.wrist_R, true.wrist_R), ("object_rot", parsed.object_R, true.object_R)):
-            ang = Rotation.from_matrix(a[v] @ np.swapaxes(b[v], 1, 2)).magnitude()
-            acc[name].append(float(np.sqrt((ang**2).mean()) / np.sqrt(3)))
+            acc[name].append(rotation_noise(a[v], b[v]))
         acc["invalid"].append(float(1.0 - min(parsed.hand_valid.mean(), parsed.object_valid.mean())))
     if not acc["wrist_noise"]:
         return base, {}

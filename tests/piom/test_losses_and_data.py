@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from gen2real.hand import HandModel
 from gen2real.piom.configuration import PIOMAugmentConfig, PIOMLossConfig, PIOMPerturbConfig
-from gen2real.piom.data import augment, collate, hold_invalid, measure_perturbation, perturb
+from gen2real.piom.data import augment, collate, hold_invalid, measure_perturbation, perturb, rotation_noise
 from gen2real.piom.losses import penetration_depths, piom_loss, smoothness
 from gen2real.piom.modeling import hand_points
 from tests.piom.synthetic import RADIUS, clean_sequence, sphere_asset
@@ -143,3 +143,15 @@ def test_the_learning_rate_warms_up_then_decays_to_its_floor():
     assert all(a >= b for a, b in itertools.pairwise(f[9:]))  # then never rises
     assert abs(lr_factor(100, 100, tc) - 0.05) < 1e-9
     assert lr_factor(50, 100, PIOMTrainConfig(schedule="constant")) == 1.0
+
+
+def test_rotation_noise_is_measured_apart_from_a_constant_offset():
+    """A can tracked at another of its equivalent rotations (a constant offset of half a turn about
+    its axis) has a large geodesic error but no noise: the measurement gives the noise applied."""
+    rng = np.random.default_rng(11)
+    t = clean_sequence(rng, 200)
+    flip = Rotation.from_rotvec([0.0, 0.0, np.pi]).as_matrix()
+    noise = Rotation.from_rotvec(rng.normal(0.0, 0.03, (200, 3))).as_matrix()
+    parsed = noise @ t.object_R @ flip
+    assert rotation_noise(parsed, t.object_R) == pytest.approx(0.03, rel=0.2)
+    assert rotation_noise(t.object_R @ flip, t.object_R) == pytest.approx(0.0, abs=1e-6)
