@@ -43,10 +43,22 @@ def _run_job(job: dict[str, Any]) -> dict[str, Any]:
     return {"evaluate": report["artifact_id"], "seconds": summary["seconds"]}
 
 
-def ablation_runs(objects: list[str], profile: str, overrides: list[str], seed: int) -> list[dict[str, Any]]:
-    """One per-object run per (object, distinct override set, setting)."""
+def ablation_runs(
+    objects: list[str], profile: str, overrides: list[str], seed: int, settings: list[str] | None = None
+) -> list[dict[str, Any]]:
+    """One per-object run per (object, distinct override set, setting); ``settings``: some of
+    :data:`SETTINGS` only (default all).
+
+    Raises:
+        ValueError: a setting that is not one of :data:`SETTINGS`.
+    """
+    unknown = sorted(set(settings or ()) - SETTINGS.keys())
+    if unknown:
+        raise ValueError(f"unknown Table II setting(s) {unknown}; the settings are {sorted(SETTINGS)}")
     runs = []
     for setting, s_over in SETTINGS.items():
+        if settings and setting not in settings:
+            continue
         seen = set()
         for r_over, _, _ in ROWS.values():
             if r_over in seen:
@@ -61,8 +73,9 @@ def ablation_runs(objects: list[str], profile: str, overrides: list[str], seed: 
 
 @flow(name="gen2real-ablate", log_prints=True, validate_parameters=True)
 def ablate_flow(profile: str = "default", overrides: list[str] | None = None, objects: list[str] | None = None,
-                seed: int = 0, workers: int = 1) -> dict[str, Any]:  # fmt: skip
-    """Table II: every row on every object in both settings; an AblationReport artifact."""
+                seed: int = 0, workers: int = 1, settings: list[str] | None = None) -> dict[str, Any]:  # fmt: skip
+    """Table II: every row on every object in both settings (or in ``settings`` only); an
+    AblationReport artifact."""
     from flows.fanout import run_jobs
     from gen2real.config import load_config
     from gen2real.home import Home
@@ -75,7 +88,7 @@ def ablate_flow(profile: str = "default", overrides: list[str] | None = None, ob
     overrides = list(overrides or [])
     cfg = load_config(profile, overrides)
     objects = list(objects or ObjectCatalog().paper_objects)
-    runs = ablation_runs(objects, profile, overrides, seed)
+    runs = ablation_runs(objects, profile, overrides, seed, settings)
     progress = Progress(artifact_key("ablate", "table-ii", "progress"), "Table II: per-object runs")
     t0 = time.perf_counter()
 

@@ -531,16 +531,23 @@ def ablate(
     object_ids: Annotated[list[str] | None, typer.Option("--object", help="objects (default the paper's six)")] = None,
     seed: Annotated[int, typer.Option(help="run seed")] = 0,
     workers: Annotated[int, typer.Option(min=1, help="per-object runs at once")] = 1,
+    setting: Annotated[list[str] | None, typer.Option(
+        help="lift_test_off | default: that setting only (default both; each is one per-object run per row "
+             "and object: about 20 min each in the default profile on a 2-core CPU)")] = None,
     as_json: _JSON = False, verbose: _VERBOSE = False,
     threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
 ) -> None:  # fmt: skip
     """Table II: the full pipeline, No PIOM, No PIOM (+Offset), No Residual and No Retargeting on the
     paper's objects, with the anchor's lift test off and on (every stage cached and reused)."""
     _apply_threads(threads)
-    from flows.ablate import ablate_flow
+    from flows.ablate import SETTINGS, ablate_flow
 
+    unknown = sorted(set(setting or ()) - SETTINGS.keys())
+    if unknown:
+        raise typer.BadParameter(f"unknown setting(s) {unknown}; choose from {sorted(SETTINGS)}",
+                                 param_hint="--setting")  # fmt: skip
     kwargs = {"profile": profile, "overrides": list(set_ or []), "objects": list(object_ids or []) or None,
-              "seed": seed, "workers": workers}  # fmt: skip
+              "seed": seed, "workers": workers, "settings": list(setting or []) or None}  # fmt: skip
     doc = _run_flow("Table II", ablate_flow, kwargs, as_json, verbose)
     if not as_json:
         out.print(_store(profile, list(set_ or [])).local_path(doc["report"], "table.md").read_text())
