@@ -161,10 +161,9 @@ def ablation_report_task(results: list[dict], rows: dict[str, list], runtime: Ru
     frame = pd.DataFrame(records)
     # every row, in Table II's order, "—" where its runs failed (a pivot would drop an all-empty row)
     settings = list(dict.fromkeys(r["setting"] for r in results))
-    table = (
-        frame.pivot_table(index="title", columns="setting", values="success_rate", aggfunc="mean", dropna=False)
-        .reindex(index=[title for _, _, title in rows.values()], columns=settings)
-    )
+    table = frame.pivot_table(
+        index="title", columns="setting", values="success_rate", aggfunc="mean", dropna=False
+    ).reindex(index=[title for _, _, title in rows.values()], columns=settings)
     lines = [
         "| Model variant | " + " | ".join(f"SR ({c})" for c in table.columns) + " |",
         "|---|" + "---|" * len(table.columns),

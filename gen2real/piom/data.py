@@ -224,10 +224,11 @@ def rotation_noise(parsed_R: np.ndarray, true_R: np.ndarray) -> float:
     against ``true_R``, from how the error rotation in the body's own frame, E_t = R_t^T R̂_t,
     changes between consecutive frames: with E_t = N_t B (N_t independent isotropic noise, per-axis
     sigma σ; B any constant offset in the body's frame) the step E_t^T E_{t+1} has per-axis sigma
-    σ√2, so σ = median |step| / (√2 · median of χ₃). The offset B drops out: a symmetric object (a can, a ball) tracked at another of its equivalent rotations,
-    or a hand fitted reversed, is an offset, not noise (the absolute geodesic error read 1.27 rad on
-    the fine-tuning set's mostly symmetric objects); the median keeps a few frames where the
-    tracker jumps between equivalent rotations from counting."""
+    σ√2, so σ = median |step| / (√2 · median of χ₃). The offset B drops out: a symmetric object
+    (a can, a ball) tracked at another of its equivalent rotations, or a hand fitted reversed, is an
+    offset, not noise (the absolute geodesic error read 1.27 rad on the fine-tuning set's mostly
+    symmetric objects); the median keeps a few frames where the tracker jumps between equivalent
+    rotations from counting."""
     if len(parsed_R) < 2:
         return 0.0
     err = np.swapaxes(true_R, 1, 2) @ parsed_R
@@ -244,8 +245,9 @@ def measure_perturbation(
     slow part (a moving average over ``window`` frames) and the rest: the rest's spread is the
     Gaussian noise, the slow part's mean the bias (hand relative to object) and its change over the
     clip the drift; joint angles likewise (the mean error per joint: bias; the rest: noise); the
-    share of invalid frames (the hand's and the object's) gives the range. The rotation noise sizes come
-    from the error rotation's frame-to-frame steps (:func:`rotation_noise`). Returns the config and the raw measurements."""
+    share of invalid frames (the hand's and the object's) gives the range. The rotation noise sizes
+    come from the error rotation's frame-to-frame steps (:func:`rotation_noise`). Returns the config
+    and the raw measurements."""
     if not pairs:
         return base, {}
     keys = (
