@@ -76,9 +76,11 @@ def piom_dataset_task(
 
 def load_pairs(store, dataset: PIOMDatasetRecord):
     """``(pairs, assets)`` of a dataset: :class:`~gen2real.piom.data.Pair` per entry (clean: no
-    source; parsed: the aligned trajectory as source) and :class:`ObjectAsset` per object."""
+    source; parsed: the aligned trajectory as source, the GroundTruth as target with a symmetric
+    object's pose the equivalent nearest the parsed one, :func:`~gen2real.piom.data.equivalent_target`)
+    and :class:`ObjectAsset` per object."""
     from gen2real.objects.sdf import GridSDF
-    from gen2real.piom.data import ObjectAsset, Pair, Poses
+    from gen2real.piom.data import ObjectAsset, Pair, Poses, equivalent_target
 
     assets = {
         oid: ObjectAsset(oid, o["points"], o["centres"], GridSDF.from_grid(o["sdf"], o["sdf_lo"], o["sdf_hi"]))
@@ -93,14 +95,11 @@ def load_pairs(store, dataset: PIOMDatasetRecord):
         else:
             it = store.read(e["interaction"], InteractionTrajectoryRecord)
             gt = store.read(e["ground_truth"], GroundTruthRecord)
-            pairs.append(
-                Pair(
-                    e["object_id"],
-                    Poses.from_trajectories(gt.hand_clean, gt.object_clean),
-                    Poses.from_trajectories(it.hand, it.object),
-                    name,
-                )
-            )
+            source = Poses.from_trajectories(it.hand, it.object)
+            # a symmetric object's true pose as the equivalent one nearest the parse's
+            target, _ = equivalent_target(source, Poses.from_trajectories(gt.hand_clean, gt.object_clean),
+                                          assets[e["object_id"]])  # fmt: skip
+            pairs.append(Pair(e["object_id"], target, source, name))
     return pairs, assets
 
 

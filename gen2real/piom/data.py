@@ -423,3 +423,61 @@ def collate(pairs: Sequence[tuple[Poses, Poses]], assets: Sequence[ObjectAsset])
         tuple(a.sdf for a in assets),
         tuple(a.object_id for a in assets),
     )
+
+
+# -- symmetric objects' targets ----------------------------------------------------------------
+def equivalent_target(
+    source: Poses, target: Poses, asset: ObjectAsset, iterations: int = 15, tol_m: float = 0.0025
+) -> tuple[Poses, np.ndarray]:
+    """``target`` with each frame's object pose replaced by the pose nearest the parsed one (in
+    ``source``) that puts the object's surface where the true pose puts it.
+
+    A symmetric object (a can, a ball, a box turned half a turn) has many poses with the same
+    surface; the parse picks one and the GroundTruth another, and a loss on corresponding mesh
+    points then asks the network for a rotation nothing it sees can tell (on the fine-tuning set,
+    12 of 16 parsed pairs had a corresponding-point error of 40-375 mm beside an ADD-S of 5-15 mm).
+    Per frame, from the parsed pose, damped Gauss-Newton steps of a rigid correction (in the true
+    object's frame, rotating about the parsed surface's centroid) bring the mesh points onto the
+    true surface (point-to-plane against the object's SDF: a direction the surface does not
+    constrain, such as a can's spin, takes no step). Where the mean |distance| stays at or above
+    ``tol_m`` the frame is a real error the correction did not bridge (a lost object far off) and
+    keeps its true pose. Returns the target and the (T,) mask of frames replaced."""
+    import roma
+
+    s = float(target.object_scale)
+    pts = torch.as_tensor(asset.points, dtype=torch.float64) * s  # (M, 3) object frame, scaled
+    Rp, tp, Rt, tt = (
+        torch.as_tensor(x, dtype=torch.float64)
+        for x in (source.object_R, source.object_t, target.object_R, target.object_t)
+    )
+    world = torch.einsum("tij,mj->tmi", Rp, pts) + tp[:, None]  # the parsed surface
+    y0 = torch.einsum("tji,tmj->tmi", Rt, world - tt[:, None])  # ... in the true object's frame
+    T = len(y0)
+    W = torch.eye(3, dtype=torch.float64).repeat(T, 1, 1)  # the correction y ↦ W y + b
+    b = torch.zeros((T, 3), dtype=torch.float64)
+
+    def distance(y):
+        return asset.sdf((y / s).float()).double() * s
+
+    for _ in range(iterations):
+        y = (torch.einsum("tij,tmj->tmi", W, y0) + b[:, None]).requires_grad_(True)
+        d = distance(y)
+        (n,) = torch.autograd.grad(d.sum(), y)  # the surface normals there
+        y, d = y.detach(), d.detach()
+        c = y.mean(1, keepdim=True)
+        J = torch.cat([torch.cross(y - c, n, dim=-1), n], -1)  # (T, M, 6): d(distance)/d(ω, τ)
+        H = J.transpose(1, 2) @ J
+        H = H + 1e-3 * H.diagonal(dim1=1, dim2=2).mean(-1)[:, None, None] * torch.eye(6, dtype=H.dtype) + 1e-12
+        step = -torch.linalg.solve(H, torch.einsum("tmk,tm->tk", J, d))
+        dW = roma.rotvec_to_rotmat(step[:, :3])
+        W = dW @ W
+        b = torch.einsum("tij,tj->ti", dW, b - c[:, 0]) + c[:, 0] + step[:, 3:]
+    with torch.no_grad():
+        y = torch.einsum("tij,tmj->tmi", W, y0) + b[:, None]
+        ok = (distance(y).abs().mean(1) < tol_m).numpy()
+        A = Rt @ W @ Rt.transpose(1, 2)  # the correction in the world frame
+        R_new = A @ Rp
+        t_new = torch.einsum("tij,tj->ti", A, tp - tt) + torch.einsum("tij,tj->ti", Rt, b) + tt
+    R_out = np.where(ok[:, None, None], _orthonormal(R_new.numpy()), target.object_R)
+    t_out = np.where(ok[:, None], t_new.numpy(), target.object_t)
+    return replace(target, object_R=R_out, object_t=t_out), ok

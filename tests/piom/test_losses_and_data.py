@@ -12,7 +12,15 @@ from scipy.spatial.transform import Rotation
 
 from gen2real.hand import HandModel
 from gen2real.piom.configuration import PIOMAugmentConfig, PIOMLossConfig, PIOMPerturbConfig
-from gen2real.piom.data import augment, collate, hold_invalid, measure_perturbation, perturb, rotation_noise
+from gen2real.piom.data import (
+    augment,
+    collate,
+    equivalent_target,
+    hold_invalid,
+    measure_perturbation,
+    perturb,
+    rotation_noise,
+)
 from gen2real.piom.losses import penetration_depths, piom_loss, smoothness
 from gen2real.piom.modeling import hand_points
 from tests.piom.synthetic import RADIUS, clean_sequence, sphere_asset
@@ -155,3 +163,26 @@ def test_rotation_noise_is_measured_apart_from_a_constant_offset():
     parsed = noise @ t.object_R @ flip
     assert rotation_noise(parsed, t.object_R) == pytest.approx(0.03, rel=0.2)
     assert rotation_noise(t.object_R @ flip, t.object_R) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_symmetric_objects_target_is_the_equivalent_pose_nearest_the_parse():
+    """A ball parsed at another rotation and off its centre: the target keeps the true surface
+    (the centre) but takes the parsed rotation, which nothing the network sees can tell apart.
+    A frame whose correction does not reach the true surface keeps its true pose."""
+    rng = np.random.default_rng(12)
+    t = clean_sequence(rng, 30)
+    asset = sphere_asset()
+    turn = Rotation.random(30, random_state=3).as_matrix()
+    shift = np.zeros((30, 3))
+    shift[:, 0] = 0.002
+    shift[20:, 0] = 0.05
+    parsed = replace(t, object_R=turn @ t.object_R, object_t=t.object_t + shift)
+    got, ok = equivalent_target(parsed, t, asset)
+    assert ok.all()
+    assert np.allclose(got.object_R, parsed.object_R, atol=0.02)  # the parse's rotation
+    assert np.allclose(got.object_t, t.object_t, atol=0.001)  # the true centre
+    assert np.array_equal(got.wrist_t, t.wrist_t) and np.array_equal(got.joints, t.joints)  # the hand as it was
+    # without a correction step a surface 5 cm off is not the true one: those frames stay the truth
+    got, ok = equivalent_target(parsed, t, asset, iterations=0)
+    assert ok[:20].all() and not ok[20:].any()
+    assert np.array_equal(got.object_R[20:], t.object_R[20:]) and np.array_equal(got.object_t[20:], t.object_t[20:])
