@@ -34,6 +34,20 @@ from tasks.identity import backend_identity
 LOCATION_INPUTS = frozenset({"runtime"})
 #: the top-level packages whose source enters a stage's code digest
 PROJECT_PACKAGES = ("gen2real", "tasks", "artifacts_schema")
+#: modules whose source never enters a digest (nor is followed): the configuration's declarations,
+#: whose *values* a stage receives and keys on (its config input), and the progress display. With
+#: the schema in every closure, adding one setting to any stage re-keyed every stored artifact.
+KEY_EXEMPT_MODULES = frozenset(
+    {
+        "gen2real.config",
+        "gen2real.config.describe",
+        "gen2real.config.loader",
+        "gen2real.config.schema",
+        "gen2real.config_base",
+        "gen2real.piom.configuration",
+        "tasks.ui",
+    }
+)
 
 logger = get_logger("gen2real.cache")
 
@@ -97,14 +111,15 @@ def _imports(name: str, path: Path, source: bytes) -> set[str]:
 @cache
 def code_closure(module: str) -> tuple[tuple[str, str], ...]:
     """``(module, sha256 of its source)`` for ``module`` and every project module it imports,
-    transitively, sorted by name. Names that are not modules (``from pkg import Class``) drop out."""
+    transitively, sorted by name. Names that are not modules (``from pkg import Class``) drop out,
+    and so do :data:`KEY_EXEMPT_MODULES` (with what only they import)."""
     seen: dict[str, str] = {}
     todo = [module]
     while todo:
         name = todo.pop()
         if name in seen:
             continue
-        path = _module_file(name)
+        path = None if name in KEY_EXEMPT_MODULES and name != module else _module_file(name)
         if path is None:
             seen[name] = ""
             continue

@@ -119,3 +119,32 @@ def test_the_draft_of_a_task_carries_the_key_prefect_caches_under(home, quick_co
     assert m.cache_key == collision_task.cache_policy.key(inputs)
     assert m.stage == "collision" and m.config == cfg.model_dump(mode="json")
     assert m.provenance["code"] == code_digest("tasks.collision") and m.provenance["object_id"] == "011_banana"
+
+
+def test_a_new_setting_re_keys_no_stage_code(monkeypatch):
+    """The configuration's declarations are not stage code: a stage keys on its config *values*
+    (above), so adding a field to the schema (or to PIOM's configuration) keeps every stage's code
+    digest, while an edit to a stage's own algorithm still changes it."""
+    stages = ("tasks.scene", "tasks.video", "tasks.parse", "tasks.piom", "tasks.piom_data", "tasks.evaluate")
+    before = {t: code_digest(t) for t in stages}
+    edits = {
+        caching.PROJECT_ROOT / "gen2real" / "config" / "schema.py",
+        caching.PROJECT_ROOT / "gen2real" / "piom" / "configuration.py",
+        caching.PROJECT_ROOT / "gen2real" / "piom" / "data.py",
+    }
+    original = caching.read_source
+
+    def edited(path: Path) -> bytes:
+        data = original(path)
+        return data + b"\n# a new field\n" if path in edits else data
+
+    monkeypatch.setattr(caching, "read_source", edited)
+    code_closure.cache_clear()
+    try:
+        after = {t: code_digest(t) for t in stages}
+    finally:
+        code_closure.cache_clear()
+    changed = {t for t in stages if after[t] != before[t]}
+    assert changed == {"tasks.piom", "tasks.piom_data"}  # only the stages that run gen2real/piom/data.py
+    for t in stages:
+        assert not {n for n, _ in code_closure(t)} & caching.KEY_EXEMPT_MODULES
