@@ -126,20 +126,24 @@ def piom_train_task(
     import torch
 
     from gen2real import threads
+    from gen2real.piom.data import MEASURED_PERTURBATION, usable_pairs
     from gen2real.piom.train import save_checkpoint, train_piom
 
     run = current_run()
     store = run.store
     pre = store.read(pretrain, PIOMDatasetRecord)
     pre_pairs, assets = load_pairs(store, pre)
-    fine_pairs = []
+    fine_pairs, left_out = [], []
     perturb = config.perturb
     if finetune is not None:
         fine = store.read(finetune, PIOMDatasetRecord)
         fine_pairs, fine_assets = load_pairs(store, fine)
+        fine_pairs, left_out = usable_pairs(fine_pairs, config.data.max_wrist_error_deg)
         assets.update(fine_assets)
         if fine.perturbation:
-            perturb = type(config.perturb).model_validate(fine.perturbation["config"])
+            # the measured sizes; the settings nothing measures stay the user's
+            measured = type(config.perturb).model_validate(fine.perturbation["config"])
+            perturb = config.perturb.model_copy(update={k: getattr(measured, k) for k in MEASURED_PERTURBATION})
     cfg = variant_config(config, variant).model_copy(update={"perturb": perturb})
     _, perturbed = VARIANTS[variant]
     steps_per_epoch = -(-len(pre_pairs) // cfg.train.batch_size)
@@ -171,6 +175,7 @@ def piom_train_task(
         "variant": variant,
         "pretrain_pairs": len(pre_pairs),
         "finetune_pairs": len(fine_pairs),
+        "finetune_pairs_left_out": len(left_out),
         "steps": done["n"],
         "train_seconds": seconds,
         "parameters": sum(p.numel() for p in model.parameters()),
@@ -179,6 +184,7 @@ def piom_train_task(
     meta = {
         "variant": variant,
         "datasets": {"pretrain": pretrain.id, "finetune": finetune.id if finetune else None},
+        "finetune_left_out": left_out,
         "perturb": perturb.model_dump(mode="json"),
         "train": cfg.train.model_dump(mode="json"),
     }

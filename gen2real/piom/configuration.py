@@ -105,10 +105,17 @@ class PIOMPerturbConfig(_Config):
     joint_bias_rad: float = Field(0.08, ge=0.0, description="rad, a constant per-sequence error of each joint angle")
     invalid_fraction: Range = Field((0.0, 0.3), description="range of the share of frames marked invalid")
     invalid_burst: int = Field(6, ge=1, description="frames, the longest run of invalid frames")
+    scale: Range = Field(
+        (1.0, 1.0),
+        description="range of one factor on every size above, drawn per sequence each time it is perturbed "
+        "(our addition: a range from 0 shows the model parses of every quality, good ones included, which it "
+        "should leave alone; the default draws nothing and perturbs at the sizes as given)",
+    )
 
     @model_validator(mode="after")
     def _ranges(self) -> PIOMPerturbConfig:
         check_range("invalid_fraction", self.invalid_fraction)
+        check_range("scale", self.scale)
         return self
 
 
@@ -190,6 +197,14 @@ class PIOMDataConfig(_Config):
     test_seeds: int = Field(1, ge=1, description="seeds per test object of the held-out evaluation")
     workers: int = Field(2, ge=1, description="worker processes the sequences fan out over")
     sdf_spacing_m: float = Field(0.004, gt=0.0, description="m, grid step of each object's signed-distance grid")
+    max_wrist_error_deg: float = Field(
+        180.0,
+        ge=0.0,
+        le=180.0,
+        description="degrees; fine-tuning leaves out a parsed pair whose wrist rotation is this far from its "
+        "GroundTruth's (mean over frames): a hand the parse fitted reversed (~180) is no error a refiner of "
+        "small ones can learn to mend. 180: every pair",
+    )
 
     @model_validator(mode="after")
     def _split(self) -> PIOMDataConfig:

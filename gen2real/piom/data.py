@@ -184,10 +184,30 @@ def hold_invalid(p: Poses) -> Poses:
     )
 
 
+#: the perturbation's sizes (PIOMPerturbConfig fields) that ``scale`` multiplies
+PERTURBATION_SIZES = (
+    "wrist_noise_m",
+    "wrist_noise_rad",
+    "object_noise_m",
+    "object_noise_rad",
+    "drift_m",
+    "drift_rad",
+    "bias_m",
+    "bias_rad",
+    "joint_noise_rad",
+    "joint_bias_rad",
+)
+
+
 def perturb(target: Poses, cfg: PIOMPerturbConfig, rng: np.random.Generator) -> Poses:
     """A parsed-looking trajectory made from a clean one with the paper's four perturbations
     (Gaussian pose noise, accumulated drift, relative hand-object bias with jitter, joint-angle
-    noise) and invalid frames held at the last valid estimate."""
+    noise) and invalid frames held at the last valid estimate; every size times one factor drawn
+    from ``cfg.scale`` (when it is a range)."""
+    lo, hi = cfg.scale
+    f = float(rng.uniform(lo, hi)) if hi > lo else lo  # no draw at a fixed factor: the same stream as before
+    if f != 1.0:
+        cfg = cfg.model_copy(update={k: getattr(cfg, k) * f for k in PERTURBATION_SIZES})
     n = target.frames
     # Gaussian noise on the poses
     wt = target.wrist_t + rng.normal(0.0, cfg.wrist_noise_m, (n, 3))
@@ -234,6 +254,20 @@ def rotation_noise(parsed_R: np.ndarray, true_R: np.ndarray) -> float:
     err = np.swapaxes(true_R, 1, 2) @ parsed_R
     step = Rotation.from_matrix(np.swapaxes(err[:-1], 1, 2) @ err[1:]).magnitude()
     return float(np.median(step) / (np.sqrt(2.0) * _CHI3_MEDIAN))
+
+
+#: the PIOMPerturbConfig fields :func:`measure_perturbation` measures (the rest stay as configured)
+MEASURED_PERTURBATION = (
+    "wrist_noise_m",
+    "object_noise_m",
+    "bias_m",
+    "drift_m",
+    "joint_noise_rad",
+    "joint_bias_rad",
+    "wrist_noise_rad",
+    "object_noise_rad",
+    "invalid_fraction",
+)
 
 
 def measure_perturbation(
@@ -481,3 +515,23 @@ def equivalent_target(
     R_out = np.where(ok[:, None, None], _orthonormal(R_new.numpy()), target.object_R)
     t_out = np.where(ok[:, None], t_new.numpy(), target.object_t)
     return replace(target, object_R=R_out, object_t=t_out), ok
+
+
+def wrist_rotation_error_deg(parsed: Poses, true: Poses) -> float:
+    """Degrees, the mean geodesic angle between the parsed and the true wrist rotation over the
+    frames where the parse saw the hand (all frames when it saw none)."""
+    v = parsed.hand_valid if parsed.hand_valid.any() else np.ones(parsed.frames, bool)
+    turn = np.swapaxes(parsed.wrist_R[v], 1, 2) @ true.wrist_R[v]
+    return float(np.degrees(Rotation.from_matrix(turn).magnitude()).mean())
+
+
+def usable_pairs(pairs: Sequence[Pair], max_wrist_error_deg: float) -> tuple[list[Pair], list[str]]:
+    """``(kept, names left out)``: the parsed pairs whose wrist rotation error is within
+    ``max_wrist_error_deg`` (:func:`wrist_rotation_error_deg`), and every clean pair."""
+    kept, dropped = [], []
+    for p in pairs:
+        if p.source is not None and wrist_rotation_error_deg(p.source, p.target) > max_wrist_error_deg:
+            dropped.append(p.name)
+        else:
+            kept.append(p)
+    return kept, dropped

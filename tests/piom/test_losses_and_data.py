@@ -13,6 +13,7 @@ from scipy.spatial.transform import Rotation
 from gen2real.hand import HandModel
 from gen2real.piom.configuration import PIOMAugmentConfig, PIOMLossConfig, PIOMPerturbConfig
 from gen2real.piom.data import (
+    Pair,
     augment,
     collate,
     equivalent_target,
@@ -20,6 +21,8 @@ from gen2real.piom.data import (
     measure_perturbation,
     perturb,
     rotation_noise,
+    usable_pairs,
+    wrist_rotation_error_deg,
 )
 from gen2real.piom.losses import penetration_depths, piom_loss, smoothness
 from gen2real.piom.modeling import hand_points
@@ -186,3 +189,39 @@ def test_a_symmetric_objects_target_is_the_equivalent_pose_nearest_the_parse():
     got, ok = equivalent_target(parsed, t, asset, iterations=0)
     assert ok[:20].all() and not ok[20:].any()
     assert np.array_equal(got.object_R[20:], t.object_R[20:]) and np.array_equal(got.object_t[20:], t.object_t[20:])
+
+
+def test_a_perturbation_scaled_to_zero_leaves_the_sequence_and_the_default_draws_nothing():
+    rng = np.random.default_rng(13)
+    t = clean_sequence(rng, 40)
+    still = perturb(t, PIOMPerturbConfig(scale=(0.0, 0.0), invalid_fraction=(0.0, 0.0)), np.random.default_rng(1))
+    assert np.allclose(still.wrist_t, t.wrist_t) and np.allclose(still.joints, t.joints)
+    assert np.allclose(still.object_R, t.object_R, atol=1e-9)
+    # a fixed factor of 1 (the default) draws nothing: the same stream, the same perturbation as ever
+    a = perturb(t, PIOMPerturbConfig(), np.random.default_rng(2))
+    b = perturb(t, PIOMPerturbConfig(scale=(1.0, 1.0)), np.random.default_rng(2))
+    assert np.array_equal(a.wrist_t, b.wrist_t)
+    # a range: sequences of every quality
+    errs = [
+        np.linalg.norm(perturb(t, PIOMPerturbConfig(scale=(0.0, 2.0)), np.random.default_rng(k)).wrist_t - t.wrist_t,
+                       axis=-1).mean()
+        for k in range(20)
+    ]  # fmt: skip
+    assert min(errs) < 0.25 * max(errs)
+
+
+def test_a_reversed_parse_is_left_out_of_fine_tuning():
+    rng = np.random.default_rng(14)
+    t = clean_sequence(rng, 30)
+    half_turn = Rotation.from_rotvec([0.0, 0.0, np.pi]).as_matrix()
+    reversed_ = replace(t, wrist_R=t.wrist_R @ half_turn)
+    slightly = replace(t, wrist_R=t.wrist_R @ Rotation.from_rotvec([0.0, 0.1, 0.0]).as_matrix())
+    assert wrist_rotation_error_deg(reversed_, t) == pytest.approx(180.0, abs=1e-6)
+    pairs = [
+        Pair("sphere", t, reversed_, "reversed"),
+        Pair("sphere", t, slightly, "fine"),
+        Pair("sphere", t, None, "clean"),
+    ]
+    kept, dropped = usable_pairs(pairs, 90.0)
+    assert [p.name for p in kept] == ["fine", "clean"] and dropped == ["reversed"]
+    assert len(usable_pairs(pairs, 180.0)[0]) == 3  # the default keeps every pair
