@@ -43,6 +43,13 @@ def _run_job(job: dict[str, Any]) -> dict[str, Any]:
     return {"evaluate": report["artifact_id"], "seconds": summary["seconds"]}
 
 
+def check_settings(settings: list[str] | None) -> None:
+    """Raises ValueError naming any of ``settings`` that is not one of :data:`SETTINGS`."""
+    unknown = sorted(set(settings or ()) - SETTINGS.keys())
+    if unknown:
+        raise ValueError(f"unknown Table II setting(s) {unknown}; the settings are {sorted(SETTINGS)}")
+
+
 def ablation_runs(
     objects: list[str], profile: str, overrides: list[str], seed: int, settings: list[str] | None = None
 ) -> list[dict[str, Any]]:
@@ -52,9 +59,7 @@ def ablation_runs(
     Raises:
         ValueError: a setting that is not one of :data:`SETTINGS`.
     """
-    unknown = sorted(set(settings or ()) - SETTINGS.keys())
-    if unknown:
-        raise ValueError(f"unknown Table II setting(s) {unknown}; the settings are {sorted(SETTINGS)}")
+    check_settings(settings)
     runs = []
     for setting, s_over in SETTINGS.items():
         if settings and setting not in settings:

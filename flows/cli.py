@@ -540,12 +540,12 @@ def ablate(
     """Table II: the full pipeline, No PIOM, No PIOM (+Offset), No Residual and No Retargeting on the
     paper's objects, with the anchor's lift test off and on (every stage cached and reused)."""
     _apply_threads(threads)
-    from flows.ablate import SETTINGS, ablate_flow
+    from flows.ablate import ablate_flow, check_settings
 
-    unknown = sorted(set(setting or ()) - SETTINGS.keys())
-    if unknown:
-        raise typer.BadParameter(f"unknown setting(s) {unknown}; choose from {sorted(SETTINGS)}",
-                                 param_hint="--setting")  # fmt: skip
+    try:
+        check_settings(setting)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--setting") from None
     kwargs = {"profile": profile, "overrides": list(set_ or []), "objects": list(object_ids or []) or None,
               "seed": seed, "workers": workers, "settings": list(setting or []) or None}  # fmt: skip
     doc = _run_flow("Table II", ablate_flow, kwargs, as_json, verbose)

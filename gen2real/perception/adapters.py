@@ -188,7 +188,7 @@ class HamerAdapter:
                 seen[i] = True
             if progress is not None:
                 progress(0.7 * (i + 1) / n)
-        if not seen.any():  # a placeholder hand, flagged invalid in every frame
+        if not seen.any():  # no frame shows the hand: a rest pose, invalid in every frame (the report says so)
             hand = HandTrajectory.from_motion(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 45)), fps=fps,
                                               frame="camera", valid=seen)  # fmt: skip
             return HandFit(hand, np.full(n, np.inf), [np.zeros((0, 3))] * n, ["no_hand"] * n, time.perf_counter() - t0)
