@@ -66,4 +66,3 @@ def retarget_task(
                          f"joint limits exceeded by {metrics['joint_limit_violation_rad_max']:.1e} rad "
                          "at most")  # fmt: skip
     return stored.ref
-

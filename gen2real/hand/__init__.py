@@ -28,6 +28,7 @@ def __getattr__(name: str):
         return getattr(importlib.import_module(f"gen2real.hand.{_LAZY[name]}"), name)
     raise AttributeError(f"module 'gen2real.hand' has no attribute {name!r}")
 
+
 __all__ = [
     "FINGERS",
     "JOINT_NAMES",
