@@ -126,7 +126,7 @@ def piom_train_task(
     import torch
 
     from gen2real import threads
-    from gen2real.piom.data import MEASURED_PERTURBATION, usable_pairs
+    from gen2real.piom.data import MEASURED_PERTURBATION, measure_perturbation, usable_pairs
     from gen2real.piom.train import save_checkpoint, train_piom
 
     run = current_run()
@@ -134,15 +134,16 @@ def piom_train_task(
     pre = store.read(pretrain, PIOMDatasetRecord)
     pre_pairs, assets = load_pairs(store, pre)
     fine_pairs, left_out = [], []
-    perturb = config.perturb
+    perturb, measured_raw = config.perturb, {}
     if finetune is not None:
         fine = store.read(finetune, PIOMDatasetRecord)
         fine_pairs, fine_assets = load_pairs(store, fine)
         fine_pairs, left_out = usable_pairs(fine_pairs, config.data.max_wrist_error_deg)
         assets.update(fine_assets)
-        if fine.perturbation:
-            # the measured sizes; the settings nothing measures stay the user's
-            measured = type(config.perturb).model_validate(fine.perturbation["config"])
+        if fine_pairs:
+            # the sizes the pairs it fine-tunes on show, measured here (not read from the dataset's record,
+            # which holds what the measurement of its day measured); the settings nothing measures stay the user's
+            measured, measured_raw = measure_perturbation([(p.source, p.target) for p in fine_pairs], config.perturb)
             perturb = config.perturb.model_copy(update={k: getattr(measured, k) for k in MEASURED_PERTURBATION})
     cfg = variant_config(config, variant).model_copy(update={"perturb": perturb})
     _, perturbed = VARIANTS[variant]
@@ -186,6 +187,7 @@ def piom_train_task(
         "datasets": {"pretrain": pretrain.id, "finetune": finetune.id if finetune else None},
         "finetune_left_out": left_out,
         "perturb": perturb.model_dump(mode="json"),
+        "perturb_measured": measured_raw,
         "train": cfg.train.model_dump(mode="json"),
     }
     with run.draft("PIOMWeights", backend=variant, metrics=metrics, provenance={"variant": variant}) as draft:

@@ -103,6 +103,17 @@ class PIOMPerturbConfig(_Config):
     bias_jitter: float = Field(0.2, ge=0.0, description="the bias's slight per-frame jitter, a fraction of the bias")
     joint_noise_rad: float = Field(0.12, ge=0.0, description="rad, Gaussian noise on each joint angle per frame")
     joint_bias_rad: float = Field(0.08, ge=0.0, description="rad, a constant per-sequence error of each joint angle")
+    finger_curl_probability: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="chance, per finger and sequence, of the parse's gross finger error: the finger fitted "
+        "curled (a constant extra flexion of its three joints). Measured on the parses (issue 15): 11 of 115 "
+        "fingers, 0.6-2.4 rad in all, all toward the palm; a data flow with parsed pairs measures it. 0: none",
+    )
+    finger_curl_rad: Range = Field(
+        (0.6, 2.4), description="rad, range of a curled finger's extra flexion, summed over its three joints"
+    )
     invalid_fraction: Range = Field((0.0, 0.3), description="range of the share of frames marked invalid")
     invalid_burst: int = Field(6, ge=1, description="frames, the longest run of invalid frames")
     scale: Range = Field(
@@ -116,6 +127,7 @@ class PIOMPerturbConfig(_Config):
     def _ranges(self) -> PIOMPerturbConfig:
         check_range("invalid_fraction", self.invalid_fraction)
         check_range("scale", self.scale)
+        check_range("finger_curl_rad", self.finger_curl_rad)
         return self
 
 

@@ -20,11 +20,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from functools import cache
 
 import numpy as np
 import torch
 from scipy.spatial.transform import Rotation, Slerp
 
+from gen2real.hand.limits import JointLimits
+from gen2real.hand.topology import FINGER_ORDER, FINGERS
 from gen2real.piom.configuration import PIOMAugmentConfig, PIOMPerturbConfig
 from gen2real.piom.modeling import PoseBatch
 from gen2real.trajectory import HandTrajectory, ObjectTrajectory
@@ -199,11 +202,41 @@ PERTURBATION_SIZES = (
 )
 
 
+@cache
+def _flexion_frames() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per joint (15): its flexion axis in MANO's pose space (3,) and its flexion limits (lo, hi)."""
+    lim = JointLimits(torch.float64)
+    return lim.frames.numpy()[:, :, 1], lim.lo.numpy()[:, 1], lim.hi.numpy()[:, 1]
+
+
+def flexion(joints: np.ndarray) -> np.ndarray:
+    """(..., 45) MANO pose → (..., 15) each joint's flexion toward the palm (rad, the anatomical
+    frame of :class:`gen2real.hand.limits.JointLimits`)."""
+    axes, _, _ = _flexion_frames()
+    return np.einsum("...jk,jk->...j", joints.reshape(*joints.shape[:-1], 15, 3), axes)
+
+
+def curl_fingers(joints: np.ndarray, curls: dict[str, float], rng: np.random.Generator) -> np.ndarray:
+    """(T, 45) with each finger in ``curls`` flexed further by that many rad in all, shared among its
+    three joints at random (Dirichlet weights) and kept within each joint's flexion limit: the parse's
+    gross finger error, an unseen finger fitted curled into the palm, constant over the clip."""
+    axes, _, hi = _flexion_frames()
+    out = joints.copy().reshape(len(joints), 15, 3)
+    for finger, total in curls.items():
+        idx = [j - 1 for j in FINGERS[finger][0]]
+        for j, share in zip(idx, rng.dirichlet(np.ones(len(idx)))):
+            now = out[:, j] @ axes[j]  # (T,)
+            add = np.clip(now + share * total, None, np.maximum(hi[j], now)) - now
+            out[:, j] += add[:, None] * axes[j]
+    return out.reshape(len(joints), 45)
+
+
 def perturb(target: Poses, cfg: PIOMPerturbConfig, rng: np.random.Generator) -> Poses:
     """A parsed-looking trajectory made from a clean one with the paper's four perturbations
     (Gaussian pose noise, accumulated drift, relative hand-object bias with jitter, joint-angle
-    noise) and invalid frames held at the last valid estimate; every size times one factor drawn
-    from ``cfg.scale`` (when it is a range)."""
+    noise), the parse's gross finger error (:func:`curl_fingers`, ``cfg.finger_curl_*``: our
+    addition) and invalid frames held at the last valid estimate; every size, and the curl's
+    chance, times one factor drawn from ``cfg.scale`` (when it is a range)."""
     lo, hi = cfg.scale
     f = float(rng.uniform(lo, hi)) if hi > lo else lo  # no draw at a fixed factor: the same stream as before
     if f != 1.0:
@@ -228,6 +261,12 @@ def perturb(target: Poses, cfg: PIOMPerturbConfig, rng: np.random.Generator) -> 
     wR = Rotation.from_rotvec(bias_r + jitter).as_matrix() @ wR
     # joint angles
     j = target.joints + rng.normal(0.0, cfg.joint_bias_rad, (1, 45)) + rng.normal(0.0, cfg.joint_noise_rad, (n, 45))
+    chance = min(1.0, cfg.finger_curl_probability * f)
+    if chance > 0.0:  # drawn only when asked: a zero chance leaves the random stream as it was
+        picked = rng.random(len(FINGER_ORDER)) < chance
+        lo_c, hi_c = cfg.finger_curl_rad
+        curls = {name: float(rng.uniform(lo_c, hi_c)) for name, hit in zip(FINGER_ORDER, picked) if hit}
+        j = curl_fingers(j, curls, rng)
     lo, hi = cfg.invalid_fraction
     hv = invalid_frames(rng, n, float(rng.uniform(lo, hi)), cfg.invalid_burst) & target.hand_valid
     ov = invalid_frames(rng, n, float(rng.uniform(lo, hi)), cfg.invalid_burst) & target.object_valid
@@ -267,7 +306,13 @@ MEASURED_PERTURBATION = (
     "wrist_noise_rad",
     "object_noise_rad",
     "invalid_fraction",
+    "finger_curl_probability",
+    "finger_curl_rad",
 )
+#: rad, a finger whose mean extra flexion (summed over its three joints) exceeds this is counted curled
+CURL_MIN_RAD = 0.6
+#: degrees of wrist rotation error from which a parsed hand counts as reversed (its fingers not measured)
+REVERSED_DEG = 90.0
 
 
 def measure_perturbation(
@@ -280,8 +325,9 @@ def measure_perturbation(
     Gaussian noise, the slow part's mean the bias (hand relative to object) and its change over the
     clip the drift; joint angles likewise (the mean error per joint: bias; the rest: noise); the
     share of invalid frames (the hand's and the object's) gives the range. The rotation noise sizes
-    come from the error rotation's frame-to-frame steps (:func:`rotation_noise`). Returns the config
-    and the raw measurements."""
+    come from the error rotation's frame-to-frame steps (:func:`rotation_noise`). A finger whose mean
+    extra flexion exceeds :data:`CURL_MIN_RAD` is curled: their share gives the curl's chance, their
+    flexions its range (hands fitted reversed left out). Returns the config and the raw measurements."""
     if not pairs:
         return base, {}
     keys = (
@@ -296,6 +342,7 @@ def measure_perturbation(
         "invalid",
     )
     acc: dict[str, list[float]] = {k: [] for k in keys}
+    curls: list[float] = []  # per finger of each pair: its mean extra flexion, summed over its joints
     kernel = np.ones(window) / window
     for parsed, true in pairs:
         v = parsed.hand_valid & parsed.object_valid & true.hand_valid & true.object_valid
@@ -315,11 +362,18 @@ def measure_perturbation(
         acc["joint_noise"].append(float((ej - ej.mean(0)).std()))
         for name, a, b in (("wrist_rot", parsed.wrist_R, true.wrist_R), ("object_rot", parsed.object_R, true.object_R)):
             acc[name].append(rotation_noise(a[v], b[v]))
+        if wrist_rotation_error_deg(parsed, true) <= REVERSED_DEG:  # a reversed hand's fingers are another error
+            extra = (flexion(parsed.joints[v]) - flexion(true.joints[v])).mean(0)  # (15,) rad
+            curls.extend(float(extra[[j - 1 for j in FINGERS[f][0]]].sum()) for f in FINGER_ORDER)
         acc["invalid"].append(float(1.0 - min(parsed.hand_valid.mean(), parsed.object_valid.mean())))
     if not acc["wrist_noise"]:
         return base, {}
     m = {k: float(np.median(v)) for k, v in acc.items()}
     worst_invalid = float(max(acc["invalid"]))
+    curled = [c for c in curls if c > CURL_MIN_RAD]
+    curl = {"finger_curl_probability": len(curled) / len(curls) if curls else 0.0}
+    if curled:
+        curl["finger_curl_rad"] = (min(curled), max(curled))
     cfg = base.model_copy(
         update={
             "wrist_noise_m": m["wrist_noise"],
@@ -331,9 +385,10 @@ def measure_perturbation(
             "wrist_noise_rad": m["wrist_rot"],
             "object_noise_rad": m["object_rot"],
             "invalid_fraction": (0.0, min(0.9, max(worst_invalid, base.invalid_fraction[0]))),
+            **curl,
         }
     )
-    return cfg, {**m, "invalid_max": worst_invalid, "pairs": len(acc["wrist_noise"])}
+    return cfg, {**m, **curl, "invalid_max": worst_invalid, "pairs": len(acc["wrist_noise"]), "fingers": len(curls)}
 
 
 # -- augmentations -----------------------------------------------------------------------------

@@ -16,7 +16,9 @@ from gen2real.piom.data import (
     Pair,
     augment,
     collate,
+    curl_fingers,
     equivalent_target,
+    flexion,
     hold_invalid,
     measure_perturbation,
     perturb,
@@ -225,3 +227,45 @@ def test_a_reversed_parse_is_left_out_of_fine_tuning():
     kept, dropped = usable_pairs(pairs, 90.0)
     assert [p.name for p in kept] == ["fine", "clean"] and dropped == ["reversed"]
     assert len(usable_pairs(pairs, 180.0)[0]) == 3  # the default keeps every pair
+
+
+QUIET = PIOMPerturbConfig(wrist_noise_m=0.0, wrist_noise_rad=0.0, object_noise_m=0.0, object_noise_rad=0.0,
+                          drift_m=0.0, drift_rad=0.0, bias_m=0.0, bias_rad=0.0, joint_noise_rad=0.0,
+                          joint_bias_rad=0.0, invalid_fraction=(0.0, 0.0))  # fmt: skip
+
+
+def test_a_curled_finger_flexes_toward_the_palm_within_its_limits_and_the_rest_stay():
+    from gen2real.hand.limits import JointLimits
+    from gen2real.hand.topology import FINGERS
+
+    t = clean_sequence(np.random.default_rng(11), 30)
+    curled = curl_fingers(t.joints, {"index": 1.2, "little": 9.0}, np.random.default_rng(0))
+    extra = flexion(curled) - flexion(t.joints)  # (T, 15)
+    index = [j - 1 for j in FINGERS["index"][0]]
+    assert extra[:, index].sum(1) == pytest.approx(np.full(30, 1.2))  # the whole curl, shared among its joints
+    assert (extra[:, index] >= 0).all()
+    others = [j - 1 for f in ("thumb", "middle", "ring") for j in FINGERS[f][0]]
+    assert np.abs(curled.reshape(30, 15, 3)[:, others] - t.joints.reshape(30, 15, 3)[:, others]).max() == 0.0
+    # 9 rad is more than the little finger can flex: each joint stops at its limit
+    little = [j - 1 for j in FINGERS["little"][0]]
+    hi = JointLimits(torch.float64).hi.numpy()[little, 1]
+    assert (flexion(curled)[:, little] <= np.maximum(hi, flexion(t.joints)[:, little]) + 1e-9).all()
+    assert extra[:, little].sum(1).max() < 9.0
+
+
+def test_the_finger_curl_is_drawn_at_its_chance_and_measured_back():
+    rng = np.random.default_rng(12)
+    cfg = QUIET.model_copy(update={"finger_curl_probability": 0.3, "finger_curl_rad": (0.8, 1.6)})
+    pairs = []
+    for _ in range(40):
+        t = clean_sequence(rng, 40)
+        pairs.append((perturb(t, cfg, rng), t))
+    got, raw = measure_perturbation(pairs, PIOMPerturbConfig())
+    assert raw["fingers"] == 200
+    assert got.finger_curl_probability == pytest.approx(0.3, abs=0.08)
+    lo, hi = got.finger_curl_rad
+    assert 0.8 - 1e-9 <= lo < 0.95 and 1.45 < hi <= 1.6 + 1e-9
+    # none asked, none drawn: the joints are untouched and the random stream is the one of before
+    plain = perturb(pairs[0][1], QUIET, np.random.default_rng(3))
+    assert np.array_equal(plain.joints, pairs[0][1].joints)
+    assert measure_perturbation([(plain, pairs[0][1])], PIOMPerturbConfig())[0].finger_curl_probability == 0.0
