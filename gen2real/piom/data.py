@@ -224,7 +224,7 @@ def curl_fingers(joints: np.ndarray, curls: dict[str, float], rng: np.random.Gen
     out = joints.copy().reshape(len(joints), 15, 3)
     for finger, total in curls.items():
         idx = [j - 1 for j in FINGERS[finger][0]]
-        for j, share in zip(idx, rng.dirichlet(np.ones(len(idx)))):
+        for j, share in zip(idx, rng.dirichlet(np.ones(len(idx))), strict=True):
             now = out[:, j] @ axes[j]  # (T,)
             add = np.clip(now + share * total, None, np.maximum(hi[j], now)) - now
             out[:, j] += add[:, None] * axes[j]
@@ -265,7 +265,7 @@ def perturb(target: Poses, cfg: PIOMPerturbConfig, rng: np.random.Generator) -> 
     if chance > 0.0:  # drawn only when asked: a zero chance leaves the random stream as it was
         picked = rng.random(len(FINGER_ORDER)) < chance
         lo_c, hi_c = cfg.finger_curl_rad
-        curls = {name: float(rng.uniform(lo_c, hi_c)) for name, hit in zip(FINGER_ORDER, picked) if hit}
+        curls = {name: float(rng.uniform(lo_c, hi_c)) for name, hit in zip(FINGER_ORDER, picked, strict=True) if hit}
         j = curl_fingers(j, curls, rng)
     lo, hi = cfg.invalid_fraction
     hv = invalid_frames(rng, n, float(rng.uniform(lo, hi)), cfg.invalid_burst) & target.hand_valid
