@@ -108,8 +108,8 @@ class PIOMPerturbConfig(_Config):
         ge=0.0,
         le=1.0,
         description="chance, per finger and sequence, of the parse's gross finger error: the finger fitted "
-        "curled (a constant extra flexion of its three joints). Measured on the parses (issue 15): 11 of 115 "
-        "fingers, 0.6-2.4 rad in all, all toward the palm; a data flow with parsed pairs measures it. 0: none",
+        "curled (a constant extra flexion of its three joints). Measured on the parses (issue 15): 16 of 105 "
+        "fingers (15 %), 0.6-2.4 rad in all, all toward the palm; training with parsed pairs measures it. 0: none",
     )
     finger_curl_rad: Range = Field(
         (0.6, 2.4), description="rad, range of a curled finger's extra flexion, summed over its three joints"
