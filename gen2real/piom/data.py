@@ -203,16 +203,21 @@ PERTURBATION_SIZES = (
 
 
 @cache
-def _flexion_frames() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per joint (15): its flexion axis in MANO's pose space (3,) and its flexion limits (lo, hi)."""
+def _flexion_frames() -> tuple[np.ndarray, np.ndarray]:
+    """Per joint (15): its flexion axis in MANO's pose space (3,) and its upper flexion limit."""
     lim = JointLimits(torch.float64)
-    return lim.frames.numpy()[:, :, 1], lim.lo.numpy()[:, 1], lim.hi.numpy()[:, 1]
+    return lim.frames.numpy()[:, :, 1], lim.hi.numpy()[:, 1]
+
+
+def _finger_joints(finger: str) -> list[int]:
+    """The indices (0..14) of ``finger``'s three joints in the 15 of the 45-D pose, root to tip."""
+    return [j - 1 for j in FINGERS[finger][0]]
 
 
 def flexion(joints: np.ndarray) -> np.ndarray:
     """(..., 45) MANO pose → (..., 15) each joint's flexion toward the palm (rad, the anatomical
     frame of :class:`gen2real.hand.limits.JointLimits`)."""
-    axes, _, _ = _flexion_frames()
+    axes, _ = _flexion_frames()
     return np.einsum("...jk,jk->...j", joints.reshape(*joints.shape[:-1], 15, 3), axes)
 
 
@@ -220,10 +225,10 @@ def curl_fingers(joints: np.ndarray, curls: dict[str, float], rng: np.random.Gen
     """(T, 45) with each finger in ``curls`` flexed further by that many rad in all, shared among its
     three joints at random (Dirichlet weights) and kept within each joint's flexion limit: the parse's
     gross finger error, an unseen finger fitted curled into the palm, constant over the clip."""
-    axes, _, hi = _flexion_frames()
+    axes, hi = _flexion_frames()
     out = joints.copy().reshape(len(joints), 15, 3)
     for finger, total in curls.items():
-        idx = [j - 1 for j in FINGERS[finger][0]]
+        idx = _finger_joints(finger)
         for j, share in zip(idx, rng.dirichlet(np.ones(len(idx))), strict=True):
             now = out[:, j] @ axes[j]  # (T,)
             add = np.clip(now + share * total, None, np.maximum(hi[j], now)) - now
@@ -364,7 +369,7 @@ def measure_perturbation(
             acc[name].append(rotation_noise(a[v], b[v]))
         if wrist_rotation_error_deg(parsed, true) <= REVERSED_DEG:  # a reversed hand's fingers are another error
             extra = (flexion(parsed.joints[v]) - flexion(true.joints[v])).mean(0)  # (15,) rad
-            curls.extend(float(extra[[j - 1 for j in FINGERS[f][0]]].sum()) for f in FINGER_ORDER)
+            curls.extend(float(extra[_finger_joints(f)].sum()) for f in FINGER_ORDER)
         acc["invalid"].append(float(1.0 - min(parsed.hand_valid.mean(), parsed.object_valid.mean())))
     if not acc["wrist_noise"]:
         return base, {}
