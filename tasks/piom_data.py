@@ -138,7 +138,9 @@ def piom_train_task(
     if finetune is not None:
         fine = store.read(finetune, PIOMDatasetRecord)
         fine_pairs, fine_assets = load_pairs(store, fine)
-        fine_pairs, left_out = usable_pairs(fine_pairs, config.data.max_wrist_error_deg)
+        fine_pairs, left_out = usable_pairs(
+            fine_pairs, config.data.max_wrist_error_deg, config.data.max_object_error_m, fine_assets
+        )
         assets.update(fine_assets)
         if fine_pairs:
             # the sizes the pairs it fine-tunes on show, measured here (not read from the dataset's record,

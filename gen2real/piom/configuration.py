@@ -217,6 +217,14 @@ class PIOMDataConfig(_Config):
         "GroundTruth's (mean over frames): a hand the parse fitted reversed (~180) is no error a refiner of "
         "small ones can learn to mend. 180: every pair",
     )
+    max_object_error_m: float = Field(
+        0.05,
+        gt=0.0,
+        description="m; fine-tuning leaves out a parsed pair whose object is this far from its GroundTruth's "
+        "(mean distance of corresponding mesh points over the frames the parse saw it, after the symmetric "
+        "object's equivalent pose): a tracker that followed something else (0.3-0.4 m on 3 of 16 pairs "
+        "of the default fine-tuning set) teaches corrections no parse of the object needs",
+    )
 
     @model_validator(mode="after")
     def _split(self) -> PIOMDataConfig:

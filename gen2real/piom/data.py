@@ -18,7 +18,8 @@ and joint angles interpolated linearly, rotations by slerp, validity by nearest 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import cache
 
@@ -585,12 +586,38 @@ def wrist_rotation_error_deg(parsed: Poses, true: Poses) -> float:
     return float(np.degrees(Rotation.from_matrix(turn).magnitude()).mean())
 
 
-def usable_pairs(pairs: Sequence[Pair], max_wrist_error_deg: float) -> tuple[list[Pair], list[str]]:
+def object_error_m(parsed: Poses, true: Poses, points: np.ndarray) -> float:
+    """m, the mean distance between the object's mesh ``points`` (object frame, scale 1) under the
+    parsed and under the true pose, over the frames where the parse saw the object (all frames
+    when it saw none): a tracker that followed something else shows as tenths of a metre."""
+    v = parsed.object_valid if parsed.object_valid.any() else np.ones(parsed.frames, bool)
+    pts = np.asarray(points, dtype=np.float64) * float(true.object_scale)
+    a = np.einsum("tij,mj->tmi", parsed.object_R[v], pts) + parsed.object_t[v, None]
+    b = np.einsum("tij,mj->tmi", true.object_R[v], pts) + true.object_t[v, None]
+    return float(np.linalg.norm(a - b, axis=-1).mean())
+
+
+def usable_pairs(
+    pairs: Sequence[Pair],
+    max_wrist_error_deg: float,
+    max_object_error_m: float = math.inf,
+    assets: Mapping[str, ObjectAsset] | None = None,
+) -> tuple[list[Pair], list[str]]:
     """``(kept, names left out)``: the parsed pairs whose wrist rotation error is within
-    ``max_wrist_error_deg`` (:func:`wrist_rotation_error_deg`), and every clean pair."""
+    ``max_wrist_error_deg`` (:func:`wrist_rotation_error_deg`) and whose object error is within
+    ``max_object_error_m`` (:func:`object_error_m` on the pair's asset in ``assets``; needed when
+    the limit is finite), and every clean pair."""
+    if math.isfinite(max_object_error_m) and assets is None:
+        raise ValueError("usable_pairs: a finite max_object_error_m needs the objects' assets")
     kept, dropped = [], []
     for p in pairs:
-        if p.source is not None and wrist_rotation_error_deg(p.source, p.target) > max_wrist_error_deg:
+        if p.source is not None and (
+            wrist_rotation_error_deg(p.source, p.target) > max_wrist_error_deg
+            or (
+                math.isfinite(max_object_error_m)
+                and object_error_m(p.source, p.target, assets[p.object_id].points) > max_object_error_m
+            )
+        ):
             dropped.append(p.name)
         else:
             kept.append(p)

@@ -23,6 +23,7 @@ from gen2real.piom.data import (
     measure_perturbation,
     perturb,
     rotation_noise,
+    object_error_m,
     usable_pairs,
     wrist_rotation_error_deg,
 )
@@ -227,6 +228,22 @@ def test_a_reversed_parse_is_left_out_of_fine_tuning():
     kept, dropped = usable_pairs(pairs, 90.0)
     assert [p.name for p in kept] == ["fine", "clean"] and dropped == ["reversed"]
     assert len(usable_pairs(pairs, 180.0)[0]) == 3  # the default keeps every pair
+
+
+def test_a_parse_that_lost_the_object_is_left_out_of_fine_tuning():
+    rng = np.random.default_rng(15)
+    t = clean_sequence(rng, 30)
+    asset = sphere_asset()
+    # the tracker followed something 30 cm away in the frames it marked valid; the rest held still
+    lost = replace(t, object_t=t.object_t + np.array([0.3, 0.0, 0.0]), object_valid=np.arange(30) < 10)
+    near = replace(t, object_t=t.object_t + np.array([0.0, 0.01, 0.0]))
+    assert object_error_m(lost, t, asset.points) == pytest.approx(0.3, rel=1e-6)
+    assert object_error_m(near, t, asset.points) == pytest.approx(0.01, rel=1e-6)
+    pairs = [Pair("sphere", t, lost, "lost"), Pair("sphere", t, near, "near"), Pair("sphere", t, None, "clean")]
+    kept, dropped = usable_pairs(pairs, 180.0, 0.05, {"sphere": asset})
+    assert [p.name for p in kept] == ["near", "clean"] and dropped == ["lost"]
+    with pytest.raises(ValueError, match="assets"):
+        usable_pairs(pairs, 180.0, 0.05)
 
 
 QUIET = PIOMPerturbConfig(wrist_noise_m=0.0, wrist_noise_rad=0.0, object_noise_m=0.0, object_noise_rad=0.0,
