@@ -21,9 +21,9 @@ from gen2real.piom.data import (
     flexion,
     hold_invalid,
     measure_perturbation,
+    object_error_m,
     perturb,
     rotation_noise,
-    object_error_m,
     usable_pairs,
     wrist_rotation_error_deg,
 )
