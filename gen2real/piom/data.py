@@ -352,7 +352,7 @@ def measure_perturbation(
     kernel = np.ones(window) / window
     for parsed, true in pairs:
         v = parsed.hand_valid & parsed.object_valid & true.hand_valid & true.object_valid
-        if v.sum() < window + 2:
+        if v.sum() < 2 * window + 2:  # too few seen frames for a noise apart from the moving average
             continue
         ew = (parsed.wrist_t - true.wrist_t)[v]
         eo = (parsed.object_t - true.object_t)[v]
@@ -380,8 +380,9 @@ def measure_perturbation(
     curl = {"finger_curl_probability": len(curled) / len(curls) if curls else 0.0}
     if curled:
         curl["finger_curl_rad"] = (min(curled), max(curled))
-    cfg = base.model_copy(
-        update={
+    cfg = type(base).model_validate(  # validated: a size that is not a finite one fails here, not in training
+        {
+            **base.model_dump(),
             "wrist_noise_m": m["wrist_noise"],
             "object_noise_m": m["object_noise"],
             "bias_m": m["bias"],

@@ -126,6 +126,23 @@ def test_measured_perturbation_recovers_what_was_applied():
     assert got.joint_bias_rad == pytest.approx(0.05, rel=0.35)
 
 
+def test_a_pair_seen_in_too_few_frames_does_not_make_a_size_nan():
+    # a parse that saw the object in 12 of 60 frames has no frames left inside the moving average's
+    # margins: it is skipped (its noise's std was NaN, and the median of the sizes with it)
+    rng = np.random.default_rng(16)
+    cfg = PIOMPerturbConfig(wrist_noise_m=0.004, invalid_fraction=(0.0, 0.0))
+    pairs = []
+    for k in range(3):
+        t = clean_sequence(rng, 60)
+        p = perturb(t, cfg, rng)
+        if k == 0:
+            p = replace(p, object_valid=np.arange(60) < 12)
+        pairs.append((p, t))
+    got, raw = measure_perturbation(pairs, PIOMPerturbConfig())
+    assert raw["pairs"] == 2
+    assert all(np.isfinite(v) for v in got.model_dump().values() if isinstance(v, float))
+
+
 def test_augmentation_moves_hand_and_object_together():
     rng = np.random.default_rng(6)
     t = clean_sequence(rng, 40)
