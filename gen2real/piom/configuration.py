@@ -117,10 +117,10 @@ class PIOMPerturbConfig(_Config):
     invalid_fraction: Range = Field((0.0, 0.3), description="range of the share of frames marked invalid")
     invalid_burst: int = Field(6, ge=1, description="frames, the longest run of invalid frames")
     scale: Range = Field(
-        (1.0, 1.0),
+        (0.0, 1.5),
         description="range of one factor on every size above, drawn per sequence each time it is perturbed "
         "(our addition: a range from 0 shows the model parses of every quality, good ones included, which it "
-        "should leave alone; the default draws nothing and perturbs at the sizes as given)",
+        "should leave alone; (1, 1) perturbs at the sizes as given)",
     )
 
     @model_validator(mode="after")
@@ -210,7 +210,7 @@ class PIOMDataConfig(_Config):
     workers: int = Field(2, ge=1, description="worker processes the sequences fan out over")
     sdf_spacing_m: float = Field(0.004, gt=0.0, description="m, grid step of each object's signed-distance grid")
     max_wrist_error_deg: float = Field(
-        180.0,
+        90.0,
         ge=0.0,
         le=180.0,
         description="degrees; fine-tuning leaves out a parsed pair whose wrist rotation is this far from its "
@@ -245,9 +245,15 @@ class PIOMTrainConfig(_Config):
     )
     batch_size: int = Field(16, ge=1, description="sequences per batch (the paper's 16)")
     max_frames: int = Field(120, ge=8, description="longest training sequence, frames (the paper's 120)")
-    pretrain_epochs: int = Field(80, ge=0, description="epochs over the clean set with fresh perturbations")
-    finetune_epochs: int = Field(30, ge=0, description="epochs over the parsed pairs")
-    finetune_lr: float = Field(5e-5, gt=0.0, description="Adam learning rate of fine-tuning")
+    pretrain_epochs: int = Field(
+        240,
+        ge=0,
+        description="epochs over the clean set with fresh perturbations (240 × 8 batches of the default set; "
+        "against 80, the model moves a clean input 4.6 mm instead of 7.8 and the held-out hand it did not "
+        "reverse 16.1 mm instead of 17.3, measured)",
+    )
+    finetune_epochs: int = Field(200, ge=0, description="epochs over the parsed pairs")
+    finetune_lr: float = Field(1e-4, gt=0.0, description="Adam learning rate of fine-tuning")
     schedule: Literal["cosine", "constant"] = Field(
         "cosine",
         description="learning rate over each phase's steps: cosine (a linear warm-up over warmup_fraction of "

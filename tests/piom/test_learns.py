@@ -16,7 +16,8 @@ from tests.piom.test_model import SMALL
 
 # per-frame noise only: what a few steps can learn to remove (bias and drift need the full training)
 NOISE = PIOMPerturbConfig(drift_m=0.0, drift_rad=0.0, bias_m=0.0, bias_rad=0.0, joint_bias_rad=0.0,
-                          invalid_fraction=(0.0, 0.0), wrist_noise_m=0.01, object_noise_m=0.005)  # fmt: skip
+                          invalid_fraction=(0.0, 0.0), wrist_noise_m=0.01, object_noise_m=0.005,
+                          scale=(1.0, 1.0))  # fmt: skip
 STILL = PIOMAugmentConfig(rotation="none", translation_m=0.0, scale=(1.0, 1.0), time_scale=(1.0, 1.0))
 
 

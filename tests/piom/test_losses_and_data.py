@@ -92,7 +92,7 @@ def test_penetration_is_the_depth_inside_the_object():
 def test_perturbation_sizes_are_the_configured_ones():
     rng = np.random.default_rng(3)
     cfg = PIOMPerturbConfig(drift_m=0.0, bias_m=0.0, bias_rad=0.0, drift_rad=0.0, joint_bias_rad=0.0,
-                            invalid_fraction=(0.0, 0.0))  # fmt: skip
+                            invalid_fraction=(0.0, 0.0), scale=(1.0, 1.0))  # fmt: skip
     t = clean_sequence(rng, 400)
     p = perturb(t, cfg, rng)
     assert np.std(p.wrist_t - t.wrist_t) == pytest.approx(cfg.wrist_noise_m, rel=0.1)
@@ -113,7 +113,7 @@ def test_invalid_frames_hold_the_last_valid_estimate():
 def test_measured_perturbation_recovers_what_was_applied():
     rng = np.random.default_rng(5)
     cfg = PIOMPerturbConfig(wrist_noise_m=0.004, object_noise_m=0.002, joint_noise_rad=0.1, joint_bias_rad=0.05,
-                            drift_m=0.0, bias_m=0.0, invalid_fraction=(0.0, 0.0))  # fmt: skip
+                            drift_m=0.0, bias_m=0.0, invalid_fraction=(0.0, 0.0), scale=(1.0, 1.0))  # fmt: skip
     pairs = []
     for _ in range(12):
         t = clean_sequence(rng, 120)
@@ -130,7 +130,7 @@ def test_a_pair_seen_in_too_few_frames_does_not_make_a_size_nan():
     # a parse that saw the object in 12 of 60 frames has no frames left inside the moving average's
     # margins: it is skipped (its noise's std was NaN, and the median of the sizes with it)
     rng = np.random.default_rng(16)
-    cfg = PIOMPerturbConfig(wrist_noise_m=0.004, invalid_fraction=(0.0, 0.0))
+    cfg = PIOMPerturbConfig(wrist_noise_m=0.004, invalid_fraction=(0.0, 0.0), scale=(1.0, 1.0))
     pairs = []
     for k in range(3):
         t = clean_sequence(rng, 60)
@@ -211,16 +211,16 @@ def test_a_symmetric_objects_target_is_the_equivalent_pose_nearest_the_parse():
     assert np.array_equal(got.object_R[20:], t.object_R[20:]) and np.array_equal(got.object_t[20:], t.object_t[20:])
 
 
-def test_a_perturbation_scaled_to_zero_leaves_the_sequence_and_the_default_draws_nothing():
+def test_a_perturbation_scaled_to_zero_leaves_the_sequence_and_a_fixed_factor_draws_nothing():
     rng = np.random.default_rng(13)
     t = clean_sequence(rng, 40)
     still = perturb(t, PIOMPerturbConfig(scale=(0.0, 0.0), invalid_fraction=(0.0, 0.0)), np.random.default_rng(1))
     assert np.allclose(still.wrist_t, t.wrist_t) and np.allclose(still.joints, t.joints)
     assert np.allclose(still.object_R, t.object_R, atol=1e-9)
-    # a fixed factor of 1 (the default) draws nothing: the same stream, the same perturbation as ever
-    a = perturb(t, PIOMPerturbConfig(), np.random.default_rng(2))
-    b = perturb(t, PIOMPerturbConfig(scale=(1.0, 1.0)), np.random.default_rng(2))
-    assert np.array_equal(a.wrist_t, b.wrist_t)
+    # a fixed factor draws nothing: the same stream, and a factor of 2 doubles the same noise
+    a = perturb(t, PIOMPerturbConfig(scale=(1.0, 1.0), invalid_fraction=(0.0, 0.0)), np.random.default_rng(2))
+    b = perturb(t, PIOMPerturbConfig(scale=(2.0, 2.0), invalid_fraction=(0.0, 0.0)), np.random.default_rng(2))
+    assert np.allclose(b.wrist_t - t.wrist_t, 2.0 * (a.wrist_t - t.wrist_t))
     # a range: sequences of every quality
     errs = [
         np.linalg.norm(perturb(t, PIOMPerturbConfig(scale=(0.0, 2.0)), np.random.default_rng(k)).wrist_t - t.wrist_t,
@@ -265,7 +265,7 @@ def test_a_parse_that_lost_the_object_is_left_out_of_fine_tuning():
 
 QUIET = PIOMPerturbConfig(wrist_noise_m=0.0, wrist_noise_rad=0.0, object_noise_m=0.0, object_noise_rad=0.0,
                           drift_m=0.0, drift_rad=0.0, bias_m=0.0, bias_rad=0.0, joint_noise_rad=0.0,
-                          joint_bias_rad=0.0, invalid_fraction=(0.0, 0.0))  # fmt: skip
+                          joint_bias_rad=0.0, invalid_fraction=(0.0, 0.0), scale=(1.0, 1.0))  # fmt: skip
 
 
 def test_a_curled_finger_flexes_toward_the_palm_within_its_limits_and_the_rest_stay():
