@@ -222,7 +222,7 @@ class PIOMDataConfig(_Config):
         gt=0.0,
         description="m; fine-tuning leaves out a parsed pair whose object is this far from its GroundTruth's "
         "(mean distance of corresponding mesh points over the frames the parse saw it, after the symmetric "
-        "object's equivalent pose): a tracker that followed something else (0.3-0.4 m on 3 of 16 pairs "
+        "object's equivalent pose): a tracker that followed something else (0.3-0.4 m on 5 of 31 pairs "
         "of the default fine-tuning set) teaches corrections no parse of the object needs",
     )
 
