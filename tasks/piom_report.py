@@ -29,6 +29,7 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
     from gen2real.objects.sdf import GridSDF
     from gen2real.perception.object_track import sample_model
     from gen2real.piom.data import ObjectAsset
+    from gen2real.piom.error_parts import error_parts_table, hand_error_parts
     from gen2real.piom.metrics import TABLE_III_COLUMNS, physical_metrics, table_iii_goals, trajectory_errors
     from gen2real.piom.refine import RefineError, refine_with_model
     from gen2real.piom.train import load_checkpoint
@@ -70,6 +71,7 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
                 "seed": e["seed"],
                 **trajectory_errors(h, ob, gt.hand_clean, gt.object_clean, model_points),
                 **physical_metrics(h, ob, sdf, hand_model, gt.hand_clean, gt.object_clean),
+                **hand_error_parts(h.keypoints, gt.hand_clean.keypoints),
             }
             row["seconds"] = candidates.get(name + ":seconds")
             rows.append(row)
@@ -95,6 +97,8 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
     if goals:
         lines += ["", "| Goal (issue 15) | Figure | Met |", "|---|---|---|"]
         lines += [f"| {g['goal']} | {g['figure']} | {'yes' if g['met'] else 'no'} |" for g in goals]
+    # where the hand's error lives: the wrist's position, its rotation, or the fingers
+    lines += ["", error_parts_table(frame, order, names)]
     # per sequence: where the mean comes from (a reversed parse, ~180 degrees of wrist error, is
     # a stage-3 failure PIOM is not expected to mend)
     lines += ["", "| Sequence | Parsed wrist rotation error (deg) | "
@@ -107,6 +111,9 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
                      + " | ".join(f"{r.get(v, float('nan')):.2f}" for v in order) + " |")  # fmt: skip
     md = "\n".join(lines)
     metrics = {f"{v}_{k}": (None if not np.isfinite(x) else float(x)) for v, r in mean.iterrows() for k, x in r.items()}
+    part_cols = ["wrist_position_mm", "wrist_rotation_deg", "root_relative_mpjpe_mm", "pa_mpjpe_mm"]
+    parts = frame.groupby("variant")[part_cols]
+    metrics.update({f"{v}_{k}": float(x) for v, r in parts.mean().iterrows() for k, x in r.items() if np.isfinite(x)})
     metrics.update(sequences=len(ds.entries) - len(skipped), skipped=len(skipped),
                    goals_met=sum(g["met"] for g in goals), goals=len(goals))  # fmt: skip
     with run.draft(

@@ -145,3 +145,36 @@ def _cube():
 
     box = trimesh.creation.box((0.05, 0.05, 0.05))
     return np.asarray(box.vertices), np.asarray(box.faces)
+
+
+def test_the_hand_error_splits_into_wrist_position_wrist_rotation_and_fingers():
+    import pandas as pd
+    from scipy.spatial.transform import Rotation
+
+    from gen2real.piom.error_parts import error_parts_table, hand_error_parts
+
+    hand, _ = _hand_object(np.random.default_rng(5))
+    k = hand.keypoints
+    assert all(v < 1e-9 for v in hand_error_parts(k, k).values())
+    # a constant shift: all wrist position, nothing else
+    moved = hand_error_parts(k + np.array([0.0, 0.01, 0.0]), k)
+    assert moved["wrist_position_mm"] == pytest.approx(10.0)
+    assert moved["root_relative_mpjpe_mm"] < 1e-9 and moved["pa_mpjpe_mm"] < 1e-9
+    # the whole hand turned about its wrist: root-relative error, but the fingers are right
+    turn = Rotation.from_rotvec([0.0, 0.0, 0.3])
+    turned = hand_error_parts(k[:, :1] + turn.apply((k - k[:, :1]).reshape(-1, 3)).reshape(k.shape), k)
+    assert turned["wrist_position_mm"] < 1e-9 and turned["pa_mpjpe_mm"] < 1e-6
+    assert turned["root_relative_mpjpe_mm"] > 5.0
+    # the fingers bent: what no rigid alignment removes
+    bent = replace(hand, pose=hand.pose + 0.4).with_keypoints()
+    parts = hand_error_parts(bent.keypoints, k)
+    assert parts["pa_mpjpe_mm"] > 2.0 and parts["wrist_position_mm"] < 1e-9
+    with pytest.raises(ValueError, match=r"\(T, 21, 3\)"):
+        hand_error_parts(k[:, :20], k)
+    # the table: every sequence, and those whose parse was not reversed
+    rows = [{"variant": v, "object_id": o, "strategy": "s", "seed": 0, "mpjpe_mm": m, "wrist_position_mm": 1.0,
+             "wrist_rotation_deg": w, "root_relative_mpjpe_mm": 2.0, "pa_mpjpe_mm": 3.0}
+            for o, w, base in (("a", 170.0, 100.0), ("b", 10.0, 20.0))
+            for v, m in (("Parsed", base), ("full", base / 2))]  # fmt: skip
+    md = error_parts_table(pd.DataFrame(rows), ["Parsed", "full"], {"full": "PIOM"})
+    assert "| PIOM | 30.00 |" in md and "(the 1 not reversed)" in md and "| PIOM | 10.00 |" in md
