@@ -84,6 +84,10 @@ def test_the_tables_code_is_not_in_the_training_key():
     train = {n for n, _ in code_closure("tasks.piom_data")}
     assert not train & {"tasks.piom_report", "gen2real.piom.metrics"}
     assert {"tasks.piom_report", "gen2real.piom.metrics"} <= {n for n, _ in code_closure("tasks.piom_report")}
+    # the error decomposition is the report's alone: not even stage 5 (whose metrics it is not) keys on it
+    stage = {n for n, _ in code_closure("tasks.piom")}
+    assert "gen2real.piom.error_parts" not in train | stage
+    assert "gen2real.piom.error_parts" in {n for n, _ in code_closure("tasks.piom_report")}
 
 
 def test_editing_a_retarget_module_changes_the_retarget_key_and_not_the_scene_key(monkeypatch):
