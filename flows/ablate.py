@@ -13,6 +13,10 @@ No PIOM (+Offset)  piom.backend=offset                        residual
 No Residual        (the full run)                             absolute
 No Retargeting     retarget.method=copy                       residual
 =================  =========================================  =================
+
+A run whose rows score only the residual policy evaluates the residual and the replayed anchor
+and trains no absolute policy (``evaluate.variants=[residual, replay]``): the absolute policy is
+only No Residual's, from the full run.
 """
 
 from __future__ import annotations
@@ -69,11 +73,22 @@ def ablation_runs(
             if r_over in seen:
                 continue
             seen.add(r_over)
+            extra = _variants_override(r_over, overrides)
             for oid in objects:
                 runs.append({"object_id": oid, "profile": profile, "seed": seed, "setting": setting,
                              "row_overrides": list(r_over),
-                             "overrides": [*overrides, *s_over, *r_over]})  # fmt: skip
+                             "overrides": [*overrides, *s_over, *r_over, *extra]})  # fmt: skip
     return runs
+
+
+def _variants_override(row_overrides: tuple[str, ...], overrides: list[str]) -> list[str]:
+    """A run whose rows score no absolute policy does not train one (``evaluate.variants`` without
+    it: 9 of a run's 15 minutes), unless the user set the variants; the full run keeps the default."""
+    scored = {variant for r_over, variant, _ in ROWS.values() if r_over == row_overrides}
+    if "absolute" in scored or any(o.split("=", 1)[0].strip() == "evaluate.variants" for o in overrides):
+        return []
+    variants = [v for v in ("residual", "replay") if v in scored or v == "replay"]  # replay: a cheap reference
+    return [f"evaluate.variants=[{', '.join(variants)}]"]
 
 
 @flow(name="gen2real-ablate", log_prints=True, validate_parameters=True)

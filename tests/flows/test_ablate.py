@@ -8,6 +8,7 @@ import pandas as pd
 import pytest
 
 from flows.ablate import ROWS, SETTINGS, ablation_runs
+from gen2real.config import load_config
 
 pytestmark = pytest.mark.smoke
 
@@ -20,6 +21,15 @@ def test_each_distinct_override_set_runs_once_per_object_and_setting():
     assert all("control.anchor.search_candidates=0" in r["overrides"] for r in lift_off)
     assert all(r["overrides"][0] == "evaluate.trials=10" for r in runs)  # the user's overrides first
     assert {tuple(r["row_overrides"]) for r in runs} == {tuple(v[0]) for v in ROWS.values()}
+    # only the full run (No Residual's too) trains the absolute policy; the others evaluate without it
+    for r in runs:
+        variants = [o for o in r["overrides"] if o.startswith("evaluate.variants=")]
+        assert variants == ([] if not r["row_overrides"] else ["evaluate.variants=[residual, replay]"])
+        assert load_config("default", r["overrides"]).evaluate.variants == (
+            ("residual", "replay", "absolute") if not r["row_overrides"] else ("residual", "replay"))  # fmt: skip
+    # variants the user set are theirs
+    mine = ablation_runs(["025_mug"], "default", ["evaluate.variants=[residual]"], 0, ["default"])
+    assert all(sum(o.startswith("evaluate.variants=") for o in r["overrides"]) == 1 for r in mine)
 
 
 def test_one_setting_only_and_an_unknown_one():
