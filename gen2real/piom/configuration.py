@@ -58,6 +58,12 @@ class PIOMModelConfig(_Config):
     pgca: bool = Field(True, description="pose-geometry correspondence attention (Table III ablation)")
     translation_step_m: float = Field(0.05, gt=0.0, description="m per unit of the translation outputs (residuals)")
     joint_step_rad: float = Field(0.3, gt=0.0, description="rad per unit of the joint-angle outputs (residuals)")
+    wrist_rotation_frame: Literal["world", "local"] = Field(
+        "world",
+        description="the frame of the wrist's rotation residual: world (composed on the left) or local (on the "
+        "right, about the hand's own axes, where the parse's systematic error is constant: a side grasp's "
+        "wrist rolled ~6 degrees about the fingers' axis in most fine-tuning pairs)",
+    )
 
     @model_validator(mode="after")
     def _heads_divide(self) -> PIOMModelConfig:

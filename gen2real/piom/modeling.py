@@ -335,14 +335,16 @@ def pose_features(pose: PoseBatch, valid: torch.Tensor, unit: float = 0.1) -> to
 
 def apply_residual(pose: PoseBatch, out: torch.Tensor, cfg: PIOMModelConfig) -> PoseBatch:
     """The heads' output (B, T, POSE_OUTPUTS) applied to ``pose``: translations added (scaled by
-    ``translation_step_m``), rotations composed on the left (6-D residual about the identity),
+    ``translation_step_m``), rotations composed on the left (6-D residual about the identity; the
+    wrist's on the right with ``wrist_rotation_frame`` local),
     joint angles added (scaled by ``joint_step_rad``)."""
     eye = out.new_tensor(_IDENTITY_6D)
     dt_w, dr_w, dj, dt_o, dr_o = out.split([3, 6, 45, 3, 6], dim=-1)
     return replace(
         pose,
         wrist_t=pose.wrist_t + cfg.translation_step_m * dt_w,
-        wrist_R=from_6d(eye + dr_w) @ pose.wrist_R,
+        wrist_R=(pose.wrist_R @ from_6d(eye + dr_w)) if cfg.wrist_rotation_frame == "local"
+        else (from_6d(eye + dr_w) @ pose.wrist_R),
         joints=pose.joints + cfg.joint_step_rad * dj,
         object_t=pose.object_t + cfg.translation_step_m * dt_o,
         object_R=from_6d(eye + dr_o) @ pose.object_R,
