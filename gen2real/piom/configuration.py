@@ -59,10 +59,11 @@ class PIOMModelConfig(_Config):
     translation_step_m: float = Field(0.05, gt=0.0, description="m per unit of the translation outputs (residuals)")
     joint_step_rad: float = Field(0.3, gt=0.0, description="rad per unit of the joint-angle outputs (residuals)")
     wrist_rotation_frame: Literal["world", "local"] = Field(
-        "world",
-        description="the frame of the wrist's rotation residual: world (composed on the left) or local (on the "
-        "right, about the hand's own axes, where the parse's systematic error is constant: a side grasp's "
-        "wrist rolled ~6 degrees about the fingers' axis in most fine-tuning pairs)",
+        "local",
+        description="the frame of the wrist's rotation residual: local (composed on the right, about the hand's "
+        "own axes, where the parse's systematic error is constant: a side grasp's wrist rolled ~6 degrees about "
+        "the fingers' axis in most fine-tuning pairs; held-out MPJPE of the 8 unreversed hands 16.1 -> 14.5 mm, "
+        "penetration 3.6 -> 1.7 mm, measured) or world (on the left; checkpoints from before this setting)",
     )
 
     @model_validator(mode="after")

@@ -343,7 +343,8 @@ def apply_residual(pose: PoseBatch, out: torch.Tensor, cfg: PIOMModelConfig) -> 
     return replace(
         pose,
         wrist_t=pose.wrist_t + cfg.translation_step_m * dt_w,
-        wrist_R=(pose.wrist_R @ from_6d(eye + dr_w)) if cfg.wrist_rotation_frame == "local"
+        wrist_R=(pose.wrist_R @ from_6d(eye + dr_w))
+        if cfg.wrist_rotation_frame == "local"
         else (from_6d(eye + dr_w) @ pose.wrist_R),
         joints=pose.joints + cfg.joint_step_rad * dj,
         object_t=pose.object_t + cfg.translation_step_m * dt_o,

@@ -224,7 +224,8 @@ def load_checkpoint(path: Path | str, expect: PIOMModelConfig | None = None, set
             f"{CHECKPOINT_VERSION}: retrain with `gen2real piom train`"
         )
     try:
-        cfg = PIOMModelConfig.model_validate(ck["model_config"])
+        # a checkpoint from before piom.model.wrist_rotation_frame composed the wrist's residual on the left
+        cfg = PIOMModelConfig.model_validate({"wrist_rotation_frame": "world", **ck["model_config"]})
     except Exception as exc:
         raise CheckpointError(f"{path}: its model config is not valid here: {exc}") from None
     if expect is not None and cfg != expect:

@@ -158,3 +158,34 @@ def test_the_hand_neighbourhoods_are_the_rest_poses_and_follow_the_skin():
     moved = rest @ R.T + 0.1
     assert torch.allclose((moved[:, model.hand_groups] - moved[:, model.hand_centres][:, :, None]),
                           (rest[:, model.hand_groups] - centres[:, :, None]) @ R.T, atol=1e-6)  # fmt: skip
+
+
+@pytest.mark.parametrize("frame", ["world", "local"])
+def test_the_wrist_residual_turns_about_the_axes_its_frame_names(frame):
+    from scipy.spatial.transform import Rotation
+
+    from gen2real.piom.modeling import POSE_OUTPUTS, PoseBatch, apply_residual
+
+    cfg = PIOMModelConfig(wrist_rotation_frame=frame)
+    R = torch.as_tensor(Rotation.from_euler("xyz", [0.3, -0.7, 1.1]).as_matrix(), dtype=torch.float32)
+    z = torch.zeros((1, 1, 3))
+    one = torch.ones(1)
+    pose = PoseBatch(z, R[None, None], torch.zeros((1, 1, 45)), z, torch.eye(3)[None, None], one, one)
+    turn = torch.as_tensor(Rotation.from_rotvec([0.2, 0.0, 0.0]).as_matrix(), dtype=torch.float32)
+    out = torch.zeros((1, 1, POSE_OUTPUTS))
+    out[..., 3:9] = to_6d(turn) - torch.tensor([1.0, 0.0, 0.0, 0.0, 1.0, 0.0])  # the residual about the identity
+    got = apply_residual(pose, out, cfg).wrist_R[0, 0]
+    want = R @ turn if frame == "local" else turn @ R  # about the hand's own x, or the world's
+    assert torch.allclose(got, want, atol=1e-5) and not torch.allclose(got, turn @ R if frame == "local" else R @ turn)
+
+
+def test_a_checkpoint_from_before_the_wrist_frame_setting_reads_as_world(tmp_path):
+    torch.manual_seed(0)
+    path = tmp_path / "old.pt"
+    save_checkpoint(path, PIOM(SMALL), {})
+    ck = torch.load(path, weights_only=True)
+    del ck["model_config"]["wrist_rotation_frame"]  # as the checkpoints written before it
+    torch.save(ck, path)
+    assert load_checkpoint(path).cfg.wrist_rotation_frame == "world"
+    with pytest.raises(CheckpointError, match="wrist_rotation_frame"):  # today's default config is local
+        load_checkpoint(path, expect=SMALL.model_copy(update={"wrist_rotation_frame": "local"}))
