@@ -1,6 +1,8 @@
 """PIOM benchmark: one 120-frame trajectory refined by the shipped checkpoint, ms per trajectory,
 against the issue's 50 ms target, at 1 thread and at the process's share, beside its ablations
-(no cross-attention, no PGCA: the same network less one block) and the offset backend.
+(no cross-attention, no PGCA: the same network less one block), the offset backend and the physics
+step after the network (``gen2real/piom/physics.py``, timed on a hand pushed into the object), alone
+and added to the network's time (what the stage spends).
 
 The trajectory is a synthetic reach-grasp-lift with the default perturbations; the object is a
 mesh-sized cloud (the model's ``object_points``); the model is the one ``piom.weights=shipped``
@@ -33,11 +35,28 @@ def _trajectory(frames: int, seed: int = 0):
     return perturb(clean, PIOMPerturbConfig(), rng).trajectories(15.0)
 
 
+def _pushed_in(hand, obj, sdf, hand_model, depth_m: float = 0.004):
+    """``hand`` moved toward the object until its deepest skin point lies ``depth_m`` inside on average."""
+    from dataclasses import replace
+
+    from gen2real.piom.physics import deepest, skin_points
+
+    points = skin_points(hand, hand_model)
+    centre = obj.T_object[:, :3, 3]
+    toward = (centre - hand.transl) / np.linalg.norm(centre - hand.transl, axis=1, keepdims=True)
+    for k in range(1, 60):
+        shift = 0.005 * k * toward
+        if deepest(points + torch.as_tensor(shift)[:, None], obj, sdf).mean() >= depth_m:
+            break
+    return replace(hand, transl=hand.transl + shift, keypoints=hand.keypoints + shift[:, None])
+
+
 def bench_piom(frames: int = 120, repeats: int = 9) -> dict:
     from gen2real.config.schema import PIOMConfig
     from gen2real.hand import HandModel
     from gen2real.piom.data import ObjectAsset
     from gen2real.piom.modeling import PIOM, farthest_point_indices
+    from gen2real.piom.physics import physics_step
     from gen2real.piom.refine import refine_with_model, refine_with_offset
     from gen2real.piom.train import load_checkpoint
     from gen2real.piom.weights import resolve_weights
@@ -55,6 +74,7 @@ def bench_piom(frames: int = 120, repeats: int = 9) -> dict:
               "no cross-attention": PIOM(cfg.model.model_copy(update={"cross_attention": False})).eval(),
               "no PGCA": PIOM(cfg.model.model_copy(update={"pgca": False})).eval()}  # fmt: skip
     hand_model = HandModel(n_points=cfg.model.hand_points)
+    inside = _pushed_in(hand, obj, asset.sdf, hand_model)
     share = torch.get_num_threads()
     rows = []
     for threads in sorted({1, share}):
@@ -67,6 +87,13 @@ def bench_piom(frames: int = 120, repeats: int = 9) -> dict:
         t = repeat_seconds(lambda: refine_with_offset(hand, obj, asset.sdf, hand_model), repeats)
         rows.append({"backend": "offset", "threads": threads, "ms": 1e3 * statistics.median(t),
                      "best_ms": 1e3 * min(t)})  # fmt: skip
+        # the physics step on its own, on a hand pushed millimetres into the object (every iteration works)
+        t = repeat_seconds(lambda: physics_step(inside, obj, asset.sdf, hand_model, cfg.physics), repeats)
+        rows.append({"backend": "physics step", "threads": threads, "ms": 1e3 * statistics.median(t),
+                     "best_ms": 1e3 * min(t)})  # fmt: skip
+        net = next(r for r in rows if r["threads"] == threads and r["backend"] == "PIOM (shipped)")
+        rows.append({"backend": "PIOM (shipped) + physics step (the stage)", "threads": threads,
+                     "ms": net["ms"] + rows[-1]["ms"], "best_ms": net["best_ms"] + rows[-1]["best_ms"]})  # fmt: skip
     torch.set_num_threads(share)
     return {"frames": frames, "target_ms": 50.0, "parameters": sum(p.numel() for p in shipped.parameters()),
             "rows": rows}  # fmt: skip

@@ -507,6 +507,9 @@ def piom_evaluate(
     profile: _PROFILE = "default", set_: _SET = None,
     variant: Annotated[list[str] | None, typer.Option(help="rows to train and score (repeatable; default: all four)")] = None,  # noqa: E501
     test: _DATASET = None, pretrain: _DATASET = None, finetune: _DATASET = None,
+    weights: Annotated[list[str] | None, typer.Option(
+        help="VARIANT=CHECKPOINT: score that checkpoint (shipped, a PIOMWeights id, a .pt path) as the row instead "
+             "of training it (repeatable)")] = None,
     workers: _WORKERS = None, as_json: _JSON = False,
     verbose: _VERBOSE = False, threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
 ) -> None:  # fmt: skip
@@ -514,8 +517,14 @@ def piom_evaluate(
     _apply_threads(threads)
     from flows.piom import piom_evaluate_flow
 
+    given = {}
+    for item in weights or []:
+        variant_name, sep, checkpoint = item.partition("=")
+        if not sep or not checkpoint:
+            raise typer.BadParameter(f"{item!r}: expected VARIANT=CHECKPOINT (full=shipped)", param_hint="--weights")
+        given[variant_name] = checkpoint
     kwargs = {"profile": profile, "overrides": list(set_ or []), "workers": workers, "test": test,
-              "pretrain": pretrain, "finetune": finetune}  # fmt: skip
+              "pretrain": pretrain, "finetune": finetune, "weights": given}  # fmt: skip
     if variant:
         kwargs["variants"] = tuple(variant)
     doc = _run_flow("PIOM evaluation", piom_evaluate_flow, kwargs, as_json, verbose)

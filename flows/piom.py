@@ -183,7 +183,9 @@ def piom_dataset_flow(
         "profile": profile,
     }
     keep = [{k: v for k, v in e.items() if k != "collision"} for e in entries]
-    ref = task(kind=kind, entries=keep, collision=collision, split=split, config=cfg.piom, runtime=runtime)
+    ref = task(
+        kind=kind, entries=keep, collision=collision, split=split, config=cfg.piom.for_training(), runtime=runtime
+    )
     progress.update(100.0)
     return {
         "kind": kind,
@@ -259,7 +261,7 @@ def piom_train_flow(
         pretrain=store.get(pre["dataset"]).ref,
         finetune=store.get(fine["dataset"]).ref if fine else None,
         variant=variant,
-        config=cfg.piom,
+        config=cfg.piom.for_training(),
         runtime=runtime,
     )
     return {
@@ -272,6 +274,40 @@ def piom_train_flow(
     }
 
 
+def check_variants(weights: dict[str, str]) -> dict[str, str]:
+    """``weights`` when every key is a Table III variant.
+
+    Raises:
+        ConfigError: naming the unknown variant."""
+    from tasks.piom_data import VARIANTS
+
+    for v in weights:
+        if v not in VARIANTS:
+            raise ConfigError(f"--weights {v}=...: the variant must be one of {', '.join(VARIANTS)}")
+    return weights
+
+
+def stored_weights(runtime, store, setting: str) -> str:
+    """The PIOMWeights artifact id of checkpoint ``setting`` (``shipped``, an id or prefix, a .pt path):
+    a file is imported into the store first (keyed by its content).
+
+    Raises:
+        MissingResourceError: nothing there; CheckpointError: not a PIOM checkpoint of this build."""
+    import re
+
+    from gen2real.piom.weights import resolve_weights
+    from gen2real.store.store import sha256_file
+    from tasks import bind
+    from tasks.piom_weights import piom_import_task
+    from tasks.runtime import result_storage
+
+    path, label = resolve_weights(setting, store)
+    if re.fullmatch(r"[0-9a-f]{64}", label):  # already a stored PIOMWeights
+        return label
+    task = bind(piom_import_task, runtime, result_storage(runtime))
+    return task(path=str(path), sha256=sha256_file(path), label=label, runtime=runtime).id
+
+
 @flow(name="gen2real-piom-evaluate", log_prints=True, validate_parameters=True)
 def piom_evaluate_flow(
     profile: str = "default",
@@ -281,9 +317,11 @@ def piom_evaluate_flow(
     test: str | None = None,
     pretrain: str | None = None,
     finetune: str | None = None,
+    weights: dict[str, str] | None = None,
 ) -> dict[str, Any]:
     """Table III: the held-out test set, PIOM and its ablations, the PIOMReport. ``test`` /
-    ``pretrain`` / ``finetune``: stored PIOMDatasets to use instead of building them."""
+    ``pretrain`` / ``finetune``: stored PIOMDatasets to use instead of building them; ``weights``:
+    variant → checkpoint (``shipped``, a PIOMWeights id, a .pt path) to score instead of training it."""
     from gen2real.config import load_config
     from gen2real.home import Home
     from tasks import Runtime, bind
@@ -294,8 +332,14 @@ def piom_evaluate_flow(
     cfg = load_config(profile, overrides)
     runtime = Runtime.create(Home.from_env(), cfg.store.root)
     store = runtime.store()
+    given = {v: stored_weights(runtime, store, setting) for v, setting in check_variants(weights or {}).items()}
     test_set = stored_dataset(store, test, "test") if test else piom_dataset_flow("test", profile, overrides, workers)
-    weights = {v: piom_train_flow(profile, overrides, v, workers, pretrain, finetune)["weights"] for v in variants}
+    trained = {
+        v: piom_train_flow(profile, overrides, v, workers, pretrain, finetune)["weights"]
+        for v in variants
+        if v not in given
+    }
+    weights = {**trained, **given}
     task = bind(piom_report_task, runtime, result_storage(runtime))
     ref = task(test=store.get(test_set["dataset"]).ref, weights=weights, config=cfg.piom, runtime=runtime)
     return {"report": ref.id, "test": test_set, "weights": weights}

@@ -16,6 +16,9 @@ from gen2real.piom import PIOM_STAGE_VERSION
 from tasks.runtime import Runtime
 from tasks.stage import current_run, stage_task
 
+#: Table III's extra row: the full model's output before the physics step (``piom.physics``)
+NETWORK_ALONE = "full_network"
+
 
 @stage_task("piom_report", PIOM_STAGE_VERSION)
 def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMConfig, runtime: Runtime) -> ArtifactRef:
@@ -31,6 +34,7 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
     from gen2real.piom.data import ObjectAsset
     from gen2real.piom.error_parts import error_parts_table, hand_error_parts
     from gen2real.piom.metrics import TABLE_III_COLUMNS, physical_metrics, table_iii_goals, trajectory_errors
+    from gen2real.piom.physics import physics_step
     from gen2real.piom.refine import RefineError, refine_with_model
     from gen2real.piom.train import load_checkpoint
     from tasks.ui import publish_table
@@ -54,7 +58,10 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
             for v, m in models.items():
                 asset = ObjectAsset(e["object_id"], o["points"], o["centres"], sdf)
                 t0 = time.perf_counter()
-                candidates[v] = refine_with_model(it.hand.trajectory(), it.object.trajectory(), m, asset)
+                h, ob = refine_with_model(it.hand.trajectory(), it.object.trajectory(), m, asset)
+                if v == "full" and config.physics.depenetrate:  # what the physics step adds
+                    candidates[NETWORK_ALONE] = (h, ob)
+                candidates[v] = (physics_step(h, ob, sdf, hand_model, config.physics)[0], ob)
                 candidates[v + ":seconds"] = time.perf_counter() - t0
         except RefineError as exc:  # every row scores the same sequences: this one is left out of all
             skipped.append({"object_id": e["object_id"], "strategy": e["strategy"], "seed": e["seed"],
@@ -78,13 +85,15 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
         progress.update(100.0 * (i + 1) / len(ds.entries))
     frame = pd.DataFrame(rows)
     cols = [k for k, _ in TABLE_III_COLUMNS]
-    order = ["Parsed", *[v for v in ("no_perturbation", "no_cross_attention", "no_pgca", "full") if v in models]]
+    order = ["Parsed", *[v for v in ("no_perturbation", "no_cross_attention", "no_pgca", NETWORK_ALONE, "full")
+                         if v in models or (v == NETWORK_ALONE and v in set(frame.variant))]]  # fmt: skip
     mean = frame.groupby("variant")[cols].mean().reindex(order)
     names = {
         "Parsed": "Parsed Trajectory",
         "no_perturbation": "No Perturbation Pretraining",
         "no_cross_attention": "No Cross-Attention",
         "no_pgca": "No PGCA",
+        NETWORK_ALONE: "PIOM without the physics step",
         "full": "PIOM",
     }
     header = "| Variant | " + " | ".join(t for _, t in TABLE_III_COLUMNS) + " |"

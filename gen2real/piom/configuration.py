@@ -273,6 +273,33 @@ class PIOMTrainConfig(_Config):
     threads: int = Field(0, ge=0, description="torch threads while training (0: the process's share)")
 
 
+class PIOMPhysicsConfig(_Config):
+    """The physics step after the network (``gen2real/piom/physics.py``): the refined hand translated,
+    frame by frame, out of the object it penetrates. Our addition to the paper, which has only the
+    training loss: that loss is a mean over every skin point, so a point millimetres inside costs it
+    little, and a simulator or a robot hand needs a hand that does not cross the surface."""
+
+    depenetrate: bool = Field(
+        True, description="run the step on the model's output (false: the network's output as it is)"
+    )
+    margin_m: float = Field(
+        0.0005, ge=0.0, le=0.01, description="m, the distance outside the surface every skin point is moved to"
+    )
+    iterations: int = Field(8, ge=1, description="Gauss-Newton steps (each solves every frame at once)")
+    smoothness: float = Field(
+        10.0,
+        ge=0.0,
+        description="weight of the translations' second differences against each frame's mean push (a jump at the "
+        "contact's onset would be jerk the truth does not have)",
+    )
+    damping: float = Field(0.01, gt=0.0, description="weight of the translations' size: a frame outside stays put")
+    max_shift_m: float = Field(
+        0.01,
+        gt=0.0,
+        description="m, the longest translation of a frame (fingers through a handle are not fixed by one)",
+    )
+
+
 class PIOMConfig(_Config):
     """Stage 5: the parsed InteractionTrajectory refined by PIOM."""
 
@@ -304,3 +331,14 @@ class PIOMConfig(_Config):
     augment: PIOMAugmentConfig = Field(PIOMAugmentConfig(), description="training augmentations")
     data: PIOMDataConfig = Field(PIOMDataConfig(), description="datasets and the held-out split")
     train: PIOMTrainConfig = Field(PIOMTrainConfig(), description="training")
+    physics: PIOMPhysicsConfig = Field(PIOMPhysicsConfig(), description="the physics step after the network")
+
+    def for_training(self) -> PIOMConfig:
+        """This configuration with the settings that only apply a trained model (backend, weights,
+        offset, physics step) at their defaults: what the dataset and training tasks are given, so
+        that their cache keys hold only what they read."""
+        return self.model_copy(
+            update={
+                k: PIOMConfig.model_fields[k].default for k in ("backend", "weights", "offset_contact_m", "physics")
+            }
+        )

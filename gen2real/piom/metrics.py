@@ -70,22 +70,13 @@ def _distal_points(hand_model) -> list[torch.Tensor]:
 
 def signed_distances(hand: HandTrajectory, obj: ObjectTrajectory, sdf, hand_model) -> np.ndarray:
     """(T, V) signed distance (m, < 0 inside) of each skin point to the object under its own pose."""
-    from gen2real.hand import HandShape
+    from gen2real.piom.physics import skin_points
 
-    dt = hand_model.dtype
-    n = hand.frames
-    shape = HandShape(torch.full((n,), hand.scale, dtype=dt), torch.ones((n, 5), dtype=dt))
+    pts = skin_points(hand, hand_model)
+    R = torch.as_tensor(obj.T_object[:, :3, :3])
+    t = torch.as_tensor(obj.T_object[:, :3, 3])
+    local = torch.einsum("tji,tnj->tni", R, pts - t[:, None])
     with torch.no_grad():
-        out = hand_model(
-            torch.as_tensor(hand.global_orient, dtype=dt),
-            torch.as_tensor(hand.pose, dtype=dt),
-            torch.as_tensor(hand.transl, dtype=dt),
-            shape=shape,
-        )
-        pts = out.points.double()
-        R = torch.as_tensor(obj.T_object[:, :3, :3])
-        t = torch.as_tensor(obj.T_object[:, :3, 3])
-        local = torch.einsum("tji,tnj->tni", R, pts - t[:, None])
         return sdf(local.float()).double().numpy()
 
 
@@ -151,7 +142,7 @@ def table_iii_goals(mean) -> list[dict]:
         ),
     ]
     for v in mean.index:
-        if v not in ("Parsed", "full"):
+        if v.startswith("no_"):  # the ablations (not a row of the full model's own, such as before its physics step)
             r = mean.loc[v]
             goals.append((f"{v} worse than PIOM on MPJPE", f"{r.mpjpe_mm:.2f} vs {f.mpjpe_mm:.2f} mm",
                           r.mpjpe_mm > f.mpjpe_mm))  # fmt: skip

@@ -73,6 +73,7 @@ def refine_interaction(
     from gen2real.objects.sdf import GridSDF
     from gen2real.perception.object_track import sample_model
     from gen2real.piom.data import object_asset
+    from gen2real.piom.physics import physics_step
     from gen2real.piom.refine import refine_with_model, refine_with_offset
 
     progress = progress or (lambda f: None)
@@ -95,7 +96,15 @@ def refine_interaction(
         t1 = time.perf_counter()
         new_hand, new_obj = refine_with_model(hand, obj, model, asset)
         seconds["inference"] = time.perf_counter() - t1
-        info = {"weights": weights_id, "threads": torch_threads, "trained_on": model.meta.get("datasets", {})}
+        t1 = time.perf_counter()
+        new_hand, physics = physics_step(new_hand, new_obj, sdf, hand_model, cfg.physics)
+        seconds["physics"] = time.perf_counter() - t1
+        info = {
+            "weights": weights_id,
+            "threads": torch_threads,
+            "trained_on": model.meta.get("datasets", {}),
+            **physics,
+        }
     elif cfg.backend == "offset":
         (new_hand, new_obj), info = refine_with_offset(hand, obj, sdf, hand_model, cfg.offset_contact_m)
     else:
@@ -112,6 +121,7 @@ def refine_interaction(
     }
     if cfg.backend == "offset":
         metrics["offset_mm"] = info["offset_mm"]
+    metrics.update({k: v for k, v in info.items() if k.startswith("depenetration_")})
     overlays = [("parsed", hand, obj)]
     if gt is not None:
         overlays.append(("ground_truth", gt.hand_clean, gt.object_clean))

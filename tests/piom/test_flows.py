@@ -60,3 +60,26 @@ def test_a_dataset_is_cached_per_sequence_and_trains_a_checkpoint(prefect_harnes
         piom_train_flow("quick", TINY, pretrain=trained["weights"][:12])
     with pytest.raises(ConfigError, match="no such artifact"):
         piom_train_flow("quick", TINY, pretrain="beef" * 3)
+    # a checkpoint file is stored as PIOMWeights, keyed by its content, for Table III to score as a row
+    # (`gen2real piom evaluate --weights full=shipped`); an id passes through; a broken file is refused
+    import shutil
+
+    from flows.piom import check_variants, stored_weights
+    from gen2real.piom.train import CheckpointError
+    from gen2real.store.store import sha256_file
+    from tasks import Runtime
+
+    runtime = Runtime.create(home, None)
+    assert stored_weights(runtime, store, trained["weights"][:12]) == trained["weights"]
+    copy = home.root / "elsewhere.pt"
+    shutil.copyfile(art.path("piom.pt"), copy)
+    imported = stored_weights(runtime, store, str(copy))
+    manifest = store.manifest(imported)
+    assert manifest.type == "PIOMWeights" and manifest.metrics["sha256"] == sha256_file(copy)
+    assert load_checkpoint(store.local_path(imported, "piom.pt")).meta == model.meta
+    assert stored_weights(runtime, store, str(copy)) == imported  # cached
+    copy.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="not a readable PIOM checkpoint"):
+        stored_weights(runtime, store, str(copy))
+    with pytest.raises(ConfigError, match="variant must be one of"):
+        check_variants({"fulll": "shipped"})

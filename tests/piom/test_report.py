@@ -95,7 +95,10 @@ def test_table_iii_scores_every_row_on_the_same_sequences(home):
     skipped = json.loads(art.path("skipped.json").read_text())
     assert skipped[0]["seed"] == 2 and "found the hand in 0" in skipped[0]["error"]  # the all-invalid one, named
     frame = pd.read_parquet(art.path("table.parquet"))
-    assert sorted(frame.variant.unique()) == ["Parsed", "full", "no_pgca"]
+    # the full model's row before its physics step is a row of its own, not an ablation with a goal
+    assert sorted(frame.variant.unique()) == ["Parsed", "full", "full_network", "no_pgca"]
+    pen = frame.groupby("variant").penetration_mm.mean()
+    assert pen["full"] <= pen["full_network"] + 1e-9
     assert frame.groupby("variant").seed.apply(sorted).map(tuple).nunique() == 1  # the same sequences per row
     # the parse is the truth 10 mm up: every keypoint (and the wrist) off by exactly that, the fingers right
     parsed = frame[frame.variant == "Parsed"]
@@ -104,7 +107,9 @@ def test_table_iii_scores_every_row_on_the_same_sequences(home):
     assert parsed.pa_mpjpe_mm.to_numpy() == pytest.approx(0.0, abs=1e-6)
     assert m["Parsed_mpjpe_mm"] == pytest.approx(10.0, abs=1e-6) and "full_pa_mpjpe_mm" in m
     md = art.path("table.md").read_text()
-    for line in ("| Parsed Trajectory | 10.00 |", "| No PGCA |", "| PIOM |", "| Goal (issue 15) |",
+    assert "full_network worse than PIOM" not in md and "no_pgca worse than PIOM" in md
+    for line in ("| Parsed Trajectory | 10.00 |", "| No PGCA |", "| PIOM without the physics step |", "| PIOM |",
+                 "| Goal (issue 15) |",
                  "| Variant (every sequence) | MPJPE | Wrist position |", "(the 2 not reversed)",
                  "| 025_mug top_pinch seed 0 |"):  # fmt: skip
         assert line in md, line

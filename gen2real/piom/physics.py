@@ -1,0 +1,178 @@
+"""PIOM's physics step: the refined hand moved out of the object it penetrates.
+
+The network is trained with the paper's penetration loss, but its residuals are small corrections
+of a parsed trajectory and a skin point a few millimetres inside the object costs the loss little
+(it is a mean over every skin point and frame). What a physics simulator and a retargeted robot
+hand need is a hand that touches the surface and does not cross it. This step does that after the
+network with one translation per frame; the hand's rotation and joint angles stay the network's:
+
+* each skin point's signed distance ``d`` and outward normal ``n`` come from the object's
+  signed-distance grid under the frame's object pose (the grid's gradient, by autograd);
+* the translations ``Δ_t`` of all frames minimise, by Gauss-Newton steps (``iterations``),
+  ``Σ_t mean_{v inside} (n_v·Δ_t − (margin − d_v))² + smoothness Σ_t |Δ_{t-1} − 2Δ_t + Δ_{t+1}|²
+  + damping Σ_t |Δ_t|²``: each frame's points closer than ``margin`` to the inside are pushed out
+  along their normals; the second differences keep the correction free of jerk (a jump at the
+  contact's onset would be jerk the truth does not have); the damping leaves a frame whose skin is
+  outside where it is. Each step's normal equations are banded (two frames of three coordinates).
+* no frame moves more than ``max_shift_m``.
+
+Fingers that penetrate opposite faces (a handle through the grip) cannot all be freed by one
+translation; what is left is reported (``depth_after_mm``) rather than hidden.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from gen2real.trajectory import HandTrajectory, ObjectTrajectory
+
+
+@dataclass(frozen=True)
+class Depenetration:
+    """What :func:`depenetrate` did: the world translation of the hand per frame (T, 3) m, and the
+    mean over frames of the deepest skin point inside the object before and after (mm)."""
+
+    translation: np.ndarray
+    depth_before_mm: float
+    depth_after_mm: float
+
+    def summary(self) -> dict[str, float]:
+        moved = np.linalg.norm(self.translation, axis=1)
+        return {
+            "depenetration_depth_before_mm": self.depth_before_mm,
+            "depenetration_depth_after_mm": self.depth_after_mm,
+            "depenetration_mean_shift_mm": float(moved.mean() * 1e3),
+            "depenetration_max_shift_mm": float(moved.max(initial=0.0) * 1e3),
+        }
+
+
+def skin_points(hand: HandTrajectory, hand_model) -> torch.Tensor:
+    """(T, V, 3) float64: the hand model's skin points under each frame's pose (``hand.frame``)."""
+    from gen2real.hand import HandShape
+
+    dt = hand_model.dtype
+    n = hand.frames
+    shape = HandShape(torch.full((n,), hand.scale, dtype=dt), torch.ones((n, 5), dtype=dt))
+    with torch.no_grad():
+        out = hand_model(
+            torch.as_tensor(hand.global_orient, dtype=dt),
+            torch.as_tensor(hand.pose, dtype=dt),
+            torch.as_tensor(hand.transl, dtype=dt),
+            shape=shape,
+        )
+    return out.points.double()
+
+
+def _distances(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, sdf) -> tuple[torch.Tensor, torch.Tensor]:
+    """Signed distance (T, V) of world ``points`` (T, V, 3) to the object at (R, t), and the outward
+    unit normal (T, V, 3, world) there."""
+    local = ((points - t[:, None]) @ R).float().requires_grad_(True)  # R^T (p - t), row vectors
+    d = sdf(local)
+    (g,) = torch.autograd.grad(d.sum(), local)
+    n = g.double() @ R.transpose(1, 2)
+    return d.detach().double(), n / n.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+
+
+def _regulariser(frames: int, smoothness: float, damping: float) -> np.ndarray:
+    """(3T, 3T) the quadratic form of ``smoothness · |second differences|² + damping · |Δ|²`` over the
+    translations, coordinates interleaved per frame (index 3t + axis)."""
+    D = np.zeros((max(frames - 2, 0), frames))
+    for i in range(frames - 2):
+        D[i, i : i + 3] = (1.0, -2.0, 1.0)
+    return np.kron(smoothness * (D.T @ D) + damping * np.eye(frames), np.eye(3))
+
+
+#: the half-bandwidth of that form plus the per-frame 3 × 3 blocks: two frames of three coordinates
+_BAND = 6
+
+
+def _solve(points, R, t, sdf, margin: float, damping: float, smoothness: float, max_shift: float, iterations: int):
+    """The translations (T, 3): Gauss-Newton over every frame at once (module docstring); each step's
+    normal equations are banded (scipy's ``solveh_banded``)."""
+    from scipy.linalg import solveh_banded
+
+    T = len(points)
+    L = _regulariser(T, smoothness, damping)
+    L_bands = np.zeros((_BAND + 1, 3 * T))
+    for k in range(_BAND + 1):
+        L_bands[_BAND - k, k:] = np.diagonal(L, k)
+    columns = 3 * np.arange(T)
+    delta = np.zeros((T, 3))
+    for _ in range(iterations):
+        d, n = _distances(points + torch.as_tensor(delta)[:, None], R, t, sdf)
+        d, n = d.numpy(), n.numpy()
+        r = np.maximum(margin - d, 0.0)  # how far each point must move out
+        w = (r > 0).astype(np.float64)
+        if not w.any():
+            break
+        w /= np.maximum(w.sum(1, keepdims=True), 1.0)  # each frame's mean over its points inside
+        wn = w[..., None] * n
+        A = wn.transpose(0, 2, 1) @ n  # (T, 3, 3) the frames' blocks
+        bands = L_bands.copy()
+        for i in range(3):
+            for j in range(i, 3):
+                bands[_BAND - (j - i), columns + j] += A[:, i, j]
+        g = (wn * r[..., None]).sum(1).reshape(-1) - L @ delta.reshape(-1)
+        delta = delta + solveh_banded(bands, g).reshape(T, 3)
+        norm = np.linalg.norm(delta, axis=1, keepdims=True)
+        delta *= max_shift / np.maximum(norm, max_shift)
+    return delta
+
+
+def deepest(points: torch.Tensor, obj: ObjectTrajectory, sdf) -> np.ndarray:
+    """(T,) m, each frame's deepest skin point inside the object (0 when none is)."""
+    R = torch.as_tensor(obj.T_object[:, :3, :3])
+    t = torch.as_tensor(obj.T_object[:, :3, 3])
+    local = ((points - t[:, None]) @ R).float()
+    with torch.no_grad():
+        return np.maximum(-sdf(local).double().numpy().min(1), 0.0)
+
+
+def depenetrate(
+    hand: HandTrajectory,
+    obj: ObjectTrajectory,
+    sdf,
+    hand_model,
+    margin_m: float = 0.0005,
+    iterations: int = 8,
+    smoothness: float = 10.0,
+    damping: float = 0.01,
+    max_shift_m: float = 0.01,
+) -> tuple[HandTrajectory, Depenetration]:
+    """``hand`` translated, frame by frame, out of ``obj`` (both in one frame of reference): its
+    skin points (``hand_model``'s) at least ``margin_m`` outside the surface where a translation can
+    put them (module docstring). ``sdf``: the object's signed distance (object frame, torch)."""
+    if hand.frames != obj.frames:
+        raise ValueError(f"the hand has {hand.frames} frames and the object {obj.frames}")
+    points = skin_points(hand, hand_model)
+    R = torch.as_tensor(obj.T_object[:, :3, :3], dtype=torch.float64)
+    t = torch.as_tensor(obj.T_object[:, :3, 3], dtype=torch.float64)
+    before = deepest(points, obj, sdf)
+    shift = _solve(points, R, t, sdf, margin_m, damping, smoothness, max_shift_m, iterations)
+    after = deepest(points + torch.as_tensor(shift)[:, None], obj, sdf)
+    moved = HandTrajectory(
+        hand.global_orient,
+        hand.transl + shift,
+        hand.pose,
+        hand.keypoints + shift[:, None],
+        hand.fps,
+        hand.frame,
+        hand.valid,
+        hand.confidence,
+        hand.scale,
+    )
+    return moved, Depenetration(shift, float(before.mean() * 1e3), float(after.mean() * 1e3))
+
+
+def physics_step(hand: HandTrajectory, obj: ObjectTrajectory, sdf, hand_model, cfg) -> tuple[HandTrajectory, dict]:
+    """The step as ``piom.physics`` (:class:`PIOMPhysicsConfig`) sets it: ``(hand, summary)``, the
+    hand unchanged and an empty summary when ``cfg.depenetrate`` is off."""
+    if not cfg.depenetrate:
+        return hand, {}
+    moved, info = depenetrate(
+        hand, obj, sdf, hand_model, cfg.margin_m, cfg.iterations, cfg.smoothness, cfg.damping, cfg.max_shift_m
+    )
+    return moved, info.summary()
