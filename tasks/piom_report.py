@@ -32,7 +32,7 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
     from gen2real.objects.sdf import GridSDF
     from gen2real.perception.object_track import sample_model
     from gen2real.piom.data import ObjectAsset
-    from gen2real.piom.error_parts import error_parts_table, hand_error_parts
+    from gen2real.piom.error_parts import ERROR_PART_COLUMNS, error_parts_table, hand_error_parts
     from gen2real.piom.metrics import TABLE_III_COLUMNS, physical_metrics, table_iii_goals, trajectory_errors
     from gen2real.piom.physics import physics_step
     from gen2real.piom.refine import RefineError, refine_with_model
@@ -120,7 +120,7 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
                      + " | ".join(f"{r.get(v, float('nan')):.2f}" for v in order) + " |")  # fmt: skip
     md = "\n".join(lines)
     metrics = {f"{v}_{k}": (None if not np.isfinite(x) else float(x)) for v, r in mean.iterrows() for k, x in r.items()}
-    part_cols = ["wrist_position_mm", "wrist_rotation_deg", "root_relative_mpjpe_mm", "pa_mpjpe_mm"]
+    part_cols = [k for k, _ in ERROR_PART_COLUMNS if k != "mpjpe_mm"]  # MPJPE is in the main table's means
     parts = frame.groupby("variant")[part_cols]
     metrics.update({f"{v}_{k}": float(x) for v, r in parts.mean().iterrows() for k, x in r.items() if np.isfinite(x)})
     metrics.update(sequences=len(ds.entries) - len(skipped), skipped=len(skipped),
