@@ -13,16 +13,16 @@ from typing import Any
 from artifacts_schema import ArtifactRef, CollisionAssetRecord, GroundTruthRecord
 from artifacts_schema.perception import InteractionTrajectoryRecord
 from artifacts_schema.piom import PIOMDatasetRecord, PIOMSequenceRecord
-from gen2real.config.schema import PIOMConfig
 from gen2real.objects import ObjectCatalog
 from gen2real.piom import PIOM_STAGE_VERSION
+from gen2real.piom.configuration import PIOMTrainingConfig
 from tasks.runtime import Runtime
 from tasks.stage import current_run, stage_task
 
 
 @stage_task("piom_dataset", PIOM_STAGE_VERSION)
 def piom_dataset_task(
-    kind: str, entries: list[dict], collision: dict[str, str], split: dict, config: PIOMConfig, runtime: Runtime
+    kind: str, entries: list[dict], collision: dict[str, str], split: dict, config: PIOMTrainingConfig, runtime: Runtime
 ) -> ArtifactRef:
     """The PIOMDataset of ``entries`` (artifact ids per pair): each object's points, centres and
     signed-distance grid (from its collision parts, ``collision`` {object: CollisionAsset id}), and
@@ -112,14 +112,14 @@ VARIANTS = {
 }
 
 
-def variant_config(config: PIOMConfig, variant: str) -> PIOMConfig:
+def variant_config(config: PIOMTrainingConfig, variant: str) -> PIOMTrainingConfig:
     update, _ = VARIANTS[variant]
     return config.model_copy(update={"model": config.model.model_copy(update=update)})
 
 
 @stage_task("piom_train", PIOM_STAGE_VERSION)
 def piom_train_task(
-    pretrain: ArtifactRef, finetune: ArtifactRef | None, variant: str, config: PIOMConfig, runtime: Runtime
+    pretrain: ArtifactRef, finetune: ArtifactRef | None, variant: str, config: PIOMTrainingConfig, runtime: Runtime
 ) -> ArtifactRef:
     """Train PIOM (``variant``: full or a Table III ablation) on the datasets (PIOMWeights): the
     checkpoint, the loss curve (PNG and CSV), the measured perturbation used."""

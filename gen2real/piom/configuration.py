@@ -287,12 +287,18 @@ class PIOMPhysicsConfig(_Config):
     )
     iterations: int = Field(8, ge=1, description="Gauss-Newton steps (each solves every frame at once)")
     smoothness: float = Field(
-        10.0,
+        1.0,
         ge=0.0,
         description="weight of the translations' second differences against each frame's mean push (a jump at the "
         "contact's onset would be jerk the truth does not have)",
     )
-    damping: float = Field(0.01, gt=0.0, description="weight of the translations' size: a frame outside stays put")
+    damping: float = Field(
+        0.1,
+        gt=0.0,
+        description="weight of the translations' size against each frame's mean push: a frame outside stays put, "
+        "and a push is shared with the network's pose (on 4 fine-tuning parses, 0.1: penetration 0.66 -> 0.07 mm "
+        "for 0.26 mm of MPJPE; 0.01: -> 0.01 mm for 0.51)",
+    )
     max_shift_m: float = Field(
         0.01,
         gt=0.0,
@@ -300,7 +306,21 @@ class PIOMPhysicsConfig(_Config):
     )
 
 
-class PIOMConfig(_Config):
+class PIOMTrainingConfig(_Config):
+    """What PIOM's datasets and training read: the network, its losses, the perturbations and
+    augmentations, the data and the training. The dataset and training tasks are given only this
+    (:meth:`PIOMConfig.for_training`), so that a setting that only applies a trained model (the
+    backend, the checkpoint, the physics step) is in no dataset's or checkpoint's cache key."""
+
+    model: PIOMModelConfig = Field(PIOMModelConfig(), description="the network")
+    loss: PIOMLossConfig = Field(PIOMLossConfig(), description="the paper's losses and their weights")
+    perturb: PIOMPerturbConfig = Field(PIOMPerturbConfig(), description="pretraining perturbations")
+    augment: PIOMAugmentConfig = Field(PIOMAugmentConfig(), description="training augmentations")
+    data: PIOMDataConfig = Field(PIOMDataConfig(), description="datasets and the held-out split")
+    train: PIOMTrainConfig = Field(PIOMTrainConfig(), description="training")
+
+
+class PIOMConfig(PIOMTrainingConfig):
     """Stage 5: the parsed InteractionTrajectory refined by PIOM."""
 
     backend: Literal["model", "offset", "off"] = Field(
@@ -325,20 +345,8 @@ class PIOMConfig(_Config):
         ge=0.0,
         description="offset backend: m left between the hand's nearest skin point and the object at the grasp",
     )
-    model: PIOMModelConfig = Field(PIOMModelConfig(), description="the network")
-    loss: PIOMLossConfig = Field(PIOMLossConfig(), description="the paper's losses and their weights")
-    perturb: PIOMPerturbConfig = Field(PIOMPerturbConfig(), description="pretraining perturbations")
-    augment: PIOMAugmentConfig = Field(PIOMAugmentConfig(), description="training augmentations")
-    data: PIOMDataConfig = Field(PIOMDataConfig(), description="datasets and the held-out split")
-    train: PIOMTrainConfig = Field(PIOMTrainConfig(), description="training")
     physics: PIOMPhysicsConfig = Field(PIOMPhysicsConfig(), description="the physics step after the network")
 
-    def for_training(self) -> PIOMConfig:
-        """This configuration with the settings that only apply a trained model (backend, weights,
-        offset, physics step) at their defaults: what the dataset and training tasks are given, so
-        that their cache keys hold only what they read."""
-        return self.model_copy(
-            update={
-                k: PIOMConfig.model_fields[k].default for k in ("backend", "weights", "offset_contact_m", "physics")
-            }
-        )
+    def for_training(self) -> PIOMTrainingConfig:
+        """The settings the dataset and training tasks read (:class:`PIOMTrainingConfig`)."""
+        return PIOMTrainingConfig(**{k: getattr(self, k) for k in PIOMTrainingConfig.model_fields})

@@ -66,14 +66,22 @@ def skin_points(hand: HandTrajectory, hand_model) -> torch.Tensor:
     return out.points.double()
 
 
-def _distances(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, sdf) -> tuple[torch.Tensor, torch.Tensor]:
+def _distances(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, sdf, margin: float):
     """Signed distance (T, V) of world ``points`` (T, V, 3) to the object at (R, t), and the outward
-    unit normal (T, V, 3, world) there."""
-    local = ((points - t[:, None]) @ R).float().requires_grad_(True)  # R^T (p - t), row vectors
-    d = sdf(local)
-    (g,) = torch.autograd.grad(d.sum(), local)
-    n = g.double() @ R.transpose(1, 2)
-    return d.detach().double(), n / n.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    unit normal (T, V, 3, world) at the points closer than ``margin`` to the inside (zero elsewhere:
+    only those are pushed, and only their gradients are taken)."""
+    local = ((points - t[:, None]) @ R).float()  # R^T (p - t), row vectors
+    with torch.no_grad():
+        d = sdf(local)
+    near = d < margin
+    n = torch.zeros(points.shape, dtype=torch.float64)
+    if bool(near.any()):
+        q = local[near].requires_grad_(True)
+        (g,) = torch.autograd.grad(sdf(q).sum(), q)
+        frames = near.nonzero()[:, 0]
+        g = (R[frames] @ g.double()[:, :, None])[:, :, 0]
+        n[near] = g / g.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    return d.double(), n
 
 
 def _regulariser(frames: int, smoothness: float, damping: float) -> np.ndarray:
@@ -102,7 +110,7 @@ def _solve(points, R, t, sdf, margin: float, damping: float, smoothness: float, 
     columns = 3 * np.arange(T)
     delta = np.zeros((T, 3))
     for _ in range(iterations):
-        d, n = _distances(points + torch.as_tensor(delta)[:, None], R, t, sdf)
+        d, n = _distances(points + torch.as_tensor(delta)[:, None], R, t, sdf, margin)
         d, n = d.numpy(), n.numpy()
         r = np.maximum(margin - d, 0.0)  # how far each point must move out
         w = (r > 0).astype(np.float64)
@@ -138,8 +146,8 @@ def depenetrate(
     hand_model,
     margin_m: float = 0.0005,
     iterations: int = 8,
-    smoothness: float = 10.0,
-    damping: float = 0.01,
+    smoothness: float = 1.0,
+    damping: float = 0.1,
     max_shift_m: float = 0.01,
 ) -> tuple[HandTrajectory, Depenetration]:
     """``hand`` translated, frame by frame, out of ``obj`` (both in one frame of reference): its

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from gen2real.errors import Gen2RealError, MissingResourceError
-from gen2real.piom.configuration import PIOMConfig, PIOMModelConfig
+from gen2real.piom.configuration import PIOMModelConfig, PIOMTrainingConfig
 from gen2real.piom.data import ObjectAsset, Pair, augment, collate, perturb
 from gen2real.piom.losses import piom_loss
 from gen2real.piom.modeling import PIOM, parameter_count
@@ -73,7 +73,7 @@ def run_epochs(
     model: PIOM,
     pairs: Sequence[Pair],
     assets: dict[str, ObjectAsset],
-    cfg: PIOMConfig,
+    cfg: PIOMTrainingConfig,
     *,
     epochs: int,
     lr: float,
@@ -141,7 +141,7 @@ def train_piom(
     pretrain: Sequence[Pair],
     finetune: Sequence[Pair],
     assets: dict[str, ObjectAsset],
-    cfg: PIOMConfig,
+    cfg: PIOMTrainingConfig,
     on_step: Callable[[str, int, int, dict], None] | None = None,
     perturbed: bool = True,
 ) -> tuple[PIOM, TrainLog]:

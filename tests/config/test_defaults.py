@@ -39,8 +39,11 @@ def _all_schema_models() -> set[type[BaseModel]]:
 
 def test_every_model_of_the_schema_is_reachable_from_the_root():
     # A model defined but used nowhere (or reachable only through a type the walk misses)
-    # would escape the description test below and `gen2real config`.
-    assert set(config_models()) == _all_schema_models()
+    # would escape the description test below and `gen2real config`. A base class of a reachable
+    # model (PIOMTrainingConfig) is reached through it: its fields are the subclass's.
+    reached = set(config_models())
+    bases = {b for m in reached for b in m.__mro__[1:] if b in _all_schema_models()}
+    assert reached | bases == _all_schema_models()
 
 
 @pytest.mark.parametrize("model", config_models(), ids=lambda m: m.__name__)
