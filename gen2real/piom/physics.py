@@ -93,6 +93,9 @@ def _regulariser(frames: int, smoothness: float, damping: float) -> np.ndarray:
     return np.kron(smoothness * (D.T @ D) + damping * np.eye(frames), np.eye(3))
 
 
+#: m, a Gauss-Newton step this small in every frame ends the iterations
+_CONVERGED_M = 5e-5
+
 #: the half-bandwidth of that form plus the per-frame 3 × 3 blocks: two frames of three coordinates
 _BAND = 6
 
@@ -124,9 +127,12 @@ def _solve(points, R, t, sdf, margin: float, damping: float, smoothness: float, 
             for j in range(i, 3):
                 bands[_BAND - (j - i), columns + j] += A[:, i, j]
         g = (wn * r[..., None]).sum(1).reshape(-1) - L @ delta.reshape(-1)
-        delta = delta + solveh_banded(bands, g).reshape(T, 3)
+        step = solveh_banded(bands, g).reshape(T, 3)
+        delta = delta + step
         norm = np.linalg.norm(delta, axis=1, keepdims=True)
         delta *= max_shift / np.maximum(norm, max_shift)
+        if np.abs(step).max() < _CONVERGED_M:
+            break
     return delta
 
 
