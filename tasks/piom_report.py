@@ -59,9 +59,10 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
                 asset = ObjectAsset(e["object_id"], o["points"], o["centres"], sdf)
                 t0 = time.perf_counter()
                 h, ob = refine_with_model(it.hand.trajectory(), it.object.trajectory(), m, asset)
-                if v == "full" and config.physics.depenetrate:  # what the physics step adds
+                if v == "full" and (config.physics.depenetrate or config.physics.keep_contact):  # what the step adds
                     candidates[NETWORK_ALONE] = (h, ob)
-                candidates[v] = (physics_step(h, ob, sdf, hand_model, config.physics)[0], ob)
+                parsed = (it.hand.trajectory(), it.object.trajectory())
+                candidates[v] = (physics_step(h, ob, sdf, hand_model, config.physics, parsed=parsed)[0], ob)
                 candidates[v + ":seconds"] = time.perf_counter() - t0
         except RefineError as exc:  # every row scores the same sequences: this one is left out of all
             skipped.append({"object_id": e["object_id"], "strategy": e["strategy"], "seed": e["seed"],

@@ -304,6 +304,25 @@ class PIOMPhysicsConfig(_Config):
         gt=0.0,
         description="m, the longest translation of a frame (fingers through a handle are not fixed by one)",
     )
+    keep_contact: bool = Field(
+        True,
+        description="before the translation, move a finger the network lifted off the surface back toward the "
+        "parse's joint angles where the parse had it touching (gen2real/piom/physics.py keep_contact)",
+    )
+    contact_m: float = Field(
+        0.005, ge=0.0, description="m, a parsed finger whose distal segment is this close to the surface touches it"
+    )
+    release_m: float = Field(
+        0.005,
+        gt=0.0,
+        description="m, how much farther off than the parse's the network's finger must be to count as lifted",
+    )
+    contact_steps: int = Field(
+        11, ge=2, description="fractions of the way back to the parse's finger tried (0 to 1, evenly spaced)"
+    )
+    contact_window: int = Field(
+        3, ge=0, description="frames either side over which a finger's fraction is held and ramped (no jump)"
+    )
 
 
 class PIOMTrainingConfig(_Config):

@@ -18,15 +18,23 @@ network with one translation per frame; the hand's rotation and joint angles sta
 
 Fingers that penetrate opposite faces (a handle through the grip) cannot all be freed by one
 translation; what is left is reported (``depth_after_mm``) rather than hidden.
+
+Before the translation, the contacts the parse saw are kept (:func:`keep_contact`): where a finger's
+distal segment touches the object in the parsed trajectory (within ``contact_m``) and the network's
+finger is more than ``release_m`` farther off, that finger's joint angles are moved back toward the
+parse's, by the fraction (a grid of ``contact_steps``) that puts its distal segment closest to the
+surface, the fractions smoothed over ``contact_window`` frames either side. A grasp holds with the
+fingers that touch; a finger the network lifts off a handle the depth showed it on is a grasp lost.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 
+from gen2real.hand.topology import FINGER_ORDER, FINGERS
 from gen2real.trajectory import HandTrajectory, ObjectTrajectory
 
 
@@ -49,8 +57,9 @@ class Depenetration:
         }
 
 
-def skin_points(hand: HandTrajectory, hand_model) -> torch.Tensor:
-    """(T, V, 3) float64: the hand model's skin points under each frame's pose (``hand.frame``)."""
+def skin_points(hand: HandTrajectory, hand_model, pose: np.ndarray | None = None) -> torch.Tensor:
+    """(T, V, 3) float64: the hand model's skin points under each frame's pose (``hand.frame``);
+    ``pose`` (T, 45) in place of ``hand.pose`` when given."""
     from gen2real.hand import HandShape
 
     dt = hand_model.dtype
@@ -59,11 +68,110 @@ def skin_points(hand: HandTrajectory, hand_model) -> torch.Tensor:
     with torch.no_grad():
         out = hand_model(
             torch.as_tensor(hand.global_orient, dtype=dt),
-            torch.as_tensor(hand.pose, dtype=dt),
+            torch.as_tensor(hand.pose if pose is None else pose, dtype=dt),
             torch.as_tensor(hand.transl, dtype=dt),
             shape=shape,
         )
     return out.points.double()
+
+
+def _object_distances(points: torch.Tensor, obj: ObjectTrajectory, sdf) -> np.ndarray:
+    """(T, V) signed distance (m, < 0 inside) of world ``points`` (T, V, 3) to ``obj`` per frame."""
+    R = torch.as_tensor(obj.T_object[:, :3, :3])
+    t = torch.as_tensor(obj.T_object[:, :3, 3])
+    local = ((points - t[:, None]) @ R).float()
+    with torch.no_grad():
+        return sdf(local).double().numpy()
+
+
+def distal_distances(points: torch.Tensor, obj: ObjectTrajectory, sdf, hand_model) -> np.ndarray:
+    """(T, 5) m, per finger (thumb..little), the signed distance of its distal segment's nearest skin
+    point to the object (< 0: inside)."""
+    d = _object_distances(points, obj, sdf)
+    cap = hand_model.point_capsule.numpy()
+    return np.stack([d[:, cap == 3 * f + 2].min(1) for f in range(len(FINGER_ORDER))], 1)
+
+
+def _finger_columns(finger: int) -> list[int]:
+    """The columns of the 45-D pose that hold ``finger``'s (FINGER_ORDER index) three joints."""
+    return [3 * (j - 1) + k for j in FINGERS[FINGER_ORDER[finger]][0] for k in range(3)]
+
+
+def _widen(x: np.ndarray, radius: int) -> np.ndarray:
+    """(T, F) a running maximum then a running mean over ``radius`` frames either side, per column:
+    a fraction held over an interval, ramped in and out over ``radius`` frames."""
+    if radius <= 0 or len(x) == 0:
+        return x
+    from scipy.ndimage import maximum_filter1d, uniform_filter1d
+
+    size = 2 * radius + 1
+    return uniform_filter1d(maximum_filter1d(x, size, axis=0, mode="nearest"), size, axis=0, mode="nearest")
+
+
+@dataclass(frozen=True)
+class ContactKept:
+    """What :func:`keep_contact` did: the fraction (T, 5) of each finger's way back to the parse's
+    joint angles, and the fingers' mean distance to the surface over the frames it acted on, in the
+    network's output and after (mm)."""
+
+    fraction: np.ndarray
+    distance_before_mm: float | None
+    distance_after_mm: float | None
+
+    def summary(self) -> dict[str, float | int | None]:
+        acted = self.fraction > 0
+        return {
+            "contact_kept_finger_frames": int(acted.sum()),
+            "contact_kept_mean_fraction": float(self.fraction[acted].mean()) if acted.any() else 0.0,
+            "contact_kept_distance_before_mm": self.distance_before_mm,
+            "contact_kept_distance_after_mm": self.distance_after_mm,
+        }
+
+
+def keep_contact(
+    hand: HandTrajectory,
+    parsed: HandTrajectory,
+    obj: ObjectTrajectory,
+    parsed_obj: ObjectTrajectory,
+    sdf,
+    hand_model,
+    contact_m: float = 0.005,
+    release_m: float = 0.005,
+    steps: int = 11,
+    window: int = 3,
+) -> tuple[HandTrajectory, ContactKept]:
+    """``hand`` (the network's, on ``obj``) with the fingers the parse had touching moved back toward
+    the parse's joint angles (module docstring). The evidence is the parse's own hand on its own
+    object (``parsed`` on ``parsed_obj``) at the frames where both are valid; the wrist is
+    untouched."""
+    if not (hand.frames == parsed.frames == obj.frames == parsed_obj.frames):
+        raise ValueError("keep_contact: the hand, the parse and the objects differ in frame count")
+    T, F = hand.frames, len(FINGER_ORDER)
+    seen = np.asarray(parsed.valid, bool) & np.asarray(parsed_obj.valid, bool)
+    d_parsed = distal_distances(skin_points(parsed, hand_model), parsed_obj, sdf, hand_model)
+    d_net = distal_distances(skin_points(hand, hand_model), obj, sdf, hand_model)
+    lost = seen[:, None] & (d_parsed <= contact_m) & (d_net > np.maximum(d_parsed, 0.0) + release_m)
+    fraction = np.zeros((T, F))
+    if not lost.any():
+        return hand, ContactKept(fraction, None, None)
+    # each finger's distal distance at each fraction of the way back (the fingers' kinematics are
+    # independent, so one pose per fraction serves all five)
+    grid = np.linspace(0.0, 1.0, max(int(steps), 2))
+    gap = parsed.pose - hand.pose
+    far = np.empty((len(grid), T, F))
+    for k, s in enumerate(grid):
+        far[k] = np.abs(distal_distances(skin_points(hand, hand_model, hand.pose + s * gap), obj, sdf, hand_model))
+    best = grid[np.argmin(far, axis=0)]  # (T, F): the first (smallest) fraction on a tie
+    fraction = _widen(np.where(lost, best, 0.0), int(window)) * seen[:, None]  # the parse's pose where it saw
+    pose = hand.pose.copy()
+    for f in range(F):
+        cols = _finger_columns(f)
+        pose[:, cols] += fraction[:, f : f + 1] * gap[:, cols]
+    kept = replace(hand, pose=pose).with_keypoints()
+    d_kept = distal_distances(skin_points(kept, hand_model), obj, sdf, hand_model)
+    before = float(np.abs(d_net[lost]).mean() * 1e3)
+    after = float(np.abs(d_kept[lost]).mean() * 1e3)
+    return kept, ContactKept(fraction, before, after)
 
 
 def _distances(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, sdf, margin: float):
@@ -138,11 +246,7 @@ def _solve(points, R, t, sdf, margin: float, damping: float, smoothness: float, 
 
 def deepest(points: torch.Tensor, obj: ObjectTrajectory, sdf) -> np.ndarray:
     """(T,) m, each frame's deepest skin point inside the object (0 when none is)."""
-    R = torch.as_tensor(obj.T_object[:, :3, :3])
-    t = torch.as_tensor(obj.T_object[:, :3, 3])
-    local = ((points - t[:, None]) @ R).float()
-    with torch.no_grad():
-        return np.maximum(-sdf(local).double().numpy().min(1), 0.0)
+    return np.maximum(-_object_distances(points, obj, sdf).min(1), 0.0)
 
 
 def depenetrate(
@@ -181,12 +285,28 @@ def depenetrate(
     return moved, Depenetration(shift, float(before.mean() * 1e3), float(after.mean() * 1e3))
 
 
-def physics_step(hand: HandTrajectory, obj: ObjectTrajectory, sdf, hand_model, cfg) -> tuple[HandTrajectory, dict]:
-    """The step as ``piom.physics`` (:class:`PIOMPhysicsConfig`) sets it: ``(hand, summary)``, the
-    hand unchanged and an empty summary when ``cfg.depenetrate`` is off."""
-    if not cfg.depenetrate:
-        return hand, {}
-    moved, info = depenetrate(
-        hand, obj, sdf, hand_model, cfg.margin_m, cfg.iterations, cfg.smoothness, cfg.damping, cfg.max_shift_m
-    )
-    return moved, info.summary()
+def physics_step(
+    hand: HandTrajectory,
+    obj: ObjectTrajectory,
+    sdf,
+    hand_model,
+    cfg,
+    parsed: tuple[HandTrajectory, ObjectTrajectory] | None = None,
+) -> tuple[HandTrajectory, dict]:
+    """The step as ``piom.physics`` (:class:`PIOMPhysicsConfig`) sets it: ``(hand, summary)``. The
+    parse's contacts are kept first when ``cfg.keep_contact`` is on and ``parsed`` (its hand and
+    object) is given; then the translation out of the object when ``cfg.depenetrate`` is on. Both
+    off: the hand unchanged and an empty summary."""
+    summary: dict = {}
+    if cfg.keep_contact and parsed is not None:
+        hand, kept = keep_contact(
+            hand, parsed[0], obj, parsed[1], sdf, hand_model,
+            cfg.contact_m, cfg.release_m, cfg.contact_steps, cfg.contact_window,
+        )  # fmt: skip
+        summary.update(kept.summary())
+    if cfg.depenetrate:
+        hand, info = depenetrate(
+            hand, obj, sdf, hand_model, cfg.margin_m, cfg.iterations, cfg.smoothness, cfg.damping, cfg.max_shift_m
+        )
+        summary.update(info.summary())
+    return hand, summary

@@ -97,7 +97,7 @@ def refine_interaction(
         new_hand, new_obj = refine_with_model(hand, obj, model, asset)
         seconds["inference"] = time.perf_counter() - t1
         t1 = time.perf_counter()
-        new_hand, physics = physics_step(new_hand, new_obj, sdf, hand_model, cfg.physics)
+        new_hand, physics = physics_step(new_hand, new_obj, sdf, hand_model, cfg.physics, parsed=(hand, obj))
         seconds["physics"] = time.perf_counter() - t1
         info = {
             "weights": weights_id,
@@ -121,7 +121,7 @@ def refine_interaction(
     }
     if cfg.backend == "offset":
         metrics["offset_mm"] = info["offset_mm"]
-    metrics.update({k: v for k, v in info.items() if k.startswith("depenetration_")})
+    metrics.update({k: v for k, v in info.items() if k.startswith(("depenetration_", "contact_kept_"))})
     overlays = [("parsed", hand, obj)]
     if gt is not None:
         overlays.append(("ground_truth", gt.hand_clean, gt.object_clean))

@@ -6,11 +6,20 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from gen2real.config import load_config
 from gen2real.hand import HandModel
-from gen2real.piom.physics import deepest, depenetrate, physics_step, skin_points
-from tests.piom.synthetic import clean_sequence, sphere_sdf
+from gen2real.piom.physics import (
+    _finger_columns,
+    deepest,
+    depenetrate,
+    distal_distances,
+    keep_contact,
+    physics_step,
+    skin_points,
+)
+from tests.piom.synthetic import RADIUS, clean_sequence, sphere_sdf
 
 pytestmark = pytest.mark.smoke
 
@@ -76,3 +85,72 @@ def test_settings_that_only_apply_a_model_stay_out_of_the_training_config():
     ).piom
     assert other != base and other.for_training() == base.for_training()
     assert load_config("quick", ["piom.train.seed=7"]).piom.for_training() != base.for_training()
+
+
+RING, LITTLE = 3, 4  # FINGER_ORDER indices
+
+
+def _ring_on_a_sphere(hand_model, seed: int = 0, frames: int = 60):
+    """A clean hand and a sphere held against its ring fingertip from the palm side in every frame,
+    and that hand with the ring and little fingers opened (the network's mistake on the drill)."""
+    hand, obj = clean_sequence(np.random.default_rng(seed), frames).trajectories(15.0)
+    palm = -Rotation.from_rotvec(hand.global_orient).as_matrix()[:, :, 2]
+    centre = hand.keypoints[:, 19] + palm * RADIUS
+    for _ in range(3):  # the ring's distal segment 1 mm off the surface
+        T = obj.T_object.copy()
+        T[:, :3, 3] = centre
+        obj = replace(obj, T_object=T)
+        d = distal_distances(skin_points(hand, hand_model), obj, sphere_sdf, hand_model)
+        centre = centre + palm * (d[:, RING : RING + 1] - 0.001)
+    pose = hand.pose.copy()
+    for f in (RING, LITTLE):
+        pose[:, _finger_columns(f)] *= 0.3
+    return hand, replace(hand, pose=pose).with_keypoints(), obj
+
+
+def test_a_finger_the_network_lifted_off_the_surface_the_parse_touched_is_put_back(hand_model):
+    parsed, net, obj = _ring_on_a_sphere(hand_model)
+    d_parsed = distal_distances(skin_points(parsed, hand_model), obj, sphere_sdf, hand_model)
+    d_net = distal_distances(skin_points(net, hand_model), obj, sphere_sdf, hand_model)
+    touched = (d_parsed[:, RING] <= 0.005) & (d_net[:, RING] > 0.01)
+    assert touched.sum() > 10  # the opened ring finger left the sphere the parse had it on
+    kept, info = keep_contact(net, parsed, obj, obj, sphere_sdf, hand_model)
+    d_kept = distal_distances(skin_points(kept, hand_model), obj, sphere_sdf, hand_model)
+    back = np.abs(d_kept[touched, RING])
+    assert np.median(back) < 0.001 and back.max() < 0.006  # the ramp's edges may press in: the translation's job
+    assert info.distance_after_mm < 0.2 * info.distance_before_mm
+    # only the lifted fingers moved, and only their joints: the wrist and the other fingers are the network's
+    assert np.array_equal(kept.transl, net.transl) and np.array_equal(kept.global_orient, net.global_orient)
+    still = [c for f in (0, 1, 2) for c in _finger_columns(f)]
+    assert np.array_equal(kept.pose[:, still], net.pose[:, still])
+    assert not np.allclose(kept.keypoints, net.keypoints)  # keypoints follow the new pose
+    # the fraction ramps in and out (no jump a simulator would feel as jerk)
+    assert np.abs(np.diff(info.fraction, axis=0)).max() <= 1 / 7 + 1e-9
+    assert info.fraction.min() >= 0.0 and info.fraction.max() <= 1.0
+
+
+def test_keeping_contact_changes_nothing_without_a_lost_contact(hand_model):
+    parsed, net, obj = _ring_on_a_sphere(hand_model, seed=1)
+    same, info = keep_contact(parsed, parsed, obj, obj, sphere_sdf, hand_model)  # the network agreed
+    assert same is parsed and not info.fraction.any() and info.summary()["contact_kept_finger_frames"] == 0
+    far = obj.T_object.copy()
+    far[:, 2, 3] += 0.5  # the parse touched nothing
+    away = replace(obj, T_object=far)
+    same, _ = keep_contact(net, parsed, away, away, sphere_sdf, hand_model)
+    assert same is net
+    # frames where the parse saw no hand are no evidence
+    blind = replace(parsed, valid=np.zeros(parsed.frames, bool))
+    same, _ = keep_contact(net, blind, obj, obj, sphere_sdf, hand_model)
+    assert same is net
+
+
+def test_the_physics_step_keeps_contact_only_with_the_parse_and_when_asked(hand_model):
+    parsed, net, obj = _ring_on_a_sphere(hand_model, seed=2)
+    cfg = load_config("quick", ["piom.physics.depenetrate=false"]).piom.physics
+    same, summary = physics_step(net, obj, sphere_sdf, hand_model, cfg)  # no parse given
+    assert same is net and summary == {}
+    kept, summary = physics_step(net, obj, sphere_sdf, hand_model, cfg, parsed=(parsed, obj))
+    assert summary["contact_kept_finger_frames"] > 0 and not np.array_equal(kept.pose, net.pose)
+    off = load_config("quick", ["piom.physics.depenetrate=false", "piom.physics.keep_contact=false"]).piom.physics
+    same, summary = physics_step(net, obj, sphere_sdf, hand_model, off, parsed=(parsed, obj))
+    assert same is net and summary == {}
