@@ -306,8 +306,8 @@ class PIOMPhysicsConfig(_Config):
     )
     keep_contact: bool = Field(
         True,
-        description="before the translation, move a finger the network lifted off the surface back toward the "
-        "parse's joint angles where the parse had it touching (gen2real/piom/physics.py keep_contact)",
+        description="after the translation, curl a finger the refined hand lifted off the surface back onto it "
+        "where the parse had it touching (gen2real/piom/physics.py keep_contact)",
     )
     contact_m: float = Field(
         0.005, ge=0.0, description="m, a parsed finger whose distal segment is this close to the surface touches it"
@@ -318,7 +318,7 @@ class PIOMPhysicsConfig(_Config):
         description="m, how much farther off than the parse's the network's finger must be to count as lifted",
     )
     contact_steps: int = Field(
-        11, ge=2, description="fractions of the way back to the parse's finger tried (0 to 1, evenly spaced)"
+        21, ge=2, description="fractions of a lifted finger's way to closed tried (0 to 1, evenly spaced)"
     )
     contact_window: int = Field(
         3, ge=0, description="frames either side over which a finger's fraction is held and ramped (no jump)"

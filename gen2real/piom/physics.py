@@ -19,12 +19,14 @@ network with one translation per frame; the hand's rotation and joint angles sta
 Fingers that penetrate opposite faces (a handle through the grip) cannot all be freed by one
 translation; what is left is reported (``depth_after_mm``) rather than hidden.
 
-Before the translation, the contacts the parse saw are kept (:func:`keep_contact`): where a finger's
-distal segment touches the object in the parsed trajectory (within ``contact_m``) and the network's
-finger is more than ``release_m`` farther off, that finger's joint angles are moved back toward the
-parse's, by the fraction (a grid of ``contact_steps``) that puts its distal segment closest to the
-surface, the fractions smoothed over ``contact_window`` frames either side. A grasp holds with the
-fingers that touch; a finger the network lifts off a handle the depth showed it on is a grasp lost.
+After the translation, the contacts the parse saw are kept (:func:`keep_contact`): where a finger's
+distal segment touches the object in the parsed trajectory (within ``contact_m``) and the refined
+finger is more than ``release_m`` farther off, that finger curls (its joints' flexion a fraction of
+the way to their anatomical limits, a grid of ``contact_steps``) until its distal segment is
+closest to the surface, the fractions held and ramped over ``contact_window`` frames either side.
+A grasp holds with the fingers that touch; a finger the network lifts off a handle the depth showed
+it on is a grasp lost. Curling, not the parse's own angles: the parse's wrist is not the refined
+one, and on the drill its angles put the lifted fingers back only to 4-10 mm off the handle.
 """
 
 from __future__ import annotations
@@ -97,22 +99,58 @@ def _finger_columns(finger: int) -> list[int]:
     return [3 * (j - 1) + k for j in FINGERS[FINGER_ORDER[finger]][0] for k in range(3)]
 
 
-def _widen(x: np.ndarray, radius: int) -> np.ndarray:
-    """(T, F) a running maximum then a running mean over ``radius`` frames either side, per column:
-    a fraction held over an interval, ramped in and out over ``radius`` frames."""
+def _closing(pose: np.ndarray) -> np.ndarray:
+    """(T, 45) the change of ``pose`` that takes every joint's flexion to its anatomical limit
+    (:class:`~gen2real.hand.limits.JointLimits`; twist and abduction unchanged, a joint already past
+    the limit unchanged): ``pose + s · closing`` curls the fingers a fraction ``s`` of their way
+    closed."""
+    from gen2real.hand.limits import JointLimits
+
+    limits = JointLimits(dtype=torch.float64)
+    local = limits.to_local(torch.as_tensor(pose, dtype=torch.float64))
+    step = torch.zeros_like(local)
+    step[..., 1] = (limits.hi[:, 1] - local[..., 1]).clamp_min(0.0)
+    return limits.from_local(step).numpy()
+
+
+def _first_touch(d: np.ndarray) -> np.ndarray:
+    """(T, F) index into the grid of fractions: where a curling finger first touches the surface.
+    ``d`` (K, T, F): its distance at each fraction. The grid point at or just before the first one
+    inside, whichever is nearer the surface (a finger curled on would go through the object and out
+    the far side); the nearest approach where it never touches."""
+    inside = d <= 0.0
+    first = np.argmax(inside, axis=0)  # (T, F) the first index inside (0 when none is)
+    before = np.maximum(first - 1, 0)
+    at = np.take_along_axis(d, first[None], 0)[0]
+    prev = np.take_along_axis(d, before[None], 0)[0]
+    touch = np.where(np.abs(prev) < np.abs(at), before, first)
+    return np.where(inside.any(axis=0), touch, np.argmin(np.abs(d), axis=0))
+
+
+def _ramped(value: np.ndarray, where: np.ndarray, radius: int) -> np.ndarray:
+    """(T, F) ``value`` where ``where`` holds, smoothed over ``radius`` frames either side and ramped
+    in and out over ``radius`` frames beyond the intervals of ``where`` (0 far from them): inside an
+    interval, the running mean of ``value`` over its own frames; at its ends, that mean times a ramp
+    (a running mean of the interval widened by ``radius``)."""
+    x = np.where(where, value, 0.0)
     if radius <= 0 or len(x) == 0:
         return x
     from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
     size = 2 * radius + 1
-    return uniform_filter1d(maximum_filter1d(x, size, axis=0, mode="nearest"), size, axis=0, mode="nearest")
+    inside = where.astype(np.float64)
+    mean = uniform_filter1d(x, size, axis=0, mode="nearest") / np.maximum(
+        uniform_filter1d(inside, size, axis=0, mode="nearest"), 1e-12
+    )
+    ramp = uniform_filter1d(maximum_filter1d(inside, size, axis=0, mode="nearest"), size, axis=0, mode="nearest")
+    return np.where(ramp > 0, ramp * mean, 0.0)
 
 
 @dataclass(frozen=True)
 class ContactKept:
-    """What :func:`keep_contact` did: the fraction (T, 5) of each finger's way back to the parse's
-    joint angles, and the fingers' mean distance to the surface over the frames it acted on, in the
-    network's output and after (mm)."""
+    """What :func:`keep_contact` did: the fraction (T, 5) of each finger's way to closed, and the
+    fingers' mean distance to the surface over the frames it acted on, in the refined hand it was
+    given and after (mm)."""
 
     fraction: np.ndarray
     distance_before_mm: float | None
@@ -137,11 +175,11 @@ def keep_contact(
     hand_model,
     contact_m: float = 0.005,
     release_m: float = 0.005,
-    steps: int = 11,
+    steps: int = 21,
     window: int = 3,
 ) -> tuple[HandTrajectory, ContactKept]:
-    """``hand`` (the network's, on ``obj``) with the fingers the parse had touching moved back toward
-    the parse's joint angles (module docstring). The evidence is the parse's own hand on its own
+    """``hand`` (refined, on ``obj``) with the fingers the parse had touching and it lifted curled
+    back onto the surface (module docstring). The evidence is the parse's own hand on its own
     object (``parsed`` on ``parsed_obj``) at the frames where both are valid; the wrist is
     untouched."""
     if not (hand.frames == parsed.frames == obj.frames == parsed_obj.frames):
@@ -154,19 +192,18 @@ def keep_contact(
     fraction = np.zeros((T, F))
     if not lost.any():
         return hand, ContactKept(fraction, None, None)
-    # each finger's distal distance at each fraction of the way back (the fingers' kinematics are
-    # independent, so one pose per fraction serves all five)
+    # each finger's distal distance at each fraction of its way to closed (the fingers' kinematics
+    # are independent, so one pose per fraction serves all five)
     grid = np.linspace(0.0, 1.0, max(int(steps), 2))
-    gap = parsed.pose - hand.pose
-    far = np.empty((len(grid), T, F))
-    for k, s in enumerate(grid):
-        far[k] = np.abs(distal_distances(skin_points(hand, hand_model, hand.pose + s * gap), obj, sdf, hand_model))
-    best = grid[np.argmin(far, axis=0)]  # (T, F): the first (smallest) fraction on a tie
-    fraction = _widen(np.where(lost, best, 0.0), int(window)) * seen[:, None]  # the parse's pose where it saw
+    closing = _closing(hand.pose)
+    d = np.stack([distal_distances(skin_points(hand, hand_model, hand.pose + s * closing), obj, sdf, hand_model)
+                  for s in grid])  # fmt: skip
+    best = grid[_first_touch(d)]
+    fraction = _ramped(best, lost, int(window)) * seen[:, None]  # only where the parse saw
     pose = hand.pose.copy()
     for f in range(F):
         cols = _finger_columns(f)
-        pose[:, cols] += fraction[:, f : f + 1] * gap[:, cols]
+        pose[:, cols] += fraction[:, f : f + 1] * closing[:, cols]
     kept = replace(hand, pose=pose).with_keypoints()
     d_kept = distal_distances(skin_points(kept, hand_model), obj, sdf, hand_model)
     before = float(np.abs(d_net[lost]).mean() * 1e3)
@@ -294,19 +331,19 @@ def physics_step(
     parsed: tuple[HandTrajectory, ObjectTrajectory] | None = None,
 ) -> tuple[HandTrajectory, dict]:
     """The step as ``piom.physics`` (:class:`PIOMPhysicsConfig`) sets it: ``(hand, summary)``. The
-    parse's contacts are kept first when ``cfg.keep_contact`` is on and ``parsed`` (its hand and
-    object) is given; then the translation out of the object when ``cfg.depenetrate`` is on. Both
+    translation out of the object when ``cfg.depenetrate`` is on; then the parse's contacts kept when
+    ``cfg.keep_contact`` is on and ``parsed`` (its hand and object) is given. Both
     off: the hand unchanged and an empty summary."""
     summary: dict = {}
+    if cfg.depenetrate:
+        hand, info = depenetrate(
+            hand, obj, sdf, hand_model, cfg.margin_m, cfg.iterations, cfg.smoothness, cfg.damping, cfg.max_shift_m
+        )
+        summary.update(info.summary())
     if cfg.keep_contact and parsed is not None:
         hand, kept = keep_contact(
             hand, parsed[0], obj, parsed[1], sdf, hand_model,
             cfg.contact_m, cfg.release_m, cfg.contact_steps, cfg.contact_window,
         )  # fmt: skip
         summary.update(kept.summary())
-    if cfg.depenetrate:
-        hand, info = depenetrate(
-            hand, obj, sdf, hand_model, cfg.margin_m, cfg.iterations, cfg.smoothness, cfg.damping, cfg.max_shift_m
-        )
-        summary.update(info.summary())
     return hand, summary

@@ -6,10 +6,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import torch
 from scipy.spatial.transform import Rotation
 
 from gen2real.config import load_config
 from gen2real.hand import HandModel
+from gen2real.hand.limits import JointLimits
 from gen2real.piom.physics import (
     _finger_columns,
     deepest,
@@ -91,9 +93,14 @@ RING, LITTLE = 3, 4  # FINGER_ORDER indices
 
 
 def _ring_on_a_sphere(hand_model, seed: int = 0, frames: int = 60):
-    """A clean hand and a sphere held against its ring fingertip from the palm side in every frame,
-    and that hand with the ring and little fingers opened (the network's mistake on the drill)."""
+    """A clean hand curling its fingers, a sphere held against its ring fingertip from the palm side in
+    every frame, and that hand with the ring and little fingers opened (the network's mistake on the
+    drill)."""
     hand, obj = clean_sequence(np.random.default_rng(seed), frames).trajectories(15.0)
+    limits = JointLimits(dtype=torch.float64)
+    curl = torch.zeros((frames, 15, 3), dtype=torch.float64)
+    curl[..., 1] = torch.linspace(0.1, 0.8, frames)[:, None]  # anatomical flexion, closing over the sequence
+    hand = replace(hand, pose=limits.from_local(curl).numpy()).with_keypoints()
     palm = -Rotation.from_rotvec(hand.global_orient).as_matrix()[:, :, 2]
     centre = hand.keypoints[:, 19] + palm * RADIUS
     for _ in range(3):  # the ring's distal segment 1 mm off the surface
@@ -101,11 +108,11 @@ def _ring_on_a_sphere(hand_model, seed: int = 0, frames: int = 60):
         T[:, :3, 3] = centre
         obj = replace(obj, T_object=T)
         d = distal_distances(skin_points(hand, hand_model), obj, sphere_sdf, hand_model)
-        centre = centre + palm * (d[:, RING : RING + 1] - 0.001)
-    pose = hand.pose.copy()
+        centre = centre - palm * (d[:, RING : RING + 1] - 0.001)
+    opened = curl.clone()
     for f in (RING, LITTLE):
-        pose[:, _finger_columns(f)] *= 0.3
-    return hand, replace(hand, pose=pose).with_keypoints(), obj
+        opened[:, [c // 3 for c in _finger_columns(f)[::3]], 1] *= 0.2
+    return hand, replace(hand, pose=limits.from_local(opened).numpy()).with_keypoints(), obj
 
 
 def test_a_finger_the_network_lifted_off_the_surface_the_parse_touched_is_put_back(hand_model):
