@@ -304,6 +304,12 @@ class PIOMPhysicsConfig(_Config):
         gt=0.0,
         description="m, the longest translation of a frame (fingers through a handle are not fixed by one)",
     )
+    open_fingers: bool = Field(
+        True,
+        description="before the translation, open each finger inside the object (its joints' flexion toward "
+        "the lower limit) until it is out: a grip through a handle is fingers too far closed, which no "
+        "translation of the whole hand frees (it pushes the wrist off the handle instead)",
+    )
     keep_contact: bool = Field(
         True,
         description="after the translation, curl a finger the refined hand lifted off the surface back onto it "
@@ -315,13 +321,16 @@ class PIOMPhysicsConfig(_Config):
     release_m: float = Field(
         0.005,
         gt=0.0,
-        description="m, how much farther off than the parse's the network's finger must be to count as lifted",
+        description="m, how much farther off than the parse's the refined finger must be to count as lifted",
     )
-    contact_steps: int = Field(
-        21, ge=2, description="fractions of a lifted finger's way to closed tried (0 to 1, evenly spaced)"
+    finger_steps: int = Field(
+        21, ge=2, description="fractions of a finger's way (to open or closed) tried, 0 to 1 evenly spaced"
     )
-    contact_window: int = Field(
-        3, ge=0, description="frames either side over which a finger's fraction is held and ramped (no jump)"
+    finger_bisections: int = Field(
+        4, ge=0, description="halvings of the interval before a finger's first crossing of the surface"
+    )
+    finger_window: int = Field(
+        3, ge=0, description="frames either side over which a finger's fraction is averaged and ramped (no jump)"
     )
 
 

@@ -1,32 +1,39 @@
-"""PIOM's physics step: the refined hand moved out of the object it penetrates.
+"""PIOM's physics step: the refined hand made to touch the object it holds without crossing it.
 
 The network is trained with the paper's penetration loss, but its residuals are small corrections
 of a parsed trajectory and a skin point a few millimetres inside the object costs the loss little
 (it is a mean over every skin point and frame). What a physics simulator and a retargeted robot
 hand need is a hand that touches the surface and does not cross it. This step does that after the
-network with one translation per frame; the hand's rotation and joint angles stay the network's:
+network, in three parts (each its own switch in ``piom.physics``); the wrist's rotation stays the
+network's throughout:
 
-* each skin point's signed distance ``d`` and outward normal ``n`` come from the object's
-  signed-distance grid under the frame's object pose (the grid's gradient, by autograd);
-* the translations ``Δ_t`` of all frames minimise, by Gauss-Newton steps (``iterations``),
-  ``Σ_t mean_{v inside} (n_v·Δ_t − (margin − d_v))² + smoothness Σ_t |Δ_{t-1} − 2Δ_t + Δ_{t+1}|²
-  + damping Σ_t |Δ_t|²``: each frame's points closer than ``margin`` to the inside are pushed out
-  along their normals; the second differences keep the correction free of jerk (a jump at the
-  contact's onset would be jerk the truth does not have); the damping leaves a frame whose skin is
-  outside where it is. Each step's normal equations are banded (two frames of three coordinates).
-* no frame moves more than ``max_shift_m``.
+1. **Fingers out** (:func:`open_fingers`): a finger whose skin lies more than ``margin_m`` inside
+   the object opens (its joints' flexion a fraction of the way to their lower anatomical limits)
+   until it is out. A power grip through a handle is fingers closed too far; one translation of
+   the whole hand cannot free fingers on opposite faces and pushes the wrist off the handle
+   instead (on the drill, 5 -> 12 mm from the truth's wrist at the grasp).
+2. **Translation out** (:func:`depenetrate`): what is still inside (the palm, a finger at its
+   limit) is pushed out by one translation per frame. Each skin point's signed distance ``d`` and
+   outward normal ``n`` come from the object's signed-distance grid under the frame's object pose
+   (the grid's gradient, by autograd); the translations ``Δ_t`` of all frames minimise, by
+   Gauss-Newton steps (``iterations``), ``Σ_t mean_{v inside} (n_v·Δ_t − (margin − d_v))² +
+   smoothness Σ_t |Δ_{t-1} − 2Δ_t + Δ_{t+1}|² + damping Σ_t |Δ_t|²`` (the second differences keep
+   the correction free of jerk; the damping leaves a frame whose skin is outside where it is). Each
+   step's normal equations are banded (two frames of three coordinates); no frame moves more than
+   ``max_shift_m``.
+3. **Contacts kept** (:func:`keep_contact`): where a finger's distal segment touches the object in
+   the parsed trajectory (within ``contact_m``) and the refined finger is more than ``release_m``
+   farther off, that finger curls (flexion toward the upper limits) until its distal segment first
+   touches the surface. A grasp holds with the fingers that touch; a finger the network lifts off a
+   handle the depth showed it on is a grasp lost. Curling, not the parse's own angles: the parse's
+   wrist is not the refined one, and on the drill its angles put the lifted fingers back only to
+   4-10 mm off the handle.
 
-Fingers that penetrate opposite faces (a handle through the grip) cannot all be freed by one
-translation; what is left is reported (``depth_after_mm``) rather than hidden.
-
-After the translation, the contacts the parse saw are kept (:func:`keep_contact`): where a finger's
-distal segment touches the object in the parsed trajectory (within ``contact_m``) and the refined
-finger is more than ``release_m`` farther off, that finger curls (its joints' flexion a fraction of
-the way to their anatomical limits, a grid of ``contact_steps``) until its distal segment is
-closest to the surface, the fractions held and ramped over ``contact_window`` frames either side.
-A grasp holds with the fingers that touch; a finger the network lifts off a handle the depth showed
-it on is a grasp lost. Curling, not the parse's own angles: the parse's wrist is not the refined
-one, and on the drill its angles put the lifted fingers back only to 4-10 mm off the handle.
+Parts 1 and 3 search each finger's fraction on a grid (``finger_steps``) and refine the first
+crossing of the surface by bisection (``finger_bisections``; a finger curled on would go through
+the object and out the far side); the fractions are averaged and ramped over ``finger_window``
+frames either side, so no finger jumps. What is left inside is reported (``depth_after_mm``)
+rather than hidden.
 """
 
 from __future__ import annotations
@@ -86,12 +93,18 @@ def _object_distances(points: torch.Tensor, obj: ObjectTrajectory, sdf) -> np.nd
         return sdf(local).double().numpy()
 
 
-def distal_distances(points: torch.Tensor, obj: ObjectTrajectory, sdf, hand_model) -> np.ndarray:
-    """(T, 5) m, per finger (thumb..little), the signed distance of its distal segment's nearest skin
-    point to the object (< 0: inside)."""
+def finger_distances(points: torch.Tensor, obj: ObjectTrajectory, sdf, hand_model, distal: bool = True) -> np.ndarray:
+    """(T, 5) m, per finger (thumb..little), the signed distance of the nearest skin point of its
+    distal segment (``distal``) or of all three segments to the object (< 0: inside)."""
     d = _object_distances(points, obj, sdf)
     cap = hand_model.point_capsule.numpy()
-    return np.stack([d[:, cap == 3 * f + 2].min(1) for f in range(len(FINGER_ORDER))], 1)
+    parts = [(cap == 3 * f + 2) if distal else (cap // 3 == f) & (cap < 15) for f in range(len(FINGER_ORDER))]
+    return np.stack([d[:, part].min(1) for part in parts], 1)
+
+
+def distal_distances(points: torch.Tensor, obj: ObjectTrajectory, sdf, hand_model) -> np.ndarray:
+    """(T, 5) m, per finger, the signed distance of its distal segment's nearest skin point."""
+    return finger_distances(points, obj, sdf, hand_model, distal=True)
 
 
 def _finger_columns(finger: int) -> list[int]:
@@ -99,32 +112,53 @@ def _finger_columns(finger: int) -> list[int]:
     return [3 * (j - 1) + k for j in FINGERS[FINGER_ORDER[finger]][0] for k in range(3)]
 
 
-def _closing(pose: np.ndarray) -> np.ndarray:
-    """(T, 45) the change of ``pose`` that takes every joint's flexion to its anatomical limit
-    (:class:`~gen2real.hand.limits.JointLimits`; twist and abduction unchanged, a joint already past
-    the limit unchanged): ``pose + s · closing`` curls the fingers a fraction ``s`` of their way
-    closed."""
+def _flexion_step(pose: np.ndarray, closing: bool) -> np.ndarray:
+    """(T, 45) the change of ``pose`` that takes every joint's flexion to its anatomical upper
+    (``closing``) or lower limit (:class:`~gen2real.hand.limits.JointLimits`; twist and abduction
+    unchanged, a joint already past that limit unchanged): ``pose + s · step`` curls the fingers
+    (or opens them) a fraction ``s`` of their way."""
     from gen2real.hand.limits import JointLimits
 
     limits = JointLimits(dtype=torch.float64)
     local = limits.to_local(torch.as_tensor(pose, dtype=torch.float64))
     step = torch.zeros_like(local)
-    step[..., 1] = (limits.hi[:, 1] - local[..., 1]).clamp_min(0.0)
+    if closing:
+        step[..., 1] = (limits.hi[:, 1] - local[..., 1]).clamp_min(0.0)
+    else:
+        step[..., 1] = (limits.lo[:, 1] - local[..., 1]).clamp_max(0.0)
     return limits.from_local(step).numpy()
 
 
-def _first_touch(d: np.ndarray) -> np.ndarray:
-    """(T, F) index into the grid of fractions: where a curling finger first touches the surface.
-    ``d`` (K, T, F): its distance at each fraction. The grid point at or just before the first one
-    inside, whichever is nearer the surface (a finger curled on would go through the object and out
-    the far side); the nearest approach where it never touches."""
-    inside = d <= 0.0
-    first = np.argmax(inside, axis=0)  # (T, F) the first index inside (0 when none is)
-    before = np.maximum(first - 1, 0)
-    at = np.take_along_axis(d, first[None], 0)[0]
-    prev = np.take_along_axis(d, before[None], 0)[0]
-    touch = np.where(np.abs(prev) < np.abs(at), before, first)
-    return np.where(inside.any(axis=0), touch, np.argmin(np.abs(d), axis=0))
+def _moved(pose: np.ndarray, step: np.ndarray, fraction: np.ndarray) -> np.ndarray:
+    """(T, 45) ``pose`` with each finger moved ``fraction`` (T, 5) of ``step`` (its own columns)."""
+    out = pose.copy()
+    for f in range(fraction.shape[1]):
+        cols = _finger_columns(f)
+        out[:, cols] += fraction[:, f : f + 1] * step[:, cols]
+    return out
+
+
+def _crossing(distance, pose: np.ndarray, step: np.ndarray, steps: int, bisections: int, inward: bool) -> np.ndarray:
+    """(T, 5) the fraction of ``step`` at which each finger first crosses the surface: going in
+    (``inward``: the first fraction whose ``distance`` is ≤ 0) or coming out (≥ 0). A grid of
+    ``steps`` fractions from 0 to 1, then ``bisections`` halvings of the interval before the first
+    crossing. A finger that never crosses: its nearest approach (``inward``) or its farthest point
+    out. ``distance(pose)`` gives the fingers' (T, 5) signed distances; the fingers' kinematics are
+    independent, so one pose serves all five (each at its own fraction)."""
+    grid = np.linspace(0.0, 1.0, max(int(steps), 2))
+    d = np.stack([distance(pose + s * step) for s in grid])  # (K, T, F)
+    crossed = d <= 0.0 if inward else d >= 0.0
+    ever = crossed.any(axis=0)
+    k = np.argmax(crossed, axis=0)
+    hi = grid[k]
+    lo = grid[np.maximum(k - 1, 0)]
+    for _ in range(int(bisections)):
+        mid = 0.5 * (lo + hi)
+        inside = distance(_moved(pose, step, mid)) <= 0.0
+        done = inside if inward else ~inside
+        hi, lo = np.where(done, mid, hi), np.where(done, lo, mid)
+    never = grid[np.argmin(np.abs(d), axis=0) if inward else np.argmax(d, axis=0)]
+    return np.where(ever, hi, never)
 
 
 def _ramped(value: np.ndarray, where: np.ndarray, radius: int) -> np.ndarray:
@@ -147,23 +181,62 @@ def _ramped(value: np.ndarray, where: np.ndarray, radius: int) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class ContactKept:
-    """What :func:`keep_contact` did: the fraction (T, 5) of each finger's way to closed, and the
-    fingers' mean distance to the surface over the frames it acted on, in the refined hand it was
-    given and after (mm)."""
+class FingerMove:
+    """What :func:`open_fingers` or :func:`keep_contact` did: the fraction (T, 5) of each finger's
+    way (to open or to closed), and the fingers' mean distance to the surface over the frames it
+    acted on, in the hand it was given and after (mm; None when it acted on none)."""
 
     fraction: np.ndarray
     distance_before_mm: float | None
     distance_after_mm: float | None
 
-    def summary(self) -> dict[str, float | int | None]:
+    def summary(self, prefix: str) -> dict[str, float | int | None]:
         acted = self.fraction > 0
         return {
-            "contact_kept_finger_frames": int(acted.sum()),
-            "contact_kept_mean_fraction": float(self.fraction[acted].mean()) if acted.any() else 0.0,
-            "contact_kept_distance_before_mm": self.distance_before_mm,
-            "contact_kept_distance_after_mm": self.distance_after_mm,
+            f"{prefix}_finger_frames": int(acted.sum()),
+            f"{prefix}_mean_fraction": float(self.fraction[acted].mean()) if acted.any() else 0.0,
+            f"{prefix}_distance_before_mm": self.distance_before_mm,
+            f"{prefix}_distance_after_mm": self.distance_after_mm,
         }
+
+
+def _move_fingers(hand, obj, sdf, hand_model, where, closing: bool, distal: bool, steps, bisections, window, gate=None):
+    """``hand`` with the fingers flagged in ``where`` (T, 5) moved along their flexion (closing or
+    opening) to where they first cross the surface (:func:`_crossing`), the fractions smoothed and
+    ramped (:func:`_ramped`) and zeroed where ``gate`` (T,) is false."""
+    T, F = hand.frames, len(FINGER_ORDER)
+    if not where.any():
+        return hand, FingerMove(np.zeros((T, F)), None, None)
+    step = _flexion_step(hand.pose, closing)
+
+    def distance(pose):
+        return finger_distances(skin_points(hand, hand_model, pose), obj, sdf, hand_model, distal)
+
+    before = distance(hand.pose)
+    fraction = _ramped(_crossing(distance, hand.pose, step, steps, bisections, inward=closing), where, int(window))
+    if gate is not None:
+        fraction = fraction * gate[:, None]
+    moved = replace(hand, pose=_moved(hand.pose, step, fraction)).with_keypoints()
+    after = distance(moved.pose)
+    return moved, FingerMove(
+        fraction, float(np.abs(before[where]).mean() * 1e3), float(np.abs(after[where]).mean() * 1e3)
+    )
+
+
+def open_fingers(
+    hand: HandTrajectory,
+    obj: ObjectTrajectory,
+    sdf,
+    hand_model,
+    margin_m: float = 0.0005,
+    steps: int = 21,
+    bisections: int = 4,
+    window: int = 3,
+) -> tuple[HandTrajectory, FingerMove]:
+    """``hand`` with each finger that lies more than ``margin_m`` inside ``obj`` opened (its joints'
+    flexion toward the lower limit) until it is out (module docstring); the wrist untouched."""
+    inside = finger_distances(skin_points(hand, hand_model), obj, sdf, hand_model, distal=False) < -margin_m
+    return _move_fingers(hand, obj, sdf, hand_model, inside, False, False, steps, bisections, window)
 
 
 def keep_contact(
@@ -176,39 +249,20 @@ def keep_contact(
     contact_m: float = 0.005,
     release_m: float = 0.005,
     steps: int = 21,
+    bisections: int = 4,
     window: int = 3,
-) -> tuple[HandTrajectory, ContactKept]:
+) -> tuple[HandTrajectory, FingerMove]:
     """``hand`` (refined, on ``obj``) with the fingers the parse had touching and it lifted curled
     back onto the surface (module docstring). The evidence is the parse's own hand on its own
     object (``parsed`` on ``parsed_obj``) at the frames where both are valid; the wrist is
     untouched."""
     if not (hand.frames == parsed.frames == obj.frames == parsed_obj.frames):
         raise ValueError("keep_contact: the hand, the parse and the objects differ in frame count")
-    T, F = hand.frames, len(FINGER_ORDER)
     seen = np.asarray(parsed.valid, bool) & np.asarray(parsed_obj.valid, bool)
     d_parsed = distal_distances(skin_points(parsed, hand_model), parsed_obj, sdf, hand_model)
-    d_net = distal_distances(skin_points(hand, hand_model), obj, sdf, hand_model)
-    lost = seen[:, None] & (d_parsed <= contact_m) & (d_net > np.maximum(d_parsed, 0.0) + release_m)
-    fraction = np.zeros((T, F))
-    if not lost.any():
-        return hand, ContactKept(fraction, None, None)
-    # each finger's distal distance at each fraction of its way to closed (the fingers' kinematics
-    # are independent, so one pose per fraction serves all five)
-    grid = np.linspace(0.0, 1.0, max(int(steps), 2))
-    closing = _closing(hand.pose)
-    d = np.stack([distal_distances(skin_points(hand, hand_model, hand.pose + s * closing), obj, sdf, hand_model)
-                  for s in grid])  # fmt: skip
-    best = grid[_first_touch(d)]
-    fraction = _ramped(best, lost, int(window)) * seen[:, None]  # only where the parse saw
-    pose = hand.pose.copy()
-    for f in range(F):
-        cols = _finger_columns(f)
-        pose[:, cols] += fraction[:, f : f + 1] * closing[:, cols]
-    kept = replace(hand, pose=pose).with_keypoints()
-    d_kept = distal_distances(skin_points(kept, hand_model), obj, sdf, hand_model)
-    before = float(np.abs(d_net[lost]).mean() * 1e3)
-    after = float(np.abs(d_kept[lost]).mean() * 1e3)
-    return kept, ContactKept(fraction, before, after)
+    d_now = distal_distances(skin_points(hand, hand_model), obj, sdf, hand_model)
+    lost = seen[:, None] & (d_parsed <= contact_m) & (d_now > np.maximum(d_parsed, 0.0) + release_m)
+    return _move_fingers(hand, obj, sdf, hand_model, lost, True, True, steps, bisections, window, gate=seen)
 
 
 def _distances(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, sdf, margin: float):
@@ -330,11 +384,16 @@ def physics_step(
     cfg,
     parsed: tuple[HandTrajectory, ObjectTrajectory] | None = None,
 ) -> tuple[HandTrajectory, dict]:
-    """The step as ``piom.physics`` (:class:`PIOMPhysicsConfig`) sets it: ``(hand, summary)``. The
-    translation out of the object when ``cfg.depenetrate`` is on; then the parse's contacts kept when
-    ``cfg.keep_contact`` is on and ``parsed`` (its hand and object) is given. Both
-    off: the hand unchanged and an empty summary."""
+    """The step as ``piom.physics`` (:class:`PIOMPhysicsConfig`) sets it: ``(hand, summary)``. In
+    order: the fingers inside the object opened out of it (``cfg.open_fingers``), the translation
+    out of the object (``cfg.depenetrate``), the parse's contacts kept (``cfg.keep_contact``, when
+    ``parsed``, its hand and object, is given). All off: the hand unchanged, an empty summary."""
     summary: dict = {}
+    if cfg.open_fingers:
+        hand, opened = open_fingers(
+            hand, obj, sdf, hand_model, cfg.margin_m, cfg.finger_steps, cfg.finger_bisections, cfg.finger_window
+        )
+        summary.update(opened.summary("fingers_opened"))
     if cfg.depenetrate:
         hand, info = depenetrate(
             hand, obj, sdf, hand_model, cfg.margin_m, cfg.iterations, cfg.smoothness, cfg.damping, cfg.max_shift_m
@@ -343,7 +402,7 @@ def physics_step(
     if cfg.keep_contact and parsed is not None:
         hand, kept = keep_contact(
             hand, parsed[0], obj, parsed[1], sdf, hand_model,
-            cfg.contact_m, cfg.release_m, cfg.contact_steps, cfg.contact_window,
+            cfg.contact_m, cfg.release_m, cfg.finger_steps, cfg.finger_bisections, cfg.finger_window,
         )  # fmt: skip
-        summary.update(kept.summary())
+        summary.update(kept.summary("contact_kept"))
     return hand, summary

@@ -121,7 +121,9 @@ def refine_interaction(
     }
     if cfg.backend == "offset":
         metrics["offset_mm"] = info["offset_mm"]
-    metrics.update({k: v for k, v in info.items() if k.startswith(("depenetration_", "contact_kept_"))})
+    metrics.update(
+        {k: v for k, v in info.items() if k.startswith(("depenetration_", "contact_kept_", "fingers_opened_"))}
+    )
     overlays = [("parsed", hand, obj)]
     if gt is not None:
         overlays.append(("ground_truth", gt.hand_clean, gt.object_clean))

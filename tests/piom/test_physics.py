@@ -17,7 +17,9 @@ from gen2real.piom.physics import (
     deepest,
     depenetrate,
     distal_distances,
+    finger_distances,
     keep_contact,
+    open_fingers,
     physics_step,
     skin_points,
 )
@@ -67,10 +69,10 @@ def test_a_hand_outside_the_object_is_left_where_it_is(hand_model):
 
 def test_the_step_follows_its_config(hand_model):
     _, pushed, obj = _pushed(3, 0.03)
-    off = load_config("quick", ["piom.physics.depenetrate=false"]).piom.physics
+    off = load_config("quick", ["piom.physics.depenetrate=false", "piom.physics.open_fingers=false"]).piom.physics
     same, summary = physics_step(pushed, obj, sphere_sdf, hand_model, off)
     assert same is pushed and summary == {}
-    on = load_config("quick", ["piom.physics.max_shift_m=0.002"]).piom.physics
+    on = load_config("quick", ["piom.physics.max_shift_m=0.002", "piom.physics.open_fingers=false"]).piom.physics
     moved, summary = physics_step(pushed, obj, sphere_sdf, hand_model, on)
     assert summary["depenetration_max_shift_mm"] <= 2.0 + 1e-6
     assert not np.allclose(moved.transl, pushed.transl)
@@ -139,7 +141,9 @@ def test_a_finger_the_network_lifted_off_the_surface_the_parse_touched_is_put_ba
 def test_keeping_contact_changes_nothing_without_a_lost_contact(hand_model):
     parsed, net, obj = _ring_on_a_sphere(hand_model, seed=1)
     same, info = keep_contact(parsed, parsed, obj, obj, sphere_sdf, hand_model)  # the network agreed
-    assert same is parsed and not info.fraction.any() and info.summary()["contact_kept_finger_frames"] == 0
+    assert (
+        same is parsed and not info.fraction.any() and info.summary("contact_kept")["contact_kept_finger_frames"] == 0
+    )
     far = obj.T_object.copy()
     far[:, 2, 3] += 0.5  # the parse touched nothing
     away = replace(obj, T_object=far)
@@ -153,11 +157,37 @@ def test_keeping_contact_changes_nothing_without_a_lost_contact(hand_model):
 
 def test_the_physics_step_keeps_contact_only_with_the_parse_and_when_asked(hand_model):
     parsed, net, obj = _ring_on_a_sphere(hand_model, seed=2)
-    cfg = load_config("quick", ["piom.physics.depenetrate=false"]).piom.physics
+    cfg = load_config("quick", ["piom.physics.depenetrate=false", "piom.physics.open_fingers=false"]).piom.physics
     same, summary = physics_step(net, obj, sphere_sdf, hand_model, cfg)  # no parse given
     assert same is net and summary == {}
     kept, summary = physics_step(net, obj, sphere_sdf, hand_model, cfg, parsed=(parsed, obj))
     assert summary["contact_kept_finger_frames"] > 0 and not np.array_equal(kept.pose, net.pose)
-    off = load_config("quick", ["piom.physics.depenetrate=false", "piom.physics.keep_contact=false"]).piom.physics
+    off = load_config(
+        "quick",
+        ["piom.physics.depenetrate=false", "piom.physics.keep_contact=false", "piom.physics.open_fingers=false"],
+    ).piom.physics
     same, summary = physics_step(net, obj, sphere_sdf, hand_model, off, parsed=(parsed, obj))
     assert same is net and summary == {}
+
+
+def test_a_finger_closed_into_the_object_opens_until_it_is_out(hand_model):
+    through, _, obj = _ring_on_a_sphere(hand_model, seed=3)
+    palm = -Rotation.from_rotvec(through.global_orient).as_matrix()[:, :, 2]
+    T = obj.T_object.copy()
+    T[:, :3, 3] -= 0.008 * palm  # the sphere 8 mm into the ring finger's grip
+    obj = replace(obj, T_object=T)
+    d_in = finger_distances(skin_points(through, hand_model), obj, sphere_sdf, hand_model, distal=False)
+    inside = d_in[:, RING] < -0.005
+    assert inside.sum() > 30
+    out, info = open_fingers(through, obj, sphere_sdf, hand_model)
+    d_out = finger_distances(skin_points(out, hand_model), obj, sphere_sdf, hand_model, distal=False)
+    assert np.median(d_out[inside, RING]) > -0.001 and d_out[inside, RING].min() > -0.004  # out, resting on it
+    assert np.median(d_out[inside, RING]) < 0.003  # not flung open: it still touches
+    assert np.array_equal(out.transl, through.transl) and np.array_equal(out.global_orient, through.global_orient)
+    assert info.summary("fingers_opened")["fingers_opened_finger_frames"] > 0
+    # the whole step: with the fingers opened first, the wrist need not move as far for them
+    cfg = load_config("quick", ["piom.physics.keep_contact=false"]).piom.physics
+    _, summary = physics_step(through, obj, sphere_sdf, hand_model, cfg)
+    moved_only = load_config("quick", ["piom.physics.keep_contact=false", "piom.physics.open_fingers=false"])
+    _, translated = physics_step(through, obj, sphere_sdf, hand_model, moved_only.piom.physics)
+    assert summary["depenetration_mean_shift_mm"] < 0.5 * translated["depenetration_mean_shift_mm"]
