@@ -534,6 +534,30 @@ def piom_evaluate(
     _show(doc, as_json)
 
 
+@piom_app.command("physics")
+def piom_physics(
+    artifact: Annotated[str, typer.Argument(help="a stage-5 (piom) InteractionTrajectory id or prefix")],
+    profile: _PROFILE = "default", set_: _SET = None, as_json: _JSON = False,
+    threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
+) -> None:  # fmt: skip
+    """The physics step's parts compared on one stored refinement: the network's output, then the
+    translation, the contacts kept and the fingers opened, each scored against the run's GroundTruth."""
+    _apply_threads(threads)
+    from gen2real.config import load_config
+    from gen2real.piom.physics_compare import compare_physics, markdown
+
+    overrides = list(set_ or [])
+    store = _store(profile, overrides)
+    try:
+        rows = compare_physics(store, artifact, load_config(profile, overrides).piom)
+    except (KeyError, ValueError) as exc:
+        raise typer.BadParameter(str(exc), param_hint="ARTIFACT") from None
+    if as_json:
+        sys.stdout.write(json.dumps(rows, default=float) + "\n")
+    else:
+        out.print(markdown(rows))
+
+
 @app.command()
 def ablate(
     profile: _PROFILE = "default", set_: _SET = None,

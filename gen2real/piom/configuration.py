@@ -324,10 +324,10 @@ class PIOMPhysicsConfig(_Config):
         description="m, how much farther off than the parse's the refined finger must be to count as lifted",
     )
     finger_steps: int = Field(
-        21, ge=2, description="fractions of a finger's way (to open or closed) tried, 0 to 1 evenly spaced"
+        11, ge=2, description="fractions of a finger's way (to open or closed) tried, 0 to 1 evenly spaced"
     )
     finger_bisections: int = Field(
-        4, ge=0, description="halvings of the interval before a finger's first crossing of the surface"
+        5, ge=0, description="halvings of the interval before a finger's first crossing of the surface"
     )
     finger_window: int = Field(
         3, ge=0, description="frames either side over which a finger's fraction is averaged and ramped (no jump)"

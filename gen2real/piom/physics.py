@@ -208,18 +208,27 @@ def _move_fingers(hand, obj, sdf, hand_model, where, closing: bool, distal: bool
     if not where.any():
         return hand, FingerMove(np.zeros((T, F)), None, None)
     step = _flexion_step(hand.pose, closing)
+    rows = np.flatnonzero(where.any(axis=1))  # only the frames with a finger to move are searched
+    sub_hand = replace(
+        hand, global_orient=hand.global_orient[rows], transl=hand.transl[rows], pose=hand.pose[rows],
+        keypoints=hand.keypoints[rows], valid=hand.valid[rows], confidence=hand.confidence[rows],
+    )  # fmt: skip
+    sub_obj = replace(obj, T_object=obj.T_object[rows], valid=obj.valid[rows], fitness=obj.fitness[rows])
 
     def distance(pose):
-        return finger_distances(skin_points(hand, hand_model, pose), obj, sdf, hand_model, distal)
+        return finger_distances(skin_points(sub_hand, hand_model, pose), sub_obj, sdf, hand_model, distal)
 
-    before = distance(hand.pose)
-    fraction = _ramped(_crossing(distance, hand.pose, step, steps, bisections, inward=closing), where, int(window))
+    before = distance(sub_hand.pose)
+    crossing = np.zeros((T, F))
+    crossing[rows] = _crossing(distance, sub_hand.pose, step[rows], steps, bisections, inward=closing)
+    fraction = _ramped(crossing, where, int(window))
     if gate is not None:
         fraction = fraction * gate[:, None]
     moved = replace(hand, pose=_moved(hand.pose, step, fraction)).with_keypoints()
-    after = distance(moved.pose)
+    after = distance(moved.pose[rows])
+    flagged = where[rows]
     return moved, FingerMove(
-        fraction, float(np.abs(before[where]).mean() * 1e3), float(np.abs(after[where]).mean() * 1e3)
+        fraction, float(np.abs(before[flagged]).mean() * 1e3), float(np.abs(after[flagged]).mean() * 1e3)
     )
 
 
@@ -229,8 +238,8 @@ def open_fingers(
     sdf,
     hand_model,
     margin_m: float = 0.0005,
-    steps: int = 21,
-    bisections: int = 4,
+    steps: int = 11,
+    bisections: int = 5,
     window: int = 3,
 ) -> tuple[HandTrajectory, FingerMove]:
     """``hand`` with each finger that lies more than ``margin_m`` inside ``obj`` opened (its joints'
@@ -248,8 +257,8 @@ def keep_contact(
     hand_model,
     contact_m: float = 0.005,
     release_m: float = 0.005,
-    steps: int = 21,
-    bisections: int = 4,
+    steps: int = 11,
+    bisections: int = 5,
     window: int = 3,
 ) -> tuple[HandTrajectory, FingerMove]:
     """``hand`` (refined, on ``obj``) with the fingers the parse had touching and it lifted curled
