@@ -87,8 +87,11 @@ def bench_piom(frames: int = 120, repeats: int = 9) -> dict:
         t = repeat_seconds(lambda: refine_with_offset(hand, obj, asset.sdf, hand_model), repeats)
         rows.append({"backend": "offset", "threads": threads, "ms": 1e3 * statistics.median(t),
                      "best_ms": 1e3 * min(t)})  # fmt: skip
-        # the physics step on its own, on a hand pushed millimetres into the object (every iteration works)
-        t = repeat_seconds(lambda: physics_step(inside, obj, asset.sdf, hand_model, cfg.physics), repeats)
+        # the physics step on its own (its three parts), on a hand pushed millimetres into the object (every
+        # translation iteration works), with the unpushed hand as the parse
+        t = repeat_seconds(
+            lambda: physics_step(inside, obj, asset.sdf, hand_model, cfg.physics, parsed=(hand, obj)), repeats
+        )
         rows.append({"backend": "physics step", "threads": threads, "ms": 1e3 * statistics.median(t),
                      "best_ms": 1e3 * min(t)})  # fmt: skip
         net = next(r for r in rows if r["threads"] == threads and r["backend"] == "PIOM (shipped)")

@@ -349,6 +349,18 @@ def test_parsed_demo_source_runs_perception_and_feeds_retargeting(shared):
     assert refined.metrics["mpjpe_mm_before"] == pytest.approx(quality.metrics["mpjpe_world_mm"], rel=0.5)
     rt = store.get(ids["retarget"]).manifest
     assert rt.metrics["demo_source"] == "parsed" and rt.parents["source"] == ids["piom"]
+    # `gen2real piom physics`: the step's parts on this refinement; the last is the stage's own output
+    from gen2real.config import load_config
+    from gen2real.piom.physics_compare import VARIANTS, compare_physics
+
+    rows = compare_physics(store, ids["piom"], load_config("quick", overrides).piom)
+    assert [r["variant"] for r in rows] == [*VARIANTS, "GroundTruth"]
+    stage_row = rows[len(VARIANTS) - 1]
+    assert stage_row["mpjpe_mm"] == pytest.approx(refined.metrics["mpjpe_mm_after"], rel=1e-6)
+    assert stage_row["penetration_mm"] == pytest.approx(refined.metrics["penetration_mm_after"], rel=1e-6, abs=1e-9)
+    assert rows[0]["mpjpe_mm"] != stage_row["mpjpe_mm"] or rows[0]["penetration_mm"] == 0.0
+    with pytest.raises(ValueError, match="not a piom refinement"):
+        compare_physics(store, ids["align"], load_config("quick", overrides).piom)
     again = _run(overrides=overrides, until="retarget")
     assert set(_states(again).values()) == {"Cached"}
     off = _run(overrides=[*overrides, "piom.backend=off"], until="retarget")  # the paper's "No PIOM"
