@@ -58,7 +58,7 @@ def compare_physics(store, artifact_id: str, cfg) -> list[dict]:
 
     manifest = store.get(artifact_id).manifest
     if manifest.stage != "piom" or "interaction" not in manifest.config:
-        raise ValueError(f"{artifact_id} is a {manifest.type} of stage {manifest.stage!r}, not a piom refinement")
+        raise ValueError(f"{artifact_id} is the {manifest.type} of stage {manifest.stage!r}, not a piom refinement")
     refs = manifest.config
     it = store.read(refs["interaction"]["id"], InteractionTrajectoryRecord)
     scene = store.read(refs["scene"]["id"], SceneRecord)
