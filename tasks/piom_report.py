@@ -53,15 +53,15 @@ def piom_report_task(test: ArtifactRef, weights: dict[str, str], config: PIOMCon
         sdf = GridSDF.from_grid(o["sdf"], o["sdf_lo"], o["sdf_hi"])
         mesh = ObjectCatalog().get(e["object_id"]).load_mesh()
         model_points = sample_model(mesh.vertices, mesh.faces, 2000, 0)[0]
-        candidates = {"Parsed": (it.hand.trajectory(), it.object.trajectory())}
+        parsed = (it.hand.trajectory(), it.object.trajectory())
+        candidates = {"Parsed": parsed}
         try:
             for v, m in models.items():
                 asset = ObjectAsset(e["object_id"], o["points"], o["centres"], sdf)
                 t0 = time.perf_counter()
-                h, ob = refine_with_model(it.hand.trajectory(), it.object.trajectory(), m, asset)
-                if v == "full" and (config.physics.depenetrate or config.physics.keep_contact):  # what the step adds
+                h, ob = refine_with_model(*parsed, m, asset)
+                if v == "full" and config.physics.active:  # what the physics step adds
                     candidates[NETWORK_ALONE] = (h, ob)
-                parsed = (it.hand.trajectory(), it.object.trajectory())
                 candidates[v] = (physics_step(h, ob, sdf, hand_model, config.physics, parsed=parsed)[0], ob)
                 candidates[v + ":seconds"] = time.perf_counter() - t0
         except RefineError as exc:  # every row scores the same sequences: this one is left out of all

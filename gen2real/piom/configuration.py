@@ -333,6 +333,11 @@ class PIOMPhysicsConfig(_Config):
         3, ge=0, description="frames either side over which a finger's fraction is averaged and ramped (no jump)"
     )
 
+    @property
+    def active(self) -> bool:
+        """Whether the step changes anything (one of its parts is on)."""
+        return self.open_fingers or self.depenetrate or self.keep_contact
+
 
 class PIOMTrainingConfig(_Config):
     """What PIOM's datasets and training read: the network, its losses, the perturbations and

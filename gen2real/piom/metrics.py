@@ -70,14 +70,9 @@ def _distal_points(hand_model) -> list[torch.Tensor]:
 
 def signed_distances(hand: HandTrajectory, obj: ObjectTrajectory, sdf, hand_model) -> np.ndarray:
     """(T, V) signed distance (m, < 0 inside) of each skin point to the object under its own pose."""
-    from gen2real.piom.physics import skin_points
+    from gen2real.piom.physics import object_distances, skin_points
 
-    pts = skin_points(hand, hand_model)
-    R = torch.as_tensor(obj.T_object[:, :3, :3])
-    t = torch.as_tensor(obj.T_object[:, :3, 3])
-    local = torch.einsum("tji,tnj->tni", R, pts - t[:, None])
-    with torch.no_grad():
-        return sdf(local.float()).double().numpy()
+    return object_distances(skin_points(hand, hand_model), obj, sdf)
 
 
 def physical_metrics(

@@ -84,7 +84,7 @@ def skin_points(hand: HandTrajectory, hand_model, pose: np.ndarray | None = None
     return out.points.double()
 
 
-def _object_distances(points: torch.Tensor, obj: ObjectTrajectory, sdf) -> np.ndarray:
+def object_distances(points: torch.Tensor, obj: ObjectTrajectory, sdf) -> np.ndarray:
     """(T, V) signed distance (m, < 0 inside) of world ``points`` (T, V, 3) to ``obj`` per frame."""
     R = torch.as_tensor(obj.T_object[:, :3, :3])
     t = torch.as_tensor(obj.T_object[:, :3, 3])
@@ -96,7 +96,7 @@ def _object_distances(points: torch.Tensor, obj: ObjectTrajectory, sdf) -> np.nd
 def finger_distances(points: torch.Tensor, obj: ObjectTrajectory, sdf, hand_model, distal: bool = True) -> np.ndarray:
     """(T, 5) m, per finger (thumb..little), the signed distance of the nearest skin point of its
     distal segment (``distal``) or of all three segments to the object (< 0: inside)."""
-    d = _object_distances(points, obj, sdf)
+    d = object_distances(points, obj, sdf)
     cap = hand_model.point_capsule.numpy()
     parts = [(cap == 3 * f + 2) if distal else (cap // 3 == f) & (cap < 15) for f in range(len(FINGER_ORDER))]
     return np.stack([d[:, part].min(1) for part in parts], 1)
@@ -200,10 +200,13 @@ class FingerMove:
         }
 
 
-def _move_fingers(hand, obj, sdf, hand_model, where, closing: bool, distal: bool, steps, bisections, window, gate=None):
+def _move_fingers(
+    hand, obj, sdf, hand_model, current, where, closing: bool, distal: bool, steps, bisections, window, gate=None
+):
     """``hand`` with the fingers flagged in ``where`` (T, 5) moved along their flexion (closing or
     opening) to where they first cross the surface (:func:`_crossing`), the fractions smoothed and
-    ramped (:func:`_ramped`) and zeroed where ``gate`` (T,) is false."""
+    ramped (:func:`_ramped`) and zeroed where ``gate`` (T,) is false. ``current`` (T, 5): the
+    fingers' distances now (:func:`finger_distances` with ``distal``), which flagged them."""
     T, F = hand.frames, len(FINGER_ORDER)
     if not where.any():
         return hand, FingerMove(np.zeros((T, F)), None, None)
@@ -218,7 +221,6 @@ def _move_fingers(hand, obj, sdf, hand_model, where, closing: bool, distal: bool
     def distance(pose):
         return finger_distances(skin_points(sub_hand, hand_model, pose), sub_obj, sdf, hand_model, distal)
 
-    before = distance(sub_hand.pose)
     crossing = np.zeros((T, F))
     crossing[rows] = _crossing(distance, sub_hand.pose, step[rows], steps, bisections, inward=closing)
     fraction = _ramped(crossing, where, int(window))
@@ -226,9 +228,8 @@ def _move_fingers(hand, obj, sdf, hand_model, where, closing: bool, distal: bool
         fraction = fraction * gate[:, None]
     moved = replace(hand, pose=_moved(hand.pose, step, fraction)).with_keypoints()
     after = distance(moved.pose[rows])
-    flagged = where[rows]
     return moved, FingerMove(
-        fraction, float(np.abs(before[flagged]).mean() * 1e3), float(np.abs(after[flagged]).mean() * 1e3)
+        fraction, float(np.abs(current[where]).mean() * 1e3), float(np.abs(after[where[rows]]).mean() * 1e3)
     )
 
 
@@ -244,8 +245,8 @@ def open_fingers(
 ) -> tuple[HandTrajectory, FingerMove]:
     """``hand`` with each finger that lies more than ``margin_m`` inside ``obj`` opened (its joints'
     flexion toward the lower limit) until it is out (module docstring); the wrist untouched."""
-    inside = finger_distances(skin_points(hand, hand_model), obj, sdf, hand_model, distal=False) < -margin_m
-    return _move_fingers(hand, obj, sdf, hand_model, inside, False, False, steps, bisections, window)
+    now = finger_distances(skin_points(hand, hand_model), obj, sdf, hand_model, distal=False)
+    return _move_fingers(hand, obj, sdf, hand_model, now, now < -margin_m, False, False, steps, bisections, window)
 
 
 def keep_contact(
@@ -271,7 +272,7 @@ def keep_contact(
     d_parsed = distal_distances(skin_points(parsed, hand_model), parsed_obj, sdf, hand_model)
     d_now = distal_distances(skin_points(hand, hand_model), obj, sdf, hand_model)
     lost = seen[:, None] & (d_parsed <= contact_m) & (d_now > np.maximum(d_parsed, 0.0) + release_m)
-    return _move_fingers(hand, obj, sdf, hand_model, lost, True, True, steps, bisections, window, gate=seen)
+    return _move_fingers(hand, obj, sdf, hand_model, d_now, lost, True, True, steps, bisections, window, gate=seen)
 
 
 def _distances(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, sdf, margin: float):
@@ -346,7 +347,7 @@ def _solve(points, R, t, sdf, margin: float, damping: float, smoothness: float, 
 
 def deepest(points: torch.Tensor, obj: ObjectTrajectory, sdf) -> np.ndarray:
     """(T,) m, each frame's deepest skin point inside the object (0 when none is)."""
-    return np.maximum(-_object_distances(points, obj, sdf).min(1), 0.0)
+    return np.maximum(-object_distances(points, obj, sdf).min(1), 0.0)
 
 
 def depenetrate(

@@ -84,7 +84,7 @@ def refine_interaction(
     hand_model = HandModel(n_points=cfg.model.hand_points)
     seconds["sdf"] = time.perf_counter() - t0
     progress(0.2)
-    weights_id, info = None, {}
+    weights_id, info, physics = None, {}, {}
     t0 = time.perf_counter()
     if cfg.backend == "model":
         from gen2real.piom.train import load_checkpoint
@@ -121,9 +121,7 @@ def refine_interaction(
     }
     if cfg.backend == "offset":
         metrics["offset_mm"] = info["offset_mm"]
-    metrics.update(
-        {k: v for k, v in info.items() if k.startswith(("depenetration_", "contact_kept_", "fingers_opened_"))}
-    )
+    metrics.update(physics)
     overlays = [("parsed", hand, obj)]
     if gt is not None:
         overlays.append(("ground_truth", gt.hand_clean, gt.object_clean))
