@@ -69,25 +69,31 @@ class Depenetration:
 def skin_points(hand: HandTrajectory, hand_model, pose: np.ndarray | None = None) -> torch.Tensor:
     """(T, V, 3) float64: the hand model's skin points under each frame's pose (``hand.frame``);
     ``pose`` (T, 45) in place of ``hand.pose`` when given."""
+    return _posed(hand.global_orient, hand.transl, hand.pose if pose is None else pose, hand.scale, hand_model)
+
+
+def _posed(global_orient, transl, pose, scale: float, hand_model) -> torch.Tensor:
+    """(N, V, 3) float64 skin points of N frames' wrist rotations (N, 3), positions and poses."""
     from gen2real.hand import HandShape
 
     dt = hand_model.dtype
-    n = hand.frames
-    shape = HandShape(torch.full((n,), hand.scale, dtype=dt), torch.ones((n, 5), dtype=dt))
+    n = len(transl)
+    shape = HandShape(torch.full((n,), scale, dtype=dt), torch.ones((n, 5), dtype=dt))
     with torch.no_grad():
-        out = hand_model(
-            torch.as_tensor(hand.global_orient, dtype=dt),
-            torch.as_tensor(hand.pose if pose is None else pose, dtype=dt),
-            torch.as_tensor(hand.transl, dtype=dt),
-            shape=shape,
-        )
+        orient, pose, transl = (torch.as_tensor(a, dtype=dt) for a in (global_orient, pose, transl))
+        out = hand_model(orient, pose, transl, shape=shape)
     return out.points.double()
 
 
 def object_distances(points: torch.Tensor, obj: ObjectTrajectory, sdf) -> np.ndarray:
     """(T, V) signed distance (m, < 0 inside) of world ``points`` (T, V, 3) to ``obj`` per frame."""
-    R = torch.as_tensor(obj.T_object[:, :3, :3])
-    t = torch.as_tensor(obj.T_object[:, :3, 3])
+    return _pose_distances(points, obj.T_object, sdf)
+
+
+def _pose_distances(points: torch.Tensor, T_object: np.ndarray, sdf) -> np.ndarray:
+    """(N, V) signed distance of world ``points`` (N, V, 3) to the object at the poses (N, 4, 4)."""
+    R = torch.as_tensor(T_object[:, :3, :3])
+    t = torch.as_tensor(T_object[:, :3, 3])
     local = ((points - t[:, None]) @ R).float()
     with torch.no_grad():
         return sdf(local).double().numpy()
@@ -96,7 +102,12 @@ def object_distances(points: torch.Tensor, obj: ObjectTrajectory, sdf) -> np.nda
 def finger_distances(points: torch.Tensor, obj: ObjectTrajectory, sdf, hand_model, distal: bool = True) -> np.ndarray:
     """(T, 5) m, per finger (thumb..little), the signed distance of the nearest skin point of its
     distal segment (``distal``) or of all three segments to the object (< 0: inside)."""
-    d = object_distances(points, obj, sdf)
+    return _per_finger(object_distances(points, obj, sdf), hand_model, distal)
+
+
+def _per_finger(d: np.ndarray, hand_model, distal: bool) -> np.ndarray:
+    """(N, 5) the nearest of the skin points' distances ``d`` (N, V) on each finger's distal segment
+    (``distal``) or on its three segments."""
     cap = hand_model.point_capsule.numpy()
     parts = [(cap == 3 * f + 2) if distal else (cap // 3 == f) & (cap < 15) for f in range(len(FINGER_ORDER))]
     return np.stack([d[:, part].min(1) for part in parts], 1)
@@ -138,15 +149,19 @@ def _moved(pose: np.ndarray, step: np.ndarray, fraction: np.ndarray) -> np.ndarr
     return out
 
 
-def _crossing(distance, pose: np.ndarray, step: np.ndarray, steps: int, bisections: int, inward: bool) -> np.ndarray:
+def _crossing(
+    distance, pose: np.ndarray, step: np.ndarray, steps: int, bisections: int, inward: bool, start: np.ndarray
+) -> np.ndarray:
     """(T, 5) the fraction of ``step`` at which each finger first crosses the surface: going in
     (``inward``: the first fraction whose ``distance`` is ≤ 0) or coming out (≥ 0). A grid of
     ``steps`` fractions from 0 to 1, then ``bisections`` halvings of the interval before the first
     crossing. A finger that never crosses: its nearest approach (``inward``) or its farthest point
-    out. ``distance(pose)`` gives the fingers' (T, 5) signed distances; the fingers' kinematics are
-    independent, so one pose serves all five (each at its own fraction)."""
+    out. ``distance(poses)`` gives the fingers' signed distances (K, T, 5) of K poses (K, T, 45)
+    in one pass; the fingers' kinematics are independent, so one pose serves all five (each at its
+    own fraction). ``start`` (T, 5): the distances at fraction 0 (``pose`` itself), known to the
+    caller, so the grid's first pose is not posed again."""
     grid = np.linspace(0.0, 1.0, max(int(steps), 2))
-    d = np.stack([distance(pose + s * step) for s in grid])  # (K, T, F)
+    d = np.concatenate([start[None], distance(pose[None] + grid[1:, None, None] * step[None])])  # (K, T, F)
     crossed = d <= 0.0 if inward else d >= 0.0
     ever = crossed.any(axis=0)
     k = np.argmax(crossed, axis=0)
@@ -154,7 +169,7 @@ def _crossing(distance, pose: np.ndarray, step: np.ndarray, steps: int, bisectio
     lo = grid[np.maximum(k - 1, 0)]
     for _ in range(int(bisections)):
         mid = 0.5 * (lo + hi)
-        inside = distance(_moved(pose, step, mid)) <= 0.0
+        inside = distance(_moved(pose, step, mid)[None])[0] <= 0.0
         done = inside if inward else ~inside
         hi, lo = np.where(done, mid, hi), np.where(done, lo, mid)
     never = grid[np.argmin(np.abs(d), axis=0) if inward else np.argmax(d, axis=0)]
@@ -218,16 +233,24 @@ def _move_fingers(
     )  # fmt: skip
     sub_obj = replace(obj, T_object=obj.T_object[rows], valid=obj.valid[rows], fitness=obj.fitness[rows])
 
-    def distance(pose):
-        return finger_distances(skin_points(sub_hand, hand_model, pose), sub_obj, sdf, hand_model, distal)
+    n = len(rows)
+
+    def distance(poses):  # (K, n, 45) -> (K, n, F), the K poses posed as one batch of K·n frames
+        k = len(poses)
+        orient, transl = np.tile(sub_hand.global_orient, (k, 1)), np.tile(sub_hand.transl, (k, 1))
+        points = _posed(orient, transl, poses.reshape(k * n, -1), hand.scale, hand_model)
+        d = _pose_distances(points, np.tile(sub_obj.T_object, (k, 1, 1)), sdf)
+        return _per_finger(d, hand_model, distal).reshape(k, n, -1)
 
     crossing = np.zeros((T, F))
-    crossing[rows] = _crossing(distance, sub_hand.pose, step[rows], steps, bisections, inward=closing)
+    crossing[rows] = _crossing(
+        distance, sub_hand.pose, step[rows], steps, bisections, inward=closing, start=current[rows]
+    )
     fraction = _ramped(crossing, where, int(window))
     if gate is not None:
         fraction = fraction * gate[:, None]
     moved = replace(hand, pose=_moved(hand.pose, step, fraction)).with_keypoints()
-    after = distance(moved.pose[rows])
+    after = distance(moved.pose[rows][None])[0]
     return moved, FingerMove(
         fraction, float(np.abs(current[where]).mean() * 1e3), float(np.abs(after[where[rows]]).mean() * 1e3)
     )
@@ -294,12 +317,12 @@ def _distances(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, sdf, marg
 
 
 def _regulariser(frames: int, smoothness: float, damping: float) -> np.ndarray:
-    """(3T, 3T) the quadratic form of ``smoothness · |second differences|² + damping · |Δ|²`` over the
-    translations, coordinates interleaved per frame (index 3t + axis)."""
+    """(T, T) the quadratic form of ``smoothness · |second differences|² + damping · |Δ|²`` over one
+    coordinate of the translations (the same for each of the three)."""
     D = np.zeros((max(frames - 2, 0), frames))
     for i in range(frames - 2):
         D[i, i : i + 3] = (1.0, -2.0, 1.0)
-    return np.kron(smoothness * (D.T @ D) + damping * np.eye(frames), np.eye(3))
+    return smoothness * (D.T @ D) + damping * np.eye(frames)
 
 
 #: m, a Gauss-Newton step this small in every frame ends the iterations
@@ -315,10 +338,10 @@ def _solve(points, R, t, sdf, margin: float, damping: float, smoothness: float, 
     from scipy.linalg import solveh_banded
 
     T = len(points)
-    L = _regulariser(T, smoothness, damping)
+    M = _regulariser(T, smoothness, damping)  # per coordinate; the full form is M ⊗ I₃ (index 3t + axis)
     L_bands = np.zeros((_BAND + 1, 3 * T))
-    for k in range(_BAND + 1):
-        L_bands[_BAND - k, k:] = np.diagonal(L, k)
+    for m in range(3):  # frame offset m is coordinate offset 3m; the other offsets are zero
+        L_bands[_BAND - 3 * m, 3 * m :] = np.repeat(np.diagonal(M, m), 3)
     columns = 3 * np.arange(T)
     delta = np.zeros((T, 3))
     for _ in range(iterations):
@@ -335,7 +358,7 @@ def _solve(points, R, t, sdf, margin: float, damping: float, smoothness: float, 
         for i in range(3):
             for j in range(i, 3):
                 bands[_BAND - (j - i), columns + j] += A[:, i, j]
-        g = (wn * r[..., None]).sum(1).reshape(-1) - L @ delta.reshape(-1)
+        g = ((wn * r[..., None]).sum(1) - M @ delta).reshape(-1)
         step = solveh_banded(bands, g).reshape(T, 3)
         delta = delta + step
         norm = np.linalg.norm(delta, axis=1, keepdims=True)

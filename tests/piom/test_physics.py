@@ -13,6 +13,7 @@ from gen2real.config import load_config
 from gen2real.hand import HandModel
 from gen2real.hand.limits import JointLimits
 from gen2real.piom.physics import (
+    _crossing,
     _finger_columns,
     deepest,
     depenetrate,
@@ -191,3 +192,30 @@ def test_a_finger_closed_into_the_object_opens_until_it_is_out(hand_model):
     moved_only = load_config("quick", ["piom.physics.keep_contact=false", "piom.physics.open_fingers=false"])
     _, translated = physics_step(through, obj, sphere_sdf, hand_model, moved_only.piom.physics)
     assert summary["depenetration_mean_shift_mm"] < 0.5 * translated["depenetration_mean_shift_mm"]
+
+
+def test_the_crossing_search_poses_the_grid_in_one_pass_and_finds_the_first_crossing():
+    # five independent "fingers" whose distance falls linearly with the fraction s of the step and
+    # crosses zero at s = (0.13, 0.5, 0.91, never, at once); pose column f holds finger f's s
+    cross = np.array([0.13, 0.5, 0.91, 2.0, -1.0])
+    T = 4
+    pose = np.zeros((T, 45))
+    step = np.zeros((T, 45))
+    for f in range(5):
+        step[:, _finger_columns(f)[0]] = 1.0
+    calls = []
+
+    def distance(poses):  # (K, T, 45) -> (K, T, 5)
+        calls.append(len(poses))
+        s = np.stack([poses[..., _finger_columns(f)[0]] for f in range(5)], -1)
+        return cross - s
+
+    start = np.tile(cross, (T, 1))  # the distances at s = 0
+    found = _crossing(distance, pose, step, steps=11, bisections=5, inward=True, start=start)
+    assert calls[0] == 10  # the grid's ten fractions after 0, in one pass; s = 0 is not posed again
+    assert calls[1:] == [1] * 5  # then one pass per bisection
+    # the first fraction on or past the crossing, to within the grid step / 2^5
+    np.testing.assert_allclose(found[:, :3], np.tile(cross[:3], (T, 1)), atol=0.1 / 32 + 1e-12)
+    assert (found[:, :3] >= cross[:3] - 1e-12).all()
+    assert np.allclose(found[:, 3], 1.0)  # never crosses: its nearest approach, the end of the way
+    assert np.allclose(found[:, 4], 0.0)  # already inside at s = 0
