@@ -339,6 +339,9 @@ def _solve(points, R, t, sdf, margin: float, damping: float, smoothness: float, 
 
     T = len(points)
     M = _regulariser(T, smoothness, damping)  # per coordinate; the full form is M ⊗ I₃ (index 3t + axis)
+    L = np.zeros((3 * T, 3 * T))
+    for axis in range(3):
+        L[axis::3, axis::3] = M
     L_bands = np.zeros((_BAND + 1, 3 * T))
     for m in range(3):  # frame offset m is coordinate offset 3m; the other offsets are zero
         L_bands[_BAND - 3 * m, 3 * m :] = np.repeat(np.diagonal(M, m), 3)
@@ -358,7 +361,7 @@ def _solve(points, R, t, sdf, margin: float, damping: float, smoothness: float, 
         for i in range(3):
             for j in range(i, 3):
                 bands[_BAND - (j - i), columns + j] += A[:, i, j]
-        g = ((wn * r[..., None]).sum(1) - M @ delta).reshape(-1)
+        g = (wn * r[..., None]).sum(1).reshape(-1) - L @ delta.reshape(-1)  # the dense product: as before, to the bit
         step = solveh_banded(bands, g).reshape(T, 3)
         delta = delta + step
         norm = np.linalg.norm(delta, axis=1, keepdims=True)
