@@ -32,14 +32,40 @@ class StageFailedError(RuntimeError):
         self.summary = summary
 
 
+def interrupting(err: BaseException | None) -> BaseException | None:
+    """The Ctrl-C (KeyboardInterrupt) or termination signal (Prefect's ``TerminationSignal``, what
+    SIGTERM raises during a flow run) in ``err``'s chain of causes, if any. A stage's clean-up can
+    fail after the signal and replace it: on SIGTERM to the run's process group, PPO's worker
+    processes die with the CLI, and closing their pipes in the stage's ``finally`` raised
+    ``EOFError`` over the ``TerminationSignal``. As a stage failure, that let ``gen2real ablate``
+    go on to its next run instead of ending."""
+    from prefect.exceptions import TerminationSignal
+
+    seen: set[int] = set()
+    while err is not None and id(err) not in seen:
+        if isinstance(err, (KeyboardInterrupt, TerminationSignal)):
+            return err
+        seen.add(id(err))
+        err = err.__cause__ or err.__context__
+    return None
+
+
 def _run_stage(stage: Stage, task, kwargs: Mapping[str, Any]) -> tuple[dict[str, Any], Any]:
-    """Run one bound stage task; its summary row and its result (None when it failed)."""
+    """Run one bound stage task; its summary row and its result (None when it failed).
+
+    Raises:
+        KeyboardInterrupt, TerminationSignal: the stage failed because the run was interrupted
+            (:func:`interrupting`); the run ends instead of recording a failed stage.
+    """
     t0 = time.perf_counter()
     state: State = task(**kwargs, return_state=True)
     row: dict[str, Any] = {"name": stage.name, "state": state.name, "artifact_id": None,
                            "seconds": round(time.perf_counter() - t0, 3)}  # fmt: skip
     if state.is_failed() or state.is_crashed() or state.is_cancelled():
         err = state.result(raise_on_failure=False)
+        signal = interrupting(err) if isinstance(err, BaseException) else None
+        if signal is not None:
+            raise signal
         row["state"] = "Failed"
         row["error"] = f"{type(err).__name__}: {err}" if isinstance(err, BaseException) else str(err)
         return row, None

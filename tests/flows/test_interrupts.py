@@ -331,3 +331,74 @@ def test_kill_9_of_the_cli_during_policy_leaves_no_process(run_home):
     # the dead run's lock is stale: the next run takes it over at once
     locks = StaleAwareLockManager(run_home / "g2r" / "locks")
     assert not [p.name for p in (run_home / "g2r" / "locks").glob("*.lock") if locks.is_locked(p.stem)]
+
+
+def _failed_after_sigterm() -> EOFError:
+    """What PPO's clean-up raised on SIGTERM to the run's group: the pipe of a worker that died with
+    the CLI closed while Prefect's ``TerminationSignal`` was being handled."""
+    from prefect.exceptions import TerminationSignal
+
+    try:
+        try:
+            raise TerminationSignal(signal.SIGTERM)
+        finally:
+            raise EOFError()
+    except EOFError as exc:
+        return exc
+
+
+def test_a_signal_under_a_clean_up_error_is_found_and_a_plain_error_is_not():
+    from prefect.exceptions import TerminationSignal
+
+    from flows.per_object import interrupting
+
+    assert isinstance(interrupting(_failed_after_sigterm()), TerminationSignal)
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise RuntimeError("closing failed") from exc
+    except RuntimeError as exc:
+        assert isinstance(interrupting(exc), KeyboardInterrupt)
+    assert interrupting(EOFError("a worker crashed")) is None
+    assert interrupting(None) is None
+    looped = ValueError("a")
+    looped.__context__ = ValueError("b")
+    looped.__context__.__context__ = looped  # a cycle ends the walk
+    assert interrupting(looped) is None
+
+
+def test_a_stage_failed_by_sigterm_ends_the_run_instead_of_failing(prefect_harness):
+    """A multi-run flow (``gen2real ablate``) records a failed stage and goes on to its next run;
+    a stage whose failure came from SIGTERM must end the run (the signal is raised again)."""
+    from types import SimpleNamespace
+
+    from prefect import flow, task
+    from prefect.exceptions import TerminationSignal
+
+    from flows.per_object import _run_stage
+
+    @task
+    def killed():
+        raise _failed_after_sigterm()
+
+    @task
+    def broken():
+        raise EOFError("a worker crashed")
+
+    @flow
+    def one(fn):
+        return _run_stage(SimpleNamespace(name="policy"), fn, {})
+
+    # leaving the outermost flow, Prefect re-sends the signal to the process under the handler it
+    # found (what ends a real CLI): here a recorder, not the test process's default
+    received: list[int] = []
+    before = signal.signal(signal.SIGTERM, lambda signum, frame: received.append(signum))
+    try:
+        with pytest.raises(TerminationSignal):
+            one(killed)
+    finally:
+        signal.signal(signal.SIGTERM, before)
+    assert received == [signal.SIGTERM]
+    row, result = one(broken)
+    assert row["state"] == "Failed" and "EOFError: a worker crashed" in row["error"] and result is None
