@@ -16,7 +16,9 @@ Connection refused``) and the process did not end (measured during ``evaluate``:
 
 SIGTERM stays Prefect's: during a flow run its engine turns it into a crash (or, sent by a
 runner, a cancellation) of the run; before and after, it ends the process, and the server and
-workers follow their parent's death as after ``kill -9``.
+workers follow their parent's death as after ``kill -9``. A stage whose clean-up fails after the
+signal (the pipes of PPO's workers, killed by the same SIGTERM to the group) still ends the run:
+``flows.per_object.interrupting`` finds the signal under the clean-up's error.
 
 The library's worker processes ignore SIGINT and die with their owner
 (:func:`gen2real.procs.worker_start`); on the ``KeyboardInterrupt`` the stage ends them
