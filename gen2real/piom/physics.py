@@ -227,24 +227,19 @@ def _move_fingers(
         return hand, FingerMove(np.zeros((T, F)), None, None)
     step = _flexion_step(hand.pose, closing)
     rows = np.flatnonzero(where.any(axis=1))  # only the frames with a finger to move are searched
-    sub_hand = replace(
-        hand, global_orient=hand.global_orient[rows], transl=hand.transl[rows], pose=hand.pose[rows],
-        keypoints=hand.keypoints[rows], valid=hand.valid[rows], confidence=hand.confidence[rows],
-    )  # fmt: skip
-    sub_obj = replace(obj, T_object=obj.T_object[rows], valid=obj.valid[rows], fitness=obj.fitness[rows])
-
     n = len(rows)
+    orient, transl, poses_T = hand.global_orient[rows], hand.transl[rows], obj.T_object[rows]
 
     def distance(poses):  # (K, n, 45) -> (K, n, F), the K poses posed as one batch of K·n frames
         k = len(poses)
-        orient, transl = np.tile(sub_hand.global_orient, (k, 1)), np.tile(sub_hand.transl, (k, 1))
-        points = _posed(orient, transl, poses.reshape(k * n, -1), hand.scale, hand_model)
-        d = _pose_distances(points, np.tile(sub_obj.T_object, (k, 1, 1)), sdf)
+        points = _posed(np.tile(orient, (k, 1)), np.tile(transl, (k, 1)), poses.reshape(k * n, -1), hand.scale,
+                        hand_model)  # fmt: skip
+        d = _pose_distances(points, np.tile(poses_T, (k, 1, 1)), sdf)
         return _per_finger(d, hand_model, distal).reshape(k, n, -1)
 
     crossing = np.zeros((T, F))
     crossing[rows] = _crossing(
-        distance, sub_hand.pose, step[rows], steps, bisections, inward=closing, start=current[rows]
+        distance, hand.pose[rows], step[rows], steps, bisections, inward=closing, start=current[rows]
     )
     fraction = _ramped(crossing, where, int(window))
     if gate is not None:
