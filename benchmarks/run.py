@@ -241,7 +241,10 @@ def _section_perception(profile, object_id, repeats, console, results) -> dict:
     for c in ("step", "s / frame", "camera error vs truth mm", "ratio"):
         t.add_column(c, justify="right")
     t.add_row("parse: object registration + tracking", f"{p['object_s_per_frame']:.3f}", "", "")
-    t.add_row("parse: hand-model fitting", f"{p['hand_s_per_frame']:.3f}", "", "")
+    flips = f"{p['hand_flips']} flip(s)"
+    t.add_row(f"parse: hand-model fitting (default, {flips})", f"{p['hand_s_per_frame']:.3f}", "",
+              f"{p['hand_s_per_frame'] / p['hand_noflip_s_per_frame']:.2f}x")  # fmt: skip
+    t.add_row("parse: hand-model fitting, no flip check", f"{p['hand_noflip_s_per_frame']:.3f}", "", "1.00x")
     for refine, label in (("none", "KISS-ICP alone"), ("gicp", "KISS-ICP + GICP refinement (default)")):
         x = p[refine]
         ratio = x["s_per_frame"] / p["none"]["s_per_frame"]

@@ -363,6 +363,29 @@ class HandParseConfig(_Config):
             "wrong fit the lower loss: cracker box 31.6 -> 53.5, bleach cleanser 14.8 -> 32.5 mm (defects on)"
         ),
     )
+    flip_every: int = Field(
+        10,
+        ge=0,
+        description=(
+            "every this many tracked frames, the tracked hand is also turned 180 degrees about each of its "
+            "wrist frame's axes (about the skin's centroid) and refitted; the best such turn replaces the tracked "
+            "fit where it explains the frame better by flip_margin (0: off). A depth-only fit can start a hand "
+            "back to front (palm and back, or fingers and wrist, swapped) and tracking alone keeps it"
+        ),
+    )
+    flip_margin: float = Field(
+        0.75,
+        gt=0.0,
+        le=1.0,
+        description=(
+            "a turned fit replaces the tracked one where its data loss is below this ratio of the tracked one's, "
+            "refitted alike. Measured on the held-out drill top pinch: a turn wins at 0.60-0.87 of the loss, "
+            "and on its handle power grasp (fitted right) every turn costs 1.5-4.7 times as much"
+        ),
+    )
+    flip_iterations: int = Field(
+        300, ge=1, description="Adam steps of the three turned fits and of the tracked one they are weighed against"
+    )
     backward_pass: bool = Field(
         True, description="also track each frame backward from its successor; keep the better fit"
     )

@@ -19,7 +19,12 @@ the second set turned 45°) batched in one optimisation; the best few are refine
 ``reinit_every`` set, every that many tracked frames the initialisation runs again and replaces
 the tracked fit where its loss without the temporal prior is lower: a hand entering the view,
 or seen edge-on, can start in a wrong basin that tracking alone would keep (the backward pass
-then carries the better fit to the frames before). A frame is
+then carries the better fit to the frames before). With ``flip_every`` set (the default), every
+that many tracked frames the tracked hand is also turned 180° about each of its wrist frame's
+axes and refitted: from depth alone a hand can be fitted back to front (its palm where its back
+is, or its fingers where its wrist is) and still explain the first frames about as well, and
+tracking keeps that basin; a turned fit that explains the frame clearly better (``flip_margin``)
+replaces it, and the backward pass carries it to the frames before. A frame is
 *valid* when it has ``min_pixels`` hand pixels and its mean observed-to-skin distance is under
 ``max_residual_m``; confidence is ``exp(-residual / residual_scale_m)`` (0 when invalid).
 """
@@ -49,7 +54,7 @@ class HandFit:
         trajectory: the hand, camera frame (its keypoints the fitted motion's own).
         residual: (T,) m, each frame's mean observed-to-skin distance (inf where nothing was fitted).
         clouds: per frame, the observed hand points (N_i, 3), camera frame.
-        method: per frame, how it started: ``init``, ``track``, ``reinit``, ``back`` or ``no_hand``.
+        method: per frame, how it started: ``init``, ``track``, ``reinit``, ``flip``, ``back`` or ``no_hand``.
         seconds: wall time of the fit.
     """
 
@@ -196,6 +201,34 @@ class HandFitter:
             o, t, loc = (x[None] for x in state)
             return float(self._loss(fr, o, t, loc, torch.tensor([scale], dtype=self.dtype))[0][0])
 
+    # -- the flip check --------------------------------------------------------------------------
+    def _turned(self, state, scale: float):
+        """``state`` (orient, transl, local) as it is and turned 180° about each of its wrist
+        frame's axes through its skin's centroid, the joint angles kept: a (4,)-batch of starts."""
+        orient, transl, local = state
+        with torch.no_grad():
+            out, _ = self._posed(orient[None], transl[None], local[None], torch.tensor([scale], dtype=self.dtype))
+        c = out.points[0].mean(0).double().numpy()
+        R0 = Rotation.from_rotvec(orient.double().numpy())
+        R1 = R0 * Rotation.from_rotvec(np.pi * np.vstack([np.zeros(3), np.eye(3)]))  # turns in the hand's own frame
+        about = R1 * R0.inv()  # the same turns in the camera frame
+        t1 = c + about.apply(transl.double().numpy() - c)
+        kw = {"dtype": self.dtype}
+        return torch.as_tensor(R1.as_rotvec(), **kw), torch.as_tensor(t1, **kw), local.expand(4, -1, -1).clone()
+
+    def _flip(self, fr: _Frame, state, scale: float):
+        """The best of ``state``'s three 180° turns, where, refitted, it explains the frame better
+        than ``state`` refitted alike (the same Adam steps, data terms only, no prior) by
+        ``flip_margin`` and fits within ``max_residual_m``: ``(state, residual)``, else ``None``."""
+        orient, transl, local = self._turned(state, scale)
+        sc = torch.full((4,), scale, dtype=self.dtype)
+        _, residual = self._optimize(fr, orient, transl, local, sc, self.s.flip_iterations)
+        data = [self._data_loss(fr, (orient[k], transl[k], local[k]), scale) for k in range(4)]
+        k = 1 + int(np.argmin(data[1:]))
+        if data[k] >= self.s.flip_margin * data[0] or float(residual[k]) > self.s.max_residual_m:
+            return None
+        return (orient[k], transl[k], local[k]), float(residual[k])
+
     # -- initialisation ------------------------------------------------------------------------
     def _candidates(self, obs: np.ndarray, n: int):
         group = Rotation.create_group("O")
@@ -246,6 +279,7 @@ class HandFitter:
         scale: float | None = None
         prev = None
         since_init = 0  # tracked frames since the last initialisation
+        since_flip = 0  # tracked frames since the last flip check
         for i in range(n):
             hand = hand_masks[i]
             obs = (
@@ -268,6 +302,13 @@ class HandFitter:
                     res, method[i] = float(r[0]), "track"
                     cand = (o[0], t[0], loc[0])
                     since_init += 1
+                    since_flip += 1
+                    if s.flip_every > 0 and since_flip >= s.flip_every and res <= s.max_residual_m:
+                        since_flip = 0
+                        turned = self._flip(fr, cand, scale)
+                        if turned is not None:
+                            cand, res = turned
+                            method[i] = "flip"
                 periodic = prev is not None and s.reinit_every > 0 and since_init >= s.reinit_every
                 if prev is None or res > s.refit_residual_m or periodic:
                     o, t, loc, sc_fit, r = self._initialise(fr, obs, scale)
