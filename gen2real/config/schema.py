@@ -464,6 +464,9 @@ class RetargetConfig(_Config):
     )
     orientation_weight: float = Field(0.05, ge=0.0, description="sqrt(λo), m per rad of wrist rotation error")
     joint_weight: float = Field(0.005, ge=0.0, description="sqrt(λa), m per rad of joint-map disagreement")
+    wrist_position_weight: float = Field(
+        0.0, ge=0.0, description="sqrt(λx), m per m of wrist position away from the human wrist (0: free, the paper's)"
+    )
     shape_weight: float = Field(
         0.5, ge=0.0, description="sqrt(λk): the robot config's finger-shape keypoints, relative to the fingertips"
     )

@@ -8,13 +8,15 @@ Per frame ``t`` the cost is the paper's
 against the human wrist expressed in the robot's wrist convention; actuated joints against
 their targets from the human joint angles through the robot config's joint map) plus a
 temporal smoothness term ``λs Σ_{t' ∈ {t-1, t+1}} (||a_t - a_t'||² + ||x_t - x_t'||² +
-||log(R_t R_t'ᵀ)||²)`` and, when the robot config names finger-shape keypoints (robot link
-frames ↔ human MCP / PIP / IP joints), ``λk Σ_m ||p_m - p̂_m||²`` over them: the fingertips
-alone leave the finger links and the palm free, and on a hand whose palm is longer than the
-human's the solver then reaches the human's fingertips with the palm centimetres from the
-object and the links through it. The weights in the config are the square roots (``orientation`` in
+||log(R_t R_t'ᵀ)||²)``, optionally ``λx ||x_t - x̂_t||²`` (the wrist position against the
+human wrist's: the fingertip term alone lets the solver put the wrist wherever the tips fit
+best, on the Inspire 4 cm behind the human's) and, when the robot config names finger-shape
+keypoints (robot link frames ↔ human MCP / PIP / IP joints), ``λk Σ_m ||p_m - p̂_m||²`` over
+them: the fingertips alone leave the finger links and the palm free, and on a hand whose palm
+is longer than the human's the solver then reaches the human's fingertips with the palm
+centimetres from the object and the links through it. The weights in the config are the square roots (``orientation`` in
 metres per radian, ``joints`` metres per radian, ``smooth`` per radian and dimensionless
-for the wrist position), so every residual reads in metres.
+for the wrist position, ``position`` dimensionless), so every residual reads in metres.
 
 Variables per frame: the robot's ``A`` **actuated** joints (its config's actuators: 6 on the
 Inspire, 4 on ``tri_right``), the wrist rotation (a left-multiplied increment on SO(3)) and the
@@ -63,6 +65,7 @@ class RetargetWeights:
 
     orientation: float = 0.05
     joints: float = 0.005
+    position: float = 0.0
     shape: float = 0.0
     smooth: float = 0.0
     iterations: int = 25
@@ -184,6 +187,10 @@ class Retargeter:
             r.append(w.orientation * phi)
             z = torch.zeros(T, 3, na, dtype=u.dtype)
             rows.append(torch.cat([z, w.orientation * Jinv, torch.zeros(T, 3, 3, dtype=u.dtype)], dim=-1))
+            if w.position > 0:  # the wrist position pulled toward the human's
+                r.append(w.position * (x - target["t"]))
+                eye3 = torch.eye(3, dtype=u.dtype).expand(T, 3, 3)
+                rows.append(torch.cat([z, torch.zeros(T, 3, 3, dtype=u.dtype), w.position * eye3], dim=-1))
         if w.joints > 0:
             r.append(w.joints * (a - target["joints"]))
             Jj = torch.diag_embed(w.joints * eye_a)
@@ -306,7 +313,8 @@ class Retargeter:
             joint_targets: (T, n_a) targets of the joint-similarity term (default mid-range).
             init_actuated, init_wrist_R, init_wrist_t: warm starts (default: the joint
                 targets, the target rotation, the best wrist position for them).
-            wrist_t: (T, 3) the wrist position when ``free_wrist`` is off.
+            wrist_t: (T, 3) the human wrist position: held when ``free_wrist`` is off, the
+                target of the ``position`` term when it is on (needed when that weight is set).
             keypoints: (T, M, 3) targets of the finger-shape keypoints (``keypoint_frames``
                 order); needed when there are any.
         """
@@ -330,6 +338,10 @@ class Retargeter:
             x0 = wrist_t.to(dt)
             target["tips_local"] = (tips - x0[:, None]) @ R0
         else:
+            if self.w.position > 0:
+                if wrist_t is None:
+                    raise ValueError("a wrist position weight needs the human wrist position wrist_t")
+                target["t"] = wrist_t.to(dt)
             x0 = init_wrist_t.to(dt) if init_wrist_t is not None else self._initial_position(a0, R0, tips)
         u, R, x = self._solve(self._u(a0), R0, x0, target, self.w.iterations)
         iters = self.w.iterations

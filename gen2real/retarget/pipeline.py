@@ -36,6 +36,7 @@ class RetargetOutput:
 
 def weights(cfg: RetargetConfig) -> RetargetWeights:
     return RetargetWeights(orientation=cfg.orientation_weight, joints=cfg.joint_weight, smooth=cfg.smooth_weight,
+                           position=cfg.wrist_position_weight,
                            shape=cfg.shape_weight,
                            iterations=cfg.iterations, restarts=cfg.restarts, tolerance=cfg.tolerance)  # fmt: skip
 
@@ -100,7 +101,7 @@ def retarget_hand(
         iterations = 0
     else:
         res = Retargeter(kin, weights(cfg), keypoint_frames=tuple(robot.keypoints))(
-            ht.tips, ht.wrist_R, joint_targets=ht.joints, keypoints=ht.keypoints
+            ht.tips, ht.wrist_R, joint_targets=ht.joints, keypoints=ht.keypoints, wrist_t=ht.wrist_t
         )
         a, R, x, tips, iterations = res.actuated, res.wrist_R, res.wrist_t, res.tips, res.iterations
     solve_s = time.perf_counter() - t0
@@ -127,6 +128,7 @@ def retarget_hand(
         "tip_error_mm_per_tip": {t: round(float(err[:, k].mean()) * 1e3, 3) for k, t in enumerate(kin.tips)},
         "tip_error_mm_per_frame": [round(float(e) * 1e3, 3) for e in per_frame],
         "wrist_rotation_deg_mean": round(float(ori_deg.mean()), 3),
+        "wrist_position_mm_mean": round(float((x - ht.wrist_t).norm(dim=-1).mean()) * 1e3, 3),
         "joint_map_disagreement_rad_mean": round(float((a - ht.joints).abs().mean()), 4),
         "joint_limit_violation_rad_max": limit_violation,
         "coupling_violation_rad_max": coupling,

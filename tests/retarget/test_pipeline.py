@@ -197,3 +197,24 @@ def test_keypoint_solver_needs_keypoint_targets(robot, kin):
     solver = Retargeter(kin, RetargetWeights(shape=0.5), keypoint_frames=tuple(robot.keypoints))
     with pytest.raises(ValueError, match="keypoints"):
         solver(ht.tips, ht.wrist_R)
+
+
+def test_wrist_position_term_holds_the_wrist_near_the_human_wrist(robot, kin):
+    cfg = load_config("default").retarget
+    human = _human(noise=0.02)
+    free = retarget_hand(human, robot, cfg.model_copy(update={"wrist_position_weight": 0.0}), kin=kin)
+    held = retarget_hand(human, robot, cfg.model_copy(update={"wrist_position_weight": 10.0}), kin=kin)
+    off_free = free.metrics["wrist_position_mm_mean"]
+    off_held = held.metrics["wrist_position_mm_mean"]
+    gap = np.linalg.norm(held.T_world_wrist[:, :3, 3] - human.transl, axis=1).mean() * 1e3
+    assert off_held == pytest.approx(gap, abs=0.01)
+    assert off_held < 0.3 * off_free and off_held < 5.0
+    assert held.metrics["tip_error_mm_mean"] >= free.metrics["tip_error_mm_mean"] - 1e-6  # the tips pay for it
+
+
+def test_wrist_position_weight_needs_the_human_wrist(robot, kin):
+    from gen2real.retarget.optimizer import Retargeter, RetargetWeights
+
+    ht = human_targets(_human(T=4), robot, kin, 1.0)
+    with pytest.raises(ValueError, match="wrist position"):
+        Retargeter(kin, RetargetWeights(position=1.0))(ht.tips, ht.wrist_R)
