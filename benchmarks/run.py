@@ -12,6 +12,8 @@
 * The grasping environment against bare ``mj_step``, and PPO with 1 and 2 workers (``benchmarks/control.py``).
 * Only when asked for (``--only parallel``, minutes): two quick flows at once against one alone,
   as ``gen2real run`` subprocesses (``benchmarks/parallel.py``).
+* Only when asked for (``--only server``): the cached quick-flow rerun through a persistent
+  server against the embedded one (``benchmarks/server.py``).
 """
 
 from __future__ import annotations
@@ -149,9 +151,9 @@ def bench_demo(profile: str, object_id: str) -> dict[str, float]:
             "depth_s": t_depth, "depth_s_per_frame": t_depth / n, "_demo": (demo, scene)}  # fmt: skip
 
 
-SECTIONS = ("flow", "mcap", "demo", "perception", "retarget", "piom", "control", "parallel")
+SECTIONS = ("flow", "mcap", "demo", "perception", "retarget", "piom", "control", "parallel", "server")
 #: sections run only when named in ``only``
-OPT_IN = ("parallel",)
+OPT_IN = ("parallel", "server")
 
 
 def selected_sections(only: tuple[str, ...] = ()) -> tuple[str, ...]:
@@ -321,6 +323,22 @@ def _section_parallel(profile, object_id, repeats, console, results) -> dict:
     return {"parallel": p}
 
 
+def _section_server(profile, object_id, repeats, console, results) -> dict:
+    from benchmarks.server import bench_server
+
+    n = min(repeats, 5)
+    console.print(f"cached quick-flow reruns of {object_id}, {n} each way, alternating (gen2real run subprocesses) ...")
+    s = bench_server(object_id, n)
+    t = Table(title="cached rerun of the quick flow: `gen2real run` wall time, embedded vs persistent server")
+    for c in ("server", "median s", "runs s"):
+        t.add_column(c, justify="right")
+    for label in ("embedded", "persistent"):
+        t.add_row(label, f"{s[label + '_s']:.2f}", " ".join(f"{x:.2f}" for x in s["runs_s"][label]))
+    console.print(t)
+    console.print(f"embedded / persistent: {s['ratio']:.2f}x")
+    return {"server": s}
+
+
 def _section_piom(profile, object_id, repeats, console, results) -> dict:
     from benchmarks.piom import bench_piom
 
@@ -343,6 +361,7 @@ _SECTION_RUNNERS = {
     "perception": _section_perception,
     "retarget": _section_retarget,
     "piom": _section_piom,
+    "server": _section_server,
     "control": _section_control,
     "parallel": _section_parallel,
 }

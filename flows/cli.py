@@ -9,6 +9,10 @@
     gen2real bench [--profile P]
     gen2real piom dataset KIND | train [--variant V] [--ship] | evaluate [--profile P]
     gen2real ablate [--profile P] [--object ID ...]
+    gen2real nightly [--object ID ...] [--profile P] [--set k=v ...]
+    gen2real server start | stop | status
+    gen2real serve | deploy [--pool P] | worker [--pool P] [-n N]
+    gen2real du | gc [--keep-last N] [--older-than DAYS] [--delete]
 
 Prefect's home defaults to ``$GEN2REAL_HOME/prefect`` and its embedded server is used
 unless ``PREFECT_API_URL`` points at a started ``prefect server``.
@@ -19,6 +23,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+from pathlib import Path
 from typing import Annotated, Any
 
 import typer
@@ -37,6 +42,13 @@ def _prepare_env(quiet: bool = False) -> None:
 
     home = Home.from_env().ensure()
     os.environ.setdefault("PREFECT_HOME", str(home.prefect))
+    # a started `gen2real server` serves every run while it is up (GEN2REAL_SERVER=embedded: not this one)
+    if not os.environ.get("PREFECT_API_URL") and os.environ.get("GEN2REAL_SERVER") != "embedded":
+        from flows.server import running_url
+
+        url = running_url(home)
+        if url:
+            os.environ["PREFECT_API_URL"] = url
     os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
     os.environ.setdefault("PREFECT_UI_ENABLED", "false")
     # the embedded server starts in a subprocess; on a loaded 2-core machine it can take longer
@@ -391,7 +403,8 @@ def bench(
     only: Annotated[
         list[str] | None,
         typer.Option(
-            help="run only these sections (repeatable): flow, mcap, demo, perception, retarget, piom, control, parallel"
+            help="run only these sections (repeatable): flow, mcap, demo, perception, retarget, piom, control, "
+            "parallel, server"
         ),
     ] = None,
     threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
@@ -459,6 +472,7 @@ def piom_dataset(
 ) -> None:  # fmt: skip
     """Build one PIOM dataset (cached per sequence: a rerun or a run after a kill redoes only what is missing)."""
     _apply_threads(threads)
+    _prepare_env(quiet=as_json)  # before Prefect loads: it reads PREFECT_API_URL once
     from flows.piom import piom_dataset_flow
 
     doc = _run_flow(f"PIOM {kind} dataset", piom_dataset_flow,
@@ -483,6 +497,7 @@ def piom_train(
 ) -> None:  # fmt: skip
     """Build the datasets and train PIOM: a PIOMWeights artifact (checkpoint, loss curve PNG and CSV)."""
     _apply_threads(threads)
+    _prepare_env(quiet=as_json)  # before Prefect loads: it reads PREFECT_API_URL once
     from flows.piom import piom_train_flow
 
     kwargs = {"profile": profile, "overrides": list(set_ or []), "variant": variant, "workers": workers,
@@ -515,6 +530,7 @@ def piom_evaluate(
 ) -> None:  # fmt: skip
     """Table III: the held-out set, PIOM and its three ablations (trained as needed), the PIOMReport."""
     _apply_threads(threads)
+    _prepare_env(quiet=as_json)  # before Prefect loads: it reads PREFECT_API_URL once
     from flows.piom import piom_evaluate_flow
 
     given = {}
@@ -573,6 +589,7 @@ def ablate(
     """Table II: the full pipeline, No PIOM, No PIOM (+Offset), No Residual and No Retargeting on the
     paper's objects, with the anchor's lift test off and on (every stage cached and reused)."""
     _apply_threads(threads)
+    _prepare_env(quiet=as_json)  # before Prefect loads: it reads PREFECT_API_URL once
     from flows.ablate import ablate_flow, check_settings
 
     try:
@@ -585,6 +602,244 @@ def ablate(
     if not as_json:
         out.print(_store(profile, list(set_ or [])).local_path(doc["report"], "table.md").read_text())
     _show(doc, as_json)
+
+
+@app.command()
+def nightly(
+    profile: Annotated[str | None, typer.Option(help="profile of every object's run (default nightly.profile)")] = None,
+    set_: _SET = None,
+    object_ids: Annotated[list[str] | None, typer.Option("--object", help="objects (default nightly.objects)")] = None,
+    as_json: _JSON = False, verbose: _VERBOSE = False,
+    threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
+) -> None:  # fmt: skip
+    """The nightly evaluation, now: every object's run, the trend table, the report; exit 1 on a regression."""
+    _apply_threads(threads)
+    _prepare_env(quiet=as_json)  # before Prefect loads: it reads PREFECT_API_URL once
+    from flows.nightly import nightly_flow
+
+    kwargs = {"objects": list(object_ids or []) or None, "profile": profile, "overrides": list(set_ or [])}
+    doc = _run_flow("the nightly evaluation", nightly_flow, kwargs, as_json, verbose)
+    if not as_json:
+        out.print(Path(doc["report"]).read_text(), highlight=False)
+    _show(doc, as_json)
+
+
+def _deploy_config(profile: str | None, set_: list[str] | None):
+    from gen2real.config import load_config
+    from gen2real.errors import ConfigError
+
+    try:
+        return load_config(profile or "default", list(set_ or []))
+    except ConfigError as exc:
+        _fail(str(exc))
+
+
+@app.command()
+def serve(
+    profile: Annotated[str | None, typer.Option(help="the deployments' default profile")] = None, set_: _SET = None,
+) -> None:  # fmt: skip
+    """Register the gen2real-object and gen2real-nightly deployments (nightly.cron) on the running
+    server and run their flow runs in this process until Ctrl-C."""
+    _prepare_env()
+    from flows import deploy
+    from gen2real.errors import Gen2RealError
+
+    cfg = _deploy_config(profile, set_)
+    out.print(f"serving gen2real-object and gen2real-nightly (cron {cfg.nightly.cron!r} {cfg.nightly.timezone}); "
+              "Ctrl-C stops", highlight=False)  # fmt: skip
+    try:
+        deploy.serve(cfg, profile)
+    except Gen2RealError as exc:
+        _fail(str(exc), 1)
+    except KeyboardInterrupt:
+        raise typer.Exit(130) from None
+
+
+@app.command("deploy")
+def deploy_(
+    pool: Annotated[str, typer.Option(help="the process work pool (created if missing)")] = "gen2real",
+    profile: Annotated[str | None, typer.Option(help="the deployments' default profile")] = None, set_: _SET = None,
+) -> None:  # fmt: skip
+    """Register both deployments on a process work pool from this checkout (workers: gen2real worker)."""
+    _prepare_env()
+    from flows import deploy
+    from gen2real.errors import Gen2RealError
+
+    try:
+        ids = deploy.deploy(_deploy_config(profile, set_), pool, profile)
+    except Gen2RealError as exc:
+        _fail(str(exc), 1)
+    out.print(f"deployed gen2real-object ({ids[0]}) and gen2real-nightly ({ids[1]}) on work pool {pool!r}",
+              highlight=False)  # fmt: skip
+
+
+@app.command()
+def worker(
+    pool: Annotated[str, typer.Option(help="the process work pool")] = "gen2real",
+    n: Annotated[int, typer.Option("-n", "--workers", min=1, help="workers to start")] = 1,
+) -> None:  # fmt: skip
+    """Start N Prefect process workers on the pool; they run its flow runs until Ctrl-C."""
+    _prepare_env()
+    import time
+
+    from flows import deploy
+    from gen2real.errors import Gen2RealError
+    from gen2real.home import Home
+
+    logs = Home.from_env().root / "logs"
+    try:
+        procs = deploy.start_workers(pool, n, logs)
+    except Gen2RealError as exc:
+        _fail(str(exc), 1)
+    out.print(f"{n} worker(s) on pool {pool!r}: pids {[p.pid for p in procs]}, logs {logs}/worker-{pool}-*.log; "
+              "Ctrl-C stops", highlight=False)  # fmt: skip
+    try:
+        while all(p.poll() is None for p in procs):
+            time.sleep(1.0)
+        bad = [p.pid for p in procs if p.poll() is not None]
+        _fail(f"worker(s) {bad} exited; see {logs}", 1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        deploy.stop_workers(procs)
+
+
+def _scan_store():
+    from gen2real.ops import gc
+    from tasks.registry import stage_codes
+
+    store = _store()
+    items, damaged = gc.scan(store, stage_codes())
+    return store, items, damaged
+
+
+@app.command()
+def du(as_json: _JSON = False) -> None:
+    """The store's size per artifact type and per object."""
+    from gen2real.ops import gc
+
+    _, items, damaged = _scan_store()
+    doc = {**gc.usage(items), "total_bytes": sum(i.bytes for i in items), "artifacts": len(items),
+           "damaged": [d[0] for d in damaged]}  # fmt: skip
+    if as_json:
+        _show(doc, True)
+        return
+    for what in ("type", "object"):
+        table = Table(title=f"store by {what}")
+        for col in (what, "artifacts", "size"):
+            table.add_column(col, justify="left" if col == what else "right")
+        for r in doc[what]:
+            table.add_row(r["name"], str(r["artifacts"]), f"{r['bytes'] / 2**20:.1f} MiB")
+        out.print(table)
+    out.print(f"{doc['artifacts']} artifacts, {doc['total_bytes'] / 2**20:.1f} MiB"
+              + (f", {len(damaged)} damaged" if damaged else ""), highlight=False)  # fmt: skip
+
+
+@app.command("gc")
+def gc_(
+    keep_last: Annotated[int, typer.Option(min=0, help="also keep the N newest superseded artifacts of each kind")] = 1,
+    older_than: Annotated[float | None, typer.Option(min=0, help="delete only what is older than DAYS")] = None,
+    delete: Annotated[bool, typer.Option("--delete", help="delete (default: a dry run that only lists)")] = False,
+    as_json: _JSON = False,
+) -> None:  # fmt: skip
+    """Artifacts today's code would not make (superseded stage versions or code), unless a kept one
+    descends from them; their cache records go with them. A dry run unless --delete."""
+    from gen2real.home import Home
+    from gen2real.ops import gc
+
+    store, items, damaged = _scan_store()
+    p = gc.plan(items, gc.cache_records(Home.from_env().results), keep_last, older_than)
+    p.damaged = damaged
+    kept_why: dict[str, int] = {}
+    for reason in p.why_kept.values():
+        kept_why[reason] = kept_why.get(reason, 0) + 1
+    doc = {"dry_run": not delete, "delete": [{"id": i.id, "type": i.type, "stage": i.stage, "object": i.object,
+                                               "created": i.created.isoformat(), "bytes": i.bytes,
+                                               "cache_records": len(p.records.get(i.id, []))} for i in p.delete],
+           "keep": len(p.keep), "kept_because": kept_why, "freed_bytes": p.freed_bytes,
+           "dangling_records": [str(x) for x in p.dangling], "damaged": [d[0] for d in damaged]}  # fmt: skip
+    if delete:
+        doc["deleted"] = gc.apply(store, p)
+    if as_json:
+        _show(doc, True)
+        return
+    table = Table(title=("deleted" if delete else "would delete (dry run: --delete deletes)"))
+    for col in ("id", "type", "stage", "object", "created", "size", "records"):
+        table.add_column(col)
+    for r in doc["delete"]:
+        table.add_row(r["id"][:12], r["type"], r["stage"], str(r["object"]), r["created"][:19],
+                      f"{r['bytes'] / 1024:.0f} KiB", str(r["cache_records"]))  # fmt: skip
+    out.print(table)
+    out.print(f"{len(p.delete)} to delete ({p.freed_bytes / 2**20:.1f} MiB), {len(p.keep)} kept: "
+              + ", ".join(f"{n} {why}" for why, n in sorted(kept_why.items())) + f"; {len(p.dangling)} dangling "
+              "cache records" + (f"; {len(damaged)} damaged artifacts left alone" if damaged else ""),
+              highlight=False)  # fmt: skip
+
+
+server_app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="A persistent local Prefect server (and its UI): every run uses it while it is up.",
+)
+app.add_typer(server_app, name="server")
+
+
+@server_app.command("start")
+def server_start(
+    profile: _PROFILE = "default", set_: _SET = None,
+    database_url: Annotated[str | None, typer.Option(help="its database (default server.database_url, else SQLite)")] = None,  # noqa: E501
+    port: Annotated[int | None, typer.Option(help="its port (default server.port)")] = None,
+    as_json: _JSON = False,
+) -> None:  # fmt: skip
+    """Start the server in the background (its home and database under GEN2REAL_HOME); returns once it answers."""
+    from flows import server
+    from gen2real.config import load_config
+    from gen2real.errors import Gen2RealError
+    from gen2real.home import Home
+
+    try:
+        cfg = load_config(profile, list(set_ or [])).server
+        info = server.start(Home.from_env(), cfg.host, port or cfg.port, database_url or cfg.database_url, cfg.ui)
+    except Gen2RealError as exc:
+        _fail(str(exc), 1)
+    doc = server.status(Home.from_env())
+    if as_json:
+        _show(doc, True)
+    else:
+        out.print(f"server up: API {info.url} · UI {info.ui_url} · database {info.database} · pid {info.pid} · "
+                  f"log {info.log}", highlight=False)  # fmt: skip
+
+
+@server_app.command("stop")
+def server_stop(as_json: _JSON = False) -> None:
+    """Stop the server started by `gen2real server start` (its whole process group)."""
+    from flows import server
+    from gen2real.home import Home
+
+    info = server.stop(Home.from_env())
+    if as_json:
+        _show({"stopped": info is not None, "pid": info.pid if info else None}, True)
+    else:
+        out.print(f"stopped the server (pid {info.pid})" if info else "no server was running", highlight=False)
+
+
+@server_app.command("status")
+def server_status(as_json: _JSON = False) -> None:
+    """Whether the server runs and answers; its URLs, database and log. Exit code 1 when it is not up."""
+    from flows import server
+    from gen2real.home import Home
+
+    doc = server.status(Home.from_env())
+    if as_json:
+        _show(doc, True)
+    elif not doc["running"]:
+        out.print("no server is running (gen2real server start)")
+    else:
+        state = "answers" if doc["healthy"] else "does NOT answer"
+        out.print(f"server {state}: API {doc['url']} · UI {doc['ui']} · database {doc['database']} · pid {doc['pid']} "
+                  f"· up {doc['uptime_s']:.0f} s · log {doc['log']}", highlight=False)  # fmt: skip
+    if not (doc["running"] and doc.get("healthy")):
+        raise typer.Exit(1)
 
 
 def main() -> None:

@@ -130,7 +130,7 @@ def walk(
     return summary
 
 
-@flow(name="gen2real-object", log_prints=True, validate_parameters=True)
+@flow(name="gen2real-object", log_prints=True, validate_parameters=True, persist_result=True)
 def object_flow(
     object_id: str,
     instruction: str | None = None,

@@ -123,9 +123,22 @@ class StaleAwareLockManager:
             True if ``holder`` now holds the lock, False if ``acquire_timeout`` passed first.
         """
         deadline = None if acquire_timeout is None else time.monotonic() + acquire_timeout
+        t0 = time.monotonic()
         while (done := self._attempt(key, holder, hold_timeout, deadline)) is None:
+            if t0 is not None:  # say once whom this run waits for: another run computes the same stage
+                self._log_wait(key)
+                t0_wait, t0 = t0, None
             time.sleep(self.poll_s)
+        if t0 is None and done:
+            logger.info("took the cache lock %s after waiting %.1f s", key[:12], time.monotonic() - t0_wait)
         return done
+
+    def _log_wait(self, key: str) -> None:
+        info = self._read(self._path(key))
+        who = f"pid {info.pid} on {info.host}" if isinstance(info, LockInfo) else "another run"
+        logger.info(
+            "waiting for the cache lock %s: %s computes this stage; its result is used when it is done", key[:12], who
+        )
 
     async def aacquire_lock(
         self, key: str, holder: str, acquire_timeout: float | None = None, hold_timeout: float | None = None

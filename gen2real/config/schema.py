@@ -654,6 +654,46 @@ class EvaluateConfig(_Config):
     seed_offset: int = Field(100_000, description="added to trial seeds: evaluation never reuses a training seed")
 
 
+class ServerConfig(_Config):
+    """The persistent Prefect server of ``gen2real server start`` (flows/server.py)."""
+
+    host: str = Field("127.0.0.1", description="address it listens on")
+    port: int = Field(4200, ge=1, le=65535, description="its port (the UI at http://host:port)")
+    database_url: str | None = Field(
+        None,
+        description="SQLAlchemy URL of its database, e.g. postgresql+asyncpg://user:pw@host:5432/prefect; "
+        "null: SQLite under GEN2REAL_HOME/prefect",
+    )
+    ui: bool = Field(True, description="serve the Prefect UI")
+
+
+class NightlyConfig(_Config):
+    """The scheduled nightly evaluation over many objects (flows/nightly.py)."""
+
+    cron: str = Field("0 2 * * *", description="when the gen2real-nightly deployment runs (cron, 5 fields)")
+    timezone: str = Field("UTC", description="the cron's time zone (IANA name)")
+    objects: tuple[str, ...] = Field(
+        (), description="the objects, one flow run each; empty: the paper's six (configs/objects.yaml)"
+    )
+    profile: str = Field("default", description="the profile of each object's run")
+    overrides: tuple[str, ...] = Field((), description="config overrides of each object's run (key=value)")
+    success_drop_points: float = Field(
+        10.0, ge=0.0, description="a regression: success down more than this many points against the last night"
+    )
+    wall_time_factor: float = Field(
+        1.5, gt=1.0, description="a regression: a stage's wall time up more than this factor against the last night"
+    )
+    min_stage_seconds: float = Field(
+        5.0, ge=0.0, description="stages faster than this on both nights are not checked for wall time"
+    )
+    webhook_url: str | None = Field(None, description="POSTed a JSON summary of every regression (Slack-style)")
+    work_pool: str | None = Field(
+        None,
+        description="run each object as a gen2real-object deployment run on this work pool (workers pick them up); "
+        "null: in the nightly's own process, one after another",
+    )
+
+
 class Gen2RealConfig(_Config):
     """The whole configuration of one per-object run."""
 
@@ -677,3 +717,5 @@ class Gen2RealConfig(_Config):
     control: ControlConfig = Field(ControlConfig(), description="the MuJoCo grasping environment (stages 7 and 8)")
     policy: PolicyConfig = Field(PolicyConfig(), description="stage 7: residual PPO")
     evaluate: EvaluateConfig = Field(EvaluateConfig(), description="stage 8: randomized trials of each variant")
+    server: ServerConfig = Field(ServerConfig(), description="the persistent Prefect server (gen2real server)")
+    nightly: NightlyConfig = Field(NightlyConfig(), description="the scheduled nightly evaluation (gen2real nightly)")

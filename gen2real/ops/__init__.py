@@ -1,0 +1,1 @@
+"""Operations: the nightly evaluation and store upkeep."""
