@@ -107,9 +107,9 @@ def deploy(cfg, pool: str, profile: str | None = None) -> list[str]:
                                   else _nightly_parameters(cfg, profile)}  # fmt: skip
         if name == NIGHTLY:
             kwargs["schedules"] = [_schedule(cfg)]
-        ids.append(str(flow.deploy(name=name, work_pool_name=pool, build=False, push=False, print_next_steps=False,
-                                   tags=["gen2real"], job_variables={"env": env, "working_dir": str(ROOT)},
-                                   **kwargs)))  # fmt: skip
+        kwargs.update(build=False, push=False, print_next_steps=False, ignore_warnings=True, tags=["gen2real"],
+                      job_variables={"env": env, "working_dir": str(ROOT)})  # fmt: skip
+        ids.append(str(flow.deploy(name=name, work_pool_name=pool, **kwargs)))
     return ids
 
 

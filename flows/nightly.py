@@ -129,7 +129,7 @@ def nightly_flow(objects: list[str] | None = None, profile: str | None = None,
     store = ArtifactStore(home.store_url(cfg.store.root), cache_dir=home.root / "cache")
     started = datetime.now(UTC)
     night = {"night": str(flow_run.get_id() or f"local-{started.timestamp():.0f}"),
-             "date": started.isoformat(timespec="seconds"), "commit": checkout_commit()}  # fmt: skip
+             "date": started.isoformat(timespec="microseconds"), "commit": checkout_commit()}  # fmt: skip
     digest = ops.config_digest(cfg)
     jobs = [{"object_id": o, "profile": profile, "seed": 0, "overrides": run_overrides} for o in objects]
     progress = Progress(artifact_key("nightly", "progress"), f"nightly: {len(jobs)} object runs")

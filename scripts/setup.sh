@@ -5,8 +5,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+pkgs=(libusb-1.0-0 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri)
+# the slow tier's browser and database tests (pytest -m slow): GEN2REAL_SLOW_DEPS=1 bash scripts/setup.sh
+if [ "${GEN2REAL_SLOW_DEPS:-0}" = 1 ]; then pkgs+=(chromium postgresql); fi
 need_pkgs=()
-for pkg in libusb-1.0-0 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri; do
+for pkg in "${pkgs[@]}"; do
     if ! dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed"; then
         need_pkgs+=("$pkg")
     fi

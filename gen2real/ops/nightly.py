@@ -129,6 +129,14 @@ def _num(v: Any) -> float | None:
     return None if math.isnan(f) else f
 
 
+def _last_night(table: pd.DataFrame, row: pd.Series, idx) -> pd.Series | None:
+    """The object's row of the night before ``row``'s (at index ``idx``): the last one appended
+    before it. The table's index is its append order (the order the nights ran): two nights can
+    share a timestamp's second, and a clock can step back."""
+    earlier = table[(table["object"] == row["object"]) & (table["night"] != row["night"]) & (table.index < idx)]
+    return None if earlier.empty else earlier.iloc[-1]
+
+
 def regressions(table: pd.DataFrame, night: str, success_drop_points: float, wall_time_factor: float,
                 min_stage_seconds: float) -> list[Regression]:  # fmt: skip
     """This night's regressions against each object's last earlier night: success of a variant
@@ -139,11 +147,10 @@ def regressions(table: pd.DataFrame, night: str, success_drop_points: float, wal
         return []
     now = table[table["night"] == night]
     found: list[Regression] = []
-    for _, row in now.iterrows():
-        earlier = table[(table["object"] == row["object"]) & (table["night"] != night) & (table["date"] < row["date"])]
-        if earlier.empty:
+    for idx, row in now.iterrows():
+        prev = _last_night(table, row, idx)
+        if prev is None:
             continue
-        prev = earlier.sort_values("date").iloc[-1]
         obj = row["object"]
         if row["state"] == "failed" and prev["state"] != "failed":
             found.append(Regression(obj, "failed", str(row["failed_stage"]), None, None,
@@ -175,10 +182,12 @@ def plot_success(table: pd.DataFrame, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(7.5, 4.0), dpi=110)
     nights = table.drop_duplicates("night").sort_values("date")
     order = {n: i for i, n in enumerate(nights["night"])}
-    labels = [f"{d[:10]}\n{c[:7]}" for d, c in zip(nights["date"], nights["commit"], strict=True)]
-    for obj, g in table.groupby("object"):
+    labels = [f"{d[:10]} {d[11:16]}\n{c[:7]}" for d, c in zip(nights["date"], nights["commit"], strict=True)]
+    markers = "osD^vP*Xh<>p"
+    for k, (obj, g) in enumerate(table.groupby("object")):  # distinct markers: equal lines stay visible
         g = g.assign(x=g["night"].map(order)).sort_values("x")
-        ax.plot(g["x"], 100.0 * g["success.residual"].astype(float), marker="o", label=obj)
+        ax.plot(g["x"], 100.0 * g["success.residual"].astype(float), marker=markers[k % len(markers)],
+                markersize=9 - 1.5 * (k % 4), label=obj)  # fmt: skip
     ax.set_xticks(range(len(labels)), labels, fontsize=7)
     ax.set_ylim(-5, 105)
     ax.set_ylabel("residual PPO success (%)")
@@ -201,16 +210,17 @@ def plot_wall_time(table: pd.DataFrame, night: str, path: Path) -> Path:
 
     rows = table[table["night"] == night]
     cols = [c for c in table.columns if c.startswith("seconds.") and rows[c].notna().any()]
-    fig, ax = plt.subplots(figsize=(7.5, 4.0), dpi=110)
+    fig, ax = plt.subplots(figsize=(9.0, 4.0), dpi=110)
     bottom = np.zeros(len(rows))
-    for c in cols:
+    colours = plt.get_cmap("tab20")(np.arange(len(cols)) % 20)  # one colour per stage
+    for c, colour in zip(cols, colours, strict=True):
         v = rows[c].astype(float).fillna(0.0).to_numpy()
-        ax.bar(rows["object"], v, bottom=bottom, label=c.split(".", 1)[1])
+        ax.bar(rows["object"], v, bottom=bottom, label=c.split(".", 1)[1], color=colour)
         bottom += v
     ax.set_ylabel("seconds")
     ax.set_title(f"wall time per stage, night {str(rows['date'].iloc[0])[:16] if len(rows) else ''}")
     ax.tick_params(axis="x", labelrotation=20, labelsize=7)
-    ax.legend(fontsize=6, ncol=2)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -230,11 +240,11 @@ def markdown_report(table: pd.DataFrame, night: str, found: list[Regression], pl
              f"{len(now)} objects, profile `{head['profile']}`, night `{night}`", ""]  # fmt: skip
     lines += ["| object | state | residual | replay | absolute | Δ residual | MPJPE mm | ADD-S mm | seconds |",
               "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
-    for _, r in now.iterrows():
-        earlier = table[(table["object"] == r["object"]) & (table["date"] < r["date"])]
+    for idx, r in now.iterrows():
+        prev = _last_night(table, r, idx)
         delta = "-"
-        if not earlier.empty:
-            a, b = _num(earlier.sort_values("date").iloc[-1]["success.residual"]), _num(r["success.residual"])
+        if prev is not None:
+            a, b = _num(prev["success.residual"]), _num(r["success.residual"])
             if a is not None and b is not None:
                 delta = f"{(b - a) * 100:+.1f}"
         state = r["state"] if r["state"] == "ok" else f"failed at {r['failed_stage']}"

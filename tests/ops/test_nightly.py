@@ -62,6 +62,14 @@ def test_regressions_against_the_last_night():
     assert {g.kind for g in lenient} == {"failed"}
 
 
+def test_the_last_night_is_the_last_appended_even_within_one_second():
+    same = "2026-12-21T02:00:00+00:00"
+    table = pd.DataFrame([_row("n1", same, "025_mug", 1.0), _row("n2", same, "025_mug", 0.5)])
+    found = ops.regressions(table, "n2", 10.0, 1.5, 5.0)
+    assert [(g.object, g.before, g.now) for g in found] == [("025_mug", 1.0, 0.5)]
+    assert ops.regressions(table, "n1", 10.0, 1.5, 5.0) == []
+
+
 def test_plots_and_report(tmp_path):
     rows = [_row("n1", "2026-12-20T02:00:00+00:00", "025_mug", 1.0), _row("n2", "2026-12-21T02:00:00+00:00",
                                                                           "025_mug", 0.5)]  # fmt: skip

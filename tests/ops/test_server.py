@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -14,20 +13,15 @@ import pytest
 
 from flows import server
 from gen2real.home import Home
+from tests.ops import free_port
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture()
 def running(tmp_path):
     home = Home(tmp_path / "home").ensure()
-    info = server.start(home, port=_port(), ui=False)
+    info = server.start(home, port=free_port(), ui=False)
     yield home, info
     server.stop(home)
 
