@@ -430,10 +430,17 @@ app.add_typer(piom_app, name="piom")
 
 def _run_flow(label: str, fn, kwargs: dict[str, Any], as_json: bool, verbose: bool) -> dict[str, Any]:
     """Run a flow other than the per-object one inside the run lifetime (own Prefect server, Ctrl-C
-    within seconds); its result, or one error line and exit 1 (130 after Ctrl-C)."""
+    within seconds); its result, or one error line and exit 1 (130 after Ctrl-C). ``fn``: the flow,
+    or ``"module:name"``, imported here after the environment is set (Prefect reads
+    ``PREFECT_API_URL`` once, when it loads)."""
+    import importlib
+
     from gen2real.errors import Gen2RealError
 
     _prepare_env(quiet=as_json)
+    if isinstance(fn, str):
+        module, _, name = fn.partition(":")
+        fn = getattr(importlib.import_module(module), name)
     log_path = _log_to_file(verbose)
     from flows.lifetime import run_lifetime
 
@@ -472,10 +479,8 @@ def piom_dataset(
 ) -> None:  # fmt: skip
     """Build one PIOM dataset (cached per sequence: a rerun or a run after a kill redoes only what is missing)."""
     _apply_threads(threads)
-    _prepare_env(quiet=as_json)  # before Prefect loads: it reads PREFECT_API_URL once
-    from flows.piom import piom_dataset_flow
 
-    doc = _run_flow(f"PIOM {kind} dataset", piom_dataset_flow,
+    doc = _run_flow(f"PIOM {kind} dataset", "flows.piom:piom_dataset_flow",
                     {"kind": kind, "profile": profile, "overrides": list(set_ or []), "workers": workers}, as_json,
                     verbose)  # fmt: skip
     _show(doc, as_json)
@@ -497,12 +502,10 @@ def piom_train(
 ) -> None:  # fmt: skip
     """Build the datasets and train PIOM: a PIOMWeights artifact (checkpoint, loss curve PNG and CSV)."""
     _apply_threads(threads)
-    _prepare_env(quiet=as_json)  # before Prefect loads: it reads PREFECT_API_URL once
-    from flows.piom import piom_train_flow
 
     kwargs = {"profile": profile, "overrides": list(set_ or []), "variant": variant, "workers": workers,
               "pretrain": pretrain, "finetune": finetune}  # fmt: skip
-    doc = _run_flow("PIOM training", piom_train_flow, kwargs, as_json, verbose)
+    doc = _run_flow("PIOM training", "flows.piom:piom_train_flow", kwargs, as_json, verbose)
     if ship:
         import shutil
 
@@ -530,8 +533,6 @@ def piom_evaluate(
 ) -> None:  # fmt: skip
     """Table III: the held-out set, PIOM and its three ablations (trained as needed), the PIOMReport."""
     _apply_threads(threads)
-    _prepare_env(quiet=as_json)  # before Prefect loads: it reads PREFECT_API_URL once
-    from flows.piom import piom_evaluate_flow
 
     given = {}
     for item in weights or []:
@@ -543,7 +544,7 @@ def piom_evaluate(
               "pretrain": pretrain, "finetune": finetune, "weights": given}  # fmt: skip
     if variant:
         kwargs["variants"] = tuple(variant)
-    doc = _run_flow("PIOM evaluation", piom_evaluate_flow, kwargs, as_json, verbose)
+    doc = _run_flow("PIOM evaluation", "flows.piom:piom_evaluate_flow", kwargs, as_json, verbose)
     if not as_json:
         store = _store(profile, list(set_ or []))
         out.print(store.local_path(doc["report"], "table.md").read_text())
@@ -589,7 +590,7 @@ def ablate(
     """Table II: the full pipeline, No PIOM, No PIOM (+Offset), No Residual and No Retargeting on the
     paper's objects, with the anchor's lift test off and on (every stage cached and reused)."""
     _apply_threads(threads)
-    _prepare_env(quiet=as_json)  # before Prefect loads: it reads PREFECT_API_URL once
+    _prepare_env(quiet=as_json)  # before Prefect loads (flows.ablate imports it): it reads PREFECT_API_URL once
     from flows.ablate import ablate_flow, check_settings
 
     try:
@@ -614,11 +615,9 @@ def nightly(
 ) -> None:  # fmt: skip
     """The nightly evaluation, now: every object's run, the trend table, the report; exit 1 on a regression."""
     _apply_threads(threads)
-    _prepare_env(quiet=as_json)  # before Prefect loads: it reads PREFECT_API_URL once
-    from flows.nightly import nightly_flow
 
     kwargs = {"objects": list(object_ids or []) or None, "profile": profile, "overrides": list(set_ or [])}
-    doc = _run_flow("the nightly evaluation", nightly_flow, kwargs, as_json, verbose)
+    doc = _run_flow("the nightly evaluation", "flows.nightly:nightly_flow", kwargs, as_json, verbose)
     if not as_json:
         out.print(Path(doc["report"]).read_text(), highlight=False)
     _show(doc, as_json)

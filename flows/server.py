@@ -31,6 +31,7 @@ from pathlib import Path
 
 from gen2real.errors import Gen2RealError
 from gen2real.home import Home
+from gen2real.procs import process_alive
 
 #: seconds a stopped server gets before it is killed
 STOP_GRACE_S = 15.0
@@ -69,12 +70,6 @@ def healthy(api_url: str, timeout: float = 2.0) -> bool:
         return False
 
 
-def _alive(pid: int) -> bool:
-    from gen2real.procs import process_alive
-
-    return process_alive(pid)
-
-
 def read_info(home: Home) -> ServerInfo | None:
     """The recorded server, or None (no record, an unreadable one, or its process is gone: the
     record is removed then)."""
@@ -86,7 +81,7 @@ def read_info(home: Home) -> ServerInfo | None:
     except (ValueError, TypeError):
         path.unlink(missing_ok=True)
         return None
-    if not _alive(info.pid):
+    if not process_alive(info.pid):
         path.unlink(missing_ok=True)
         return None
     return info
@@ -172,7 +167,7 @@ def _stop_group(info: ServerInfo) -> None:
         return
     deadline = time.monotonic() + STOP_GRACE_S
     while time.monotonic() < deadline:
-        if not _alive(info.pid):
+        if not process_alive(info.pid):
             break
         time.sleep(0.1)
     with contextlib.suppress(ProcessLookupError):  # the rest of the group too, whatever the leader did

@@ -35,9 +35,9 @@ def test_start_status_stop(running):
     stopped = server.stop(home)
     assert stopped is not None and stopped.pid == info.pid
     deadline = time.monotonic() + 10
-    while server._alive(info.pid) and time.monotonic() < deadline:
+    while server.process_alive(info.pid) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert not server._alive(info.pid) and not server.healthy(info.url)
+    assert not server.process_alive(info.pid) and not server.healthy(info.url)
     assert server.status(home) == {"running": False} and server.stop(home) is None
     assert not server.state_file(home).exists()
 
