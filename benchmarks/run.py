@@ -10,6 +10,8 @@
 * PIOM, ms per 120-frame trajectory against the 50 ms target, beside its ablations and the
   offset backend, at 1 thread and at the process's share (``benchmarks/piom.py``).
 * The grasping environment against bare ``mj_step``, and PPO with 1 and 2 workers (``benchmarks/control.py``).
+* The evaluation's trial chunks serially, in a process pool and on a local Dask cluster
+  (``benchmarks/fanout.py``).
 * Only when asked for (``--only parallel``, minutes): two quick flows at once against one alone,
   as ``gen2real run`` subprocesses (``benchmarks/parallel.py``).
 * Only when asked for (``--only server``): the cached quick-flow rerun through a persistent
@@ -151,7 +153,7 @@ def bench_demo(profile: str, object_id: str) -> dict[str, float]:
             "depth_s": t_depth, "depth_s_per_frame": t_depth / n, "_demo": (demo, scene)}  # fmt: skip
 
 
-SECTIONS = ("flow", "mcap", "demo", "perception", "retarget", "piom", "control", "parallel", "server")
+SECTIONS = ("flow", "mcap", "demo", "perception", "retarget", "piom", "control", "fanout", "parallel", "server")
 #: sections run only when named in ``only``
 OPT_IN = ("parallel", "server")
 
@@ -323,6 +325,22 @@ def _section_parallel(profile, object_id, repeats, console, results) -> dict:
     return {"parallel": p}
 
 
+def _section_fanout(profile, object_id, repeats, console, results) -> dict:
+    from benchmarks.fanout import bench_fanout
+
+    f = bench_fanout(repeats=min(repeats, 2))
+    t = Table(title=f"evaluation trials: {f['trials']} anchor replays of a can lift ({f['control_steps']} control "
+              f"steps each) in {f['chunks']} chunks, the workers' start included")  # fmt: skip
+    for c in ("runner", "s", "vs serial"):
+        t.add_column(c, justify="right")
+    t.add_row("serial, this process", f"{f['serial_s']:.2f}", "1.00x")
+    t.add_row("multiprocessing pool (fanout.runner=pool)", f"{f['pool_s']:.2f}", f"{f['speedup_pool']:.2f}x")
+    t.add_row("Dask local cluster, task runs (fanout.runner=dask)", f"{f['dask_s']:.2f}", f"{f['speedup_dask']:.2f}x")
+    console.print(t)
+    console.print(f"dask / pool: {f['dask_vs_pool']:.2f}x the time; the rows of all three are equal")
+    return {"fanout": f}
+
+
 def _section_server(profile, object_id, repeats, console, results) -> dict:
     from benchmarks.server import bench_server
 
@@ -363,5 +381,6 @@ _SECTION_RUNNERS = {
     "piom": _section_piom,
     "server": _section_server,
     "control": _section_control,
+    "fanout": _section_fanout,
     "parallel": _section_parallel,
 }

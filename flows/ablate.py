@@ -116,7 +116,7 @@ def ablate_flow(profile: str = "default", overrides: list[str] | None = None, ob
         progress.update(95.0 * done / total)
         print(f"[{done}/{total}] {job['object_id']} {job['setting']} {job['row_overrides']}: {error or 'done'}")
 
-    done = run_jobs(_run_job, runs, workers, on_done)
+    done = run_jobs(_run_job, runs, workers, on_done, cfg.fanout)
     results = [{**{k: j[k] for k in ("object_id", "setting", "row_overrides")}, **(r or {}), "error": e}
                for j, r, e in done]  # fmt: skip
     runtime = Runtime.create(Home.from_env(), cfg.store.root)

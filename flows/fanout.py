@@ -1,8 +1,11 @@
 """Jobs fanned out over worker processes, each a flow run of its own on the owner's Prefect server.
 
-The workers are spawned, die with the owner (:func:`gen2real.procs.worker_start`), ignore Ctrl-C
-(the owner ends them), take their share of the owner's threads (:func:`gen2real.threads.start_worker`)
-and get the owner's Prefect API URL and Gen2Real settings. A job that fails in the domain is reported
+``fanout.runner = dask`` (the default): each job is a Prefect task run on a Dask cluster
+(tasks/fanout.py: a local one, or the scheduler at ``fanout.address``), its flow run nested in
+it. ``pool``: a multiprocessing pool of this process. Either way the local workers are spawned,
+die with the owner (:func:`gen2real.procs.worker_start`), ignore Ctrl-C (the owner ends them),
+take their share of the owner's threads (:func:`gen2real.threads.start_worker`) and get the
+owner's Prefect API URL and Gen2Real settings. A job that fails in the domain is reported
 with its error and the others go on; a busy Prefect server (5xx, no connection) is retried; any
 other error ends the run. Stored artifacts stay either way (every task is cached).
 """
@@ -13,6 +16,11 @@ import multiprocessing as mp
 import os
 from collections.abc import Callable
 from typing import Any
+
+from prefect import task
+from prefect.cache_policies import NO_CACHE
+
+from gen2real.config.schema import FanoutConfig
 
 
 def _start_worker(owner: int, workers: int, environ: dict[str, str]) -> None:
@@ -59,12 +67,21 @@ def _call(args: tuple[Callable[[dict], Any], dict]) -> tuple[dict, Any, str | No
     raise AssertionError("unreachable")
 
 
-def run_jobs(fn: Callable[[dict], Any], jobs: list[dict], workers: int,
-             on_done: Callable[[int, int, dict, str | None], None] | None = None) -> list[tuple[dict, Any, str | None]]:  # fmt: skip  # noqa: E501
-    """``fn(job)`` for every job (``fn`` a module-level function), in ``workers`` processes (1: here);
-    ``(job, result, error)`` per job, in the order of ``jobs``; ``on_done(done, total, job, error)``."""
-    from prefect.settings import PREFECT_API_URL
+@task(name="fanout-job", task_run_name="{name}", cache_policy=NO_CACHE, persist_result=False)
+def job_task(fn: Callable[[dict], Any], job: dict, name: str) -> tuple[dict, Any, str | None]:
+    """One job on a Dask worker: ``(job, result, error)`` as :func:`_call` gives it."""
+    return _call((fn, job))
 
+
+def run_jobs(fn: Callable[[dict], Any], jobs: list[dict], workers: int,
+             on_done: Callable[[int, int, dict, str | None], None] | None = None,
+             fanout: FanoutConfig | None = None) -> list[tuple[dict, Any, str | None]]:  # fmt: skip
+    """``fn(job)`` for every job (``fn`` a module-level function), in ``workers`` processes (1: here)
+    of ``fanout``'s runner (default Dask); ``(job, result, error)`` per job, in the order of ``jobs``;
+    ``on_done(done, total, job, error)``."""
+    from tasks.fanout import forwarded_environ, map_task
+
+    fanout = fanout or FanoutConfig()
     results: list[tuple[dict, Any, str | None]] = []
 
     def collect(out):
@@ -75,10 +92,11 @@ def run_jobs(fn: Callable[[dict], Any], jobs: list[dict], workers: int,
     if workers <= 1 or len(jobs) <= 1:
         for j in jobs:
             collect(_call((fn, j)))
+    elif fanout.runner == "dask":
+        calls = [{"fn": fn, "job": j, "name": _name(j)} for j in jobs]
+        map_task(job_task, calls, fanout, workers, lambda done, total, i, out: collect(out))
     else:
-        environ = {k: v for k, v in os.environ.items() if k.startswith(("PREFECT_", "GEN2REAL_"))}
-        if PREFECT_API_URL.value():
-            environ["PREFECT_API_URL"] = PREFECT_API_URL.value()
+        environ = forwarded_environ()
         ctx = mp.get_context("spawn")
         with ctx.Pool(workers, initializer=_start_worker, initargs=(os.getpid(), workers, environ)) as pool:
             try:
@@ -90,6 +108,14 @@ def run_jobs(fn: Callable[[dict], Any], jobs: list[dict], workers: int,
     order = {_key(j): i for i, j in enumerate(jobs)}
     results.sort(key=lambda r: order[_key(r[0])])
     return results
+
+
+def _name(job: dict) -> str:
+    """A job's task run name: its short values (object, strategy, seed, setting...)."""
+    flat = {**job, **(job.get("job") or {})} if isinstance(job.get("job"), dict) else job
+    skip = ("job", "overrides", "profile", "instruction")
+    parts = [str(v) for k, v in flat.items() if k not in skip and isinstance(v, str | int)]
+    return " ".join(parts)[:120] or "job"
 
 
 def _key(job: dict) -> str:

@@ -97,7 +97,7 @@ def walk(
     """
     t0 = time.perf_counter()
     plan = validate_run(object_id, instruction, profile, seed, overrides or [], until, graph)
-    runtime = Runtime.create(Home.from_env(), plan.cfg.store.root)
+    runtime = Runtime.create(Home.from_env(), plan.cfg.store.root, plan.cfg.fanout)
     storage = result_storage(runtime)
     rows: list[dict[str, Any]] = []
     summary: dict[str, Any] = {

@@ -132,13 +132,14 @@ def _sequence_job(job: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_sequences(kind: str, todo: list[dict[str, Any]], profile: str, overrides: list[str], workers: int,
-                  on_done=None) -> tuple[list[dict], list[dict]]:  # fmt: skip
-    """Every sequence of ``todo`` as its own flow run, in ``workers`` processes; ``(entries, skipped)``."""
+                  on_done=None, fanout=None) -> tuple[list[dict], list[dict]]:  # fmt: skip
+    """Every sequence of ``todo`` as its own flow run, in ``workers`` processes of ``fanout``'s
+    runner (a Dask cluster by default, each sequence a task run); ``(entries, skipped)``."""
     from flows.fanout import run_jobs
 
     jobs = [{"kind": kind, "job": j, "profile": profile, "overrides": overrides} for j in todo]
     done = run_jobs(_sequence_job, jobs, workers,
-                    None if on_done is None else (lambda d, n, j, e: on_done(d, n, j["job"], e)))  # fmt: skip
+                    None if on_done is None else (lambda d, n, j, e: on_done(d, n, j["job"], e)), fanout)  # fmt: skip
     entries = [r for _, r, e in done if e is None]
     skipped = [{**j["job"], "error": e} for j, _, e in done if e is not None]
     return entries, skipped
@@ -168,7 +169,7 @@ def piom_dataset_flow(
         state = f"skipped ({error})" if error else "done"
         print(f"[{done}/{total}] {job['object_id']} {job['strategy']} seed {job['seed']}: {state}")
 
-    entries, skipped = run_sequences(kind, todo, profile, overrides, n_workers, on_done)
+    entries, skipped = run_sequences(kind, todo, profile, overrides, n_workers, on_done, cfg.fanout)
     seq_seconds = time.perf_counter() - t0
     if not entries:
         raise Gen2RealError(

@@ -1,7 +1,7 @@
 """How many threads each process uses: one setting, ``GEN2REAL_THREADS``.
 
 Every native thread pool in a run follows it: torch's intra-op pool (OpenMP, with MKL inside
-torch), open3d's OpenMP, numpy's and scipy's OpenBLAS, and the worker processes that the
+torch), numpy's and scipy's OpenBLAS, and the worker processes that the
 control stages start (SB3's ``SubprocVecEnv``, the evaluation's trial ``Pool``), which split
 their owner's threads between them (:func:`worker_share`).
 
@@ -18,14 +18,15 @@ a policy the user set is kept), and the thread counts are one setting.
 Precedence: an explicit count (``gen2real run --threads N``) over ``GEN2REAL_THREADS`` over
 the cores this process may use (``len(os.sched_getaffinity(0))``). A library variable that is
 already set (``OMP_NUM_THREADS``, ``MKL_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``) caps its
-library: the tests set ``OMP_NUM_THREADS=1`` so that open3d's RANSAC repeats run to run.
+library. open3d is the exception: it runs on TBB, which none of these reach, and always on one
+thread, so that its registrations repeat run to run (:mod:`gen2real.open3d_serial`).
 
-Environment variables reach a library only if they are set before it loads (open3d's OpenMP
-reads ``OMP_NUM_THREADS`` and the wait policy at ``import open3d``, libgomp at ``import
-torch``); :func:`apply` therefore runs first thing in a process (the CLI, before the flow's
-imports; a worker, at its start), and also sets what it can at run time in libraries already
-loaded (torch, and every OpenMP / BLAS pool that ``threadpoolctl`` finds). Spawned workers
-inherit the environment: each starts with its owner's budget and takes its share.
+Environment variables reach a library only if they are set before it loads (libgomp reads
+``OMP_NUM_THREADS`` and the wait policy at ``import torch``); :func:`apply` therefore runs
+first thing in a process (the CLI, before the flow's imports; a worker, at its start), and
+also sets what it can at run time in libraries already loaded (torch, and every OpenMP / BLAS
+pool that ``threadpoolctl`` finds). Spawned workers inherit the environment: each starts with
+its owner's budget and takes its share.
 """
 
 from __future__ import annotations
@@ -148,7 +149,8 @@ def apply(threads: int | None = None) -> int:
 def _limit_loaded_pools(limits: dict[str, int]) -> None:
     """Set the size of every pool loaded in this process, by its ``threadpoolctl`` internal API
     (``openmp``, ``openblas``, ``mkl``; any other BLAS takes OpenBLAS's count). A static OpenMP
-    inside a library, such as open3d's, is invisible here and only follows the environment."""
+    inside a library is invisible here and only follows the environment (open3d's TBB does not
+    even do that: :mod:`gen2real.open3d_serial`)."""
     from threadpoolctl import ThreadpoolController
 
     controller = ThreadpoolController()

@@ -5,6 +5,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from prefect import task
+from prefect.cache_policies import NO_CACHE
+
 from artifacts_schema import ArtifactRef
 from artifacts_schema.evaluation import write_rollouts_mcap
 from gen2real.config.schema import ControlConfig, EvaluateConfig, RetargetConfig, SceneConfig
@@ -18,6 +21,32 @@ from tasks.ui import artifact_key, publish_table
 #: the rule every trial is judged by, as the report states it
 RULE = ("all four at every control step, world frame; object vs the object reference, joints and fingertips vs "
         "the anchor (after grasp closure, if on) posed kinematically")  # fmt: skip
+
+
+@task(name="evaluate-trials", task_run_name="{variant} trials, chunk {chunk}", cache_policy=NO_CACHE,
+      persist_result=False)  # fmt: skip
+def trial_chunk_task(variant: str, chunk: int, job: tuple) -> list[dict]:
+    """One chunk of a variant's trials (a job of ``trial_chunks``): its rows. The evaluation's key
+    covers it: a chunk is never cached on its own."""
+    from gen2real.control.evaluate import run_chunk
+
+    return run_chunk(job)
+
+
+def _chunk_mapper(runtime: Runtime, workers: int, progress):
+    """``jobs → rows per job`` for ``evaluate_variants``: each chunk a task run on the runtime's
+    Dask cluster (tasks/fanout.py); ``None`` (the process pool) where the runtime asks for the pool
+    or there is only one worker."""
+    if runtime.fanout.runner != "dask" or workers <= 1:
+        return None
+    from tasks.fanout import map_task
+
+    def run(jobs: list[tuple]) -> list[list[dict]]:
+        calls = [{"variant": j[2], "chunk": j[6], "job": j} for j in jobs]
+        return map_task(trial_chunk_task, calls, runtime.fanout, workers,
+                        lambda done, total, *_: progress.update(80.0 * done / total))  # fmt: skip
+
+    return run
 
 
 @stage_task("evaluate", CONTROL_STAGE_VERSION)
@@ -47,7 +76,8 @@ def evaluate_task(
             raise ValueError(f"evaluate: variant {v} needs its trained policy")
         policies[v] = None if v == "replay" else Path(run.store.get(refs[v].id).path("policy.zip")).parent
     progress = run.progress(description=f"evaluation of {object_id}")
-    df, summary = evaluate_variants(gtask, control, config, policies, seed)
+    df, summary = evaluate_variants(gtask, control, config, policies, seed,
+                                    map_chunks=_chunk_mapper(runtime, config.n_envs, progress))  # fmt: skip
     progress.update(80.0)
     rollouts = [record_rollout(gtask, control, v, f, seed + config.seed_offset + 7919 * (i + 1))
                 for v, f in policies.items() for i in range(config.record_rollouts)]  # fmt: skip

@@ -1,7 +1,7 @@
 """Where a run keeps its things, and how tasks are bound to it.
 
 The runtime is passed to every task but never enters a cache key: it says *where*
-results live, not *what* they are.
+results live and *where* a stage's pieces run (``fanout``), not *what* they are.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from prefect import Task
 from prefect.filesystems import LocalFileSystem
 from pydantic import BaseModel, ConfigDict
 
+from gen2real.config.schema import FanoutConfig
 from gen2real.home import Home
 from gen2real.store import ArtifactStore
 from tasks.caching import StageCachePolicy
@@ -20,17 +21,18 @@ from tasks.locking import StaleAwareLockManager
 
 
 class Runtime(BaseModel):
-    """The home folder and the artifact store URL of one run."""
+    """The home folder and the artifact store URL of one run, and where its stages fan out."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     home: str
     store_url: str
+    fanout: FanoutConfig = FanoutConfig()
 
     @classmethod
-    def create(cls, home: Home, store_root: str | None = None) -> Runtime:
+    def create(cls, home: Home, store_root: str | None = None, fanout: FanoutConfig | None = None) -> Runtime:
         home.ensure()
-        return cls(home=str(home.root), store_url=home.store_url(store_root))
+        return cls(home=str(home.root), store_url=home.store_url(store_root), fanout=fanout or FanoutConfig())
 
     @property
     def paths(self) -> Home:

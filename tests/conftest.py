@@ -15,8 +15,9 @@ os.environ["PREFECT_SERVER_ANALYTICS_ENABLED"] = "false"
 os.environ["PREFECT_UI_ENABLED"] = "false"
 os.environ["GEN2REAL_HOME"] = str(_SESSION_DIR / "gen2real-home")
 os.environ.setdefault("MUJOCO_GL", "egl")
-# open3d's RANSAC (global registration) differs from run to run when OpenMP runs it on several
-# threads, whatever the seed (isl-org/Open3D#7475): one thread makes the perception tests repeatable
+# one OpenMP thread: torch's reductions (the hand fit's) then add in one order on any machine, so the
+# perception tests' figures do not depend on its core count (open3d runs on one thread anyway:
+# gen2real/open3d_serial.py)
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import pytest  # noqa: E402

@@ -654,6 +654,23 @@ class EvaluateConfig(_Config):
     seed_offset: int = Field(100_000, description="added to trial seeds: evaluation never reuses a training seed")
 
 
+class FanoutConfig(_Config):
+    """How a stage's independent pieces run: the evaluation's trial chunks, a PIOM dataset's
+    sequences, the ablation's runs. Never part of a cache key: a result does not depend on where
+    it was computed (each piece draws from its own seed)."""
+
+    runner: Literal["dask", "pool"] = Field(
+        "dask",
+        description="dask: prefect-dask's DaskTaskRunner, each piece a Prefect task run on a Dask cluster (a local "
+        "one, or the scheduler at fanout.address) | pool: a multiprocessing pool of the stage's process, no task runs",
+    )
+    address: str | None = Field(
+        None,
+        description="a running Dask scheduler, e.g. tcp://10.0.0.5:8786, whose workers run this checkout and see the "
+        "same store and GEN2REAL_HOME paths; null: a local cluster of this machine for each fan-out",
+    )
+
+
 class ServerConfig(_Config):
     """The persistent Prefect server of ``gen2real server start`` (flows/server.py)."""
 
@@ -717,5 +734,6 @@ class Gen2RealConfig(_Config):
     control: ControlConfig = Field(ControlConfig(), description="the MuJoCo grasping environment (stages 7 and 8)")
     policy: PolicyConfig = Field(PolicyConfig(), description="stage 7: residual PPO")
     evaluate: EvaluateConfig = Field(EvaluateConfig(), description="stage 8: randomized trials of each variant")
+    fanout: FanoutConfig = Field(FanoutConfig(), description="where independent pieces of a stage run (Dask or a pool)")
     server: ServerConfig = Field(ServerConfig(), description="the persistent Prefect server (gen2real server)")
     nightly: NightlyConfig = Field(NightlyConfig(), description="the scheduled nightly evaluation (gen2real nightly)")

@@ -1,11 +1,12 @@
 """Stage 8: randomized trials of a variant under the paper's success criteria.
 
 Variants: ``residual`` (the trained residual policy), ``absolute`` (the paper's "No Residual"
-policy) and ``replay`` (the anchor replayed, no policy). Trial ``i`` of worker ``w`` draws its
-initial object pose from the worker's generator seeded ``seed + w``; each worker runs
-``ceil(trials / n_envs)`` trials and the first ``trials`` are kept, so a report is reproducible
-for a given seed and worker count. Trials run to the end (no early termination), so every
-criterion's worst step is measured.
+policy) and ``replay`` (the anchor replayed, no policy). A variant's trials are split into
+``n_envs`` chunks: trial ``i`` of chunk ``w`` draws its initial object pose from the chunk's
+generator seeded ``seed + w``; each chunk runs ``ceil(trials / n_envs)`` trials and the first
+``trials`` are kept, so a report is reproducible for a given seed and chunk count, whatever runs
+the chunks (this process, a pool, or Dask workers: tasks/evaluate.py). Trials run to the end
+(no early termination), so every criterion's worst step is measured.
 """
 
 from __future__ import annotations
@@ -69,8 +70,9 @@ def _worker_trials(task, control, mode, policy_dir, seed, n_trials, rank, queue=
     return rows
 
 
-def _run(args):
-    return _worker_trials(*args)
+def run_chunk(job: tuple) -> list[dict]:
+    """The rows of one chunk of trials (a job of :func:`trial_chunks`), in this process."""
+    return _worker_trials(*job)
 
 
 def _start_worker(owner_pid: int, workers: int) -> None:
@@ -80,28 +82,47 @@ def _start_worker(owner_pid: int, workers: int) -> None:
     threads.start_worker(workers)
 
 
-def run_trials(task: GraspTask, control: ControlConfig, mode: str, policy_dir: Path | None, trials: int,
-               seed: int, n_envs: int = 2, progress=None) -> pd.DataFrame:  # fmt: skip
-    """One row per trial: the motion, success, and each criterion's worst and mean error."""
+def trial_chunks(task: GraspTask, control: ControlConfig, mode: str, policy_dir: Path | None, trials: int,
+                 seed: int, chunks: int) -> list[tuple]:  # fmt: skip
+    """The jobs of ``trials`` trials of ``mode`` split into ``chunks``: chunk ``w`` runs
+    ``ceil(trials / chunks)`` trials from the generator seeded ``seed + w``. Each job is picklable
+    (a pool or a Dask worker runs it with :func:`run_chunk`)."""
+    control = control.model_copy(update={"terminate_on_failure": False})
+    per = math.ceil(trials / chunks)
+    return [(task, control, mode, str(policy_dir) if policy_dir else None, seed + w, per, w) for w in range(chunks)]
+
+
+def pool_map(jobs: list[tuple], workers: int, progress=None) -> list[list[dict]]:
+    """:func:`run_chunk` of every job, in this process (one worker or one job) or in a spawned
+    pool of ``workers`` processes that ignore Ctrl-C (this process ends them), die with this
+    process and share its threads; ``progress(None)`` every 2 s while they run."""
     import multiprocessing as mp
 
-    control = control.model_copy(update={"terminate_on_failure": False})
-    per = math.ceil(trials / n_envs)
-    jobs = [(task, control, mode, str(policy_dir) if policy_dir else None, seed + w, per, w) for w in range(n_envs)]
-    if n_envs == 1:
-        rows = _worker_trials(*jobs[0])
-    else:
-        # workers ignore Ctrl-C (this process ends them), die with this process and share its threads
-        with mp.get_context("spawn").Pool(n_envs, initializer=_start_worker, initargs=(os.getpid(), n_envs)) as pool:
-            res = pool.map_async(_run, jobs)
-            while not res.ready():
-                res.wait(2.0)
-                if progress is not None:
-                    progress(None)
-            rows = [r for part in res.get() for r in part]
+    if workers <= 1 or len(jobs) <= 1:
+        return [run_chunk(j) for j in jobs]
+    n = min(workers, len(jobs))
+    with mp.get_context("spawn").Pool(n, initializer=_start_worker, initargs=(os.getpid(), n)) as pool:
+        res = pool.map_async(run_chunk, jobs, chunksize=1)
+        while not res.ready():
+            res.wait(2.0)
+            if progress is not None:
+                progress(None)
+        return res.get()
+
+
+def trials_frame(parts: list[list[dict]], trials: int, mode: str) -> pd.DataFrame:
+    """The first ``trials`` rows of a variant's chunks, in trial order, with its name."""
+    rows = [r for part in parts for r in part]
     df = pd.DataFrame(rows).sort_values(["trial", "worker"]).head(trials).reset_index(drop=True)
     df.insert(0, "variant", mode)
     return df
+
+
+def run_trials(task: GraspTask, control: ControlConfig, mode: str, policy_dir: Path | None, trials: int,
+               seed: int, n_envs: int = 2, progress=None) -> pd.DataFrame:  # fmt: skip
+    """One row per trial: the motion, success, and each criterion's worst and mean error."""
+    jobs = trial_chunks(task, control, mode, policy_dir, trials, seed, n_envs)
+    return trials_frame(pool_map(jobs, n_envs, progress), trials, mode)
 
 
 def summarize(df: pd.DataFrame, cfg: SuccessConfig) -> dict:
@@ -139,15 +160,25 @@ def record_rollout(task: GraspTask, control: ControlConfig, mode: str, policy_di
 
 
 def evaluate_variants(task, control: ControlConfig, cfg: EvaluateConfig, policies: dict[str, Path | None],
-                      seed: int, progress=None) -> tuple[pd.DataFrame, dict]:  # fmt: skip
+                      seed: int, progress=None, map_chunks=None) -> tuple[pd.DataFrame, dict]:  # fmt: skip
     """All ``policies`` (variant → policy folder; ``replay`` needs none) on the same trials.
-    Each variant's summary also says what it acted on: the robot's name and the observation
-    and action sizes of its environment."""
-    frames, summary = [], {}
+
+    Every variant's chunks (``cfg.n_envs`` each) are run together by ``map_chunks(jobs) → rows per
+    job`` (default :func:`pool_map` over ``cfg.n_envs`` processes); the rows, hence the report, do
+    not depend on what ran them. Each variant's summary also says what it acted on: the robot's
+    name and the observation and action sizes of its environment."""
     sizes = {"robot": task.robot.name, "observation_size": observation_size(task.robot),
              "action_size": action_size(task.robot, control)}  # fmt: skip
-    for variant, folder in policies.items():
-        df = run_trials(task, control, variant, folder, cfg.trials, seed + cfg.seed_offset, cfg.n_envs, progress)
+    jobs = {v: trial_chunks(task, control, v, folder, cfg.trials, seed + cfg.seed_offset, cfg.n_envs)
+            for v, folder in policies.items()}  # fmt: skip
+    flat = [j for js in jobs.values() for j in js]
+    parts = map_chunks(flat) if map_chunks is not None else pool_map(flat, cfg.n_envs, progress)
+    if len(parts) != len(flat):
+        raise RuntimeError(f"evaluate: {len(flat)} chunks of trials were run, {len(parts)} came back")
+    frames, summary, at = [], {}, 0
+    for variant, js in jobs.items():
+        df = trials_frame(parts[at : at + len(js)], cfg.trials, variant)
+        at += len(js)
         frames.append(df)
         summary[variant] = {**summarize(df, control.success), **sizes}
     return pd.concat(frames, ignore_index=True), summary

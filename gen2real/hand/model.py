@@ -153,7 +153,7 @@ def _skin_samples(n_points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     keep = np.flatnonzero(outer)
     if len(keep) < n_points:
         raise ValueError(f"hand skin has only {len(keep)} outer points; ask for fewer than {n_points}")
-    import open3d as o3d
+    from gen2real.open3d_serial import o3d
 
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts[keep]))
     picked = np.asarray(cloud.farthest_point_down_sample(n_points).points)

@@ -31,7 +31,7 @@ def decimate(mesh: trimesh.Trimesh, target_faces: int) -> trimesh.Trimesh:
     """Quadric-error decimation to about ``target_faces`` faces (open3d)."""
     if len(mesh.faces) <= target_faces:
         return mesh
-    import open3d as o3d
+    from gen2real.open3d_serial import o3d
 
     o3 = o3d.geometry.TriangleMesh(
         o3d.utility.Vector3dVector(np.asarray(mesh.vertices, dtype=np.float64)),

@@ -10,7 +10,7 @@ import torch
 
 def convex_parts_sdf(parts, points: np.ndarray) -> np.ndarray:
     """Exact signed distance (metres, < 0 inside) of ``points`` (N, 3) to the union of ``parts``."""
-    import open3d as o3d
+    from gen2real.open3d_serial import o3d
 
     q = o3d.core.Tensor(np.asarray(points, dtype=np.float32))
     out = np.full(len(points), np.inf, dtype=np.float64)

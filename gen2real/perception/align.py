@@ -62,7 +62,7 @@ def _rigid(T: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 def _hand_icp(skin: np.ndarray, normals: np.ndarray, obs: np.ndarray, thr: float) -> tuple[np.ndarray, float, float]:
     """Rigid correction of the camera-facing skin points onto the observed cloud; (T, before, after)."""
-    import open3d as o3d
+    from gen2real.open3d_serial import o3d
 
     facing = (normals * skin).sum(1) < 0
     src_pts = skin[facing] if facing.sum() >= 20 else skin

@@ -48,7 +48,7 @@ def normal_space_sample(points: np.ndarray, n: int, bins: int, rng: np.random.Ge
     "Efficient variants of the ICP algorithm", 2001)."""
     if len(points) <= n:
         return points
-    import open3d as o3d
+    from gen2real.open3d_serial import o3d
 
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points)).voxel_down_sample(0.006)
     points = np.asarray(pcd.points)
@@ -81,7 +81,7 @@ def _background_points(depth, K, mask, s: CameraMotionConfig, i: int) -> np.ndar
 
 
 def _refine_gicp(depth, K, background, T, s: CameraMotionConfig) -> np.ndarray:
-    import open3d as o3d
+    from gen2real.open3d_serial import o3d
 
     reg = o3d.pipelines.registration
 

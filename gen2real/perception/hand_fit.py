@@ -87,7 +87,7 @@ def hand_cloud(depth, K, hand_mask, n_max, rng, band_m: float = 0.12) -> np.ndar
         return pts
     pts = pts[np.abs(pts[:, 2] - np.median(pts[:, 2])) < band_m]
     if len(pts) > 20:
-        import open3d as o3d
+        from gen2real.open3d_serial import o3d
 
         pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
         _, keep = pcd.remove_statistical_outlier(nb_neighbors=12, std_ratio=2.0)

@@ -81,7 +81,7 @@ def sample_model(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int) -> 
 
 
 def _pcd(points: np.ndarray, normals: np.ndarray | None = None):
-    import open3d as o3d
+    from gen2real.open3d_serial import o3d
 
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
     if normals is not None:
@@ -90,7 +90,7 @@ def _pcd(points: np.ndarray, normals: np.ndarray | None = None):
 
 
 def _fpfh(pcd, voxel: float):
-    import open3d as o3d
+    from gen2real.open3d_serial import o3d
 
     if not pcd.has_normals():
         pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2.5 * voxel, max_nn=30))
@@ -146,7 +146,7 @@ class ObjectTracker:
     # -- registration -----------------------------------------------------------------------
     def icp(self, obs: np.ndarray, T_co: np.ndarray) -> np.ndarray:
         """Point-to-plane ICP of the observed cloud onto the model, from ``T_co``; coarse to fine."""
-        import open3d as o3d
+        from gen2real.open3d_serial import o3d
 
         reg = o3d.pipelines.registration
         src = _pcd(obs)
@@ -159,7 +159,7 @@ class ObjectTracker:
 
     def register(self, obs: np.ndarray, depth: np.ndarray, seed: int) -> tuple[np.ndarray, float]:
         """Global registration (FPFH + RANSAC, several seeds) refined by ICP; ``(T_co, score)``."""
-        import open3d as o3d
+        from gen2real.open3d_serial import o3d
 
         reg = o3d.pipelines.registration
         o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)

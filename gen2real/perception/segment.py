@@ -55,7 +55,7 @@ def skin_mask(rgb: np.ndarray, min_chroma: float = 0.18, min_red: int = 60) -> n
 
 def fit_table_plane(points: np.ndarray, threshold: float = 0.006, seed: int = 0) -> Plane:
     """The dominant plane of a camera-frame cloud, normal toward the camera (origin)."""
-    import open3d as o3d
+    from gen2real.open3d_serial import o3d
 
     if len(points) < 100:
         raise ValueError(f"only {len(points)} valid depth points: cannot find the table plane")

@@ -95,7 +95,7 @@ _IDENTITY_6D = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 # -- the clouds ---------------------------------------------------------------------------------
 def farthest_point_indices(points: np.ndarray, k: int) -> np.ndarray:
     """(P, 3) → (k,) the indices of the cloud's farthest point sampling (open3d's, from point 0)."""
-    import open3d as o3d
+    from gen2real.open3d_serial import o3d
 
     pts = np.asarray(points, dtype=np.float64)
     k = min(k, len(pts))

@@ -7,6 +7,7 @@ from __future__ import annotations
 import http.server
 import json
 import threading
+from pathlib import Path
 from typing import ClassVar
 
 import pandas as pd
@@ -137,6 +138,8 @@ def test_nightly_flow_flags_a_regression_and_calls_the_webhook(prefect_harness, 
     table = ops.read_trend(home.root / "nightly" / "trend.parquet")
     assert len(table) == 4 and table["night"].nunique() == 2
     assert table[table["object"] == "011_banana"]["failed_stage"].tolist() == ["parse", "parse"]
-    report = sorted((home.root / "nightly").glob("*/report.md"))[-1].read_text()
+    # the second night's report, as its error names it (two nights can start within one second,
+    # so their folders' names do not sort by time)
+    report = Path(str(exc).rsplit("(report: ", 1)[1].rstrip(")")).read_text()
     assert "## Regressions: 1" in report and "failed at parse" in report
     assert len(list((home.root / "nightly").glob("*/success.png"))) == 2
