@@ -101,9 +101,26 @@ def dask_runner(cfg: FanoutConfig, workers: int) -> Iterator[Any]:
     with _quiet():
         cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
                                dashboard_address=None, env=forwarded_environ())  # fmt: skip
-        with cluster, DaskTaskRunner(cluster=cluster) as runner:
-            runner.client.register_plugin(WorkerStart(os.getpid(), max(1, workers)))
-            yield runner
+        with cluster:
+            try:
+                with DaskTaskRunner(cluster=cluster) as runner:
+                    runner.client.register_plugin(WorkerStart(os.getpid(), max(1, workers)))
+                    yield runner
+            except BaseException:  # interrupted or failed: no piece is worth waiting for
+                _kill_workers(cluster)
+                raise
+
+
+def _kill_workers(cluster: Any) -> None:
+    """End a local cluster's worker processes now (SIGKILL): a graceful close lets each finish
+    its piece first, seconds that a Ctrl-C should not wait for. The cluster then closes at once."""
+    import signal
+
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        pid = getattr(nanny, "pid", None)
+        if pid:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.kill(pid, signal.SIGKILL)
 
 
 def map_task(

@@ -176,6 +176,9 @@ def stage_task(stage: str, version: str, name: str | None = None) -> Callable[[C
             finally:
                 _CURRENT.reset(token)
 
+        # pickled by reference, as the task's ``.fn`` (its module's name is the task): a task run
+        # that fans out (tasks/fanout.py) sends its context, this task included, to Dask workers
+        body.__qualname__ = f"{fn.__qualname__}.fn"
         return task(name=name or stage.replace("_", "-"), cache_policy=policy, persist_result=True)(body)
 
     return decorate

@@ -333,6 +333,28 @@ def test_kill_9_of_the_cli_during_policy_leaves_no_process(run_home):
     assert not [p.name for p in (run_home / "g2r" / "locks").glob("*.lock") if locks.is_locked(p.stem)]
 
 
+@pytest.mark.slow
+def test_kill_9_of_the_cli_during_evaluate_leaves_no_dask_worker(run_home):
+    """The evaluation's trials run on a local Dask cluster (tasks/fanout.py): its workers die with the CLI."""
+    run = Run(run_home, [*EVALUATE_LONG, "--set", "evaluate.trials=3000"], "kill-9-evaluate")
+    try:
+        run.wait_until("both policies stored", lambda: run.stored("policy") + run.stored("policy_absolute") >= 2)
+        run.wait_until("the evaluation's Dask workers", lambda: len(run.workers()) >= 2, timeout=300)
+        time.sleep(1.0)  # into the trials
+        before = run.processes()
+        assert run.proc.poll() is None and len(before) >= 4, before  # the CLI, its server, 2 workers
+        t0 = time.monotonic()
+        os.kill(run.proc.pid, signal.SIGKILL)
+        run.wait_exit(10)
+    finally:
+        if run.proc.poll() is None:
+            os.killpg(run.sid, signal.SIGKILL)
+    _no_process_left(run, KILL_LIMIT_S)
+    gone = time.monotonic() - t0
+    print(f"kill -9 during evaluate: {len(before)} processes ({sorted(before.values())}); "
+          f"none left {gone:.2f} s after the kill")  # fmt: skip
+
+
 def _failed_after_sigterm() -> EOFError:
     """What PPO's clean-up raised on SIGTERM to the run's group: the pipe of a worker that died with
     the CLI closed while Prefect's ``TerminationSignal`` was being handled."""

@@ -130,3 +130,18 @@ def test_without_a_prefect_server_the_fanout_refuses_to_start():
     refused = pytest.raises(FanoutError, match=r"fanout\.runner=pool")
     with temporary_settings(restore_defaults={PREFECT_API_URL}), refused:
         map_task(worker_facts, [{"i": 0}, {"i": 1}], FanoutConfig(), workers=2)
+
+
+def test_every_stage_task_pickles_by_reference():
+    """A stage's task run context (its task included) goes to the Dask workers of a fan-out inside
+    it; by value, a stage task would drag its module's globals along (a ContextVar among them)."""
+    import pickle
+
+    import cloudpickle
+
+    from flows.stages import STAGES
+
+    for stage in STAGES:
+        task_obj = stage.load()
+        again = pickle.loads(cloudpickle.dumps(task_obj))
+        assert again.fn is task_obj.fn, stage.name
