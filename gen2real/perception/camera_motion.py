@@ -126,7 +126,9 @@ def estimate_camera_motion(depth: np.ndarray, K: np.ndarray, background: list[np
 
         keyframe = VoxelHashMap(voxel_size=s.voxel_size, max_distance=10 * s.max_range, max_points_per_voxel=20)
         keyframe.update(_background_points(depth[0], K, background[0], s, 0), np.eye(4))
-        reg = Registration(max_num_iterations=s.max_iterations, convergence_criterion=1e-5)
+        # one thread: on more, KISS-ICP's TBB reductions sum in a different order from call to call and
+        # the same registration gives another pose in its last bits (so another artifact id)
+        reg = Registration(max_num_iterations=s.max_iterations, convergence_criterion=1e-5, max_num_threads=1)
         T = np.eye(4)
         for i, d in enumerate(depth):
             pts = normal_space_sample(_background_points(d, K, background[i], s, i), s.max_points, s.normal_bins, rng)
@@ -139,12 +141,13 @@ def estimate_camera_motion(depth: np.ndarray, K: np.ndarray, background: list[np
                 progress((i + 1) / len(depth))
     elif s.mode == "odometry":
         from kiss_icp.config import KISSConfig
-        from kiss_icp.config.config import AdaptiveThresholdConfig, DataConfig, MappingConfig
+        from kiss_icp.config.config import AdaptiveThresholdConfig, DataConfig, MappingConfig, RegistrationConfig
         from kiss_icp.kiss_icp import KissICP
 
         cfg = KISSConfig(
             data=DataConfig(max_range=s.max_range, min_range=s.min_range, deskew=False),
             mapping=MappingConfig(voxel_size=s.voxel_size),
+            registration=RegistrationConfig(max_num_threads=1),  # repeatable, as above
             adaptive_threshold=AdaptiveThresholdConfig(
                 initial_threshold=s.initial_threshold, min_motion_th=s.min_motion_th
             ),

@@ -1,6 +1,8 @@
-"""open3d runs on one thread (gen2real/open3d_serial.py), so the same seeded RANSAC and the
-same ICP give the same bits call after call, in a process whose thread setting is 2 (on two
-TBB threads the ICP's answer changes in its last bits from call to call: isl-org/Open3D#7475)."""
+"""The registrations the parse and align stages rest on repeat to the bit, so the same inputs store
+the same artifacts: open3d runs on one thread (gen2real/open3d_serial.py; on two TBB threads the
+same ICP's answer changes in its last bits from call to call, and seeded RANSAC does not repeat:
+isl-org/Open3D#7475), and so does KISS-ICP in the camera-motion estimate (on its automatic thread
+count the same estimate gave four different answers in four calls here)."""
 
 from __future__ import annotations
 
@@ -48,3 +50,24 @@ def test_registration_repeats_to_the_bit_on_a_two_thread_setting():
     assert doc["threads"] == 1
     assert len({r[0] for r in doc["results"]}) == 1, "seeded RANSAC differed from call to call"
     assert len({r[1] for r in doc["results"]}) == 1, "ICP from the same start differed from call to call"
+
+
+def test_the_camera_motion_estimate_repeats_to_the_bit():
+    import numpy as np
+
+    from gen2real.config.schema import CameraMotionConfig
+    from gen2real.perception.camera_motion import estimate_camera_motion
+
+    H, W = 120, 160
+    K = np.array([[150.0, 0, 80], [0, 150.0, 60], [0, 0, 1]])
+    v, u = np.mgrid[0:H, 0:W]
+
+    def frame(shift: float) -> np.ndarray:  # a wavy wall the camera slides along
+        return (0.8 + 0.002 * (u - 80 + shift) + 0.05 * np.sin((u + shift) / 9.0) * np.cos(v / 7.0)).astype(np.float32)
+
+    depth = np.stack([frame(0.8 * k) for k in range(6)])
+    background = [np.ones((H, W), bool) for _ in range(len(depth))]
+    for mode in ("keyframe", "odometry"):
+        cfg = CameraMotionConfig(mode=mode, refine="none")
+        runs = {estimate_camera_motion(depth, K, background, cfg, seed=0).T_cam0_cam.tobytes() for _ in range(4)}
+        assert len(runs) == 1, f"{mode}: the same camera-motion estimate differed from call to call"
