@@ -114,7 +114,7 @@ def train_policy(
     def save_best(model, rate: float, error: float, timesteps: int) -> None:
         best.update(success=rate, error=error, timesteps=timesteps)
         best_dir.mkdir(parents=True, exist_ok=True)
-        model.save(best_dir / POLICY_FILE)
+        save_policy(model, best_dir / POLICY_FILE)
         model.get_vec_normalize_env().save(str(best_dir / NORMALIZATION_FILE))
 
     def run_validation(model, timesteps: int) -> bool:
@@ -177,7 +177,7 @@ def train_policy(
             shutil.move(best_dir / NORMALIZATION_FILE, out_dir / NORMALIZATION_FILE)
             kept = "best"
         else:
-            model.save(out_dir / POLICY_FILE)
+            save_policy(model, out_dir / POLICY_FILE)
             vec.save(str(out_dir / NORMALIZATION_FILE))
         if best_dir.exists():
             import shutil
@@ -254,6 +254,35 @@ def learning_curve_plot(curve, path: Path, title: str, kept_at: int | None = Non
     fig.suptitle(title)
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+#: the fixed time stamp of every member of a saved policy (the zip format's earliest)
+_ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
+
+
+def save_policy(model, path: Path) -> None:
+    """``model.save(path)``, then the file made a function of the trained model alone, so that the
+    same training stores the same artifact (its id is its content's hash). SB3's zip stamps each
+    member with the time it was written, ``data`` holds the training's ``start_time``, and each
+    pickled class or function comes with readable reprs that carry memory addresses; loading reads
+    only their ``:type:`` and ``:serialized:`` entries. The members are rewritten with those alone,
+    ``start_time`` 0 and one fixed time stamp, in the same order."""
+    import json
+    import zipfile
+
+    model.save(path)
+    with zipfile.ZipFile(path) as z:
+        members = [(info.filename, z.read(info)) for info in z.infolist()]
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        for name, blob in members:
+            if name == "data":
+                data = json.loads(blob)
+                data["start_time"] = 0
+                for key, value in data.items():
+                    if isinstance(value, dict) and ":serialized:" in value:
+                        data[key] = {k: value[k] for k in (":type:", ":serialized:") if k in value}
+                blob = json.dumps(data, indent=4).encode()
+            z.writestr(zipfile.ZipInfo(name, date_time=_ZIP_EPOCH), blob, compress_type=zipfile.ZIP_DEFLATED)
 
 
 def load_policy(folder: Path):

@@ -1,6 +1,7 @@
 """Evaluation refuses a policy trained for another hand, naming both sizes; its summary says
 what each variant acted on."""
 
+import numpy as np
 import pytest
 
 from gen2real.control.env import GraspEnv, action_size, observation_size
@@ -34,3 +35,32 @@ def test_the_summary_names_the_robot_and_its_sizes(control_cfg, quick_config):
     assert (s["robot"], s["observation_size"], s["action_size"]) == ("tri_right", 78, 10)
     assert (observation_size(task.robot), action_size(task.robot, control_cfg)) == (78, 10)
     assert s["trials"] == 1 and 0.0 <= s["success_rate"] <= 1.0
+
+
+def test_the_same_training_saves_the_same_policy_file_and_it_loads(control_cfg, tmp_path):
+    """A policy's artifact id is its file's hash: SB3's own save stamps times and memory addresses."""
+    import hashlib
+    import time
+
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from gen2real.control.train import NORMALIZATION_FILE, POLICY_FILE, save_policy
+
+    task = box_task(control_cfg, seconds=0.5)
+    digests = []
+    for k in range(2):
+        env = GraspEnv(task, control_cfg, seed=0)
+        vec = VecNormalize(DummyVecEnv([lambda env=env: env]))
+        model = PPO("MlpPolicy", vec, n_steps=16, batch_size=8, n_epochs=1, seed=0, device="cpu")
+        model.learn(total_timesteps=16)
+        out = tmp_path / str(k)
+        out.mkdir()
+        save_policy(model, out / POLICY_FILE)
+        vec.save(str(out / NORMALIZATION_FILE))
+        digests.append(hashlib.sha256((out / POLICY_FILE).read_bytes()).hexdigest())
+        time.sleep(2.1)  # past the zip format's 2 s time stamp resolution
+    assert digests[0] == digests[1]
+    act = _policy(GraspEnv(task, control_cfg, seed=0), "residual", tmp_path / "0")  # it loads and acts
+    obs, _ = GraspEnv(task, control_cfg, seed=0).reset(seed=0)
+    assert np.isfinite(act(obs)).all()

@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -309,13 +310,13 @@ def test_ctrl_c_during_evaluate_stops_the_run_and_the_rerun_resumes(run_home):
     _no_process_left(again, 2.0)
 
 
-@pytest.mark.slow
-def test_kill_9_of_the_cli_during_policy_leaves_no_process(run_home):
-    run = Run(run_home, POLICY_LONG, "kill-9")
+def _kill_9_during(run: Run, stage: str, stored: Callable[[], bool], workers: str) -> None:
+    """``kill -9`` of the CLI once ``stored()`` holds and ``workers`` (2 or more) run: none of its
+    processes may outlive it by more than KILL_LIMIT_S."""
     try:
-        run.wait_until("the retargeted trajectory stored", lambda: run.stored("retarget") >= 1)
-        run.wait_until("PPO's worker processes", lambda: len(run.workers()) >= 2, timeout=300)
-        time.sleep(1.0)  # into the training
+        run.wait_until("the stages before " + stage, stored)
+        run.wait_until(workers, lambda: len(run.workers()) >= 2, timeout=300)
+        time.sleep(1.0)  # into the stage
         before = run.processes()
         assert run.proc.poll() is None and len(before) >= 4, before  # the CLI, its server, 2 workers (+ tracker)
         t0 = time.monotonic()
@@ -326,8 +327,14 @@ def test_kill_9_of_the_cli_during_policy_leaves_no_process(run_home):
             os.killpg(run.sid, signal.SIGKILL)
     _no_process_left(run, KILL_LIMIT_S)
     gone = time.monotonic() - t0
-    print(f"kill -9 during policy: {len(before)} processes ({sorted(before.values())}); "
+    print(f"kill -9 during {stage}: {len(before)} processes ({sorted(before.values())}); "
           f"none left {gone:.2f} s after the kill")  # fmt: skip
+
+
+@pytest.mark.slow
+def test_kill_9_of_the_cli_during_policy_leaves_no_process(run_home):
+    run = Run(run_home, POLICY_LONG, "kill-9")
+    _kill_9_during(run, "policy", lambda: run.stored("retarget") >= 1, "PPO's worker processes")
     # the dead run's lock is stale: the next run takes it over at once
     locks = StaleAwareLockManager(run_home / "g2r" / "locks")
     assert not [p.name for p in (run_home / "g2r" / "locks").glob("*.lock") if locks.is_locked(p.stem)]
@@ -337,22 +344,8 @@ def test_kill_9_of_the_cli_during_policy_leaves_no_process(run_home):
 def test_kill_9_of_the_cli_during_evaluate_leaves_no_dask_worker(run_home):
     """The evaluation's trials run on a local Dask cluster (tasks/fanout.py): its workers die with the CLI."""
     run = Run(run_home, [*EVALUATE_LONG, "--set", "evaluate.trials=3000"], "kill-9-evaluate")
-    try:
-        run.wait_until("both policies stored", lambda: run.stored("policy") + run.stored("policy_absolute") >= 2)
-        run.wait_until("the evaluation's Dask workers", lambda: len(run.workers()) >= 2, timeout=300)
-        time.sleep(1.0)  # into the trials
-        before = run.processes()
-        assert run.proc.poll() is None and len(before) >= 4, before  # the CLI, its server, 2 workers
-        t0 = time.monotonic()
-        os.kill(run.proc.pid, signal.SIGKILL)
-        run.wait_exit(10)
-    finally:
-        if run.proc.poll() is None:
-            os.killpg(run.sid, signal.SIGKILL)
-    _no_process_left(run, KILL_LIMIT_S)
-    gone = time.monotonic() - t0
-    print(f"kill -9 during evaluate: {len(before)} processes ({sorted(before.values())}); "
-          f"none left {gone:.2f} s after the kill")  # fmt: skip
+    both = lambda: run.stored("policy") + run.stored("policy_absolute") >= 2  # noqa: E731
+    _kill_9_during(run, "evaluate", both, "the evaluation's Dask workers")
 
 
 def _failed_after_sigterm() -> EOFError:
