@@ -263,14 +263,15 @@ _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 def save_policy(model, path: Path) -> None:
     """``model.save(path)``, then the file made a function of the trained model alone, so that the
     same training stores the same artifact (its id is its content's hash). SB3's zip stamps each
-    member with the time it was written, ``data`` holds the training's ``start_time``, and each
-    pickled class or function comes with readable reprs that carry memory addresses; loading reads
-    only their ``:type:`` and ``:serialized:`` entries. The members are rewritten with those alone,
-    ``start_time`` 0 and one fixed time stamp, in the same order."""
+    member with the time it was written, ``data`` holds the training's ``start_time`` and its recent
+    episodes' wall times (``ep_info_buffer``, training statistics a loaded policy does not need:
+    left out), and each pickled class or function comes with readable reprs that carry memory
+    addresses; loading reads only their ``:type:`` and ``:serialized:`` entries. The members are
+    rewritten with those alone, ``start_time`` 0 and one fixed time stamp, in the same order."""
     import json
     import zipfile
 
-    model.save(path)
+    model.save(path, exclude=["ep_info_buffer", "ep_success_buffer"])
     with zipfile.ZipFile(path) as z:
         members = [(info.filename, z.read(info)) for info in z.infolist()]
     with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as z:

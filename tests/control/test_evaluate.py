@@ -54,6 +54,7 @@ def test_the_same_training_saves_the_same_policy_file_and_it_loads(control_cfg, 
         vec = VecNormalize(DummyVecEnv([lambda env=env: env]))
         model = PPO("MlpPolicy", vec, n_steps=16, batch_size=8, n_epochs=1, seed=0, device="cpu")
         model.learn(total_timesteps=16)
+        model.ep_info_buffer.extend([{"r": 1.0, "l": 16, "t": time.time()}])  # a Monitor's episode: its wall time
         out = tmp_path / str(k)
         out.mkdir()
         save_policy(model, out / POLICY_FILE)
