@@ -12,6 +12,7 @@
 * The grasping environment against bare ``mj_step``, and PPO with 1 and 2 workers (``benchmarks/control.py``).
 * The evaluation's trial chunks serially, in a process pool and on a local Dask cluster
   (``benchmarks/fanout.py``).
+* The UR5e's servo step (differential IK) against the 2 ms period of 500 Hz (``benchmarks/rollout.py``).
 * Only when asked for (``--only parallel``, minutes): two quick flows at once against one alone,
   as ``gen2real run`` subprocesses (``benchmarks/parallel.py``).
 * Only when asked for (``--only server``): the cached quick-flow rerun through a persistent
@@ -153,7 +154,19 @@ def bench_demo(profile: str, object_id: str) -> dict[str, float]:
             "depth_s": t_depth, "depth_s_per_frame": t_depth / n, "_demo": (demo, scene)}  # fmt: skip
 
 
-SECTIONS = ("flow", "mcap", "demo", "perception", "retarget", "piom", "control", "fanout", "parallel", "server")
+SECTIONS = (
+    "flow",
+    "mcap",
+    "demo",
+    "perception",
+    "retarget",
+    "piom",
+    "control",
+    "fanout",
+    "rollout",
+    "parallel",
+    "server",
+)
 #: sections run only when named in ``only``
 OPT_IN = ("parallel", "server")
 
@@ -341,6 +354,19 @@ def _section_fanout(profile, object_id, repeats, console, results) -> dict:
     return {"fanout": f}
 
 
+def _section_rollout(profile, object_id, repeats, console, results) -> dict:
+    from benchmarks.rollout import bench_rollout
+
+    r = bench_rollout()
+    t = Table(title=f"UR5e servo step: mink differential IK, {r['steps']} periods along a 10 cm circle")
+    for c in ("p50 ms", "p99 ms", "max ms", "period ms", "p99 / period", "max error mm"):
+        t.add_column(c, justify="right")
+    t.add_row(f"{r['p50_ms']:.3f}", f"{r['p99_ms']:.3f}", f"{r['max_ms']:.3f}", f"{r['period_ms']:.1f}",
+              f"{r['p99_vs_period']:.2f}x", f"{r['max_error_mm']:.2f}")  # fmt: skip
+    console.print(t)
+    return {"rollout": r}
+
+
 def _section_server(profile, object_id, repeats, console, results) -> dict:
     from benchmarks.server import bench_server
 
@@ -382,5 +408,6 @@ _SECTION_RUNNERS = {
     "server": _section_server,
     "control": _section_control,
     "fanout": _section_fanout,
+    "rollout": _section_rollout,
     "parallel": _section_parallel,
 }

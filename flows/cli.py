@@ -403,8 +403,8 @@ def bench(
     only: Annotated[
         list[str] | None,
         typer.Option(
-            help="run only these sections (repeatable): flow, mcap, demo, perception, retarget, piom, control, "
-            "parallel, server"
+            help="run only these sections (repeatable): flow, mcap, demo, perception, retarget, piom, control, fanout, "
+            "rollout, parallel, server"
         ),
     ] = None,
     threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
