@@ -70,6 +70,7 @@ class ArmIK:
             raise ValueError(f"ArmIK: the model has no joint(s) {missing}")
         self.qpos_adr = np.array([model.jnt_qposadr[i] for i in ids])
         self.dof_adr = np.array([model.jnt_dofadr[i] for i in ids])
+        self._held = np.setdiff1d(np.arange(model.nv), self.dof_adr)  # dofs that are not the arm's
         self.configuration = mink.Configuration(model)
         self.task = mink.FrameTask(site, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
         self.mink_limits = [
@@ -97,8 +98,7 @@ class ArmIK:
         self.configuration.update(np.asarray(qpos, dtype=float))
         self.task.set_target(mink.SE3.from_matrix(np.asarray(T_target, dtype=float)))
         v = mink.solve_ik(self.configuration, [self.task], dt, solver="daqp", damping=1e-6, limits=self.mink_limits)
-        others = np.setdiff1d(np.arange(self.model.nv), self.dof_adr)
-        v[others] = 0.0  # only the arm moves
+        v[self._held] = 0.0  # only the arm moves
         if accelerate:
             dv_max = np.array(self.limits.acceleration) * dt
             dv = np.clip(v[self.dof_adr] - self._v[self.dof_adr], -dv_max, dv_max)

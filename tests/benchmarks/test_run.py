@@ -23,17 +23,8 @@ def test_an_unknown_section_is_refused():
 
 def test_the_parallel_section_runs_only_when_named():
     assert "parallel" in OPT_IN and "parallel" in SECTIONS
-    assert selected_sections() == (
-        "flow",
-        "mcap",
-        "demo",
-        "perception",
-        "retarget",
-        "piom",
-        "control",
-        "fanout",
-        "rollout",
-    )
+    assert selected_sections() == ("flow", "mcap", "demo", "perception", "retarget", "piom", "control", "fanout",
+                                   "rollout")  # fmt: skip
     assert selected_sections(("parallel",)) == ("parallel",)
     assert selected_sections(("perception", "mcap")) == ("mcap", "demo", "perception")  # in order, with its clip
 
