@@ -94,6 +94,16 @@ def wrist_coordinates(base_R: np.ndarray, T_world_wrist: np.ndarray) -> np.ndarr
     return np.concatenate([pos, Rotation.from_matrix(rel).as_euler("XYZ")], 1)
 
 
+def wrist_pose(base_R: np.ndarray, coords: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) world wrist poses of wrist coordinates (N, 6): the inverse of
+    :func:`wrist_coordinates`."""
+    coords = np.atleast_2d(np.asarray(coords, dtype=np.float64))
+    T = np.tile(np.eye(4), (len(coords), 1, 1))
+    T[:, :3, 3] = coords[:, :3] @ base_R.T
+    T[:, :3, :3] = np.einsum("ij,njk->nik", base_R, Rotation.from_euler("XYZ", coords[:, 3:]).as_matrix())
+    return T
+
+
 def _check_reference(robot: RobotConfig, ref: Reference) -> None:
     """The anchor must be in ``robot``'s joint and actuator order (a RobotTrajectory retargeted
     to another hand is the usual cause when it is not)."""
@@ -177,9 +187,7 @@ class GraspEnv(gym.Env):
         d.qpos[self.gm.object_qpos + 3 : self.gm.object_qpos + 7] = Rotation.from_matrix(To[:3, :3]).as_quat(
             scalar_first=True
         )
-        self._pose_hand(ep.T_world_wrist[0], ep.joints[0])
-        d.ctrl[self.gm.wrist_act] = self._anchor_coords[0]
-        d.ctrl[self.gm.hand_act] = ep.joints[0][self._hand_act_idx]
+        self._start(ep)
         mujoco.mj_forward(m, d)
         self._t = 0
         self._ok = True
@@ -188,7 +196,23 @@ class GraspEnv(gym.Env):
         self._steps = 0
         return self._obs(), {"motion": (float(dx), float(dy), float(yaw))}
 
+    def _start(self, ep: Reference) -> None:
+        """Pose the hand on the episode's first anchor frame and hold it there (the floating
+        wrist's joints are set; a robot arm's twin, :mod:`gen2real.rollout.twin`, solves for its
+        joints instead)."""
+        self._pose_hand(ep.T_world_wrist[0], ep.joints[0])
+        self.data.ctrl[self.gm.wrist_act] = self._anchor_coords[0]
+        self.data.ctrl[self.gm.hand_act] = ep.joints[0][self._hand_act_idx]
+
     # -- stepping -------------------------------------------------------------------------------
+    def _actuate(self, w: np.ndarray, h: np.ndarray) -> None:
+        """One control period toward wrist coordinates ``w`` and hand targets ``h``: the floating
+        wrist's PD and the hand's actuators get them, and the physics runs its substeps."""
+        d = self.data
+        d.ctrl[self.gm.wrist_act] = w
+        d.ctrl[self.gm.hand_act] = h
+        mujoco.mj_step(self.model, d, nstep=self.n_sub)
+
     def targets(self, action: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Wrist coordinates (6,) and hand actuator targets for ``action`` at step ``k``."""
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
@@ -210,10 +234,8 @@ class GraspEnv(gym.Env):
             raise ValueError(f"action holds NaN or Inf: {action}")
         k = min(self._t + 1, self._ep.steps - 1)
         w, h = self.targets(action, k)
+        self._actuate(w, h)
         d = self.data
-        d.ctrl[self.gm.wrist_act] = w
-        d.ctrl[self.gm.hand_act] = h
-        mujoco.mj_step(self.model, d, nstep=self.n_sub)
         self._t = k
         if not np.all(np.isfinite(d.qpos)):  # the simulation blew up: a failed trial, not a crash
             return self._obs(finite=False), -1.0, True, False, {"is_success": False, "diverged": True}

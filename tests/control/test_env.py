@@ -136,3 +136,15 @@ def test_a_trial_reports_success_and_each_criterion(task, control_cfg):
     t = info["trial"]
     assert info["is_success"] and t["success"]  # the box rests, as its reference does; the hand tracks
     assert t["max_translation_m"] < 0.005 and t["max_fingertip_position_m"] < 0.06
+
+
+def test_wrist_pose_inverts_wrist_coordinates():
+    from scipy.spatial.transform import Rotation
+
+    from gen2real.control.env import wrist_coordinates, wrist_pose
+
+    base_R = Rotation.from_euler("xyz", [0.3, -1.1, 2.0]).as_matrix()
+    T = np.tile(np.eye(4), (7, 1, 1))
+    T[:, :3, :3] = Rotation.random(7, random_state=3).as_matrix()
+    T[:, :3, 3] = np.random.default_rng(0).uniform(-1, 1, (7, 3))
+    np.testing.assert_allclose(wrist_pose(base_R, wrist_coordinates(base_R, T)), T, atol=1e-12)
