@@ -58,3 +58,19 @@ joint_map:
   - {robot: middle_proximal_joint, human: [middle_mcp, middle_pip, middle_dip], component: flexion, scale: 0.19, offset: 0.22}
   - {robot: ring_proximal_joint, human: [ring_mcp, ring_pip, ring_dip], component: flexion, scale: 0.19, offset: 0.22}
   - {robot: pinky_proximal_joint, human: [little_mcp, little_pip, little_dip], component: flexion, scale: 0.19, offset: 0.22}
+# The real RH56's register block (rollout on hardware, gen2real/rollout/inspire.py): its degrees
+# of freedom in register order (little, ring, middle, index, thumb bend, thumb rotation), each the
+# simulated actuator it is and the map between that joint's angle and the register's 0-1000
+# (1000 = open, 0 = closed). The angles are the MJCF's actuator ranges; calibrate them on the
+# real hand by commanding 0 and 1000 and reading the joint angles off (tools: a protractor or
+# the hand-eye camera).
+hardware:
+  protocol: inspire-rh56
+  newton_per_force_unit: 0.0075
+  dofs:
+    - {actuator: pinky, q_open: 0.0, q_closed: 1.47}
+    - {actuator: ring, q_open: 0.0, q_closed: 1.47}
+    - {actuator: middle, q_open: 0.0, q_closed: 1.47}
+    - {actuator: index, q_open: 0.0, q_closed: 1.47}
+    - {actuator: thumb_pitch, q_open: 0.0, q_closed: 0.6}
+    - {actuator: thumb_yaw, q_open: 0.0, q_closed: 1.308}

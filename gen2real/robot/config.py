@@ -12,7 +12,7 @@ from typing import Literal
 import mujoco
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from gen2real.errors import ConfigError
 from gen2real.hand.topology import JOINT_NAMES, KEYPOINT_NAMES
@@ -44,6 +44,36 @@ class JointMapEntry(_Strict):
     offset: float = 0.0
 
 
+class HandRegister(_Strict):
+    """One degree of freedom of the real hand's register block: the simulated actuator it is, and
+    the linear map between that actuator's joint angle (rad) and the register's 0-1000."""
+
+    actuator: str
+    q_open: float
+    q_closed: float
+    open: int = Field(1000, ge=0, le=1000)
+    closed: int = Field(0, ge=0, le=1000)
+
+    def to_register(self, q):
+        """Register values (ints in 0-1000) of joint angles ``q`` (rad), clipped to the stroke."""
+        u = np.clip((np.asarray(q, dtype=float) - self.q_open) / (self.q_closed - self.q_open), 0.0, 1.0)
+        return np.rint(self.open + u * (self.closed - self.open)).astype(int)
+
+    def to_angle(self, reg):
+        """Joint angles (rad) of register values."""
+        u = (np.asarray(reg, dtype=float) - self.open) / (self.closed - self.open)
+        return self.q_open + np.clip(u, 0.0, 1.0) * (self.q_closed - self.q_open)
+
+
+class HandHardware(_Strict):
+    """How the real hand is driven (gen2real/rollout/inspire.py): its protocol, and its register
+    order with each degree of freedom's calibration."""
+
+    protocol: Literal["inspire-rh56"] = "inspire-rh56"
+    dofs: list[HandRegister]
+    newton_per_force_unit: float = Field(0.0075, gt=0.0, description="N of fingertip force per FORCE_ACT unit")
+
+
 class RobotConfig(_Strict):
     name: str
     model: str
@@ -63,6 +93,9 @@ class RobotConfig(_Strict):
     closing_actuators: list[str] = []
     """Actuators that close the hand on an object as their value rises (grasp closure of the
     control anchor); empty: all of them."""
+    hardware: HandHardware | None = None
+    """The real hand's registers and their calibration (rollout on hardware); ``None``: a hand with
+    no driver (simulation only)."""
     source: str = ""
     """The YAML file this config came from (set by :meth:`load`)."""
 
@@ -92,6 +125,13 @@ class RobotConfig(_Strict):
             bad = [h for h in e.human if h not in JOINT_NAMES]
             if bad:
                 raise ValueError(f"joint_map for {e.robot} names unknown human joints {bad}")
+        if self.hardware is not None:
+            names = [d.actuator for d in self.hardware.dofs]
+            if sorted(names) != sorted(self.actuators):
+                raise ValueError(f"hardware.dofs {names} must name each actuator {list(self.actuators)} once")
+            for d in self.hardware.dofs:
+                if d.q_open == d.q_closed or d.open == d.closed:
+                    raise ValueError(f"hardware dof {d.actuator}: its open and closed ends must differ")
         R = np.asarray(self.human_wrist_axes_in_robot, dtype=float)
         if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
             raise ValueError("human_wrist_axes_in_robot must be a 3x3 rotation")
