@@ -711,6 +711,126 @@ class NightlyConfig(_Config):
     )
 
 
+#: the safety layer's defaults (gen2real/rollout/safety.py): a configuration may only tighten them
+SAFETY_DEFAULTS = {
+    "tcp_box_min": (-0.85, -0.85, 0.0),
+    "tcp_box_max": (0.85, 0.85, 0.9),
+    "tcp_speed": 1.0,
+    "tcp_acceleration": 20.0,
+    "joint_speed_fraction": 1.0,
+    "max_joint_step": 0.0075,
+    "hand_force": 1000,
+    "watchdog_s": 0.1,
+}
+
+
+class SafetyConfig(_Config):
+    """The rollout's safety layer, between every command and every backend (the sim twin too).
+    Every check always runs; these limits may only be tightened from their defaults."""
+
+    tcp_box_min: tuple[float, float, float] = Field(
+        SAFETY_DEFAULTS["tcp_box_min"], description="m, the TCP's workspace box, its low corner in the arm's base frame"
+    )
+    tcp_box_max: tuple[float, float, float] = Field(
+        SAFETY_DEFAULTS["tcp_box_max"], description="m, the workspace box's high corner (base frame)"
+    )
+    tcp_speed: float = Field(SAFETY_DEFAULTS["tcp_speed"], gt=0.0, description="m/s, the TCP's top speed")
+    tcp_acceleration: float = Field(
+        SAFETY_DEFAULTS["tcp_acceleration"], gt=0.0, description="m/s^2, the TCP's top acceleration"
+    )
+    joint_speed_fraction: float = Field(
+        SAFETY_DEFAULTS["joint_speed_fraction"], gt=0.0, description="of each joint's rated top speed (UR5e: 180 deg/s)"
+    )
+    max_joint_step: float = Field(
+        SAFETY_DEFAULTS["max_joint_step"], gt=0.0, description="rad, the most any joint may move in one servo cycle"
+    )
+    hand_force: int = Field(
+        SAFETY_DEFAULTS["hand_force"], gt=0, description="the hand's FORCE_ACT (0-1000 units, per finger) it stops at"
+    )
+    watchdog_s: float = Field(
+        SAFETY_DEFAULTS["watchdog_s"], gt=0.0, description="s without a fresh command before the watchdog stops the arm"
+    )
+
+    @model_validator(mode="after")
+    def _only_tighter(self) -> SafetyConfig:
+        d = SAFETY_DEFAULTS
+        lo, hi = self.tcp_box_min, self.tcp_box_max
+        if any(a < b for a, b in zip(lo, d["tcp_box_min"], strict=True)) or any(
+            a > b for a, b in zip(hi, d["tcp_box_max"], strict=True)
+        ):
+            raise ValueError(f"the workspace box may only shrink inside {d['tcp_box_min']} .. {d['tcp_box_max']}")
+        if any(a >= b for a, b in zip(lo, hi, strict=True)):
+            raise ValueError(f"tcp_box_min {lo} must be below tcp_box_max {hi} on every axis")
+        for name in ("tcp_speed", "tcp_acceleration", "joint_speed_fraction", "max_joint_step", "hand_force",
+                     "watchdog_s"):  # fmt: skip
+            if getattr(self, name) > d[name]:
+                raise ValueError(f"safety.{name}={getattr(self, name)} is looser than its default {d[name]}: "
+                                 "limits may only be tightened")  # fmt: skip
+        return self
+
+
+class HardwareConfig(_Config):
+    """The real robot (``rollout.backend=hardware``): a UR5e over RTDE and the Inspire RH56 over Modbus."""
+
+    arm_host: str = Field("192.168.1.102", description="the UR controller's address (RTDE 30004, dashboard 29999)")
+    rtde_frequency: float = Field(500.0, gt=0.0, le=500.0, description="Hz, RTDE's rate (the e-Series: 500)")
+    servo_lookahead_s: float = Field(0.1, ge=0.03, le=0.2, description="s, servoJ's lookahead time")
+    servo_gain: float = Field(300.0, ge=100.0, le=2000.0, description="servoJ's proportional gain")
+    hand_transport: Literal["tcp", "rtu"] = Field("tcp", description="tcp: Modbus TCP (the DFTP) | rtu: RS485 serial")
+    hand_host: str = Field("192.168.11.210", description="the hand's Modbus TCP address")
+    hand_port: int = Field(6000, ge=1, le=65535, description="the hand's Modbus TCP port")
+    hand_serial: str = Field("/dev/ttyUSB0", description="the hand's RS485 adapter (rtu)")
+    hand_baud: int = Field(115200, description="the RS485 baud rate (rtu)")
+    hand_device_id: int = Field(1, ge=1, le=247, description="the hand's Modbus unit id (HAND_ID)")
+    hand_speed: int = Field(1000, ge=1, le=1000, description="SPEED_SET of every finger (1000: 0.8 s a full stroke)")
+    hand_force_set: int = Field(500, ge=1, le=1000, description="FORCE_SET of every finger (the hand stops there)")
+    T_base_camera: tuple[float, float, float, float, float, float] | None = Field(
+        None,
+        description="hand-eye calibration: the camera in the arm's base frame (x y z m, roll pitch yaw deg, extrinsic "
+        "xyz); set, it places the base in the world through the scene's camera (rollout.base_T_world is then unused)",
+    )
+
+
+class RolloutConfig(_Config):
+    """Stage 9: the trained policy on a UR5e with the hand on its flange, in the sim twin or on hardware."""
+
+    backend: Literal["sim-twin", "hardware"] = Field(
+        "sim-twin", description="sim-twin: the arm, hand, table and object in MuJoCo | hardware: the real UR5e + RH56"
+    )
+    execute: bool = Field(
+        False,
+        description="hardware: send the commands (gen2real rollout --execute, after its confirmation); false: a dry "
+        "run, every command computed, checked and logged against the sim twin, nothing sent",
+    )
+    variants: tuple[Literal["residual", "replay", "absolute"], ...] = Field(
+        ("residual", "replay"), description="the policies rolled out (each needs its trained policy; replay needs none)"
+    )
+    trials: int = Field(40, ge=1, description="randomized trials per variant (sim twin)")
+    object_source: Literal["sim", "tracker"] = Field(
+        "sim",
+        description="where the policy's object pose comes from: sim (the simulator's state) | tracker (the project's "
+        "object tracker on the twin's rendered RGB-D, closed loop on perception)",
+    )
+    base_T_world: tuple[float, float, float, float, float, float] = Field(
+        (-0.5, 0.0, 0.0, 0.0, 0.0, 180.0),
+        description="the arm's base in the world (x y z m, roll pitch yaw deg, extrinsic xyz); the table top is z = 0",
+    )
+    base_tolerance_m: float = Field(0.003, ge=0.0, le=0.05, description="m, the base calibration's error, drawn per trial")
+    base_tolerance_deg: float = Field(0.3, ge=0.0, le=5.0, description="deg, the base calibration's rotation error")
+    mount: tuple[float, float, float, float, float, float] = Field(
+        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        description="the hand's wrist frame on the arm's flange (x y z m, roll pitch yaw deg): the adapter plate",
+    )
+    home_q: tuple[float, float, float, float, float, float] = Field(
+        (0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0),
+        description="rad, the arm's joints where every reachability solve starts (elbow up, tool down)",
+    )
+    record_rollouts: int = Field(2, ge=0, le=20, description="trials per variant recorded whole in the RolloutLog's MCAP")
+    seed_offset: int = Field(200_000, description="added to trial seeds: the twin's trials are not evaluate's")
+    safety: SafetyConfig = Field(SafetyConfig(), description="the safety layer's limits (only tighter than defaults)")
+    hardware: HardwareConfig = Field(HardwareConfig(), description="the real robot's addresses and settings")
+
+
 class Gen2RealConfig(_Config):
     """The whole configuration of one per-object run."""
 
@@ -734,6 +854,7 @@ class Gen2RealConfig(_Config):
     control: ControlConfig = Field(ControlConfig(), description="the MuJoCo grasping environment (stages 7 and 8)")
     policy: PolicyConfig = Field(PolicyConfig(), description="stage 7: residual PPO")
     evaluate: EvaluateConfig = Field(EvaluateConfig(), description="stage 8: randomized trials of each variant")
+    rollout: RolloutConfig = Field(RolloutConfig(), description="stage 9: the policy on a UR5e + the hand (twin or real)")
     fanout: FanoutConfig = Field(FanoutConfig(), description="where independent pieces of a stage run (Dask or a pool)")
     server: ServerConfig = Field(ServerConfig(), description="the persistent Prefect server (gen2real server)")
     nightly: NightlyConfig = Field(NightlyConfig(), description="the scheduled nightly evaluation (gen2real nightly)")

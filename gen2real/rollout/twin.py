@@ -1,0 +1,506 @@
+"""The sim twin: a UR5e (the project's DH model, :mod:`gen2real.robot.ur5e`) with the hand on its
+flange, and the scene's table and object, in MuJoCo; the policy trained on the floating wrist
+runs on it closed loop.
+
+:class:`TwinEnv` is the grasping environment (:class:`~gen2real.control.env.GraspEnv`: the same
+observation, reward, anchor and success criteria) with the floating wrist replaced by the arm.
+Each policy step's wrist target becomes a flange target (through the mount and the base
+calibration); at the servo's 500 Hz the target is interpolated (position linear, rotation slerp)
+from the last one, differential IK (:class:`~gen2real.robot.arm_ik.ArmIK`: mink, joint position,
+velocity and acceleration limits) gives the joints, the safety layer checks them and sends them to
+the arm backend, and the physics advances one 2 ms step. The hand gets its 6 actuator commands once
+per policy step, as ANGLE_SET register values through the robot config's calibration (a policy of
+the 12 simulated joints drives the 6 actuated ones; the couplings move the rest, as on the real
+hand).
+
+Per trial the arm's base is displaced within its calibration tolerance: the controller plans with
+the nominal base, the world has the displaced one, and the policy sees the wrist where the
+controller believes it is. Before any motion the whole (moved) demonstration is checked for
+reachability; a frame out of reach fails the trial by name (the nominal demonstration out of reach
+fails the rollout, :class:`~gen2real.robot.arm_ik.UnreachableError`).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from gen2real.config.schema import ControlConfig, RolloutConfig
+from gen2real.control.env import GraspEnv, GraspTask, wrist_pose
+from gen2real.control.model import PREFIX, GraspModel
+from gen2real.geometry.transforms import mujoco_quat
+from gen2real.robot import ur5e
+from gen2real.robot.arm_ik import ArmIK, UnreachableError, check_reachable
+from gen2real.robot.config import HandHardware, HandRegister, RobotConfig
+from gen2real.robot.render import WRIST_JOINTS
+from gen2real.rollout.interfaces import ArmState, HandState
+from gen2real.rollout.safety import SafetyLayer, SafetyStop
+from gen2real.sim.scene_model import OBJECT_BODY, build_table_scene
+
+ARM_PREFIX = "ur5e_"
+#: N m/rad and N m s/rad of the twin's joint servo (the UR's own stiff joint control)
+#: (about 10 ms of lag: the wrist within ~1.5 mm of its command at 0.3 m/s, as servoJ tracks)
+ARM_KP = (20000.0, 20000.0, 15000.0, 4000.0, 4000.0, 2500.0)
+ARM_KV = tuple(0.01 * k for k in ARM_KP)
+#: s, a full unloaded stroke of a finger at SPEED_SET 1000 (ASSETS.md)
+FULL_STROKE_S = 0.8
+
+
+def pose6(v) -> np.ndarray:
+    """4 x 4 of ``(x, y, z, roll, pitch, yaw)`` (m, degrees, extrinsic xyz)."""
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", v[3:], degrees=True).as_matrix()
+    T[:3, 3] = v[:3]
+    return T
+
+
+def hand_hardware(robot: RobotConfig, model: mujoco.MjModel | None = None) -> HandHardware:
+    """The robot config's register calibration, or one made of the actuators' ranges (a hand
+    with no driver: register 1000 at the range's low end, 0 at its high end)."""
+    if robot.hardware is not None:
+        return robot.hardware
+    m = model or mujoco.MjModel.from_xml_path(str(robot.model_path))
+    dofs = []
+    for act in robot.actuators:
+        lo, hi = m.actuator(act).ctrlrange
+        dofs.append(HandRegister(actuator=act, q_open=float(lo), q_closed=float(hi)))
+    return HandHardware(dofs=dofs)
+
+
+@dataclass(frozen=True)
+class TwinModel:
+    """The compiled twin and the indices its backends use."""
+
+    grasp: GraspModel  # wrist_* hold the arm's qpos / dof / actuator indices
+    arm_base_body: int
+    arm_geoms: np.ndarray
+    T_flange_wrist: np.ndarray
+    base_T_world: np.ndarray  # nominal
+    hand_calibration: HandHardware
+    register_act: np.ndarray  # (6,) twin actuator id of each register dof
+    register_tips: tuple[tuple[int, ...], ...]  # the fingertip indices (into tip_sites) each dof's force reads
+
+
+def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, rollout: RolloutConfig,
+               base_R: np.ndarray, floating: GraspModel) -> TwinModel:  # fmt: skip
+    """Compile the twin: the table scene, the arm at ``rollout.base_T_world`` and ``robot``'s hand
+    (its floating wrist joints removed) on the flange at ``rollout.mount``."""
+    robot.check_simulation()
+    period = 1.0 / ur5e.SERVO_HZ
+    spec = build_table_scene(task.obj, task.scene.model_copy(update={"timestep": period}))
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.noslip_iterations = control.noslip_iterations
+    B = pose6(rollout.base_T_world)
+    mount = pose6(rollout.mount)
+    arm = mujoco.MjSpec.from_string(
+        f'<mujoco><compiler angle="radian"/><option timestep="{period}"/><worldbody><body name="base">'
+        f'{ur5e.arm_mjcf(prefix="")}</body></worldbody></mujoco>'
+    )
+    frame = spec.worldbody.add_frame()
+    frame.pos = B[:3, 3].tolist()
+    frame.quat = mujoco_quat(B[:3, :3]).tolist()
+    spec.attach(arm, prefix=ARM_PREFIX, frame=frame)
+    hand = mujoco.MjSpec.from_file(str(robot.model_path))
+    hand.option.timestep = period
+    for name in WRIST_JOINTS:
+        hand.delete(hand.joint(name))
+    flange = spec.body(f"{ARM_PREFIX}flange")
+    mframe = flange.add_frame()
+    mframe.pos = mount[:3, 3].tolist()
+    mframe.quat = mujoco_quat(mount[:3, :3]).tolist()
+    spec.attach(hand, prefix=PREFIX, frame=mframe)
+    for body in spec.bodies:
+        if body.name.startswith((PREFIX, ARM_PREFIX)):
+            body.gravcomp = 1.0  # the UR compensates gravity, its payload setting the hand's
+    for g in spec.geoms:
+        if g.name.startswith(ARM_PREFIX):  # the links are drawn; their contacts are the UR's own business
+            g.contype, g.conaffinity = 0, 0
+    for i, j in enumerate(ur5e.JOINTS):
+        act = spec.add_actuator(name=f"{ARM_PREFIX}{j}_servo", target=f"{ARM_PREFIX}{j}",
+                                trntype=mujoco.mjtTrn.mjTRN_JOINT)  # fmt: skip
+        act.set_to_position(kp=ARM_KP[i], kv=ARM_KV[i])
+        act.forcerange = [-ur5e.MAX_TORQUE[i], ur5e.MAX_TORQUE[i]]
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Attach conflict")
+        m = spec.compile()
+
+    def jq(name):
+        return int(m.joint(name).qposadr[0])
+
+    def jd(name):
+        return int(m.joint(name).dofadr[0])
+
+    arm_joints = [ARM_PREFIX + j for j in ur5e.JOINTS]
+    hand_act = np.array([m.actuator(PREFIX + a).id for a in robot.actuators])
+    obj_body = m.body(OBJECT_BODY).id
+    obj_joint = m.body_jntadr[obj_body]
+    tips = np.array([m.site(PREFIX + s).id for s in robot.fingertips])
+    jointed = [b for b in range(m.nbody) if m.body(b).name.startswith(PREFIX) and m.body_jntnum[b] > 0]
+    names = [m.body(b).name for b in jointed]
+    floating_names = [floating.model.body(b).name for b in floating.link_bodies]
+    if names != floating_names:
+        raise RuntimeError(f"the twin's hand links {names} differ from the floating hand's {floating_names}")
+    grasp = GraspModel(
+        model=m, base_R=np.asarray(base_R, dtype=float),
+        wrist_qpos=np.array([jq(n) for n in arm_joints]), wrist_dof=np.array([jd(n) for n in arm_joints]),
+        hand_qpos=np.array([jq(PREFIX + j) for j in robot.joints]),
+        hand_dof=np.array([jd(PREFIX + j) for j in robot.joints]),
+        wrist_act=np.array([m.actuator(f"{ARM_PREFIX}{j}_servo").id for j in ur5e.JOINTS]),
+        hand_act=hand_act, hand_act_joints=tuple(robot.actuated),
+        object_qpos=int(m.jnt_qposadr[obj_joint]), object_dof=int(m.jnt_dofadr[obj_joint]), object_body=int(obj_body),
+        wrist_body=int(m.body(PREFIX + robot.wrist_body).id), tip_sites=tips,
+        tip_bodies=np.array([m.site_bodyid[s] for s in tips]), link_bodies=np.array(jointed),
+        object_geoms=frozenset(g for g in range(m.ngeom) if m.geom_bodyid[g] == obj_body),
+    )  # fmt: skip
+    cal = hand_hardware(robot, m)
+    register_act = np.array([m.actuator(PREFIX + d.actuator).id for d in cal.dofs])
+    register_tips = tuple(_tips_of(m, PREFIX + robot.actuators[d.actuator], tips) for d in cal.dofs)
+    return TwinModel(grasp=grasp, arm_base_body=int(m.body(f"{ARM_PREFIX}base").id),
+                     arm_geoms=np.array([g for g in range(m.ngeom) if m.geom(g).name.startswith(ARM_PREFIX)]),
+                     T_flange_wrist=mount, base_T_world=B, hand_calibration=cal, register_act=register_act,
+                     register_tips=register_tips)  # fmt: skip
+
+
+def _tips_of(m: mujoco.MjModel, joint: str, tips: np.ndarray) -> tuple[int, ...]:
+    """The fingertip sites (indices into ``tips``) downstream of ``joint``'s body."""
+    body = int(m.jnt_bodyid[m.joint(joint).id])
+    out = []
+    for k, s in enumerate(tips):
+        b = int(m.site_bodyid[s])
+        while b > 0 and b != body:
+            b = int(m.body_parentid[b])
+        if b == body:
+            out.append(k)
+    return tuple(out)
+
+
+# -- the twin's backends ---------------------------------------------------------------------------
+class SimArm:
+    """The twin's arm: servo commands become its joint servos' targets; a joint whose servo
+    saturates its rated torque for ``collision_cycles`` cycles raises a protective stop (what the
+    UR's collision detection does)."""
+
+    name = "sim-twin UR5e"
+
+    def __init__(self, env: TwinEnv, collision_cycles: int = 25):
+        self.env = env
+        self.address = "mujoco (sim twin)"
+        self.collision_cycles = collision_cycles
+        self._saturated = 0
+        self.protective_stop = False
+        self.emergency_stop = False
+        self.stopped = False
+        self.commands = 0
+
+    def _q(self) -> np.ndarray:
+        return self.env.data.qpos[self.env.gm.wrist_qpos].copy()
+
+    def state(self) -> ArmState:
+        d, gm = self.env.data, self.env.gm
+        q = self._q()
+        mode = 7 if self.emergency_stop else (3 if self.protective_stop else 1)
+        return ArmState(q=q, qd=d.qvel[gm.wrist_dof].copy(), T_base_tcp=ur5e.forward(q) @ self.env.twin.T_flange_wrist,
+                        protective_stop=self.protective_stop, emergency_stop=self.emergency_stop, safety_mode=mode,
+                        timestamp=float(d.time))  # fmt: skip
+
+    def servo_j(self, q: np.ndarray) -> None:
+        if self.stopped:
+            raise RuntimeError("the arm was stopped: servoing needs a new start")
+        self.env.data.ctrl[self.env.gm.wrist_act] = q
+        self.commands += 1
+
+    def move_j(self, q: np.ndarray, speed: float = 1.0) -> None:
+        """The twin puts the arm at rest at ``q`` (a rollout's start)."""
+        d, gm = self.env.data, self.env.gm
+        d.qpos[gm.wrist_qpos] = q
+        d.qvel[gm.wrist_dof] = 0.0
+        d.ctrl[gm.wrist_act] = q
+        self.stopped = False
+
+    def servo_stop(self) -> None:
+        """Hold where the arm is (decelerating in one cycle)."""
+        d, gm = self.env.data, self.env.gm
+        d.ctrl[gm.wrist_act] = d.qpos[gm.wrist_qpos]
+        self.stopped = True
+
+    def stop_l(self) -> None:
+        self.servo_stop()
+
+    def after_step(self) -> None:
+        """Read the joint servos' torques after a physics step (the collision check)."""
+        d, gm = self.env.data, self.env.gm
+        tau = np.abs(d.actuator_force[gm.wrist_act])
+        if np.any(tau >= 0.999 * np.array(ur5e.MAX_TORQUE)):
+            self._saturated += 1
+            if self._saturated >= self.collision_cycles:
+                self.protective_stop = True
+        else:
+            self._saturated = 0
+
+    def close(self) -> None:
+        pass
+
+
+class SimHand:
+    """The twin's hand, behind the same registers as the real one: ANGLE_SET becomes each
+    actuator's target, moved toward it at SPEED_SET's rate; ANGLE_ACT reads the joints back,
+    FORCE_ACT the fingertips' contact force on the object (in the hand's units), ERROR what a test
+    injects."""
+
+    name = "sim-twin hand"
+
+    def __init__(self, env: TwinEnv):
+        self.env = env
+        self.address = "mujoco (sim twin)"
+        tw = env.twin
+        self.cal = tw.hand_calibration
+        self.target = np.zeros(6)
+        self.speed = np.full(6, 1000)
+        self.force_set = np.full(6, 1000)
+        self.error = np.zeros(6, dtype=int)
+        self.commands = 0
+        m = env.model
+        self._lo = m.actuator_ctrlrange[tw.register_act, 0].copy()
+        self._hi = m.actuator_ctrlrange[tw.register_act, 1].copy()
+        self._joint_qpos = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in tw.register_act])
+
+    def angles_rad(self, reg: np.ndarray) -> np.ndarray:
+        return np.array([d.to_angle(r) for d, r in zip(self.cal.dofs, reg, strict=True)], dtype=float)
+
+    def registers(self, q: np.ndarray) -> np.ndarray:
+        return np.array([int(d.to_register(x)) for d, x in zip(self.cal.dofs, q, strict=True)])
+
+    def set_angles(self, angles: np.ndarray) -> None:
+        self.target = self.angles_rad(np.asarray(angles))
+        self.commands += 1
+
+    def set_forces(self, forces: np.ndarray) -> None:
+        self.force_set = np.asarray(forces, dtype=int)
+
+    def set_speeds(self, speeds: np.ndarray) -> None:
+        self.speed = np.clip(np.asarray(speeds, dtype=int), 1, 1000)
+
+    def place(self, q: np.ndarray) -> None:
+        """Put the actuators' targets at ``q`` (rad, register order) at once (a rollout's start)."""
+        self.target = np.asarray(q, dtype=float).copy()
+        self.env.data.ctrl[self.env.twin.register_act] = self.target
+
+    def advance(self, dt: float) -> None:
+        """One servo period: each actuator's target moves toward ANGLE_SET at SPEED_SET's rate."""
+        d = self.env.data
+        ids = self.env.twin.register_act
+        rate = (self._hi - self._lo) / FULL_STROKE_S * (self.speed / 1000.0)
+        now = d.ctrl[ids]
+        d.ctrl[ids] = now + np.clip(self.target - now, -rate * dt, rate * dt)
+
+    def read(self) -> HandState:
+        d = self.env.data
+        q = d.qpos[self._joint_qpos]
+        tip = self.env.tip_forces()
+        unit = self.cal.newton_per_force_unit
+        force = np.array([sum(tip[k] for k in ks) / unit for ks in self.env.twin.register_tips])
+        return HandState(angle=self.registers(q), force=np.rint(force).astype(int), error=self.error.copy())
+
+    def close(self) -> None:
+        pass
+
+
+# -- the environment -------------------------------------------------------------------------------
+@dataclass
+class Timing:
+    """Per servo cycle: the whole cycle (IK + safety + physics), the IK + safety step alone; per
+    policy step: observation to the first command (policy inference included)."""
+
+    cycle: list[float] = field(default_factory=list)
+    ik_safety: list[float] = field(default_factory=list)
+    obs_to_command: list[float] = field(default_factory=list)
+
+
+class TwinEnv(GraspEnv):
+    """:class:`GraspEnv` on the UR5e twin (see the module docstring). ``info["trial"]`` of a
+    trial's last step also says whether it ended on a safety stop (``safety_rule``) or out of
+    reach (``unreachable``).
+
+    Args:
+        task, cfg, mode, seed: as :class:`GraspEnv`.
+        rollout: the arm's base, mount, tolerance and safety limits.
+        record_commands: keep every servo cycle's commanded and reached wrist (the RolloutLog's record).
+        observe_object: ``(env, state) -> (T_object, v_object)`` the policy sees (default: the
+            simulator's; :mod:`gen2real.rollout.tracking` gives the tracker's).
+    """
+
+    def __init__(self, task: GraspTask, cfg: ControlConfig, rollout: RolloutConfig, mode="residual",
+                 seed: int | None = None, record_commands: bool = False, observe_object=None):  # fmt: skip
+        super().__init__(task, cfg, mode=mode, seed=seed)
+        self.rollout = rollout
+        floating = self.gm
+        self._floating_act_joints = floating.hand_act_joints
+        self.twin = build_twin(task.robot, task, cfg, rollout, floating.base_R, floating)
+        self.gm = self.twin.grasp
+        self.model = self.twin.grasp.model
+        self.data = mujoco.MjData(self.model)
+        self._tip_index = {int(b): k for k, b in enumerate(self.gm.tip_bodies)}
+        self.period = 1.0 / ur5e.SERVO_HZ
+        self.n_servo = max(1, round(1.0 / (cfg.control_hz * self.period)))
+        self.ik = ArmIK(self.model, dt=self.period)
+        self.arm, self.hand = SimArm(self), SimHand(self)
+        self.safety: SafetyLayer | None = None
+        self.events: list = []
+        self.timing = Timing()
+        self.record_commands = record_commands
+        self.commands: list[dict] = []
+        self.observe_object = observe_object
+        joints = task.robot.joints
+        act_joints = [task.robot.actuators[d.actuator] for d in self.twin.hand_calibration.dofs]
+        self._reg_from_J = np.array([joints.index(j) for j in act_joints])  # register dof -> index into J joints
+        self._reg_from_h = np.array([self._floating_act_joints.index(j) for j in act_joints])  # into a targets() h
+        self._home = self._full_q(np.array(rollout.home_q))
+        self._calib = np.eye(4)
+        self._unreachable: str | None = None
+        self._t_obs: float | None = None
+        self._stop_event = None
+        self.nominal_q = check_reachable(self.ik, self._home, self._flange_targets(self.reference.T_world_wrist))
+
+    # -- frames ---------------------------------------------------------------------------------
+    def _full_q(self, q_arm: np.ndarray) -> np.ndarray:
+        q = self.model.qpos0.copy()
+        q[self.gm.wrist_qpos] = q_arm
+        return q
+
+    def _flange_targets(self, T_world_wrist: np.ndarray) -> np.ndarray:
+        """Flange targets in the world model (the true base) for wrist targets the controller
+        computed with the nominal base."""
+        inv_mount = np.linalg.inv(self.twin.T_flange_wrist)
+        return np.einsum("ij,njk,kl->nil", self._calib, np.asarray(T_world_wrist).reshape(-1, 4, 4), inv_mount)
+
+    def _draw_base(self) -> None:
+        """Displace the arm's base within its calibration tolerance (the world's; the controller
+        keeps the nominal)."""
+        r = self.rollout
+        g = self._rng
+        d = np.eye(4)
+        d[:3, 3] = g.uniform(-r.base_tolerance_m, r.base_tolerance_m, 3)
+        d[:3, :3] = Rotation.from_euler("xyz", g.uniform(-r.base_tolerance_deg, r.base_tolerance_deg, 3),
+                                        degrees=True).as_matrix()  # fmt: skip
+        B = self.twin.base_T_world
+        true = B @ d
+        m = self.model
+        m.body_pos[self.twin.arm_base_body] = true[:3, 3]
+        m.body_quat[self.twin.arm_base_body] = mujoco_quat(true[:3, :3])
+        self._calib = true @ np.linalg.inv(B)
+
+    # -- GraspEnv hooks -------------------------------------------------------------------------
+    def _start(self, ep) -> None:
+        if self.safety is not None:
+            self.safety.close()
+        self._draw_base()
+        self._unreachable = None
+        q0 = self.nominal_q[0]
+        try:
+            qs = check_reachable(self.ik, self._home, self._flange_targets(ep.T_world_wrist))
+            q0 = qs[0]
+        except UnreachableError as exc:
+            self._unreachable = str(exc)
+        self.arm = SimArm(self)
+        self.hand = SimHand(self)
+        self.arm.move_j(q0[self.gm.wrist_qpos])
+        d = self.data
+        d.qpos[self.gm.hand_qpos] = ep.joints[0]
+        self.hand.place(ep.joints[0][self._reg_from_J])
+        self._ik_q = q0.copy()
+        self.ik.reset()
+        mujoco.mj_kinematics(self.model, d)
+        self._T_flange_cmd = self.ik.flange(self._ik_q)
+        self.safety = SafetyLayer(self.arm, self.hand, self.rollout.safety, self.period, self.twin.T_flange_wrist)
+        self.safety.start(q0[self.gm.wrist_qpos], self.hand.registers(ep.joints[0][self._reg_from_J]))
+        self._stop_event = None
+        self._t_obs = None
+
+    def _actuate(self, w: np.ndarray, h: np.ndarray) -> None:
+        """One policy step on the arm: the hand command, then ``n_servo`` servo cycles toward the
+        wrist target, each IK + safety + one physics step."""
+        if self._stop_event is not None or self._unreachable is not None:  # stopped: the world runs on, uncommanded
+            mujoco.mj_step(self.model, self.data, nstep=self.n_servo)
+            return
+        target = self._flange_targets(wrist_pose(self.gm.base_R, w))[0]
+        start = self._T_flange_cmd
+        slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([start[:3, :3], target[:3, :3]])))
+        done = 0
+        try:
+            self.safety.hand_command(self.hand.registers(h[self._reg_from_h]))
+            for i in range(1, self.n_servo + 1):
+                s = i / self.n_servo
+                T = np.eye(4)
+                T[:3, :3] = slerp([s]).as_matrix()[0]
+                T[:3, 3] = (1 - s) * start[:3, 3] + s * target[:3, 3]
+                t0 = time.perf_counter()
+                self._ik_q = self.ik.step(self._ik_q, T)
+                self.safety.servo(self._ik_q[self.gm.wrist_qpos])
+                t1 = time.perf_counter()
+                if i == 1 and self._t_obs is not None:
+                    self.timing.obs_to_command.append(t1 - self._t_obs)
+                self.hand.advance(self.period)
+                mujoco.mj_step(self.model, self.data)
+                self.arm.after_step()
+                self.timing.ik_safety.append(t1 - t0)
+                self.timing.cycle.append(time.perf_counter() - t0)
+                done = i
+                if self.record_commands:
+                    self._record(T)
+            self._T_flange_cmd = target
+        except SafetyStop as stop:
+            self._stop_event = stop.event
+            self.events.append(stop.event)
+            if self.n_servo > done:
+                mujoco.mj_step(self.model, self.data, nstep=self.n_servo - done)
+
+    def _record(self, T_cmd: np.ndarray) -> None:
+        d = self.data
+        Tw = np.eye(4)
+        Tw[:3, :3], Tw[:3, 3] = d.xmat[self.gm.wrist_body].reshape(3, 3), d.xpos[self.gm.wrist_body]
+        cmd = T_cmd @ self.twin.T_flange_wrist
+        self.commands.append({"t": float(d.time), "wrist_cmd": cmd, "wrist": Tw, "q_cmd": d.ctrl[self.gm.wrist_act].copy(),
+                              "q": d.qpos[self.gm.wrist_qpos].copy(), "hand_cmd": d.ctrl[self.twin.register_act].copy(),
+                              "hand": d.qpos[self.hand._joint_qpos].copy()})  # fmt: skip
+
+    def step(self, action):
+        obs, r, term, trunc, info = super().step(action)
+        self._t_obs = time.perf_counter()
+        failed = self._stop_event is not None or self._unreachable is not None
+        if "trial" in info:  # a stopped trial runs to its end uncommanded: its criteria are measured as evaluate's
+            info["trial"]["safety_rule"] = self._stop_event.rule if self._stop_event else ""
+            info["trial"]["unreachable"] = bool(self._unreachable)
+            if failed:
+                info["trial"]["success"] = False
+                info["is_success"] = False
+            if self.safety is not None:
+                info["trial"].update({f"peak_{k}": v for k, v in self.safety.peak.items()})
+                self.safety.rest()
+        return obs, r, term, trunc, info
+
+    def _obs(self, state: dict | None = None, finite: bool = True) -> np.ndarray:
+        """The policy's observation: the wrist where the controller believes it is (the nominal
+        base), the object from :attr:`observe_object` (default: the simulator)."""
+        if not finite:
+            return super()._obs(state, finite)
+        s = dict(state or self.state())
+        inv = np.linalg.inv(self._calib)
+        s["T_wrist"] = inv @ s["T_wrist"]
+        R = inv[:3, :3]
+        s["v_wrist"] = np.concatenate([R @ s["v_wrist"][:3], R @ s["v_wrist"][3:]])
+        if self.observe_object is not None:
+            s["T_object"], s["v_object"] = self.observe_object(self, s)
+        return super()._obs(s, finite)
+
+    def close(self) -> None:
+        if self.safety is not None:
+            self.safety.close()
+        super().close()
