@@ -92,17 +92,18 @@ def trial_chunks(task: GraspTask, control: ControlConfig, mode: str, policy_dir:
     return [(task, control, mode, str(policy_dir) if policy_dir else None, seed + w, per, w) for w in range(chunks)]
 
 
-def pool_map(jobs: list[tuple], workers: int, progress=None) -> list[list[dict]]:
-    """:func:`run_chunk` of every job, in this process (one worker or one job) or in a spawned
-    pool of ``workers`` processes that ignore Ctrl-C (this process ends them), die with this
-    process and share its threads; ``progress(None)`` every 2 s while they run."""
+def pool_map(jobs: list[tuple], workers: int, progress=None, run=run_chunk) -> list[list[dict]]:
+    """``run`` (default :func:`run_chunk`; a module-level function) of every job, in this process
+    (one worker or one job) or in a spawned pool of ``workers`` processes that ignore Ctrl-C (this
+    process ends them), die with this process and share its threads; ``progress(None)`` every 2 s
+    while they run."""
     import multiprocessing as mp
 
     if workers <= 1 or len(jobs) <= 1:
-        return [run_chunk(j) for j in jobs]
+        return [run(j) for j in jobs]
     n = min(workers, len(jobs))
     with mp.get_context("spawn").Pool(n, initializer=_start_worker, initargs=(os.getpid(), n)) as pool:
-        res = pool.map_async(run_chunk, jobs, chunksize=1)
+        res = pool.map_async(run, jobs, chunksize=1)
         while not res.ready():
             res.wait(2.0)
             if progress is not None:

@@ -7,7 +7,8 @@ mode) and checks the commanded joints: finite, inside the joint limits, a step n
 command) inside the workspace box, under the TCP speed and acceleration limits. Per hand command
 (:meth:`SafetyLayer.hand_command`, at the policy's rate, the hand's own) it reads the hand's ERROR and
 FORCE_ACT registers and checks the angles. A watchdog thread stops the arm when no fresh servo
-command arrived within ``watchdog_s`` (a hung or killed policy).
+command arrived within ``watchdog_s`` of the last one (a hung or killed policy); it counts from a
+motion's first command.
 
 On any violation the layer stops: ``servoStop`` (or ``stopL``) on the arm, the hand back to its
 last accepted angles, the reason recorded as a :class:`SafetyEvent`, and :class:`SafetyStop`
@@ -99,6 +100,7 @@ class SafetyLayer:
         self._v = np.zeros(3)
         self._hand_safe: np.ndarray | None = None
         self._last_command = clock()
+        self._armed = False
         self._stopped: SafetyEvent | None = None
         self._watch: threading.Thread | None = None
         self._watching = threading.Event()
@@ -113,7 +115,7 @@ class SafetyLayer:
             self._p = self.tcp(self._q)[:3, 3]
             self._v = np.zeros(3)
             self._hand_safe = None if hand0 is None else np.array(hand0, dtype=int)
-            self._last_command = self.clock()
+            self._armed = False  # the watchdog counts from the first servo command
             self._t0 = self._t0 if self.cycles else self.clock()
         if self._watch is None:
             self._watching.set()
@@ -168,6 +170,7 @@ class SafetyLayer:
             self.peak["tcp_acceleration"] = max(self.peak["tcp_acceleration"], acc)
             self._q, self._p, self._v = q, p, v
             self._last_command = self.clock()
+            self._armed = True
             self.cycles += 1
 
     def hand_command(self, angles: np.ndarray) -> None:
@@ -246,7 +249,7 @@ class SafetyLayer:
         while self._watching.is_set():
             time.sleep(bound / 5)
             with self._lock:
-                if self._stopped is not None or self._q is None:
+                if self._stopped is not None or self._q is None or not self._armed:
                     continue
                 late = self.clock() - self._last_command
                 if late > bound:

@@ -40,6 +40,8 @@ from gen2real.robot.config import HandHardware, HandRegister, RobotConfig
 from gen2real.robot.render import WRIST_JOINTS
 from gen2real.rollout.interfaces import ArmState, HandState
 from gen2real.rollout.safety import SafetyLayer, SafetyStop
+from gen2real.scene.stage import camera_pose, object_bounds
+from gen2real.sim.render import OPTICAL_TO_MUJOCO
 from gen2real.sim.scene_model import OBJECT_BODY, build_table_scene
 
 ARM_PREFIX = "ur5e_"
@@ -81,6 +83,7 @@ class TwinModel:
     arm_geoms: np.ndarray
     T_flange_wrist: np.ndarray
     base_T_world: np.ndarray  # nominal
+    T_world_camera: np.ndarray  # the scene's camera (optical frame), the tracker's and the log's
     hand_calibration: HandHardware
     register_act: np.ndarray  # (6,) twin actuator id of each register dof
     register_tips: tuple[tuple[int, ...], ...]  # the fingertip indices (into tip_sites) each dof's force reads
@@ -92,7 +95,10 @@ def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, roll
     (its floating wrist joints removed) on the flange at ``rollout.mount``."""
     robot.check_simulation()
     period = 1.0 / ur5e.SERVO_HZ
-    spec = build_table_scene(task.obj, task.scene.model_copy(update={"timestep": period}))
+    T_world_camera = camera_pose(task.scene, object_bounds(task.obj.parts, task.T_world_object0))
+    T_cam_mj = T_world_camera.copy()
+    T_cam_mj[:3, :3] = T_world_camera[:3, :3] @ OPTICAL_TO_MUJOCO
+    spec = build_table_scene(task.obj, task.scene.model_copy(update={"timestep": period}), T_cam_mj)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.noslip_iterations = control.noslip_iterations
@@ -165,7 +171,7 @@ def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, roll
     register_tips = tuple(_tips_of(m, PREFIX + robot.actuators[d.actuator], tips) for d in cal.dofs)
     return TwinModel(grasp=grasp, arm_base_body=int(m.body(f"{ARM_PREFIX}base").id),
                      arm_geoms=np.array([g for g in range(m.ngeom) if m.geom(g).name.startswith(ARM_PREFIX)]),
-                     T_flange_wrist=mount, base_T_world=B, hand_calibration=cal, register_act=register_act,
+                     T_flange_wrist=mount, base_T_world=B, T_world_camera=T_world_camera, hand_calibration=cal, register_act=register_act,
                      register_tips=register_tips)  # fmt: skip
 
 
@@ -499,6 +505,16 @@ class TwinEnv(GraspEnv):
         if self.observe_object is not None:
             s["T_object"], s["v_object"] = self.observe_object(self, s)
         return super()._obs(s, finite)
+
+    def arm_link_poses(self) -> dict[str, np.ndarray]:
+        """Each arm link's pose in the world (``/tf``)."""
+        d, out = self.data, {}
+        for j in ur5e.JOINTS:
+            b = self.model.body(f"{ARM_PREFIX}{j}_link").id
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = d.xmat[b].reshape(3, 3), d.xpos[b]
+            out[j] = T
+        return out
 
     def close(self) -> None:
         if self.safety is not None:
