@@ -23,6 +23,7 @@ KNOWN_VERSIONS: dict[str, tuple[int, ...]] = {
     "PIOMWeights": (1,),
     "PIOMReport": (1,),
     "AblationReport": (1,),
+    "RolloutLog": (1,),
 }
 
 #: artifact type → the payload file its record is stored in (``store.read(ref, SceneRecord)``)
@@ -37,6 +38,7 @@ PAYLOAD_FILES: dict[str, str] = {
     "InteractionTrajectory": "interaction.mcap",
     "RobotTrajectory": "robot_trajectory.mcap",
     "EvalReport": "rollouts.mcap",
+    "RolloutLog": "rollout.mcap",
     "Policy": "policy.zip",
     "PIOMSequence": "sequence.mcap",
     "PIOMDataset": "dataset.json",

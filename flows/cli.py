@@ -1,6 +1,7 @@
 """The ``gen2real`` command.
 
     gen2real run OBJECT [--instruction TEXT] [--profile P] [--seed N] [--set k=v ...] [--json]
+    gen2real rollout OBJECT [--backend sim-twin|hardware] [--execute] [--object-source sim|tracker]
     gen2real stages [--profile P] [--json]
     gen2real inspect ID [--json]
     gen2real ls [--type T] [--json]
@@ -106,9 +107,15 @@ def run(
     the full log, tracebacks included, goes to a file under GEN2REAL_HOME/logs.
     """
     _apply_threads(threads)  # first: open3d and torch read it when they load
+    _, code = _object_run(object_id, instruction, profile, seed, list(set_ or []), as_json, until, verbose)
+    raise typer.Exit(code)
+
+
+def _object_run(object_id: str, instruction: str | None, profile: str, seed: int, overrides: list[str], as_json: bool,
+                until: str | None, verbose: bool) -> tuple[dict | None, int]:  # fmt: skip
+    """The per-object flow, checked first, its summary printed: ``(summary, exit code)``."""
     from gen2real.errors import Gen2RealError
 
-    overrides = list(set_ or [])
     _prepare_env(quiet=as_json)
     log_path = _log_to_file(verbose)
     from flows.validate import validate_run
@@ -152,7 +159,120 @@ def run(
         _print_summary(summary, plan, log_path)
         if isinstance(result, RunInterrupted):
             err.print(f"[bold yellow]interrupted:[/] {result}", highlight=False)
+    return summary, code
+
+
+@app.command()
+def rollout(
+    object_id: Annotated[str, typer.Argument(metavar="OBJECT", help="YCB id, e.g. 025_mug")],
+    backend: Annotated[str, typer.Option(help="sim-twin (the UR5e twin in MuJoCo) | hardware (the real robot)")] = "sim-twin",
+    execute: Annotated[bool, typer.Option("--execute", help="hardware: send the commands, after a confirmation")] = False,
+    object_source: Annotated[str | None, typer.Option(help="sim | tracker: the policy's object pose")] = None,
+    profile: Annotated[str, typer.Option(help="quick | default | paper")] = "default",
+    seed: Annotated[int, typer.Option(help="run seed")] = 0,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="config override key.sub=value")] = None,
+    verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Prefect's log and tracebacks shown")] = False,
+) -> None:
+    """The per-object flow through stage 9: the trained policy on a UR5e with the hand on its flange.
+
+    sim-twin: randomized trials in the twin beside evaluate's floating-wrist rates. hardware: a dry
+    run by default (every command computed against the twin, checked by the safety layer and
+    logged; nothing sent); --execute asks you to confirm with the arm's address, then moves it.
+    """
+    from gen2real.config import load_config
+    from gen2real.errors import Gen2RealError
+
+    overrides = list(set_ or []) + [f"rollout.backend={backend}"]
+    if object_source:
+        overrides.append(f"rollout.object_source={object_source}")
+    if execute and backend != "hardware":
+        _fail("--execute sends commands to a real robot: it needs --backend hardware", 2)
+    try:
+        cfg = load_config(profile, overrides)
+    except Gen2RealError as exc:
+        _fail(str(exc), 2)
+    if execute:
+        _confirm_execute(object_id, cfg)
+        import time as _time
+
+        overrides += ["rollout.execute=true", f"rollout.execution_id={_time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"]
+    summary, code = _object_run(object_id, None, profile, seed, overrides, False, "rollout", verbose)
+    if code == 0 and summary is not None:
+        row = next((r for r in summary["stages"] if r["name"] == "rollout"), None)
+        if row and row.get("artifact_id"):
+            _print_rollout(row["artifact_id"], cfg, execute)
     raise typer.Exit(code)
+
+
+def _confirm_execute(object_id: str, cfg) -> None:
+    """Name what will move and ask for the arm's address; anything else aborts before anything connects."""
+    from gen2real.rollout.hardware import addresses
+
+    hw = cfg.rollout.hardware
+    arm, hand = addresses(hw)
+    sf = cfg.rollout.safety
+    out.print("[bold red]--execute: this MOVES the robot.[/]")
+    out.print(f"  arm:    UR5e at {arm}")
+    out.print(f"  hand:   Inspire RH56 at {hand}")
+    out.print(f"  policy: {cfg.rollout.variants[0]} of {object_id}, one trial, the object where the scene has it")
+    out.print(f"  limits: TCP inside {list(sf.tcp_box_min)} .. {list(sf.tcp_box_max)} m (base frame), "
+              f"{sf.tcp_speed} m/s, {sf.tcp_acceleration} m/s^2, joint step {sf.max_joint_step} rad per cycle, "
+              f"hand force {sf.hand_force}, watchdog {sf.watchdog_s * 1000:.0f} ms")  # fmt: skip
+    out.print("  Keep the emergency stop in reach and the workspace clear. Run the dry run first (without --execute).")
+    try:
+        answer = input(f"Type the arm's address ({hw.arm_host}) to move it, anything else to abort: ")
+    except EOFError:
+        answer = ""
+    if answer.strip() != hw.arm_host:
+        _fail(f"aborted: the answer was not {hw.arm_host}; nothing was sent", 1)
+
+
+def _print_rollout(artifact_id: str, cfg, executed: bool) -> None:
+    """The RolloutLog in a few lines: the dry run's report on hardware, the table on the twin."""
+    from artifacts_schema.rollout import read_rollout_info
+
+    store = _store()
+    info = read_rollout_info(Path(store.get(artifact_id).path("rollout.mcap")))
+    sf, s = cfg.rollout.safety, info["summary"]
+    if info["backend"] == "hardware":
+        head = "EXECUTED on the robot" if info["executed"] else "DRY RUN: nothing was sent, no driver connected"
+        out.print(f"[bold]{head}[/] (RolloutLog {artifact_id[:12]})")
+        out.print(f"  arm:   UR5e at {info['arm_address']}")
+        out.print(f"  hand:  Inspire RH56 at {info['hand_address']}")
+        out.print(f"  base:  {info['base_T_world']} (x y z m, roll pitch yaw deg, world); mount {info['mount']}")
+        for ro in info["rollouts"]:
+            v = ro["variant"]
+            c = info.get("commands", {}).get(v, {})
+            vs = s[v]
+            out.print(f"  {v}: {c.get('servo', ro['cycles'])} servo commands at 500 Hz ({ro['cycles'] / 500:.2f} s), "
+                      f"{c.get('hand', 0)} hand commands; twin outcome: {'success' if ro['success'] else 'failure'}")  # fmt: skip
+            out.print(f"    peaks: TCP {vs['peak_tcp_speed_max']:.3f} m/s (limit {sf.tcp_speed}), "
+                      f"{vs['peak_tcp_acceleration_max']:.2f} m/s^2 (limit {sf.tcp_acceleration}), joint step "
+                      f"{vs['peak_joint_step_max']:.4f} rad (limit {sf.max_joint_step}), hand force "
+                      f"{vs['peak_hand_force_max']:.0f} (limit {sf.hand_force})")  # fmt: skip
+        events = info.get("events", [])
+        out.print("  safety stops: " + ("none" if not events else ""))
+        for e in events:
+            out.print(f"    {e['rule']} at t={e['t']:.3f} s: {e['detail']}; commanded {e['commanded']}; {e['action']}")
+        out.print(f"  checked every cycle: joint limits, joint step, TCP box, TCP speed and acceleration, the arm's "
+                  f"protective / emergency stop and safety mode; every hand command: ERROR and FORCE_ACT; watchdog "
+                  f"{sf.watchdog_s * 1000:.0f} ms")  # fmt: skip
+        if not info["executed"]:
+            out.print("  to execute: the same command with --execute (it asks for the arm's address)")
+        return
+    t = Table(title=f"rollout of {info['object_id']} on the UR5e sim twin (object from {info['object_source']})")
+    for col in ("variant", "trials", "success (arm)", "success (floating)", "safety stops", "unreachable"):
+        t.add_column(col)
+    fl = info.get("floating_summary") or {}
+    for v, vs in s.items():
+        f = fl.get(v, {}).get("success_rate")
+        t.add_row(v, str(vs["trials"]), f"{vs['success_rate']:.1%}", "-" if f is None else f"{f:.1%}",
+                  str(vs["safety_stops"]), str(vs["unreachable"]))  # fmt: skip
+    out.print(t)
+    tm = info["timing"]
+    out.print(f"servo cycle p50 {tm.get('cycle_p50_ms', 0):.3f} ms, p99 {tm.get('cycle_p99_ms', 0):.3f} ms; IK + safety "
+              f"p99 {tm.get('ik_safety_p99_ms', 0):.3f} ms (period 2 ms); observation to command p99 "
+              f"{tm.get('obs_to_command_p99_ms', 0):.3f} ms")  # fmt: skip
 
 
 def _log_to_file(verbose: bool):

@@ -183,6 +183,11 @@ STAGES: tuple[Stage, ...] = (
                   "absolute_policy": "policy_absolute?"},
           sections={"control": "control", "retarget": "retarget", "scene_config": "scene"},
           values=("object_id", "demo_source", "seed")),
+    Stage("rollout", "tasks.rollout:rollout_task", {"rollout": "RolloutLog"}, config="rollout",
+          inputs={"robot_trajectory": "retarget", "scene": "scene", "residual_policy": "policy?",
+                  "absolute_policy": "policy_absolute?", "evaluation": "evaluate?"},
+          sections={"control": "control", "retarget": "retarget", "scene_config": "scene"},
+          values=("object_id", "demo_source", "seed")),
 )  # fmt: skip
 
 

@@ -73,6 +73,11 @@ def validate_run(
         except Gen2RealError as exc:
             first = next(s.name for s in stages if s.name in ("policy", "policy_absolute", "evaluate"))
             raise RunCheckError(f"stage {first}: {exc}", first) from exc
+    if "rollout" in stage_names(stages):
+        untrained = [v for v in cfg.rollout.variants if v != "replay" and v not in cfg.evaluate.variants]
+        if untrained:
+            raise RunCheckError(f"stage rollout: rollout.variants {untrained} have no trained policy: add them to "
+                                "evaluate.variants, or roll out replay", "rollout")  # fmt: skip
     for stage in stages:
         config = stage.stage_config(cfg)
         if config is None:

@@ -47,3 +47,6 @@ piom:  # the model's architecture is the shipped checkpoint's in every profile: 
   train:
     pretrain_epochs: 2
     finetune_epochs: 1
+rollout:
+  trials: 4
+  record_rollouts: 1

@@ -802,8 +802,15 @@ class RolloutConfig(_Config):
         description="hardware: send the commands (gen2real rollout --execute, after its confirmation); false: a dry "
         "run, every command computed, checked and logged against the sim twin, nothing sent",
     )
+    execution_id: str | None = Field(
+        None,
+        description="set by gen2real rollout --execute with its confirmation: each execution on hardware is its own "
+        "artifact (never a cache hit); execute needs it",
+    )
     variants: tuple[Literal["residual", "replay", "absolute"], ...] = Field(
-        ("residual", "replay"), description="the policies rolled out (each needs its trained policy; replay needs none)"
+        ("residual", "replay"),
+        description="the policies rolled out (each needs its trained policy; replay needs none); hardware rolls out "
+        "the first",
     )
     trials: int = Field(40, ge=1, description="randomized trials per variant (sim twin)")
     object_source: Literal["sim", "tracker"] = Field(
@@ -829,6 +836,16 @@ class RolloutConfig(_Config):
     seed_offset: int = Field(200_000, description="added to trial seeds: the twin's trials are not evaluate's")
     safety: SafetyConfig = Field(SafetyConfig(), description="the safety layer's limits (only tighter than defaults)")
     hardware: HardwareConfig = Field(HardwareConfig(), description="the real robot's addresses and settings")
+
+    @model_validator(mode="after")
+    def _execute(self) -> RolloutConfig:
+        if self.execute and self.backend != "hardware":
+            raise ValueError("rollout.execute sends commands to hardware: it needs rollout.backend=hardware")
+        if self.execute and not self.execution_id:
+            raise ValueError("rollout.execute is set only by gen2real rollout --execute, after its confirmation")
+        if not self.variants:
+            raise ValueError("rollout.variants names no policy")
+        return self
 
 
 class Gen2RealConfig(_Config):

@@ -55,11 +55,25 @@ def run_twin_chunk(job: tuple) -> list[dict]:
             if term or trunc:
                 break
         rows.append({"worker": rank, "trial": i, "dx": motion[0], "dy": motion[1], "yaw_deg": math.degrees(motion[2]),
-                     "diverged": bool(info.get("diverged", False)), **info.get("trial", {"success": False})})  # fmt: skip
+                     "diverged": bool(info.get("diverged", False)), **info.get("trial", {"success": False}),
+                     **_tracker_row(env.observe_object)})  # fmt: skip
     env.close()
     t = env.timing
     rows[0]["_timing"] = {"cycle": t.cycle, "ik_safety": t.ik_safety, "obs_to_command": t.obs_to_command}
     return rows
+
+
+def _tracker_row(tracker) -> dict:
+    """A trial's tracker error (position m, rotation deg: p50, max) and lost frames; the
+    tracker's record restarts."""
+    if tracker is None or not getattr(tracker, "errors", None):
+        return {}
+    e = np.asarray(tracker.errors)
+    row = {"tracker_error_m_p50": float(np.median(e[:, 0])), "tracker_error_m_max": float(e[:, 0].max()),
+           "tracker_error_deg_p50": float(np.median(e[:, 1])), "tracker_error_deg_max": float(e[:, 1].max()),
+           "tracker_lost": int(tracker.lost)}  # fmt: skip
+    tracker.errors, tracker.lost = [], 0
+    return row
 
 
 def twin_chunks(task: GraspTask, control: ControlConfig, rollout: RolloutConfig, mode: str, policy_dir: Path | None,
@@ -117,12 +131,14 @@ def run_rollouts(task: GraspTask, control: ControlConfig, rollout: RolloutConfig
 
 
 def record_twin_rollout(task: GraspTask, control: ControlConfig, rollout: RolloutConfig, mode: str,
-                        policy_dir: Path | None, seed: int, camera=None) -> dict:  # fmt: skip
+                        policy_dir: Path | None, seed: int, camera=None, env=None, motion=None) -> dict:  # fmt: skip
     """One trial recorded whole: every servo cycle's commanded and reached wrist and joints, each
-    policy step's state (and a camera frame when ``camera`` renders one), every safety event."""
-    env = twin_env(task, control, rollout, mode, seed, record=True)
+    policy step's state (and a camera frame when ``camera`` renders one), every safety event.
+    ``env``: a prepared twin (default one from the config); ``motion``: the trial's object motion
+    ``(dx, dy, yaw)`` (default a random one)."""
+    env = env or twin_env(task, control, rollout, mode, seed, record=True)
     act = _policy(env, mode, policy_dir)
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed, options={"motion": motion} if motion is not None else None)
     steps, frames = [], []
     while True:
         obs, r, term, trunc, info = env.step(act(obs))
@@ -136,6 +152,9 @@ def record_twin_rollout(task: GraspTask, control: ControlConfig, rollout: Rollou
             break
     env.close()
     return {"mode": mode, "seed": seed, "trial": info.get("trial"), "success": bool(info.get("is_success", False)),
-            "steps": steps, "cycles": env.commands, "events": [e.as_dict() for e in env.events], "frames": frames,
+            "steps": steps, "cycles": env.commands, "frames": frames,
+            "events": [{**e.as_dict(), "t": t_sim, "t_wall": e.t} for e, t_sim in env.events],
+            "hand_commands": env.safety.hand_commands if env.safety else 0,
+            "trial_info": {**_tracker_row(env.observe_object)},
             "joint_names": tuple(task.robot.joints), "tip_names": tuple(task.robot.fingertips),
             "register_names": tuple(d.actuator for d in env.twin.hand_calibration.dofs)}  # fmt: skip

@@ -341,11 +341,18 @@ class TwinEnv(GraspEnv):
         record_commands: keep every servo cycle's commanded and reached wrist (the RolloutLog's record).
         observe_object: ``(env, state) -> (T_object, v_object)`` the policy sees (default: the
             simulator's; :mod:`gen2real.rollout.tracking` gives the tracker's).
+        wrap_backends: ``(sim_arm, sim_hand) -> (arm, hand)``: the backends the safety layer
+            commands each trial (default the twin's own; on hardware, the real drivers with the
+            twin following, :mod:`gen2real.rollout.hardware`).
+        start_speed: rad/s of the move to a trial's first configuration (the twin jumps there).
     """
 
     def __init__(self, task: GraspTask, cfg: ControlConfig, rollout: RolloutConfig, mode="residual",
-                 seed: int | None = None, record_commands: bool = False, observe_object=None):  # fmt: skip
+                 seed: int | None = None, record_commands: bool = False, observe_object=None,
+                 wrap_backends=None, start_speed: float = 0.3):  # fmt: skip
         super().__init__(task, cfg, mode=mode, seed=seed)
+        self.wrap_backends = wrap_backends
+        self.start_speed = start_speed
         self.rollout = rollout
         floating = self.gm
         self._floating_act_joints = floating.hand_act_joints
@@ -417,7 +424,11 @@ class TwinEnv(GraspEnv):
             self._unreachable = str(exc)
         self.arm = SimArm(self)
         self.hand = SimHand(self)
-        self.arm.move_j(q0[self.gm.wrist_qpos])
+        arm, hand = self.wrap_backends(self.arm, self.hand) if self.wrap_backends else (self.arm, self.hand)
+        if self._unreachable is None:
+            arm.move_j(q0[self.gm.wrist_qpos], self.start_speed)
+        else:
+            self.arm.move_j(q0[self.gm.wrist_qpos])
         d = self.data
         d.qpos[self.gm.hand_qpos] = ep.joints[0]
         self.hand.place(ep.joints[0][self._reg_from_J])
@@ -425,7 +436,7 @@ class TwinEnv(GraspEnv):
         self.ik.reset()
         mujoco.mj_kinematics(self.model, d)
         self._T_flange_cmd = self.ik.flange(self._ik_q)
-        self.safety = SafetyLayer(self.arm, self.hand, self.rollout.safety, self.period, self.twin.T_flange_wrist)
+        self.safety = SafetyLayer(arm, hand, self.rollout.safety, self.period, self.twin.T_flange_wrist)
         self.safety.start(q0[self.gm.wrist_qpos], self.hand.registers(ep.joints[0][self._reg_from_J]))
         self._stop_event = None
         self._t_obs = None
@@ -464,7 +475,7 @@ class TwinEnv(GraspEnv):
             self._T_flange_cmd = target
         except SafetyStop as stop:
             self._stop_event = stop.event
-            self.events.append(stop.event)
+            self.events.append((stop.event, float(self.data.time)))
             if self.n_servo > done:
                 mujoco.mj_step(self.model, self.data, nstep=self.n_servo - done)
 
