@@ -63,6 +63,23 @@ def run_twin_chunk(job: tuple) -> list[dict]:
     return rows
 
 
+def _render(env, poses: list[np.ndarray], camera) -> list[np.ndarray]:
+    """The camera's frame of each recorded step, drawn after the trial from its poses (so the
+    log's rendering never sits between two servo commands)."""
+    import mujoco
+
+    d = env.data
+    saved = d.qpos.copy()
+    out = []
+    for q in poses:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(env.model, d)
+        out.append(camera(env))
+    d.qpos[:] = saved
+    mujoco.mj_kinematics(env.model, d)
+    return out
+
+
 def _tracker_row(tracker) -> dict:
     """A trial's tracker error (position m, rotation deg: p50, max) and lost frames; the
     tracker's record restarts."""
@@ -139,18 +156,18 @@ def record_twin_rollout(task: GraspTask, control: ControlConfig, rollout: Rollou
     env = env or twin_env(task, control, rollout, mode, seed, record=True)
     act = _policy(env, mode, policy_dir)
     obs, info = env.reset(seed=seed, options={"motion": motion} if motion is not None else None)
-    steps, frames = [], []
+    steps, poses = [], []
     while True:
         obs, r, term, trunc, info = env.step(act(obs))
         s = env.state()
         steps.append({"t": float(env.data.time), "q": s["q"], "T_wrist": s["T_wrist"], "T_object": s["T_object"],
                       "tip_forces": s["tip_forces"], "T_object_ref": env._ep.T_world_object[env._t],
                       "T_arm_links": env.arm_link_poses()})  # fmt: skip
-        if camera is not None:
-            frames.append(camera(env))
+        poses.append(env.data.qpos.copy())
         if term or trunc:
             break
     env.close()
+    frames = _render(env, poses, camera) if camera is not None else []
     return {"mode": mode, "seed": seed, "trial": info.get("trial"), "success": bool(info.get("is_success", False)),
             "steps": steps, "cycles": env.commands, "frames": frames,
             "events": [{**e.as_dict(), "t": t_sim, "t_wall": e.t} for e, t_sim in env.events],

@@ -45,8 +45,9 @@ from gen2real.sim.render import OPTICAL_TO_MUJOCO
 from gen2real.sim.scene_model import OBJECT_BODY, build_table_scene
 
 ARM_PREFIX = "ur5e_"
-#: N m/rad and N m s/rad of the twin's joint servo (the UR's own stiff joint control)
-#: (about 10 ms of lag: the wrist within ~1.5 mm of its command at 0.3 m/s, as servoJ tracks)
+#: N m/rad and N m s/rad of the twin's joint servo (the UR's own stiff joint control): position
+#: feedback, and velocity feedback around the command's own velocity (feedforward), so a moving
+#: command is tracked without the lag a plain PD has
 ARM_KP = (20000.0, 20000.0, 15000.0, 4000.0, 4000.0, 2500.0)
 ARM_KV = tuple(0.01 * k for k in ARM_KP)
 #: s, a full unloaded stroke of a finger at SPEED_SET 1000 (ASSETS.md)
@@ -80,6 +81,7 @@ class TwinModel:
 
     grasp: GraspModel  # wrist_* hold the arm's qpos / dof / actuator indices
     arm_base_body: int
+    arm_velocity_act: np.ndarray  # (6,) the velocity-feedback actuators (ctrl: the command's joint velocity)
     arm_geoms: np.ndarray
     T_flange_wrist: np.ndarray
     base_T_world: np.ndarray  # nominal
@@ -127,13 +129,17 @@ def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, roll
     for g in spec.geoms:
         if g.name.startswith(ARM_PREFIX):  # the links are drawn; their contacts are the UR's own business
             g.contype, g.conaffinity = 0, 0
-    for i, j in enumerate(ur5e.JOINTS):
-        act = spec.add_actuator(name=f"{ARM_PREFIX}{j}_servo", target=f"{ARM_PREFIX}{j}",
-                                trntype=mujoco.mjtTrn.mjTRN_JOINT)  # fmt: skip
-        act.set_to_position(kp=ARM_KP[i], kv=ARM_KV[i])
-        act.forcerange = [-ur5e.MAX_TORQUE[i], ur5e.MAX_TORQUE[i]]
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    for kind in ("servo", "velocity"):  # position feedback, then velocity feedback with the command's feedforward
+        for i, j in enumerate(ur5e.JOINTS):
+            act = spec.add_actuator(name=f"{ARM_PREFIX}{j}_{kind}", target=f"{ARM_PREFIX}{j}",
+                                    trntype=mujoco.mjtTrn.mjTRN_JOINT)  # fmt: skip
+            if kind == "servo":
+                act.set_to_position(kp=ARM_KP[i], kv=0.0)
+            else:
+                act.set_to_velocity(kv=ARM_KV[i])
+            act.forcerange = [-ur5e.MAX_TORQUE[i], ur5e.MAX_TORQUE[i]]
+            act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Attach conflict")
         m = spec.compile()
@@ -170,6 +176,7 @@ def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, roll
     register_act = np.array([m.actuator(PREFIX + d.actuator).id for d in cal.dofs])
     register_tips = tuple(_tips_of(m, PREFIX + robot.actuators[d.actuator], tips) for d in cal.dofs)
     return TwinModel(grasp=grasp, arm_base_body=int(m.body(f"{ARM_PREFIX}base").id),
+                     arm_velocity_act=np.array([m.actuator(f"{ARM_PREFIX}{j}_velocity").id for j in ur5e.JOINTS]),
                      arm_geoms=np.array([g for g in range(m.ngeom) if m.geom(g).name.startswith(ARM_PREFIX)]),
                      T_flange_wrist=mount, base_T_world=B, T_world_camera=T_world_camera, hand_calibration=cal, register_act=register_act,
                      register_tips=register_tips)  # fmt: skip
@@ -220,7 +227,10 @@ class SimArm:
     def servo_j(self, q: np.ndarray) -> None:
         if self.stopped:
             raise RuntimeError("the arm was stopped: servoing needs a new start")
-        self.env.data.ctrl[self.env.gm.wrist_act] = q
+        d, gm, tw = self.env.data, self.env.gm, self.env.twin
+        q = np.asarray(q, dtype=float)
+        d.ctrl[tw.arm_velocity_act] = (q - d.ctrl[gm.wrist_act]) / self.env.period
+        d.ctrl[gm.wrist_act] = q
         self.commands += 1
 
     def move_j(self, q: np.ndarray, speed: float = 1.0) -> None:
@@ -229,12 +239,14 @@ class SimArm:
         d.qpos[gm.wrist_qpos] = q
         d.qvel[gm.wrist_dof] = 0.0
         d.ctrl[gm.wrist_act] = q
+        d.ctrl[self.env.twin.arm_velocity_act] = 0.0
         self.stopped = False
 
     def servo_stop(self) -> None:
         """Hold where the arm is (decelerating in one cycle)."""
         d, gm = self.env.data, self.env.gm
         d.ctrl[gm.wrist_act] = d.qpos[gm.wrist_qpos]
+        d.ctrl[self.env.twin.arm_velocity_act] = 0.0
         self.stopped = True
 
     def stop_l(self) -> None:
@@ -243,7 +255,7 @@ class SimArm:
     def after_step(self) -> None:
         """Read the joint servos' torques after a physics step (the collision check)."""
         d, gm = self.env.data, self.env.gm
-        tau = np.abs(d.actuator_force[gm.wrist_act])
+        tau = np.abs(d.actuator_force[gm.wrist_act] + d.actuator_force[self.env.twin.arm_velocity_act])
         if np.any(tau >= 0.999 * np.array(ur5e.MAX_TORQUE)):
             self._saturated += 1
             if self._saturated >= self.collision_cycles:
