@@ -813,6 +813,18 @@ class RolloutConfig(_Config):
         "the first",
     )
     trials: int = Field(40, ge=1, description="randomized trials per variant (sim twin)")
+    hand_stroke_s: float = Field(
+        0.8, ge=0.0, le=5.0,
+        description="s, the twin hand's full finger stroke at SPEED_SET 1000 (the RH56's 0.8 s, ASSETS.md); "
+        "0: the fingers' targets jump as in training",
+    )
+    wrist: Literal["compliant", "interpolate"] = Field(
+        "compliant",
+        description="how the policy's wrist target reaches the arm at 500 Hz: compliant (the flange follows a virtual "
+        "floating wrist with the training's mass, PD gains and limits, and the hand sits on the flange through "
+        "springs and dampers of the training's wrist gains: the compliance the policy learned with) | interpolate "
+        "(linear / slerp from the last target, the hand rigidly mounted)",
+    )
     object_source: Literal["sim", "tracker"] = Field(
         "sim",
         description="where the policy's object pose comes from: sim (the simulator's state) | tracker (the project's "

@@ -52,16 +52,20 @@ class ArmIK:
         site: the flange site (the target frame).
         prefix: the arm's joint name prefix.
         dt: s, one servo period.
+        servo_gain: the fraction of the pose error a servo step (``accelerate=True``) asks to close:
+            under the acceleration limit a gain of 1 turns tracking into a bang-bang limit cycle of
+            the joint velocities (seen as a jittering flange); a static solve uses 1.
     """
 
     def __init__(self, model: mujoco.MjModel, limits: ur5e.ArmLimits | None = None, site: str = "ur5e_flange_site",
-                 prefix: str = "ur5e_", dt: float = 1.0 / ur5e.SERVO_HZ):  # fmt: skip
+                 prefix: str = "ur5e_", dt: float = 1.0 / ur5e.SERVO_HZ, servo_gain: float = 0.3):  # fmt: skip
         import mink
 
         self.mink = mink
         self.model = model
         self.limits = limits or ur5e.ArmLimits()
         self.dt = dt
+        self.servo_gain = servo_gain
         self.site = site
         self.joint_names = [prefix + j for j in ur5e.JOINTS]
         ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in self.joint_names]
@@ -97,6 +101,7 @@ class ArmIK:
         dt = self.dt if dt is None else dt
         self.configuration.update(np.asarray(qpos, dtype=float))
         self.task.set_target(mink.SE3.from_matrix(np.asarray(T_target, dtype=float)))
+        self.task.gain = self.servo_gain if accelerate else 1.0
         v = mink.solve_ik(self.configuration, [self.task], dt, solver="daqp", damping=1e-6, limits=self.mink_limits)
         v[self._held] = 0.0  # only the arm moves
         if accelerate:

@@ -50,8 +50,6 @@ ARM_PREFIX = "ur5e_"
 #: command is tracked without the lag a plain PD has
 ARM_KP = (20000.0, 20000.0, 15000.0, 4000.0, 4000.0, 2500.0)
 ARM_KV = tuple(0.01 * k for k in ARM_KP)
-#: s, a full unloaded stroke of a finger at SPEED_SET 1000 (ASSETS.md)
-FULL_STROKE_S = 0.8
 
 
 def pose6(v) -> np.ndarray:
@@ -94,7 +92,10 @@ class TwinModel:
 def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, rollout: RolloutConfig,
                base_R: np.ndarray, floating: GraspModel) -> TwinModel:  # fmt: skip
     """Compile the twin: the table scene, the arm at ``rollout.base_T_world`` and ``robot``'s hand
-    (its floating wrist joints removed) on the flange at ``rollout.mount``."""
+    on the flange at ``rollout.mount``. ``rollout.wrist``: ``compliant`` keeps the hand's six wrist
+    joints as springs and dampers with the training's wrist gains (the compliance an admittance
+    controller on the flange's force-torque sensor gives the arm, or a compliant wrist unit);
+    ``interpolate`` removes them (a rigid mount)."""
     robot.check_simulation()
     period = 1.0 / ur5e.SERVO_HZ
     T_world_camera = camera_pose(task.scene, object_bounds(task.obj.parts, task.T_world_object0))
@@ -116,8 +117,13 @@ def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, roll
     spec.attach(arm, prefix=ARM_PREFIX, frame=frame)
     hand = mujoco.MjSpec.from_file(str(robot.model_path))
     hand.option.timestep = period
-    for name in WRIST_JOINTS:
-        hand.delete(hand.joint(name))
+    for i, name in enumerate(WRIST_JOINTS):
+        if rollout.wrist == "compliant":  # the floating wrist's joints become the mount's springs
+            j = hand.joint(name)
+            j.stiffness = [control.wrist_kp_pos if i < 3 else control.wrist_kp_rot, 0.0, 0.0]  # linear spring
+            j.damping = [control.wrist_kv_pos if i < 3 else control.wrist_kv_rot, 0.0, 0.0]
+        else:
+            hand.delete(hand.joint(name))
     flange = spec.body(f"{ARM_PREFIX}flange")
     mframe = flange.add_frame()
     mframe.pos = mount[:3, 3].tolist()
@@ -155,7 +161,8 @@ def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, roll
     obj_body = m.body(OBJECT_BODY).id
     obj_joint = m.body_jntadr[obj_body]
     tips = np.array([m.site(PREFIX + s).id for s in robot.fingertips])
-    jointed = [b for b in range(m.nbody) if m.body(b).name.startswith(PREFIX) and m.body_jntnum[b] > 0]
+    jointed = [b for b in range(m.nbody) if m.body(b).name.startswith(PREFIX) and m.body_jntnum[b] > 0
+               and m.body(b).name != PREFIX + robot.wrist_body]  # fmt: skip
     names = [m.body(b).name for b in jointed]
     floating_names = [floating.model.body(b).name for b in floating.link_bodies]
     if names != floating_names:
@@ -269,7 +276,8 @@ class SimArm:
 
 class SimHand:
     """The twin's hand, behind the same registers as the real one: ANGLE_SET becomes each
-    actuator's target, moved toward it at SPEED_SET's rate; ANGLE_ACT reads the joints back,
+    actuator's target, moved toward it at SPEED_SET's rate (a full stroke in
+    ``rollout.hand_stroke_s`` at SPEED_SET 1000); ANGLE_ACT reads the joints back,
     FORCE_ACT the fingertips' contact force on the object (in the hand's units), ERROR what a test
     injects."""
 
@@ -312,23 +320,63 @@ class SimHand:
         self.env.data.ctrl[self.env.twin.register_act] = self.target
 
     def advance(self, dt: float) -> None:
-        """One servo period: each actuator's target moves toward ANGLE_SET at SPEED_SET's rate."""
+        """One servo period: each actuator's target moves toward ANGLE_SET at SPEED_SET's rate; a
+        finger whose FORCE_ACT has reached FORCE_SET stops closing (holds where it is), as the
+        RH56's firmware stops it."""
         d = self.env.data
         ids = self.env.twin.register_act
-        rate = (self._hi - self._lo) / FULL_STROKE_S * (self.speed / 1000.0)
+        rate = (self._hi - self._lo) / max(self.env.rollout.hand_stroke_s, 1e-6) * (self.speed / 1000.0)
         now = d.ctrl[ids]
-        d.ctrl[ids] = now + np.clip(self.target - now, -rate * dt, rate * dt)
+        step = np.clip(self.target - now, -rate * dt, rate * dt)
+        closing = np.array([(d_.q_closed - d_.q_open) for d_ in self.cal.dofs]) * step > 0
+        held = closing & (self._force() >= self.force_set)
+        new = now + step
+        new[held] = np.minimum(np.maximum(d.qpos[self._joint_qpos][held], np.minimum(now[held], new[held])),
+                               np.maximum(now[held], new[held]))  # fmt: skip
+        d.ctrl[ids] = new
+
+    def _force(self) -> np.ndarray:
+        """Each dof's FORCE_ACT (units), from its fingertips' contact force on the object."""
+        tip = self.env.tip_forces()
+        unit = self.cal.newton_per_force_unit
+        return np.array([sum(tip[k] for k in ks) / unit for ks in self.env.twin.register_tips])
 
     def read(self) -> HandState:
         d = self.env.data
         q = d.qpos[self._joint_qpos]
-        tip = self.env.tip_forces()
-        unit = self.cal.newton_per_force_unit
-        force = np.array([sum(tip[k] for k in ks) / unit for ks in self.env.twin.register_tips])
-        return HandState(angle=self.registers(q), force=np.rint(force).astype(int), error=self.error.copy())
+        return HandState(angle=self.registers(q), force=np.rint(self._force()).astype(int), error=self.error.copy())
 
     def close(self) -> None:
         pass
+
+
+# -- the virtual wrist ---------------------------------------------------------------------------
+class VirtualWrist:
+    """The floating wrist the policy was trained on, in free space: six coordinates (the floating
+    wrist's: position along ``base_R``'s axes, the three hinge angles) with the hand's mass (from the
+    floating model), driven by the training's PD toward the policy's target within its force and
+    torque limits. The arm's flange is servoed along its path, so between two policy steps the hand
+    moves as it did in training; contact compliance is the mount's (:func:`build_twin`).
+    """
+
+    def __init__(self, cfg: ControlConfig, mass: np.ndarray, base_R: np.ndarray):
+        self.kp = np.array([cfg.wrist_kp_pos] * 3 + [cfg.wrist_kp_rot] * 3)
+        self.kv = np.array([cfg.wrist_kv_pos] * 3 + [cfg.wrist_kv_rot] * 3)
+        self.limit = np.array([cfg.wrist_force] * 3 + [cfg.wrist_torque] * 3)
+        self.mass = np.asarray(mass, dtype=float)
+        self.base_R = base_R
+        self.q = np.zeros(6)
+        self.v = np.zeros(6)
+
+    def reset(self, q: np.ndarray) -> None:
+        self.q, self.v = np.array(q, dtype=float), np.zeros(6)
+
+    def step(self, target: np.ndarray, dt: float) -> np.ndarray:
+        """One period toward ``target``; the new coordinates."""
+        pd = np.clip(self.kp * (target - self.q) - self.kv * self.v, -self.limit, self.limit)
+        self.v = self.v + dt * pd / self.mass
+        self.q = self.q + dt * self.v
+        return self.q
 
 
 # -- the environment -------------------------------------------------------------------------------
@@ -340,6 +388,18 @@ class Timing:
     cycle: list[float] = field(default_factory=list)
     ik_safety: list[float] = field(default_factory=list)
     obs_to_command: list[float] = field(default_factory=list)
+
+
+def _wrist_mass(floating: GraspModel, ref) -> np.ndarray:
+    """The floating wrist's six coordinates' masses (the diagonal of its mass matrix at the
+    anchor's first pose)."""
+    m = floating.model
+    d = mujoco.MjData(m)
+    d.qpos[floating.hand_qpos] = ref.joints[0]
+    mujoco.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    return np.diag(M)[floating.wrist_dof].copy()
 
 
 class TwinEnv(GraspEnv):
@@ -392,6 +452,7 @@ class TwinEnv(GraspEnv):
         self._unreachable: str | None = None
         self._t_obs: float | None = None
         self._stop_event = None
+        self.vwrist = VirtualWrist(cfg, _wrist_mass(floating, self.reference), floating.base_R)
         self.nominal_q = check_reachable(self.ik, self._home, self._flange_targets(self.reference.T_world_wrist))
 
     # -- frames ---------------------------------------------------------------------------------
@@ -446,6 +507,7 @@ class TwinEnv(GraspEnv):
         self.hand.place(ep.joints[0][self._reg_from_J])
         self._ik_q = q0.copy()
         self.ik.reset()
+        self.vwrist.reset(self._anchor_coords[0])
         mujoco.mj_kinematics(self.model, d)
         self._T_flange_cmd = self.ik.flange(self._ik_q)
         self.safety = SafetyLayer(arm, hand, self.rollout.safety, self.period, self.twin.T_flange_wrist)
@@ -461,16 +523,21 @@ class TwinEnv(GraspEnv):
             return
         target = self._flange_targets(wrist_pose(self.gm.base_R, w))[0]
         start = self._T_flange_cmd
-        slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([start[:3, :3], target[:3, :3]])))
+        compliant = self.rollout.wrist == "compliant"
+        if not compliant:
+            slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([start[:3, :3], target[:3, :3]])))
         done = 0
         try:
             self.safety.hand_command(self.hand.registers(h[self._reg_from_h]))
             for i in range(1, self.n_servo + 1):
-                s = i / self.n_servo
-                T = np.eye(4)
-                T[:3, :3] = slerp([s]).as_matrix()[0]
-                T[:3, 3] = (1 - s) * start[:3, 3] + s * target[:3, 3]
                 t0 = time.perf_counter()
+                if compliant:  # the flange follows the virtual floating wrist
+                    T = self._flange_targets(wrist_pose(self.gm.base_R, self.vwrist.step(w, self.period)))[0]
+                else:  # linear in position, slerp in rotation, from the last target to this one
+                    s = i / self.n_servo
+                    T = np.eye(4)
+                    T[:3, :3] = slerp([s]).as_matrix()[0]
+                    T[:3, 3] = (1 - s) * start[:3, 3] + s * target[:3, 3]
                 self._ik_q = self.ik.step(self._ik_q, T)
                 self.safety.servo(self._ik_q[self.gm.wrist_qpos])
                 t1 = time.perf_counter()
@@ -484,7 +551,7 @@ class TwinEnv(GraspEnv):
                 done = i
                 if self.record_commands:
                     self._record(T)
-            self._T_flange_cmd = target
+            self._T_flange_cmd = T if compliant else target
         except SafetyStop as stop:
             self._stop_event = stop.event
             self.events.append((stop.event, float(self.data.time)))
