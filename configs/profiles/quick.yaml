@@ -48,5 +48,6 @@ piom:  # the model's architecture is the shipped checkpoint's in every profile: 
     pretrain_epochs: 2
     finetune_epochs: 1
 rollout:
-  trials: 4
+  trials: 2
+  variants: [residual]
   record_rollouts: 1

@@ -87,8 +87,9 @@ class HandEmulator:
 
         async def main():
             self._server = make_server()
+            await self._server.serve_forever(background=True)  # listening once this returns
             started.set()
-            await self._server.serve_forever()
+            await self._server.serving
 
         try:
             loop.run_until_complete(main())

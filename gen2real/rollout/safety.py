@@ -74,12 +74,14 @@ class SafetyLayer:
         T_flange_tcp: the TCP (the hand's wrist frame) on the flange.
         arm_limits: the arm's own joint limits (the joint checks use the tighter of these and cfg).
         clock: the watchdog's clock (wall time).
+        hand_dofs: the hand's register count (the RH56: 6).
     """
 
     def __init__(self, arm: ArmBackend, hand: HandBackend, cfg: SafetyConfig, period: float = 1.0 / ur5e.SERVO_HZ,
                  T_flange_tcp: np.ndarray | None = None, arm_limits: ur5e.ArmLimits | None = None,
-                 clock: Callable[[], float] = time.monotonic):  # fmt: skip
+                 clock: Callable[[], float] = time.monotonic, hand_dofs: int = 6):  # fmt: skip
         self.arm, self.hand, self.cfg, self.period = arm, hand, cfg, period
+        self.hand_dofs = hand_dofs
         self.T_flange_tcp = np.eye(4) if T_flange_tcp is None else np.asarray(T_flange_tcp, dtype=float)
         lim = arm_limits or ur5e.ArmLimits()
         self.q_max = np.array(lim.position)
@@ -186,8 +188,8 @@ class SafetyLayer:
             self.peak["hand_force"] = max(self.peak["hand_force"], float(force.max(initial=0.0)))
             if np.any(force > self.cfg.hand_force):
                 self._stop("hand_force", a, f"FORCE_ACT {_fmt(force)} over the limit {self.cfg.hand_force}", hand=True)
-            if a.shape != (6,) or not np.all(np.isfinite(a)) or np.any(a < 0) or np.any(a > 1000):
-                self._stop("hand_command", a, "ANGLE_SET needs 6 finite values in 0-1000", hand=True)
+            if a.shape != (self.hand_dofs,) or not np.all(np.isfinite(a)) or np.any(a < 0) or np.any(a > 1000):
+                self._stop("hand_command", a, f"ANGLE_SET needs {self.hand_dofs} finite values in 0-1000", hand=True)
             a = np.rint(a).astype(int)
             self.hand.set_angles(a)
             self._hand_safe = a

@@ -31,7 +31,7 @@ class TwinObjectTracker:
                  seed: int = 0):  # fmt: skip
         self.cfg = config or ObjectParseConfig()
         self.table_margin_m, self.crop_m, self.seed = table_margin_m, crop_m, seed
-        self.tie = 0.02  # scores within this explain the view equally
+        self.tie = 0.05  # scores within this explain the view equally (a symmetric object: any of its poses)
         self._env = None
         self.errors: list[tuple[float, float]] = []  # per estimate: position (m) and rotation (deg) error
         self.lost = 0

@@ -288,10 +288,11 @@ class SimHand:
         self.address = "mujoco (sim twin)"
         tw = env.twin
         self.cal = tw.hand_calibration
-        self.target = np.zeros(6)
-        self.speed = np.full(6, 1000)
-        self.force_set = np.full(6, 1000)
-        self.error = np.zeros(6, dtype=int)
+        self.target = np.zeros(len(self.cal.dofs))
+        self.speed = np.full(len(self.cal.dofs), 1000)
+        self.force_set = np.full(len(self.cal.dofs), 1000)
+        n = len(self.cal.dofs)
+        self.error = np.zeros(n, dtype=int)
         self.commands = 0
         m = env.model
         self._lo = m.actuator_ctrlrange[tw.register_act, 0].copy()
@@ -344,7 +345,9 @@ class SimHand:
     def read(self) -> HandState:
         d = self.env.data
         q = d.qpos[self._joint_qpos]
-        return HandState(angle=self.registers(q), force=np.rint(self._force()).astype(int), error=self.error.copy())
+        zeros = np.zeros(len(self.cal.dofs), dtype=int)
+        return HandState(angle=self.registers(q), force=np.rint(self._force()).astype(int), error=self.error.copy(),
+                         status=zeros, temperature=zeros.copy())  # fmt: skip
 
     def close(self) -> None:
         pass
@@ -510,7 +513,8 @@ class TwinEnv(GraspEnv):
         self.vwrist.reset(self._anchor_coords[0])
         mujoco.mj_kinematics(self.model, d)
         self._T_flange_cmd = self.ik.flange(self._ik_q)
-        self.safety = SafetyLayer(arm, hand, self.rollout.safety, self.period, self.twin.T_flange_wrist)
+        self.safety = SafetyLayer(arm, hand, self.rollout.safety, self.period, self.twin.T_flange_wrist,
+                                  hand_dofs=len(self.twin.hand_calibration.dofs))  # fmt: skip
         self.safety.start(q0[self.gm.wrist_qpos], self.hand.registers(ep.joints[0][self._reg_from_J]))
         self._stop_event = None
         self._t_obs = None

@@ -54,16 +54,16 @@ class URArm:
     name = "UR5e (ur-rtde)"
 
     def __init__(self, host: str, frequency: float = 500.0, lookahead: float = 0.1, gain: float = 300.0,
-                 watchdog_s: float | None = 0.1, control: bool = True, port: int = 30004):  # fmt: skip
+                 watchdog_s: float | None = 0.1, control: bool = True):  # fmt: skip
         rtde_receive, rtde_control = _modules()
-        self.address = f"{host}:{port}"
+        self.address = f"{host}:30004"  # RTDE's port (ur-rtde's receive interface takes no other)
         self.period = 1.0 / frequency
         self.lookahead, self.gain = lookahead, gain
         try:
             self.receive = rtde_receive.RTDEReceiveInterface(host, frequency, RECEIVE_VARIABLES)
         except RuntimeError as exc:
             raise MissingResourceError(
-                f"no UR controller answers RTDE at {host}:{port} ({exc}): check rollout.hardware.arm_host, the "
+                f"no UR controller answers RTDE at {host}:30004 ({exc}): check rollout.hardware.arm_host, the "
                 "network, and that the robot is powered on"
             ) from None
         self.control = None
