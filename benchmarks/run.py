@@ -12,7 +12,8 @@
 * The grasping environment against bare ``mj_step``, and PPO with 1 and 2 workers (``benchmarks/control.py``).
 * The evaluation's trial chunks serially, in a process pool and on a local Dask cluster
   (``benchmarks/fanout.py``).
-* The UR5e's servo step (differential IK) against the 2 ms period of 500 Hz (``benchmarks/rollout.py``).
+* The UR5e's servo step (differential IK) against the 2 ms period of 500 Hz, and the sim twin's
+  closed loop (IK + safety, the whole cycle, observation to command) beside it (``benchmarks/rollout.py``).
 * Only when asked for (``--only parallel``, minutes): two quick flows at once against one alone,
   as ``gen2real run`` subprocesses (``benchmarks/parallel.py``).
 * Only when asked for (``--only server``): the cached quick-flow rerun through a persistent
@@ -364,7 +365,22 @@ def _section_rollout(profile, object_id, repeats, console, results) -> dict:
     t.add_row(f"{r['p50_ms']:.3f}", f"{r['p99_ms']:.3f}", f"{r['max_ms']:.3f}", f"{r['period_ms']:.1f}",
               f"{r['p99_vs_period']:.2f}x", f"{r['max_error_mm']:.2f}")  # fmt: skip
     console.print(t)
-    return {"rollout": r}
+    from benchmarks.rollout import bench_twin_loop
+
+    w = bench_twin_loop()
+    t = Table(title=f"the sim twin's loop: {w['trials']} box-task trials, {w['cycles']} servo cycles, "
+                    f"{w['policy_steps']} policy steps (a PPO MLP 256x256 acting)")  # fmt: skip
+    for c in ("timed", "p50 ms", "p99 ms", "max ms", "p99 / 2 ms period", "vs bare IK step (p99)"):
+        t.add_column(c, justify="right")
+    for key, label in (("ik_safety", "IK + safety step"), ("cycle", "servo cycle (+ twin physics)"),
+                       ("obs_to_command", "observation to first command")):  # fmt: skip
+        p99 = w[f"{key}_p99_ms"]
+        t.add_row(label, f"{w[f'{key}_p50_ms']:.3f}", f"{p99:.3f}", f"{w[f'{key}_max_ms']:.3f}",
+                  f"{p99 / r['period_ms']:.2f}x", f"{p99 / r['p99_ms']:.2f}x")  # fmt: skip
+    console.print(t)
+    console.print(f"{w['simulated_s']:.1f} s simulated in {w['wall_s']:.1f} s ({w['realtime_factor']:.2f}x real time); "
+                  f"safety stops: {w['safety_stops']}")  # fmt: skip
+    return {"rollout": r, "twin_loop": w}
 
 
 def _section_server(profile, object_id, repeats, console, results) -> dict:

@@ -438,7 +438,8 @@ class TwinEnv(GraspEnv):
         self._tip_index = {int(b): k for k, b in enumerate(self.gm.tip_bodies)}
         self.period = 1.0 / ur5e.SERVO_HZ
         self.n_servo = max(1, round(1.0 / (cfg.control_hz * self.period)))
-        self.ik = ArmIK(self.model, dt=self.period)
+        # the controller's IK knows the arm alone, in its base frame (as the real controller does)
+        self.ik = ArmIK(mujoco.MjModel.from_xml_string(ur5e.arm_only_model()), dt=self.period)
         self.arm, self.hand = SimArm(self), SimHand(self)
         self.safety: SafetyLayer | None = None
         self.events: list = []
@@ -450,19 +451,19 @@ class TwinEnv(GraspEnv):
         act_joints = [task.robot.actuators[d.actuator] for d in self.twin.hand_calibration.dofs]
         self._reg_from_J = np.array([joints.index(j) for j in act_joints])  # register dof -> index into J joints
         self._reg_from_h = np.array([self._floating_act_joints.index(j) for j in act_joints])  # into a targets() h
-        self._home = self._full_q(np.array(rollout.home_q))
+        self._home = np.array(rollout.home_q, dtype=float)
         self._calib = np.eye(4)
+        self._B = self.twin.base_T_world.copy()  # the world's base (nominal until a trial draws it)
         self._unreachable: str | None = None
         self._t_obs: float | None = None
         self._stop_event = None
         self.vwrist = VirtualWrist(cfg, _wrist_mass(floating, self.reference), floating.base_R)
-        self.nominal_q = check_reachable(self.ik, self._home, self._flange_targets(self.reference.T_world_wrist))
+        self.nominal_q = check_reachable(self.ik, self._home, self._base_targets(self.reference.T_world_wrist))
 
     # -- frames ---------------------------------------------------------------------------------
-    def _full_q(self, q_arm: np.ndarray) -> np.ndarray:
-        q = self.model.qpos0.copy()
-        q[self.gm.wrist_qpos] = q_arm
-        return q
+    def _base_targets(self, T_world_wrist: np.ndarray) -> np.ndarray:
+        """Flange targets in the (true) base frame, the IK's, for wrist targets in the world."""
+        return np.einsum("ij,njk->nik", np.linalg.inv(self._B), self._flange_targets(T_world_wrist))
 
     def _flange_targets(self, T_world_wrist: np.ndarray) -> np.ndarray:
         """Flange targets in the world model (the true base) for wrist targets the controller
@@ -481,6 +482,7 @@ class TwinEnv(GraspEnv):
                                         degrees=True).as_matrix()  # fmt: skip
         B = self.twin.base_T_world
         true = B @ d
+        self._B = true
         m = self.model
         m.body_pos[self.twin.arm_base_body] = true[:3, 3]
         m.body_quat[self.twin.arm_base_body] = mujoco_quat(true[:3, :3])
@@ -494,7 +496,7 @@ class TwinEnv(GraspEnv):
         self._unreachable = None
         q0 = self.nominal_q[0]
         try:
-            qs = check_reachable(self.ik, self._home, self._flange_targets(ep.T_world_wrist))
+            qs = check_reachable(self.ik, self._home, self._base_targets(ep.T_world_wrist))
             q0 = qs[0]
         except UnreachableError as exc:
             self._unreachable = str(exc)
@@ -502,9 +504,9 @@ class TwinEnv(GraspEnv):
         self.hand = SimHand(self)
         arm, hand = self.wrap_backends(self.arm, self.hand) if self.wrap_backends else (self.arm, self.hand)
         if self._unreachable is None:
-            arm.move_j(q0[self.gm.wrist_qpos], self.start_speed)
+            arm.move_j(q0, self.start_speed)
         else:
-            self.arm.move_j(q0[self.gm.wrist_qpos])
+            self.arm.move_j(q0)
         d = self.data
         d.qpos[self.gm.hand_qpos] = ep.joints[0]
         self.hand.place(ep.joints[0][self._reg_from_J])
@@ -512,10 +514,10 @@ class TwinEnv(GraspEnv):
         self.ik.reset()
         self.vwrist.reset(self._anchor_coords[0])
         mujoco.mj_kinematics(self.model, d)
-        self._T_flange_cmd = self.ik.flange(self._ik_q)
+        self._T_flange_cmd = self._B @ self.ik.flange(self._ik_q)
         self.safety = SafetyLayer(arm, hand, self.rollout.safety, self.period, self.twin.T_flange_wrist,
                                   hand_dofs=len(self.twin.hand_calibration.dofs))  # fmt: skip
-        self.safety.start(q0[self.gm.wrist_qpos], self.hand.registers(ep.joints[0][self._reg_from_J]))
+        self.safety.start(q0, self.hand.registers(ep.joints[0][self._reg_from_J]))
         self._stop_event = None
         self._t_obs = None
 
@@ -527,6 +529,7 @@ class TwinEnv(GraspEnv):
             return
         target = self._flange_targets(wrist_pose(self.gm.base_R, w))[0]
         start = self._T_flange_cmd
+        self._B_inv = np.linalg.inv(self._B)
         compliant = self.rollout.wrist == "compliant"
         if not compliant:
             slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([start[:3, :3], target[:3, :3]])))
@@ -542,8 +545,8 @@ class TwinEnv(GraspEnv):
                     T = np.eye(4)
                     T[:3, :3] = slerp([s]).as_matrix()[0]
                     T[:3, 3] = (1 - s) * start[:3, 3] + s * target[:3, 3]
-                self._ik_q = self.ik.step(self._ik_q, T)
-                self.safety.servo(self._ik_q[self.gm.wrist_qpos])
+                self._ik_q = self.ik.step(self._ik_q, self._B_inv @ T)
+                self.safety.servo(self._ik_q)
                 t1 = time.perf_counter()
                 if i == 1 and self._t_obs is not None:
                     self.timing.obs_to_command.append(t1 - self._t_obs)

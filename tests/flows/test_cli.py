@@ -224,3 +224,29 @@ def test_the_readme_stage_table_is_the_graph():
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     table = readme.split("<!-- stages:begin -->\n", 1)[1].split("<!-- stages:end -->", 1)[0]
     assert table == markdown_table(STAGES), "README's stage table is stale: paste `gen2real stages --markdown`"
+
+
+def test_a_hardware_dry_run_prints_what_would_be_sent_and_sends_nothing(two_runs, cli_home):
+    """The flow's earlier stages are cached by ``two_runs``; only the rollout runs again, on hardware's dry run."""
+    r = _cli(["rollout", "025_mug", "--profile", "quick", "--backend", "hardware", *SHORT], cli_home)
+    assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-3000:]
+    out = r.stdout
+    assert "DRY RUN: nothing was sent, no driver connected" in out
+    assert "UR5e at 192.168.1.102 (RTDE :30004" in out and "modbus-tcp://192.168.11.210:6000 unit 1" in out
+    assert "servo commands at 500 Hz" in out and "hand commands" in out and "peaks: TCP" in out
+    assert "to execute: the same command with --execute" in out
+
+
+def test_execute_asks_for_the_arms_address_and_a_wrong_answer_sends_nothing(cli_home):
+    r = subprocess.run([*GEN2REAL, "rollout", "025_mug", "--profile", "quick", "--backend", "hardware", "--execute"],
+                       env=_env(cli_home), capture_output=True, text=True, timeout=120, input="yes\n",
+                       cwd=Path(__file__).resolve().parents[2])  # fmt: skip
+    assert r.returncode == 1
+    assert "--execute: this MOVES the robot." in r.stdout and "Type the arm's address (192.168.1.102)" in r.stdout
+    assert "aborted: the answer was not 192.168.1.102; nothing was sent" in r.stderr + r.stdout
+    assert "flow run" not in r.stdout  # the flow never started
+
+
+def test_execute_needs_the_hardware_backend(cli_home):
+    r = _cli(["rollout", "025_mug", "--execute"], cli_home, timeout=120)
+    assert r.returncode == 2 and "--execute sends commands to a real robot: it needs --backend hardware" in r.stderr

@@ -30,7 +30,7 @@ def test_the_quick_flow_runs_through_evaluate_with_a_second_hand(prefect_harness
     summary = object_flow(object_id="025_mug", profile="quick", overrides=overrides, seed=0)
     states = {s["name"]: s["state"] for s in summary["stages"]}
     expected = [s.name for s in planned(load_config("quick", overrides))]
-    assert list(states) == expected and expected[-1] == "evaluate"
+    assert list(states) == expected and expected[-2:] == ["evaluate", "rollout"]
     assert set(states.values()) == {"Completed"}, states
     ids = {s["name"]: s["artifact_id"] for s in summary["stages"]}
     store = ArtifactStore(home.store)
@@ -61,3 +61,5 @@ def test_the_quick_flow_runs_through_evaluate_with_a_second_hand(prefect_harness
         assert (m[f"{v}.robot"], m[f"{v}.observation_size"], m[f"{v}.action_size"]) == (SECOND, n_obs, n_act)
         assert m[f"{v}.trials"] == load_config("quick").evaluate.trials
     print(f"{SECOND} EvalReport {report.manifest.id}")
+    log = store.get(ids["rollout"])  # the twin drives any hand: its registers are its actuators' ranges
+    assert log.manifest.type == "RolloutLog" and log.manifest.metrics["residual.trials"] == load_config("quick").rollout.trials

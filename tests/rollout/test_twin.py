@@ -39,7 +39,7 @@ def test_the_twin_holds_the_arm_the_hand_and_the_scene(box, control, rollout_cfg
     assert m.body("robot_wrist").parentid != 0  # the hand hangs on the flange, not the world
     # compliant: the floating wrist's joints are springs with the training's gains
     assert m.jnt_stiffness[m.joint("robot_wrist_x").id] == control.wrist_kp_pos
-    assert env.nominal_q.shape == (env.reference.steps, m.nq)  # the whole demonstration was found reachable
+    assert env.nominal_q.shape == (env.reference.steps, 6)  # the whole demonstration was found reachable
     env.close()
 
 
