@@ -783,7 +783,9 @@ class HardwareConfig(_Config):
     hand_baud: int = Field(115200, description="the RS485 baud rate (rtu)")
     hand_device_id: int = Field(1, ge=1, le=247, description="the hand's Modbus unit id (HAND_ID)")
     hand_speed: int = Field(1000, ge=1, le=1000, description="SPEED_SET of every finger (1000: 0.8 s a full stroke)")
-    hand_force_set: int = Field(500, ge=1, le=1000, description="FORCE_SET of every finger (the hand stops there)")
+    hand_force_set: int = Field(
+        800, ge=1, le=1000, description="FORCE_SET of every finger (the hand stops closing there; the twin's hand too)"
+    )
     T_base_camera: tuple[float, float, float, float, float, float] | None = Field(
         None,
         description="hand-eye calibration: the camera in the arm's base frame (x y z m, roll pitch yaw deg, extrinsic "

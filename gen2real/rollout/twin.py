@@ -502,6 +502,9 @@ class TwinEnv(GraspEnv):
             self._unreachable = str(exc)
         self.arm = SimArm(self)
         self.hand = SimHand(self)
+        n = len(self.twin.hand_calibration.dofs)
+        self.hand.set_forces(np.full(n, self.rollout.hardware.hand_force_set))  # as connect() sets the real hand's
+        self.hand.set_speeds(np.full(n, self.rollout.hardware.hand_speed))
         arm, hand = self.wrap_backends(self.arm, self.hand) if self.wrap_backends else (self.arm, self.hand)
         if self._unreachable is None:
             arm.move_j(q0, self.start_speed)
