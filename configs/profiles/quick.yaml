@@ -49,5 +49,4 @@ piom:  # the model's architecture is the shipped checkpoint's in every profile: 
     finetune_epochs: 1
 rollout:
   trials: 2
-  variants: [residual]
   record_rollouts: 1
