@@ -60,15 +60,16 @@ def pose6(v) -> np.ndarray:
     return T
 
 
-def hand_hardware(robot: RobotConfig, model: mujoco.MjModel | None = None) -> HandHardware:
+def hand_hardware(robot: RobotConfig, model: mujoco.MjModel | None = None, prefix: str = "") -> HandHardware:
     """The robot config's register calibration, or one made of the actuators' ranges (a hand
-    with no driver: register 1000 at the range's low end, 0 at its high end)."""
+    with no driver: register 1000 at the range's low end, 0 at its high end); ``model`` holds the
+    hand's actuators named ``prefix + name`` (default: the hand's own MJCF)."""
     if robot.hardware is not None:
         return robot.hardware
     m = model or mujoco.MjModel.from_xml_path(str(robot.model_path))
     dofs = []
     for act in robot.actuators:
-        lo, hi = m.actuator(act).ctrlrange
+        lo, hi = m.actuator(prefix + act).ctrlrange
         dofs.append(HandRegister(actuator=act, q_open=float(lo), q_closed=float(hi)))
     return HandHardware(dofs=dofs)
 
@@ -179,7 +180,7 @@ def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, roll
         tip_bodies=np.array([m.site_bodyid[s] for s in tips]), link_bodies=np.array(jointed),
         object_geoms=frozenset(g for g in range(m.ngeom) if m.geom_bodyid[g] == obj_body),
     )  # fmt: skip
-    cal = hand_hardware(robot, m)
+    cal = hand_hardware(robot, m, PREFIX)
     register_act = np.array([m.actuator(PREFIX + d.actuator).id for d in cal.dofs])
     register_tips = tuple(_tips_of(m, PREFIX + robot.actuators[d.actuator], tips) for d in cal.dofs)
     return TwinModel(grasp=grasp, arm_base_body=int(m.body(f"{ARM_PREFIX}base").id),

@@ -167,3 +167,15 @@ def test_the_hardware_dry_run_sends_nothing_and_execution_goes_through_the_drive
     names = arm.names()
     assert names[0] == "move_j" and names.count("servo_j") == len(ex["cycles"]) == len(dry["cycles"])
     assert ex["hand_commands"] == ex["trial"]["steps"] and np.any(plant.hand.target > 0)  # ANGLE_SET reached the hand
+
+
+def test_a_hand_without_a_driver_gets_registers_from_its_actuator_ranges(quick, control, rollout_cfg):
+    from gen2real.control.synthetic import box_task
+
+    task = box_task(quick.control, robot="tri_right")
+    env = TwinEnv(task, control, rollout_cfg, mode="replay", seed=0)
+    cal = env.twin.hand_calibration
+    assert [d.actuator for d in cal.dofs] == list(task.robot.actuators) and len(cal.dofs) == 4
+    info = _trial(env, seed=1)
+    assert info["trial"]["safety_rule"] == "" and env.safety.hand_commands == info["trial"]["steps"]
+    env.close()
