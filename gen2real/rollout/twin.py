@@ -563,6 +563,8 @@ class TwinEnv(GraspEnv):
                 if self.record_commands:
                     self._record(T)
             self._T_flange_cmd = T if compliant else target
+            if self.wrap_backends is None:  # the twin's world waits for the next observation and action
+                self.safety.pause()
         except SafetyStop as stop:
             self._stop_event = stop.event
             self.events.append((stop.event, float(self.data.time)))
