@@ -124,13 +124,6 @@ class SafetyLayer:
             self._watch = threading.Thread(target=self._watchdog, name="gen2real-safety-watchdog", daemon=True)
             self._watch.start()
 
-    def pause(self) -> None:
-        """Between two policy steps of a simulated world (the sim twin): the world waits for the
-        policy and its perception, so the watchdog waits too, until the next command. (On hardware the
-        arm keeps moving: nothing pauses, and the controller's own watchdog runs besides.)"""
-        with self._lock:
-            self._armed = False
-
     def rest(self) -> None:
         """The motion ended (the arm at rest, nothing commanded on purpose): the watchdog waits for
         the next :meth:`start`."""

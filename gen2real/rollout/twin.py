@@ -519,8 +519,11 @@ class TwinEnv(GraspEnv):
         self.vwrist.reset(self._anchor_coords[0])
         mujoco.mj_kinematics(self.model, d)
         self._T_flange_cmd = self._B @ self.ik.flange(self._ik_q)
+        # the watchdog's clock: the simulator's in the twin's own world (it waits for the policy and its
+        # perception, and so does the arm in it); the wall's when real hardware is commanded
+        clock = time.monotonic if self.wrap_backends else (lambda: float(self.data.time))
         self.safety = SafetyLayer(arm, hand, self.rollout.safety, self.period, self.twin.T_flange_wrist,
-                                  hand_dofs=len(self.twin.hand_calibration.dofs))  # fmt: skip
+                                  hand_dofs=len(self.twin.hand_calibration.dofs), clock=clock)  # fmt: skip
         self.safety.start(q0, self.hand.registers(ep.joints[0][self._reg_from_J]))
         self._stop_event = None
         self._t_obs = None
@@ -563,8 +566,6 @@ class TwinEnv(GraspEnv):
                 if self.record_commands:
                     self._record(T)
             self._T_flange_cmd = T if compliant else target
-            if self.wrap_backends is None:  # the twin's world waits for the next observation and action
-                self.safety.pause()
         except SafetyStop as stop:
             self._stop_event = stop.event
             self.events.append((stop.event, float(self.data.time)))

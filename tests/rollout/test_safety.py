@@ -214,16 +214,3 @@ def test_no_field_switches_a_check_off():
 def test_the_step_limit_follows_the_joint_speed():
     layer = SafetyLayer(None, None, SafetyConfig(joint_speed_fraction=0.5))
     assert np.allclose(layer.step_max, np.minimum(0.0075, np.array(ur5e.MAX_SPEED) * 0.5 * 0.002 * 1.1))
-
-
-def test_a_paused_watchdog_waits_for_the_next_command(arm, hand):
-    """The sim twin pauses it between policy steps (its world waits for the policy); a command re-arms it."""
-    layer = _layer(arm, hand, watchdog_s=0.05)
-    layer.servo(_step(Q0, 0, TINY))
-    layer.pause()
-    time.sleep(0.2)
-    assert layer.stopped is None
-    layer.servo(_step(Q0, 0, 2 * TINY))
-    time.sleep(0.2)
-    assert layer.stopped is not None and layer.stopped.rule == "watchdog"
-    layer.close()
