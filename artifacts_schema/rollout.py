@@ -43,7 +43,8 @@ def write_rollout_mcap(path: Path, info: dict[str, Any], recorded: list[dict], p
     t0, index = 0.0, []
     for i, ro in enumerate(recorded):
         end = max([c["t"] for c in ro["cycles"]] + [s["t"] for s in ro["steps"]] + [0.0])
-        index.append({"index": i, "variant": ro["mode"], "t0": t0, "cycles": len(ro["cycles"]), "steps": len(ro["steps"]),
+        index.append({"index": i, "variant": ro["mode"], "t0": t0, "cycles": len(ro["cycles"]),
+                      "steps": len(ro["steps"]),
                       "success": ro["success"], "safety_rule": (ro["trial"] or {}).get("safety_rule", "")})  # fmt: skip
         t0 += end + 0.5
     events = [{"rollout": i, **e} for i, ro in enumerate(recorded) for e in ro["events"]]
@@ -55,7 +56,9 @@ def write_rollout_mcap(path: Path, info: dict[str, Any], recorded: list[dict], p
             base = index[i]["t0"]
             names = [f"ur5e_{j}" for j in ARM_JOINTS] + [f"hand_{a}" for a in ro["register_names"]]
             for k, c in enumerate(ro["cycles"]):
-                _finite(f"rollout {i} cycle {k}", c["q"], c["q_cmd"], c["hand"], c["hand_cmd"], c["wrist"], c["wrist_cmd"])
+                _finite(
+                    f"rollout {i} cycle {k}", c["q"], c["q_cmd"], c["hand"], c["hand_cmd"], c["wrist"], c["wrist_cmd"]
+                )
                 t = round((base + c["t"]) * 1e9)
                 w.add_json("/rollout/joint_states", "gen2real.JointState", {
                     "frame": k, "name": names, "position": np.concatenate([c["q"], c["hand"]]),
@@ -72,7 +75,8 @@ def write_rollout_mcap(path: Path, info: dict[str, Any], recorded: list[dict], p
                     tfs.append((WORLD, CAMERA_FRAME, T_world_camera))
                 w.add_protobuf("/tf", fx.frame_transforms(tfs, t), t)
                 w.add_json("/rollout/contact_forces", "gen2real.ContactForces", {
-                    "rollout": i, "step": k, "name": list(ro["tip_names"]), "force": s["tip_forces"], "reward": 0.0}, t)  # fmt: skip
+                    "rollout": i, "step": k, "name": list(ro["tip_names"]), "force": s["tip_forces"],
+                    "reward": 0.0}, t)  # fmt: skip
                 if k < len(ro["frames"]) and K is not None:
                     img = ro["frames"][k]
                     w.add_protobuf("/camera/calibration", fx.camera_calibration(K, img.shape[1], img.shape[0],

@@ -165,8 +165,12 @@ def _object_run(object_id: str, instruction: str | None, profile: str, seed: int
 @app.command()
 def rollout(
     object_id: Annotated[str, typer.Argument(metavar="OBJECT", help="YCB id, e.g. 025_mug")],
-    backend: Annotated[str, typer.Option(help="sim-twin (the UR5e twin in MuJoCo) | hardware (the real robot)")] = "sim-twin",
-    execute: Annotated[bool, typer.Option("--execute", help="hardware: send the commands, after a confirmation")] = False,
+    backend: Annotated[
+        str, typer.Option(help="sim-twin (the UR5e twin in MuJoCo) | hardware (the real robot)")
+    ] = "sim-twin",
+    execute: Annotated[
+        bool, typer.Option("--execute", help="hardware: send the commands, after a confirmation")
+    ] = False,
     object_source: Annotated[str | None, typer.Option(help="sim | tracker: the policy's object pose")] = None,
     profile: Annotated[str, typer.Option(help="quick | default | paper")] = "default",
     seed: Annotated[int, typer.Option(help="run seed")] = 0,
@@ -182,7 +186,7 @@ def rollout(
     from gen2real.config import load_config
     from gen2real.errors import Gen2RealError
 
-    overrides = list(set_ or []) + [f"rollout.backend={backend}"]
+    overrides = [*(set_ or []), f"rollout.backend={backend}"]
     if object_source:
         overrides.append(f"rollout.object_source={object_source}")
     if execute and backend != "hardware":
@@ -245,7 +249,8 @@ def _print_rollout(artifact_id: str, cfg, executed: bool) -> None:
             c = info.get("commands", {}).get(v, {})
             vs = s[v]
             out.print(f"  {v}: {c.get('servo', ro['cycles'])} servo commands at 500 Hz ({ro['cycles'] / 500:.2f} s), "
-                      f"{c.get('hand', 0)} hand commands; twin outcome: {'success' if ro['success'] else 'failure'}")  # fmt: skip
+                      f"{c.get('hand', 0)} hand commands; twin outcome: "
+                      f"{'success' if ro['success'] else 'failure'}")  # fmt: skip
             out.print(f"    peaks: TCP {vs['peak_tcp_speed_max']:.3f} m/s (limit {sf.tcp_speed}), "
                       f"{vs['peak_tcp_acceleration_max']:.2f} m/s^2 (limit {sf.tcp_acceleration}), joint step "
                       f"{vs['peak_joint_step_max']:.4f} rad (limit {sf.max_joint_step}), hand force "
@@ -270,7 +275,8 @@ def _print_rollout(artifact_id: str, cfg, executed: bool) -> None:
                   str(vs["safety_stops"]), str(vs["unreachable"]))  # fmt: skip
     out.print(t)
     tm = info["timing"]
-    out.print(f"servo cycle p50 {tm.get('cycle_p50_ms', 0):.3f} ms, p99 {tm.get('cycle_p99_ms', 0):.3f} ms; IK + safety "
+    out.print(f"servo cycle p50 {tm.get('cycle_p50_ms', 0):.3f} ms, p99 {tm.get('cycle_p99_ms', 0):.3f} ms; "
+              f"IK + safety "
               f"p99 {tm.get('ik_safety_p99_ms', 0):.3f} ms (period 2 ms); observation to command p99 "
               f"{tm.get('obs_to_command_p99_ms', 0):.3f} ms")  # fmt: skip
 

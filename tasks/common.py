@@ -4,6 +4,7 @@ a control stage starts from, and the grasping task of one object."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from artifacts_schema import ArtifactRef, CollisionAssetRecord, GroundTruthRecord, SceneRecord
 from artifacts_schema.perception import InteractionTrajectoryRecord
@@ -65,3 +66,16 @@ def load_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: Ar
     else:
         T_rest = sc.T_world_object
     return grasp_task(robot, rt, demo.object.T_object, obj, scene_config, T_rest, control), rt
+
+
+def policy_folders(
+    store: ArtifactStore, stage: str, variants, refs: dict[str, ArtifactRef | None]
+) -> dict[str, Path | None]:
+    """Variant → the folder of its stored policy (``replay`` needs none), for the variants a
+    stage runs; a variant without its trained policy is a clear error naming the stage."""
+    out: dict[str, Path | None] = {}
+    for v in variants:
+        if v != "replay" and refs.get(v) is None:
+            raise ValueError(f"{stage}: variant {v} needs its trained policy (add it to evaluate.variants)")
+        out[v] = None if v == "replay" else Path(store.get(refs[v].id).path("policy.zip")).parent
+    return out

@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
@@ -13,7 +11,7 @@ from artifacts_schema.evaluation import write_rollouts_mcap
 from gen2real.config.schema import ControlConfig, EvaluateConfig, RetargetConfig, SceneConfig
 from gen2real.control import CONTROL_STAGE_VERSION
 from gen2real.control.plots import success_figure, success_rows
-from tasks.common import load_grasp_task
+from tasks.common import load_grasp_task, policy_folders
 from tasks.runtime import Runtime
 from tasks.stage import current_run, stage_task
 from tasks.ui import artifact_key, publish_table
@@ -69,12 +67,8 @@ def evaluate_task(
 
     run = current_run()
     gtask, _ = load_grasp_task(run.store, demo_source, robot_trajectory, scene, retarget.robot, control, scene_config)
-    refs = {"residual": residual_policy, "absolute": absolute_policy, "replay": None}
-    policies: dict[str, Path | None] = {}
-    for v in config.variants:
-        if v != "replay" and refs[v] is None:
-            raise ValueError(f"evaluate: variant {v} needs its trained policy")
-        policies[v] = None if v == "replay" else Path(run.store.get(refs[v].id).path("policy.zip")).parent
+    policies = policy_folders(run.store, "evaluate", config.variants,
+                              {"residual": residual_policy, "absolute": absolute_policy})  # fmt: skip
     progress = run.progress(description=f"evaluation of {object_id}")
     df, summary = evaluate_variants(gtask, control, config, policies, seed,
                                     map_chunks=_chunk_mapper(runtime, config.n_envs, progress))  # fmt: skip

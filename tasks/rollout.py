@@ -8,7 +8,7 @@ from pathlib import Path
 from artifacts_schema import ArtifactRef
 from artifacts_schema.rollout import write_rollout_mcap
 from gen2real.config.schema import ControlConfig, RetargetConfig, RolloutConfig, SceneConfig
-from tasks.common import load_grasp_task
+from tasks.common import load_grasp_task, policy_folders
 from tasks.runtime import Runtime
 from tasks.stage import current_run, stage_task
 from tasks.ui import artifact_key, publish_table
@@ -49,12 +49,8 @@ def rollout_task(
 
     run = current_run()
     gtask, _ = load_grasp_task(run.store, demo_source, robot_trajectory, scene, retarget.robot, control, scene_config)
-    refs = {"residual": residual_policy, "absolute": absolute_policy, "replay": None}
-    policies: dict[str, Path | None] = {}
-    for v in config.variants:
-        if v != "replay" and refs[v] is None:
-            raise ValueError(f"rollout: variant {v} needs its trained policy (add it to evaluate.variants)")
-        policies[v] = None if v == "replay" else Path(run.store.get(refs[v].id).path("policy.zip")).parent
+    policies = policy_folders(run.store, "rollout", config.variants,
+                              {"residual": residual_policy, "absolute": absolute_policy})  # fmt: skip
     progress = run.progress(description=f"rollout of {object_id} ({config.backend})")
     result = rollout_object(gtask, control, config, policies, seed, progress=progress.update)
     floating = _floating(run.store, evaluation)
@@ -65,7 +61,9 @@ def rollout_task(
                **{f"{v}.{k}": val for v, s in summary.items() for k, val in s.items() if not isinstance(val, dict)},
                **{f"floating.{v}.success_rate": s["success_rate"] for v, s in (floating or {}).items() if v in summary},
                **{f"timing.{k}": v for k, v in result.info["timing"].items()}}  # fmt: skip
-    with run.draft("RolloutLog", backend=config.backend, metrics=metrics, provenance={"demo_source": demo_source}) as draft:
+    with run.draft(
+        "RolloutLog", backend=config.backend, metrics=metrics, provenance={"demo_source": demo_source}
+    ) as draft:
         result.trials.to_parquet(draft.path("trials.parquet"), index=False)
         write_rollout_mcap(draft.path("rollout.mcap"), info, result.recorded, draft.provenance_fields(), draft.config,
                            K=result.K, T_world_camera=result.T_world_camera)  # fmt: skip
@@ -78,7 +76,8 @@ def rollout_task(
                           for v, s in summary.items())  # fmt: skip
         stored = run.put(draft, f"{config.backend}: {line}")
     publish_table(artifact_key("rollout", object_id, "success-rates"), result.rows(floating),
-                  f"rollout success per variant for {object_id} ({config.backend}) beside evaluate's floating wrist")  # fmt: skip
+                  f"rollout success per variant for {object_id} ({config.backend}) beside evaluate's "
+                  "floating wrist")  # fmt: skip
     progress.update(100.0)
     return stored.ref
 
@@ -91,4 +90,6 @@ def _success_figure(path, summary, floating, object_id, config) -> None:
         bars[f"{v} (UR5e {config.backend})"] = s
         if floating and v in floating:
             bars[f"{v} (floating wrist)"] = floating[v]
-    success_figure(path, bars, f"{object_id}: {config.trials} trials per variant on the arm vs evaluate's floating wrist")
+    success_figure(
+        path, bars, f"{object_id}: {config.trials} trials per variant on the arm vs evaluate's floating wrist"
+    )

@@ -816,7 +816,9 @@ class RolloutConfig(_Config):
     )
     trials: int = Field(40, ge=1, description="randomized trials per variant (sim twin)")
     hand_stroke_s: float = Field(
-        0.8, ge=0.0, le=5.0,
+        0.8,
+        ge=0.0,
+        le=5.0,
         description="s, the twin hand's full finger stroke at SPEED_SET 1000 (the RH56's 0.8 s, ASSETS.md); "
         "0: the fingers' targets jump as in training",
     )
@@ -836,7 +838,9 @@ class RolloutConfig(_Config):
         (-0.5, 0.0, 0.0, 0.0, 0.0, 180.0),
         description="the arm's base in the world (x y z m, roll pitch yaw deg, extrinsic xyz); the table top is z = 0",
     )
-    base_tolerance_m: float = Field(0.003, ge=0.0, le=0.05, description="m, the base calibration's error, drawn per trial")
+    base_tolerance_m: float = Field(
+        0.003, ge=0.0, le=0.05, description="m, the base calibration's error, drawn per trial"
+    )
     base_tolerance_deg: float = Field(0.3, ge=0.0, le=5.0, description="deg, the base calibration's rotation error")
     mount: tuple[float, float, float, float, float, float] = Field(
         (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
@@ -846,7 +850,9 @@ class RolloutConfig(_Config):
         (0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0),
         description="rad, the arm's joints where every reachability solve starts (elbow up, tool down)",
     )
-    record_rollouts: int = Field(2, ge=0, le=20, description="trials per variant recorded whole in the RolloutLog's MCAP")
+    record_rollouts: int = Field(
+        2, ge=0, le=20, description="trials per variant recorded whole in the RolloutLog's MCAP"
+    )
     seed_offset: int = Field(200_000, description="added to trial seeds: the twin's trials are not evaluate's")
     safety: SafetyConfig = Field(SafetyConfig(), description="the safety layer's limits (only tighter than defaults)")
     hardware: HardwareConfig = Field(HardwareConfig(), description="the real robot's addresses and settings")
@@ -885,7 +891,9 @@ class Gen2RealConfig(_Config):
     control: ControlConfig = Field(ControlConfig(), description="the MuJoCo grasping environment (stages 7 and 8)")
     policy: PolicyConfig = Field(PolicyConfig(), description="stage 7: residual PPO")
     evaluate: EvaluateConfig = Field(EvaluateConfig(), description="stage 8: randomized trials of each variant")
-    rollout: RolloutConfig = Field(RolloutConfig(), description="stage 9: the policy on a UR5e + the hand (twin or real)")
+    rollout: RolloutConfig = Field(
+        RolloutConfig(), description="stage 9: the policy on a UR5e + the hand (twin or real)"
+    )
     fanout: FanoutConfig = Field(FanoutConfig(), description="where independent pieces of a stage run (Dask or a pool)")
     server: ServerConfig = Field(ServerConfig(), description="the persistent Prefect server (gen2real server)")
     nightly: NightlyConfig = Field(NightlyConfig(), description="the scheduled nightly evaluation (gen2real nightly)")

@@ -51,9 +51,10 @@ def _policy(env: GraspEnv, mode: str, policy_dir):
     return lambda obs: act(obs[None])[0]
 
 
-def _worker_trials(task, control, mode, policy_dir, seed, n_trials, rank, queue=None):
-    env = GraspEnv(task, control, mode=mode, seed=seed)
-    act = _policy(env, mode, policy_dir)
+def trial_rows(env, act, seed: int, n_trials: int, rank: int, queue=None, extra=None) -> list[dict]:
+    """``n_trials`` trials of ``env`` (a :class:`GraspEnv` or one built on it) acted on by
+    ``act``, the first from ``seed``: one row each (the motion, the trial's summary, and what
+    ``extra(env)`` adds)."""
     rows = []
     for i in range(n_trials):
         obs, info = env.reset(seed=seed if i == 0 else None)
@@ -64,10 +65,15 @@ def _worker_trials(task, control, mode, policy_dir, seed, n_trials, rank, queue=
                 break
         rows.append({"worker": rank, "trial": i, "dx": motion[0], "dy": motion[1],
                      "yaw_deg": math.degrees(motion[2]), "diverged": bool(info.get("diverged", False)),
-                     **info.get("trial", {"success": False})})  # fmt: skip
+                     **info.get("trial", {"success": False}), **(extra(env) if extra else {})})  # fmt: skip
         if queue is not None:
             queue.put(1)
     return rows
+
+
+def _worker_trials(task, control, mode, policy_dir, seed, n_trials, rank, queue=None):
+    env = GraspEnv(task, control, mode=mode, seed=seed)
+    return trial_rows(env, _policy(env, mode, policy_dir), seed, n_trials, rank, queue)
 
 
 def run_chunk(job: tuple) -> list[dict]:

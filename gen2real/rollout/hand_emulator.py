@@ -15,6 +15,7 @@ The server runs on its own asyncio loop in a thread (:meth:`start_tcp`, :meth:`s
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
 import select
 import threading
@@ -24,6 +25,7 @@ import numpy as np
 
 from gen2real.rollout.inspire import REGISTERS, join_bytes
 from gen2real.rollout.interfaces import HandBackend
+
 
 class HandEmulator:
     def __init__(self, hand: HandBackend, device_id: int = 1):
@@ -121,10 +123,8 @@ class HandEmulator:
     def stop(self) -> None:
         if self._loop is not None and self._server is not None:
             fut = asyncio.run_coroutine_threadsafe(self._server.shutdown(), self._loop)
-            try:
+            with contextlib.suppress(Exception):  # a server already gone is stopped
                 fut.result(timeout=5.0)
-            except Exception:
-                pass
         if self._thread is not None:
             self._thread.join(timeout=5.0)
         self._thread = None
@@ -157,9 +157,7 @@ def pty_pair() -> tuple[str, str, callable]:
         running.clear()
         t.join(timeout=2.0)
         for fd in (ma, mb, sa, sb):
-            try:
+            with contextlib.suppress(OSError):
                 os.close(fd)
-            except OSError:
-                pass
 
     return os.ttyname(sa), os.ttyname(sb), close

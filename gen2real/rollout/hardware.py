@@ -131,8 +131,8 @@ def run_hardware(task: GraspTask, control: ControlConfig, rollout: RolloutConfig
         from gen2real.rollout.run import _camera
 
         _, T_world_camera = _camera(task)
-        rollout = rollout.model_copy(update={"base_T_world": base_from_hand_eye(T_world_camera,
-                                                                                rollout.hardware.T_base_camera)})  # fmt: skip
+        base = base_from_hand_eye(T_world_camera, rollout.hardware.T_base_camera)
+        rollout = rollout.model_copy(update={"base_T_world": base})
     wrap = None
     real = None
     if execute:

@@ -58,7 +58,8 @@ class InspireHand:
     name = "Inspire RH56 (Modbus)"
 
     def __init__(self, transport: str = "tcp", host: str = "192.168.11.210", port: int = 6000,
-                 serial: str = "/dev/ttyUSB0", baud: int = 115200, device_id: int = 1, timeout: float = 0.5):  # fmt: skip
+                 serial: str = "/dev/ttyUSB0", baud: int = 115200, device_id: int = 1,
+                 timeout: float = 0.5):  # fmt: skip
         from pymodbus.client import ModbusSerialClient, ModbusTcpClient
 
         self.device_id = device_id
@@ -112,7 +113,8 @@ class InspireHand:
         self.write("CLEAR_ERROR", [1])
 
     def read(self) -> HandState:
-        return HandState(angle=np.array(self.read_registers("ANGLE_ACT")), force=signed(self.read_registers("FORCE_ACT")),
+        return HandState(angle=np.array(self.read_registers("ANGLE_ACT")),
+                         force=signed(self.read_registers("FORCE_ACT")),
                          error=split_bytes(self.read_registers("ERROR", 3)),
                          status=split_bytes(self.read_registers("STATUS", 3)),
                          temperature=split_bytes(self.read_registers("TEMP", 3)))  # fmt: skip

@@ -17,7 +17,7 @@ import pandas as pd
 
 from gen2real.config.schema import ControlConfig, RolloutConfig, SuccessConfig
 from gen2real.control.env import GraspTask
-from gen2real.control.evaluate import CRITERIA, _policy, pool_map, trials_frame
+from gen2real.control.evaluate import CRITERIA, _policy, pool_map, trial_rows, trials_frame
 
 #: what a trial row says besides evaluate's columns
 SAFETY_COLUMNS = ("safety_rule", "unreachable", "peak_tcp_speed", "peak_tcp_acceleration", "peak_joint_step",
@@ -45,18 +45,8 @@ def run_twin_chunk(job: tuple) -> list[dict]:
     """The rows of one chunk of twin trials, and its timing samples (in the first row)."""
     task, control, rollout, mode, policy_dir, seed, n_trials, rank = job
     env = twin_env(task, control, rollout, mode, seed)
-    act = _policy(env, mode, policy_dir)
-    rows = []
-    for i in range(n_trials):
-        obs, info = env.reset(seed=seed if i == 0 else None)
-        motion = info["motion"]
-        while True:
-            obs, _, term, trunc, info = env.step(act(obs))
-            if term or trunc:
-                break
-        rows.append({"worker": rank, "trial": i, "dx": motion[0], "dy": motion[1], "yaw_deg": math.degrees(motion[2]),
-                     "diverged": bool(info.get("diverged", False)), **info.get("trial", {"success": False}),
-                     **_tracker_row(env.observe_object)})  # fmt: skip
+    rows = trial_rows(env, _policy(env, mode, policy_dir), seed, n_trials, rank,
+                      extra=lambda e: _tracker_row(e.observe_object))  # fmt: skip
     env.close()
     t = env.timing
     rows[0]["_timing"] = {"cycle": t.cycle, "ik_safety": t.ik_safety, "obs_to_command": t.obs_to_command}
@@ -131,7 +121,9 @@ def summarize_twin(df: pd.DataFrame, cfg: SuccessConfig) -> dict:
 def run_rollouts(task: GraspTask, control: ControlConfig, rollout: RolloutConfig, policies: dict[str, Path | None],
                  seed: int, workers: int = 2, progress=None) -> tuple[pd.DataFrame, dict, dict]:  # fmt: skip
     """Every variant's twin trials: (rows, summary per variant, timing figures)."""
-    jobs = {v: twin_chunks(task, control, rollout, v, f, seed + rollout.seed_offset, workers) for v, f in policies.items()}
+    jobs = {
+        v: twin_chunks(task, control, rollout, v, f, seed + rollout.seed_offset, workers) for v, f in policies.items()
+    }
     flat = [j for js in jobs.values() for j in js]
     parts = pool_map(flat, workers, progress, run=run_twin_chunk)
     samples: dict[str, list[float]] = {"cycle": [], "ik_safety": [], "obs_to_command": []}
@@ -158,7 +150,7 @@ def record_twin_rollout(task: GraspTask, control: ControlConfig, rollout: Rollou
     obs, info = env.reset(seed=seed, options={"motion": motion} if motion is not None else None)
     steps, poses = [], []
     while True:
-        obs, r, term, trunc, info = env.step(act(obs))
+        obs, _, term, trunc, info = env.step(act(obs))
         s = env.state()
         steps.append({"t": float(env.data.time), "q": s["q"], "T_wrist": s["T_wrist"], "T_object": s["T_object"],
                       "tip_forces": s["tip_forces"], "T_object_ref": env._ep.T_world_object[env._t],

@@ -126,7 +126,7 @@ def _session(conn: socket.socket, state: PeerState, version) -> None:
             size, kind = struct.unpack(">HB", _recv_exact(conn, 3))
             body = _recv_exact(conn, size - 3)
             conn.settimeout(0.0005)
-        except (TimeoutError, BlockingIOError, socket.timeout):
+        except (TimeoutError, BlockingIOError):
             if streaming and time.perf_counter() >= t_next:
                 payload = struct.pack(">B", 1) + b"".join(_pack_value(k, state.get(n)) for n, k in recipe)
                 _send(conn, "U", payload)

@@ -113,7 +113,8 @@ def rollout_object(task: GraspTask, control: ControlConfig, rollout: RolloutConf
     summary = {v: summarize_twin(df[df["variant"] == v], control.success) for v in policies}
     info = {"backend": "hardware", "executed": bool(rollout.execute), "arm_address": arm_at, "hand_address": hand_at,
             "timing": timing, "summary": summary, "tracker": None,
-            "commands": {ro["mode"]: {"servo": len(ro["cycles"]), "hand": ro["hand_commands"]} for ro in recorded}}  # fmt: skip
+            "commands": {ro["mode"]: {"servo": len(ro["cycles"]), "hand": ro["hand_commands"]}
+                         for ro in recorded}}  # fmt: skip
     return RolloutResult(df, summary, {**common, **info}, recorded, K, T_world_camera)
 
 

@@ -18,6 +18,7 @@ raised; later commands are refused. No check can be switched off, and the limits
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections.abc import Callable
@@ -46,7 +47,9 @@ class SafetyEvent:
     action: str
 
     def line(self) -> str:
-        return f"safety stop ({self.rule}) at t={self.t:.3f} s: {self.detail}; commanded {self.commanded}; {self.action}"
+        return (
+            f"safety stop ({self.rule}) at t={self.t:.3f} s: {self.detail}; commanded {self.commanded}; {self.action}"
+        )
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -255,8 +258,6 @@ class SafetyLayer:
                     continue
                 late = self.clock() - self._last_command
                 if late > bound:
-                    try:
+                    with contextlib.suppress(SafetyStop):
                         self._stop("watchdog", self._q, f"no fresh command for {late * 1000:.0f} ms (bound "
                                    f"{bound * 1000:.0f} ms): the policy hung or died")  # fmt: skip
-                    except SafetyStop:
-                        pass

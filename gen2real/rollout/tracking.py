@@ -116,7 +116,8 @@ class TwinObjectTracker:
         self._T = T_wo
         true = state["T_object"]
         self.errors.append((float(np.linalg.norm(T_wo[:3, 3] - true[:3, 3])),
-                            float(np.degrees(Rotation.from_matrix(T_wo[:3, :3].T @ true[:3, :3]).magnitude()))))  # fmt: skip
+                            float(np.degrees(Rotation.from_matrix(T_wo[:3, :3].T @ true[:3, :3])
+                                             .magnitude()))))  # fmt: skip
         return T_wo.copy(), self._v.copy()
 
 

@@ -110,7 +110,7 @@ def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, roll
     mount = pose6(rollout.mount)
     arm = mujoco.MjSpec.from_string(
         f'<mujoco><compiler angle="radian"/><option timestep="{period}"/><worldbody><body name="base">'
-        f'{ur5e.arm_mjcf(prefix="")}</body></worldbody></mujoco>'
+        f"{ur5e.arm_mjcf(prefix='')}</body></worldbody></mujoco>"
     )
     frame = spec.worldbody.add_frame()
     frame.pos = B[:3, 3].tolist()
@@ -186,7 +186,8 @@ def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, roll
     return TwinModel(grasp=grasp, arm_base_body=int(m.body(f"{ARM_PREFIX}base").id),
                      arm_velocity_act=np.array([m.actuator(f"{ARM_PREFIX}{j}_velocity").id for j in ur5e.JOINTS]),
                      arm_geoms=np.array([g for g in range(m.ngeom) if m.geom(g).name.startswith(ARM_PREFIX)]),
-                     T_flange_wrist=mount, base_T_world=B, T_world_camera=T_world_camera, hand_calibration=cal, register_act=register_act,
+                     T_flange_wrist=mount, base_T_world=B, T_world_camera=T_world_camera, hand_calibration=cal,
+                     register_act=register_act,
                      register_tips=register_tips)  # fmt: skip
 
 
@@ -577,7 +578,8 @@ class TwinEnv(GraspEnv):
         Tw = np.eye(4)
         Tw[:3, :3], Tw[:3, 3] = d.xmat[self.gm.wrist_body].reshape(3, 3), d.xpos[self.gm.wrist_body]
         cmd = T_cmd @ self.twin.T_flange_wrist
-        self.commands.append({"t": float(d.time), "wrist_cmd": cmd, "wrist": Tw, "q_cmd": d.ctrl[self.gm.wrist_act].copy(),
+        self.commands.append({"t": float(d.time), "wrist_cmd": cmd, "wrist": Tw,
+                              "q_cmd": d.ctrl[self.gm.wrist_act].copy(),
                               "q": d.qpos[self.gm.wrist_qpos].copy(), "hand_cmd": d.ctrl[self.twin.register_act].copy(),
                               "hand": d.qpos[self.hand._joint_qpos].copy()})  # fmt: skip
 

@@ -62,4 +62,7 @@ def test_the_quick_flow_runs_through_evaluate_with_a_second_hand(prefect_harness
         assert m[f"{v}.trials"] == load_config("quick").evaluate.trials
     print(f"{SECOND} EvalReport {report.manifest.id}")
     log = store.get(ids["rollout"])  # the twin drives any hand: its registers are its actuators' ranges
-    assert log.manifest.type == "RolloutLog" and log.manifest.metrics["residual.trials"] == load_config("quick").rollout.trials
+    assert (
+        log.manifest.type == "RolloutLog"
+        and log.manifest.metrics["residual.trials"] == load_config("quick").rollout.trials
+    )

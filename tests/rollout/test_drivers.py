@@ -60,7 +60,7 @@ def wired(request, twin):
 
 
 def test_registers_written_read_back_and_the_twin_hand_follows(wired, twin):
-    client, emu = wired
+    client, _ = wired
     assert client.read_registers("HAND_ID", 1) == [1]
     client.set_speeds([1000] * 6)
     client.set_forces([500] * 6)
@@ -105,7 +105,7 @@ def test_byte_registers_pack_low_byte_first():
 def test_no_hand_at_the_address_is_a_clear_error():
     from gen2real.errors import MissingResourceError
 
-    with pytest.raises(MissingResourceError, match="no Inspire hand answers at modbus-tcp://127.0.0.1"):
+    with pytest.raises(MissingResourceError, match=r"no Inspire hand answers at modbus-tcp://127\.0\.0\.1"):
         InspireHand("tcp", host="127.0.0.1", port=_free_port(), timeout=0.2)
 
 
@@ -214,5 +214,5 @@ def test_no_controller_at_the_address_is_a_clear_error():
     from gen2real.errors import MissingResourceError
     from gen2real.rollout.ur import URArm
 
-    with pytest.raises(MissingResourceError, match="no UR controller answers RTDE at 127.0.0.3:30004"):
+    with pytest.raises(MissingResourceError, match=r"no UR controller answers RTDE at 127\.0\.0\.3:30004"):
         URArm("127.0.0.3", control=False)  # nothing listens there

@@ -123,7 +123,9 @@ def test_hand_command_out_of_range(arm, hand):
     _refused(_layer(arm, hand), arm, np.array([0, 0, 0, 0, 0, 1200]), "hand_command", hand_command=True)
 
 
-@pytest.mark.parametrize(("flag", "rule"), [("protective_stop", "protective_stop"), ("emergency_stop", "emergency_stop")])
+@pytest.mark.parametrize(
+    ("flag", "rule"), [("protective_stop", "protective_stop"), ("emergency_stop", "emergency_stop")]
+)
 def test_the_robots_own_stop_ends_the_run(arm, hand, flag, rule):
     layer = _layer(arm, hand)
     layer.servo(_step(Q0, 0, TINY))
@@ -207,8 +209,16 @@ def test_limits_can_be_tightened():
 def test_no_field_switches_a_check_off():
     """Every field is a limit with a default; none is a switch."""
     assert all(not isinstance(v.default, bool) for v in SafetyConfig.model_fields.values())
-    assert set(SafetyConfig.model_fields) == {"tcp_box_min", "tcp_box_max", "tcp_speed", "tcp_acceleration",
-                                              "joint_speed_fraction", "max_joint_step", "hand_force", "watchdog_s"}
+    assert set(SafetyConfig.model_fields) == {
+        "tcp_box_min",
+        "tcp_box_max",
+        "tcp_speed",
+        "tcp_acceleration",
+        "joint_speed_fraction",
+        "max_joint_step",
+        "hand_force",
+        "watchdog_s",
+    }
 
 
 def test_the_step_limit_follows_the_joint_speed():

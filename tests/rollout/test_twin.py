@@ -80,16 +80,16 @@ def test_each_trial_draws_the_base_within_its_tolerance(box, control, rollout_cf
 
 def test_a_protective_stop_mid_trial_ends_it_cleanly(box, control, rollout_cfg):
     env = TwinEnv(box, control, rollout_cfg, mode="replay", seed=0)
-    obs, _ = env.reset(seed=1)
+    env.reset(seed=1)
     for k in range(40):
         if k == 5:
             env.arm.protective_stop = True  # the robot stops itself (a collision, the pendant)
-        obs, _, term, trunc, info = env.step(np.zeros(env.action_space.shape))
+        _, _, term, trunc, info = env.step(np.zeros(env.action_space.shape))
         if term or trunc:
             break
     t = info["trial"]
     assert t["safety_rule"] == "protective_stop" and not t["success"]
-    event, t_sim = env.events[0]
+    event, _ = env.events[0]
     assert event.rule == "protective_stop" and "hand to its last safe angles" in event.action
     assert env.arm.stopped and env.safety.cycles == 5 * env.n_servo  # nothing was commanded after the stop
     env.close()
@@ -130,7 +130,9 @@ def test_a_recorded_trial_writes_the_rollout_log(box, control, rollout_cfg, tmp_
         for m in r.messages():
             counts[m.topic] = counts.get(m.topic, 0) + 1
     n = len(ro["cycles"])
-    assert counts["/rollout/joint_states"] == counts["/rollout/wrist/commanded"] == counts["/rollout/wrist/reached"] == n
+    assert (
+        counts["/rollout/joint_states"] == counts["/rollout/wrist/commanded"] == counts["/rollout/wrist/reached"] == n
+    )
     assert counts["/tf"] == counts["/camera/image"] == len(ro["steps"]) and counts["/safety/events"] == 1
     back = read_rollout_info(path)
     assert back["rollouts"][0]["cycles"] == n and back["events"][0]["rule"] == "tcp_speed"
