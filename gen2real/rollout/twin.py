@@ -5,10 +5,13 @@ runs on it closed loop.
 :class:`TwinEnv` is the grasping environment (:class:`~gen2real.control.env.GraspEnv`: the same
 observation, reward, anchor and success criteria) with the floating wrist replaced by the arm.
 Each policy step's wrist target becomes a flange target (through the mount and the base
-calibration); at the servo's 500 Hz the target is interpolated (position linear, rotation slerp)
-from the last one, differential IK (:class:`~gen2real.robot.arm_ik.ArmIK`: mink, joint position,
-velocity and acceleration limits) gives the joints, the safety layer checks them and sends them to
-the arm backend, and the physics advances one 2 ms step. The hand gets its 6 actuator commands once
+calibration). At the servo's 500 Hz the flange's path between two policy targets is, by
+``rollout.wrist``, the path of a virtual floating wrist (:class:`VirtualWrist`: the training's
+mass, PD gains and limits; ``compliant``, the default, where the hand also hangs on springs of the
+training's wrist gains) or a linear / slerp interpolation from the last target (``interpolate``,
+a rigid mount). Differential IK (:class:`~gen2real.robot.arm_ik.ArmIK`: mink on the arm alone,
+joint position, velocity and acceleration limits) gives the joints, the safety layer checks them
+and sends them to the arm backend, and the physics advances one 2 ms step. The hand gets its 6 actuator commands once
 per policy step, as ANGLE_SET register values through the robot config's calibration (a policy of
 the 12 simulated joints drives the 6 actuated ones; the couplings move the rest, as on the real
 hand).
