@@ -16,12 +16,13 @@ HAND_DOFS = ("little", "ring", "middle", "index", "thumb_bend", "thumb_rotation"
 
 @dataclass(frozen=True)
 class ArmState:
-    """One reading of the arm: joints (rad, rad/s), the TCP pose in the base frame (4 x 4) and the
-    controller's safety flags."""
+    """One reading of the arm: joints (rad, rad/s), the TCP pose in the base frame (4 x 4; ``None``
+    where the backend does not measure it, the twin's every-cycle reading) and the controller's
+    safety flags."""
 
     q: np.ndarray
     qd: np.ndarray
-    T_base_tcp: np.ndarray
+    T_base_tcp: np.ndarray | None
     protective_stop: bool = False
     emergency_stop: bool = False
     safety_mode: int = 1  # UR: 1 normal, 3 protective stop, 7 robot emergency stop, ...

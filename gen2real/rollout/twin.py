@@ -84,7 +84,6 @@ class TwinModel:
     grasp: GraspModel  # wrist_* hold the arm's qpos / dof / actuator indices
     arm_base_body: int
     arm_velocity_act: np.ndarray  # (6,) the velocity-feedback actuators (ctrl: the command's joint velocity)
-    arm_geoms: np.ndarray
     T_flange_wrist: np.ndarray
     base_T_world: np.ndarray  # nominal
     T_world_camera: np.ndarray  # the scene's camera (optical frame), the tracker's and the log's
@@ -188,7 +187,6 @@ def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, roll
     register_tips = tuple(_tips_of(m, PREFIX + robot.actuators[d.actuator], tips) for d in cal.dofs)
     return TwinModel(grasp=grasp, arm_base_body=int(m.body(f"{ARM_PREFIX}base").id),
                      arm_velocity_act=np.array([m.actuator(f"{ARM_PREFIX}{j}_velocity").id for j in ur5e.JOINTS]),
-                     arm_geoms=np.array([g for g in range(m.ngeom) if m.geom(g).name.startswith(ARM_PREFIX)]),
                      T_flange_wrist=mount, base_T_world=B, T_world_camera=T_world_camera, hand_calibration=cal,
                      register_act=register_act,
                      register_tips=register_tips)  # fmt: skip
@@ -232,7 +230,7 @@ class SimArm:
         d, gm = self.env.data, self.env.gm
         q = self._q()
         mode = 7 if self.emergency_stop else (3 if self.protective_stop else 1)
-        return ArmState(q=q, qd=d.qvel[gm.wrist_dof].copy(), T_base_tcp=ur5e.forward(q) @ self.env.twin.T_flange_wrist,
+        return ArmState(q=q, qd=d.qvel[gm.wrist_dof].copy(), T_base_tcp=None,  # the layer reads the flags only
                         protective_stop=self.protective_stop, emergency_stop=self.emergency_stop, safety_mode=mode,
                         timestamp=float(d.time))  # fmt: skip
 
@@ -302,7 +300,7 @@ class SimHand:
         m = env.model
         self._lo = m.actuator_ctrlrange[tw.register_act, 0].copy()
         self._hi = m.actuator_ctrlrange[tw.register_act, 1].copy()
-        self._joint_qpos = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in tw.register_act])
+        self.joint_qpos = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in tw.register_act])
 
     def angles_rad(self, reg: np.ndarray) -> np.ndarray:
         return np.array([d.to_angle(r) for d, r in zip(self.cal.dofs, reg, strict=True)], dtype=float)
@@ -337,7 +335,7 @@ class SimHand:
         closing = np.array([(d_.q_closed - d_.q_open) for d_ in self.cal.dofs]) * step > 0
         held = closing & (self._force() >= self.force_set)
         new = now + step
-        new[held] = np.minimum(np.maximum(d.qpos[self._joint_qpos][held], np.minimum(now[held], new[held])),
+        new[held] = np.minimum(np.maximum(d.qpos[self.joint_qpos][held], np.minimum(now[held], new[held])),
                                np.maximum(now[held], new[held]))  # fmt: skip
         d.ctrl[ids] = new
 
@@ -349,7 +347,7 @@ class SimHand:
 
     def read(self) -> HandState:
         d = self.env.data
-        q = d.qpos[self._joint_qpos]
+        q = d.qpos[self.joint_qpos]
         zeros = np.zeros(len(self.cal.dofs), dtype=int)
         return HandState(angle=self.registers(q), force=np.rint(self._force()).astype(int), error=self.error.copy(),
                          status=zeros, temperature=zeros.copy())  # fmt: skip
@@ -367,12 +365,11 @@ class VirtualWrist:
     moves as it did in training; contact compliance is the mount's (:func:`build_twin`).
     """
 
-    def __init__(self, cfg: ControlConfig, mass: np.ndarray, base_R: np.ndarray):
+    def __init__(self, cfg: ControlConfig, mass: np.ndarray):
         self.kp = np.array([cfg.wrist_kp_pos] * 3 + [cfg.wrist_kp_rot] * 3)
         self.kv = np.array([cfg.wrist_kv_pos] * 3 + [cfg.wrist_kv_rot] * 3)
         self.limit = np.array([cfg.wrist_force] * 3 + [cfg.wrist_torque] * 3)
         self.mass = np.asarray(mass, dtype=float)
-        self.base_R = base_R
         self.q = np.zeros(6)
         self.v = np.zeros(6)
 
@@ -462,7 +459,7 @@ class TwinEnv(GraspEnv):
         self._unreachable: str | None = None
         self._t_obs: float | None = None
         self._stop_event = None
-        self.vwrist = VirtualWrist(cfg, _wrist_mass(floating, self.reference), floating.base_R)
+        self.vwrist = VirtualWrist(cfg, _wrist_mass(floating, self.reference))
         self.nominal_q = check_reachable(self.ik, self._home, self._base_targets(self.reference.T_world_wrist))
 
     # -- frames ---------------------------------------------------------------------------------
@@ -584,7 +581,7 @@ class TwinEnv(GraspEnv):
         self.commands.append({"t": float(d.time), "wrist_cmd": cmd, "wrist": Tw,
                               "q_cmd": d.ctrl[self.gm.wrist_act].copy(),
                               "q": d.qpos[self.gm.wrist_qpos].copy(), "hand_cmd": d.ctrl[self.twin.register_act].copy(),
-                              "hand": d.qpos[self.hand._joint_qpos].copy()})  # fmt: skip
+                              "hand": d.qpos[self.hand.joint_qpos].copy()})  # fmt: skip
 
     def step(self, action):
         obs, r, term, trunc, info = super().step(action)
