@@ -835,7 +835,7 @@ class RolloutConfig(_Config):
         "object tracker on the twin's rendered RGB-D, closed loop on perception)",
     )
     base_T_world: tuple[float, float, float, float, float, float] = Field(
-        (-0.5, 0.0, 0.0, 0.0, 0.0, 180.0),
+        (-0.65, 0.0, 0.0, 0.0, 0.0, 180.0),
         description="the arm's base in the world (x y z m, roll pitch yaw deg, extrinsic xyz); the table top is z = 0",
     )
     base_tolerance_m: float = Field(

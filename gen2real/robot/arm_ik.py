@@ -3,7 +3,9 @@
 One :meth:`ArmIK.step` is one servo period (the UR's 500 Hz): mink solves for the joint velocity
 that best moves the flange toward its target under the joint position and velocity limits (a QP,
 ``daqp``), the change of velocity is clipped to the acceleration limit, and the result is
-integrated over the period. :meth:`ArmIK.reach` iterates steps to convergence (a pose the arm can
+integrated over the period. A servo step aims ahead of a moving target by its last motion over
+the gain (velocity feedforward: a target moving at ``v`` is followed without the ``v dt / gain``
+lag a pure proportional step keeps). :meth:`ArmIK.reach` iterates steps to convergence (a pose the arm can
 hold), and :func:`check_reachable` runs a whole wrist trajectory through it before any motion,
 naming the first frame the arm cannot reach.
 """
@@ -40,6 +42,17 @@ def pose_error(T_now: np.ndarray, T_target: np.ndarray) -> tuple[float, float]:
     dp = float(np.linalg.norm(T_now[:3, 3] - T_target[:3, 3]))
     dr = float(Rotation.from_matrix(T_now[:3, :3].T @ T_target[:3, :3]).magnitude())
     return dp, dr
+
+
+def _ahead(T: np.ndarray, T_last: np.ndarray, k: float) -> np.ndarray:
+    """``T`` moved on by ``k`` times its motion from ``T_last`` (position, and rotation in the world frame)."""
+    from scipy.spatial.transform import Rotation
+
+    out = T.copy()
+    out[:3, 3] = T[:3, 3] + k * (T[:3, 3] - T_last[:3, 3])
+    turn = Rotation.from_matrix(T[:3, :3] @ T_last[:3, :3].T).as_rotvec()
+    out[:3, :3] = Rotation.from_rotvec(k * turn).as_matrix() @ T[:3, :3]
+    return out
 
 
 class ArmIK:
@@ -82,6 +95,7 @@ class ArmIK:
             mink.VelocityLimit(model, dict(zip(self.joint_names, self.limits.velocity, strict=True))),
         ]
         self._v = np.zeros(model.nv)
+        self._last_target: np.ndarray | None = None
         self._base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, prefix + ur5e.JOINTS[0] + "_link")
 
     def base_position(self) -> np.ndarray:
@@ -100,7 +114,13 @@ class ArmIK:
         mink = self.mink
         dt = self.dt if dt is None else dt
         self.configuration.update(np.asarray(qpos, dtype=float))
-        self.task.set_target(mink.SE3.from_matrix(np.asarray(T_target, dtype=float)))
+        T_target = np.asarray(T_target, dtype=float)
+        aim = T_target
+        if accelerate:
+            if self._last_target is not None:
+                aim = _ahead(T_target, self._last_target, 1.0 / self.servo_gain)
+            self._last_target = T_target.copy()
+        self.task.set_target(mink.SE3.from_matrix(aim))
         self.task.gain = self.servo_gain if accelerate else 1.0
         v = mink.solve_ik(self.configuration, [self.task], dt, solver="daqp", damping=1e-6, limits=self.mink_limits)
         v[self._held] = 0.0  # only the arm moves
@@ -114,8 +134,9 @@ class ArmIK:
         return q
 
     def reset(self) -> None:
-        """Forget the last velocity (a new motion starts at rest)."""
+        """Forget the last velocity and target (a new motion starts at rest)."""
         self._v = np.zeros(self.model.nv)
+        self._last_target = None
 
     def reach(self, qpos: np.ndarray, T_target: np.ndarray, max_steps: int = 400, tol_m: float = 5e-4,
               tol_rad: float = 5e-3) -> Reached:  # fmt: skip

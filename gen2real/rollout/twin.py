@@ -6,10 +6,10 @@ runs on it closed loop.
 observation, reward, anchor and success criteria) with the floating wrist replaced by the arm.
 Each policy step's wrist target becomes a flange target (through the mount and the base
 calibration). At the servo's 500 Hz the flange's path between two policy targets is, by
-``rollout.wrist``, the path of a virtual floating wrist (:class:`VirtualWrist`: the training's
-mass, PD gains and limits; ``compliant``, the default, where the hand also hangs on springs of the
-training's wrist gains) or a linear / slerp interpolation from the last target (``interpolate``,
-a rigid mount). Differential IK (:class:`~gen2real.robot.arm_ik.ArmIK`: mink on the arm alone,
+``rollout.wrist``, the policy's target through a first-order lag (:class:`FlangePath`;
+``compliant``, the default, where the hand hangs on springs of the training's wrist gains, so it
+feels the training's wrist PD force exactly) or a linear / slerp interpolation from the last target
+(``interpolate``, a rigid mount). Differential IK (:class:`~gen2real.robot.arm_ik.ArmIK`: mink on the arm alone,
 joint position, velocity and acceleration limits) gives the joints, the safety layer checks them
 and sends them to the arm backend, and the physics advances one 2 ms step. The hand gets its 6 actuator commands once
 per policy step, as ANGLE_SET register values through the robot config's calibration (a policy of
@@ -89,7 +89,7 @@ class TwinModel:
     T_world_camera: np.ndarray  # the scene's camera (optical frame), the tracker's and the log's
     hand_calibration: HandHardware
     register_act: np.ndarray  # (6,) twin actuator id of each register dof
-    register_tips: tuple[tuple[int, ...], ...]  # the fingertip indices (into tip_sites) each dof's force reads
+    register_levers: np.ndarray  # (6,) m, each register dof's lever arm at its fingertip (load -> FORCE_ACT)
 
 
 def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, rollout: RolloutConfig,
@@ -184,12 +184,43 @@ def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, roll
     )  # fmt: skip
     cal = hand_hardware(robot, m, PREFIX)
     register_act = np.array([m.actuator(PREFIX + d.actuator).id for d in cal.dofs])
-    register_tips = tuple(_tips_of(m, PREFIX + robot.actuators[d.actuator], tips) for d in cal.dofs)
+    levers = actuator_levers(m, robot, PREFIX)
+    register_levers = np.array([levers[d.actuator] for d in cal.dofs])
     return TwinModel(grasp=grasp, arm_base_body=int(m.body(f"{ARM_PREFIX}base").id),
                      arm_velocity_act=np.array([m.actuator(f"{ARM_PREFIX}{j}_velocity").id for j in ur5e.JOINTS]),
                      T_flange_wrist=mount, base_T_world=B, T_world_camera=T_world_camera, hand_calibration=cal,
                      register_act=register_act,
-                     register_tips=register_tips)  # fmt: skip
+                     register_levers=register_levers)  # fmt: skip
+
+
+def actuator_levers(m: mujoco.MjModel, robot: RobotConfig, prefix: str = "", at: float = 0.5) -> dict[str, float]:
+    """Each actuator's lever arm at its fingertip, m: how far the farthest fingertip downstream of
+    its joint moves per radian of the actuator (its couplings' followers moving with it), with every
+    actuator at ``at`` of its range. A fingertip force ``F`` loads the actuator with ``F * lever``."""
+    d = mujoco.MjData(m)
+    tips = np.array([m.site(prefix + s).id for s in robot.fingertips])
+    follow = robot.couplings_by_source()
+
+    def place(qs: dict[str, float]) -> np.ndarray:
+        for joint, q in qs.items():
+            d.qpos[m.joint(prefix + joint).qposadr[0]] = q
+            for follower, k, c in follow.get(joint, []):
+                d.qpos[m.joint(prefix + follower).qposadr[0]] = k * q + c
+        mujoco.mj_kinematics(m, d)
+        return d.site_xpos[tips].copy()
+
+    mid = {}
+    for act, joint in robot.actuators.items():
+        lo, hi = m.actuator(prefix + act).ctrlrange
+        mid[joint] = float(lo + at * (hi - lo))
+    base = place(mid)
+    out, h = {}, 1e-5
+    for act, joint in robot.actuators.items():
+        moved = place({**mid, joint: mid[joint] + h})
+        place(mid)
+        ks = _tips_of(m, prefix + joint, tips)
+        out[act] = float(max(np.linalg.norm(moved[k] - base[k]) for k in ks) / h) if ks else float("nan")
+    return out
 
 
 def _tips_of(m: mujoco.MjModel, joint: str, tips: np.ndarray) -> tuple[int, ...]:
@@ -280,9 +311,10 @@ class SimArm:
 class SimHand:
     """The twin's hand, behind the same registers as the real one: ANGLE_SET becomes each
     actuator's target, moved toward it at SPEED_SET's rate (a full stroke in
-    ``rollout.hand_stroke_s`` at SPEED_SET 1000); ANGLE_ACT reads the joints back,
-    FORCE_ACT the fingertips' contact force on the object (in the hand's units), ERROR what a test
-    injects."""
+    ``rollout.hand_stroke_s`` at SPEED_SET 1000); ANGLE_ACT reads the joints back; FORCE_ACT is
+    what the RH56's sensor in each linear actuator reads: the actuator's load as the force at its
+    fingertip (load / lever arm, :func:`actuator_levers`, in the calibration's N per unit); ERROR
+    is what a test injects."""
 
     name = "sim-twin hand"
 
@@ -301,6 +333,7 @@ class SimHand:
         self._lo = m.actuator_ctrlrange[tw.register_act, 0].copy()
         self._hi = m.actuator_ctrlrange[tw.register_act, 1].copy()
         self.joint_qpos = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in tw.register_act])
+        self._closing = np.sign([d.q_closed - d.q_open for d in self.cal.dofs])
 
     def angles_rad(self, reg: np.ndarray) -> np.ndarray:
         return np.array([d.to_angle(r) for d, r in zip(self.cal.dofs, reg, strict=True)], dtype=float)
@@ -325,25 +358,21 @@ class SimHand:
 
     def advance(self, dt: float) -> None:
         """One servo period: each actuator's target moves toward ANGLE_SET at SPEED_SET's rate; a
-        finger whose FORCE_ACT has reached FORCE_SET stops closing (holds where it is), as the
-        RH56's firmware stops it."""
+        finger whose FORCE_ACT has reached FORCE_SET stops closing, its command held where it is
+        (the RH56's firmware stops the motor; the lead screw holds the grip)."""
         d = self.env.data
         ids = self.env.twin.register_act
         rate = (self._hi - self._lo) / max(self.env.rollout.hand_stroke_s, 1e-6) * (self.speed / 1000.0)
         now = d.ctrl[ids]
         step = np.clip(self.target - now, -rate * dt, rate * dt)
-        closing = np.array([(d_.q_closed - d_.q_open) for d_ in self.cal.dofs]) * step > 0
-        held = closing & (self._force() >= self.force_set)
-        new = now + step
-        new[held] = np.minimum(np.maximum(d.qpos[self.joint_qpos][held], np.minimum(now[held], new[held])),
-                               np.maximum(now[held], new[held]))  # fmt: skip
-        d.ctrl[ids] = new
+        held = (self._closing * step > 0) & (self._force() >= self.force_set)
+        step[held] = 0.0
+        d.ctrl[ids] = now + step
 
     def _force(self) -> np.ndarray:
-        """Each dof's FORCE_ACT (units), from its fingertips' contact force on the object."""
-        tip = self.env.tip_forces()
-        unit = self.cal.newton_per_force_unit
-        return np.array([sum(tip[k] for k in ks) / unit for ks in self.env.twin.register_tips])
+        """Each dof's FORCE_ACT (units): its actuator's load as fingertip force."""
+        load = np.abs(self.env.data.actuator_force[self.env.twin.register_act])
+        return load / (self.env.twin.register_levers * self.cal.newton_per_force_unit)
 
     def read(self) -> HandState:
         d = self.env.data
@@ -356,31 +385,33 @@ class SimHand:
         pass
 
 
-# -- the virtual wrist ---------------------------------------------------------------------------
-class VirtualWrist:
-    """The floating wrist the policy was trained on, in free space: six coordinates (the floating
-    wrist's: position along ``base_R``'s axes, the three hinge angles) with the hand's mass (from the
-    floating model), driven by the training's PD toward the policy's target within its force and
-    torque limits. The arm's flange is servoed along its path, so between two policy steps the hand
-    moves as it did in training; contact compliance is the mount's (:func:`build_twin`).
+# -- the flange's path ----------------------------------------------------------------------------
+class FlangePath:
+    """Where the flange goes between policy steps (``rollout.wrist=compliant``), in the floating
+    wrist's six coordinates (position along ``base_R``'s axes, the three hinge angles): the policy's
+    target ``u`` through a first-order lag of time constant ``kv / kp``, the training's wrist gains.
+
+    Why: in training the hand feels the wrist PD's ``kp (u - x) - kv x'``. On the arm it hangs on the
+    mount's springs, ``kp (f - x) - kv (x' - f')`` for a flange at ``f``. With ``kp f + kv f' = kp u``
+    the two are the same force at every instant, in free space and in contact alike, so the hand
+    moves as it did in training wherever the arm keeps the flange on ``f``. (A path of the free
+    floating hand instead puts a second lag behind the first: 5-15 mm off the trained path on the
+    mug's approach.)
     """
 
-    def __init__(self, cfg: ControlConfig, mass: np.ndarray):
-        self.kp = np.array([cfg.wrist_kp_pos] * 3 + [cfg.wrist_kp_rot] * 3)
-        self.kv = np.array([cfg.wrist_kv_pos] * 3 + [cfg.wrist_kv_rot] * 3)
-        self.limit = np.array([cfg.wrist_force] * 3 + [cfg.wrist_torque] * 3)
-        self.mass = np.asarray(mass, dtype=float)
+    def __init__(self, cfg: ControlConfig):
+        kp = np.array([cfg.wrist_kp_pos] * 3 + [cfg.wrist_kp_rot] * 3)
+        kv = np.array([cfg.wrist_kv_pos] * 3 + [cfg.wrist_kv_rot] * 3)
+        self.tau = kv / kp
         self.q = np.zeros(6)
-        self.v = np.zeros(6)
 
     def reset(self, q: np.ndarray) -> None:
-        self.q, self.v = np.array(q, dtype=float), np.zeros(6)
+        self.q = np.array(q, dtype=float)
 
     def step(self, target: np.ndarray, dt: float) -> np.ndarray:
-        """One period toward ``target``; the new coordinates."""
-        pd = np.clip(self.kp * (target - self.q) - self.kv * self.v, -self.limit, self.limit)
-        self.v = self.v + dt * pd / self.mass
-        self.q = self.q + dt * self.v
+        """One period toward ``target`` (held over the period: the lag's exact step); the new coordinates."""
+        decay = np.exp(-dt / np.maximum(self.tau, 1e-9))
+        self.q = target + (self.q - target) * decay
         return self.q
 
 
@@ -393,18 +424,6 @@ class Timing:
     cycle: list[float] = field(default_factory=list)
     ik_safety: list[float] = field(default_factory=list)
     obs_to_command: list[float] = field(default_factory=list)
-
-
-def _wrist_mass(floating: GraspModel, ref) -> np.ndarray:
-    """The floating wrist's six coordinates' masses (the diagonal of its mass matrix at the
-    anchor's first pose)."""
-    m = floating.model
-    d = mujoco.MjData(m)
-    d.qpos[floating.hand_qpos] = ref.joints[0]
-    mujoco.mj_forward(m, d)
-    M = np.zeros((m.nv, m.nv))
-    mujoco.mj_fullM(m, d, M)
-    return np.diag(M)[floating.wrist_dof].copy()
 
 
 class TwinEnv(GraspEnv):
@@ -459,7 +478,7 @@ class TwinEnv(GraspEnv):
         self._unreachable: str | None = None
         self._t_obs: float | None = None
         self._stop_event = None
-        self.vwrist = VirtualWrist(cfg, _wrist_mass(floating, self.reference))
+        self.path = FlangePath(cfg)
         self.nominal_q = check_reachable(self.ik, self._home, self._base_targets(self.reference.T_world_wrist))
 
     # -- frames ---------------------------------------------------------------------------------
@@ -517,7 +536,7 @@ class TwinEnv(GraspEnv):
         self.hand.place(ep.joints[0][self._reg_from_J])
         self._ik_q = q0.copy()
         self.ik.reset()
-        self.vwrist.reset(self._anchor_coords[0])
+        self.path.reset(self._anchor_coords[0])
         mujoco.mj_kinematics(self.model, d)
         self._T_flange_cmd = self._B @ self.ik.flange(self._ik_q)
         # the watchdog's clock: the simulator's in the twin's own world (it waits for the policy and its
@@ -546,8 +565,8 @@ class TwinEnv(GraspEnv):
             self.safety.hand_command(self.hand.registers(h[self._reg_from_h]))
             for i in range(1, self.n_servo + 1):
                 t0 = time.perf_counter()
-                if compliant:  # the flange follows the virtual floating wrist
-                    T = self._flange_targets(wrist_pose(self.gm.base_R, self.vwrist.step(w, self.period)))[0]
+                if compliant:  # the flange on the lagged target (FlangePath)
+                    T = self._flange_targets(wrist_pose(self.gm.base_R, self.path.step(w, self.period)))[0]
                 else:  # linear in position, slerp in rotation, from the last target to this one
                     s = i / self.n_servo
                     T = np.eye(4)
