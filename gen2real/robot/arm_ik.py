@@ -3,9 +3,9 @@
 One :meth:`ArmIK.step` is one servo period (the UR's 500 Hz): mink solves for the joint velocity
 that best moves the flange toward its target under the joint position and velocity limits (a QP,
 ``daqp``), the change of velocity is clipped to the acceleration limit, and the result is
-integrated over the period. A servo step aims ahead of a moving target by its last motion over
-the gain (velocity feedforward: a target moving at ``v`` is followed without the ``v dt / gain``
-lag a pure proportional step keeps). :meth:`ArmIK.reach` iterates steps to convergence (a pose the arm can
+integrated over the period. A servo step aims ahead of a moving target by its last motion times
+``1 / gain - 1`` (velocity feedforward: the step then lands on the target it was given, where a
+proportional step alone stays ``v dt / gain`` behind a target moving at ``v``). :meth:`ArmIK.reach` iterates steps to convergence (a pose the arm can
 hold), and :func:`check_reachable` runs a whole wrist trajectory through it before any motion,
 naming the first frame the arm cannot reach.
 """
@@ -118,7 +118,7 @@ class ArmIK:
         aim = T_target
         if accelerate:
             if self._last_target is not None:
-                aim = _ahead(T_target, self._last_target, 1.0 / self.servo_gain)
+                aim = _ahead(T_target, self._last_target, 1.0 / self.servo_gain - 1.0)
             self._last_target = T_target.copy()
         self.task.set_target(mink.SE3.from_matrix(aim))
         self.task.gain = self.servo_gain if accelerate else 1.0
