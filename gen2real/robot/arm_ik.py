@@ -5,8 +5,9 @@ that best moves the flange toward its target under the joint position and veloci
 ``daqp``), the change of velocity is clipped to the acceleration limit, and the result is
 integrated over the period. A servo step aims ahead of a moving target by its last motion times
 ``1 / gain - 1`` (velocity feedforward: the step then lands on the target it was given, where a
-proportional step alone stays ``v dt / gain`` behind a target moving at ``v``). :meth:`ArmIK.reach` iterates steps to convergence (a pose the arm can
-hold), and :func:`check_reachable` runs a whole wrist trajectory through it before any motion,
+proportional step alone stays ``v dt / gain`` behind a target moving at ``v``).
+:meth:`ArmIK.reach` iterates steps to convergence (a pose the arm can hold), and
+:func:`check_reachable` runs a whole wrist trajectory through it before any motion,
 naming the first frame the arm cannot reach.
 """
 
