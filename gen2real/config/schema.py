@@ -571,6 +571,18 @@ class ControlConfig(_Config):
     noslip_iterations: int = Field(
         10, ge=0, description="MuJoCo noslip solver passes: held objects do not creep out of the grip"
     )
+    wrist_ramp: bool = Field(
+        True,
+        description="the wrist target ramps linearly from the last control step's to this one's over the period (as "
+        "an arm controller interpolates set points; the arm's twin follows the same ramp) | false: it jumps",
+    )
+    hand_stroke_s: float = Field(
+        0.8,
+        ge=0.0,
+        le=5.0,
+        description="s, a full actuator stroke: each hand actuator's target moves toward the command at most this "
+        "fast (the RH56's 0.8 s at SPEED_SET 1000, ASSETS.md; the twin's hand too) | 0: the targets jump",
+    )
     wrist_kp_pos: float = Field(800.0, gt=0.0, description="N/m, wrist PD position gain (floating wrist actuators)")
     wrist_kv_pos: float = Field(60.0, ge=0.0, description="N s/m, wrist PD position damping")
     wrist_kp_rot: float = Field(40.0, gt=0.0, description="N m/rad, wrist PD rotation gain")
@@ -815,13 +827,6 @@ class RolloutConfig(_Config):
         "the first",
     )
     trials: int = Field(40, ge=1, description="randomized trials per variant (sim twin)")
-    hand_stroke_s: float = Field(
-        0.8,
-        ge=0.0,
-        le=5.0,
-        description="s, the twin hand's full finger stroke at SPEED_SET 1000 (the RH56's 0.8 s, ASSETS.md); "
-        "0: the fingers' targets jump as in training",
-    )
     wrist: Literal["compliant", "interpolate"] = Field(
         "compliant",
         description="how the policy's wrist target reaches the arm at 500 Hz: compliant (the flange follows a virtual "

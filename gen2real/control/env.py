@@ -115,6 +115,13 @@ def _check_reference(robot: RobotConfig, ref: Reference) -> None:
         )
 
 
+def hand_rate(lo: np.ndarray, hi: np.ndarray, stroke_s: float) -> np.ndarray:
+    """Per actuator, the fastest its target moves (units/s): a full ``lo``..``hi`` stroke in
+    ``stroke_s`` (0: unbounded)."""
+    span = np.asarray(hi, dtype=float) - np.asarray(lo, dtype=float)
+    return span / stroke_s if stroke_s > 0.0 else np.full_like(span, np.inf)
+
+
 class GraspEnv(gym.Env):
     metadata: ClassVar[dict] = {"render_modes": []}
 
@@ -206,12 +213,23 @@ class GraspEnv(gym.Env):
 
     # -- stepping -------------------------------------------------------------------------------
     def _actuate(self, w: np.ndarray, h: np.ndarray) -> None:
-        """One control period toward wrist coordinates ``w`` and hand targets ``h``: the floating
-        wrist's PD and the hand's actuators get them, and the physics runs its substeps."""
-        d = self.data
-        d.ctrl[self.gm.wrist_act] = w
-        d.ctrl[self.gm.hand_act] = h
-        mujoco.mj_step(self.model, d, nstep=self.n_sub)
+        """One control period toward wrist coordinates ``w`` and hand targets ``h``, over the physics'
+        substeps: the floating wrist's PD target ramps from the last period's to ``w``
+        (``control.wrist_ramp``), and each hand actuator's target moves toward ``h`` at the hand's
+        speed (``control.hand_stroke_s`` a full stroke)."""
+        d, gm, c = self.data, self.gm, self.cfg
+        if not c.wrist_ramp and c.hand_stroke_s <= 0.0:
+            d.ctrl[gm.wrist_act] = w
+            d.ctrl[gm.hand_act] = h
+            mujoco.mj_step(self.model, d, nstep=self.n_sub)
+            return
+        w0 = d.ctrl[gm.wrist_act].copy()
+        rate = hand_rate(self._ctrl_lo, self._ctrl_hi, c.hand_stroke_s) * self.model.opt.timestep
+        for i in range(1, self.n_sub + 1):
+            d.ctrl[gm.wrist_act] = w0 + (w - w0) * (i / self.n_sub) if c.wrist_ramp else w
+            now = d.ctrl[gm.hand_act]
+            d.ctrl[gm.hand_act] = now + np.clip(h - now, -rate, rate)
+            mujoco.mj_step(self.model, d)
 
     def targets(self, action: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Wrist coordinates (6,) and hand actuator targets for ``action`` at step ``k``."""

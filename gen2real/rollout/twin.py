@@ -34,7 +34,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from gen2real.config.schema import ControlConfig, RolloutConfig
-from gen2real.control.env import GraspEnv, GraspTask, wrist_pose
+from gen2real.control.env import GraspEnv, GraspTask, hand_rate, wrist_pose
 from gen2real.control.model import PREFIX, GraspModel
 from gen2real.geometry.transforms import mujoco_quat
 from gen2real.robot import ur5e
@@ -311,7 +311,7 @@ class SimArm:
 class SimHand:
     """The twin's hand, behind the same registers as the real one: ANGLE_SET becomes each
     actuator's target, moved toward it at SPEED_SET's rate (a full stroke in
-    ``rollout.hand_stroke_s`` at SPEED_SET 1000); ANGLE_ACT reads the joints back; FORCE_ACT is
+    ``control.hand_stroke_s`` at SPEED_SET 1000, as in training); ANGLE_ACT reads the joints back; FORCE_ACT is
     what the RH56's sensor in each linear actuator reads: the actuator's load as the force at its
     fingertip (load / lever arm, :func:`actuator_levers`, in the calibration's N per unit); ERROR
     is what a test injects."""
@@ -362,7 +362,7 @@ class SimHand:
         (the RH56's firmware stops the motor; the lead screw holds the grip)."""
         d = self.env.data
         ids = self.env.twin.register_act
-        rate = (self._hi - self._lo) / max(self.env.rollout.hand_stroke_s, 1e-6) * (self.speed / 1000.0)
+        rate = hand_rate(self._lo, self._hi, self.env.cfg.hand_stroke_s) * (self.speed / 1000.0)
         now = d.ctrl[ids]
         step = np.clip(self.target - now, -rate * dt, rate * dt)
         held = (self._closing * step > 0) & (self._force() >= self.force_set)
@@ -537,6 +537,7 @@ class TwinEnv(GraspEnv):
         self._ik_q = q0.copy()
         self.ik.reset()
         self.path.reset(self._anchor_coords[0])
+        self._w_last = self._anchor_coords[0].copy()
         mujoco.mj_kinematics(self.model, d)
         self._T_flange_cmd = self._B @ self.ik.flange(self._ik_q)
         # the watchdog's clock: the simulator's in the twin's own world (it waits for the policy and its
@@ -565,8 +566,9 @@ class TwinEnv(GraspEnv):
             self.safety.hand_command(self.hand.registers(h[self._reg_from_h]))
             for i in range(1, self.n_servo + 1):
                 t0 = time.perf_counter()
-                if compliant:  # the flange on the lagged target (FlangePath)
-                    T = self._flange_targets(wrist_pose(self.gm.base_R, self.path.step(w, self.period)))[0]
+                if compliant:  # the flange on the lagged target (FlangePath), ramped as in training
+                    u = self._w_last + (w - self._w_last) * (i / self.n_servo) if self.cfg.wrist_ramp else w
+                    T = self._flange_targets(wrist_pose(self.gm.base_R, self.path.step(u, self.period)))[0]
                 else:  # linear in position, slerp in rotation, from the last target to this one
                     s = i / self.n_servo
                     T = np.eye(4)
@@ -586,6 +588,7 @@ class TwinEnv(GraspEnv):
                 if self.record_commands:
                     self._record(T)
             self._T_flange_cmd = T if compliant else target
+            self._w_last = np.array(w, dtype=float)
         except SafetyStop as stop:
             self._stop_event = stop.event
             self.events.append((stop.event, float(self.data.time)))
