@@ -148,3 +148,35 @@ def test_wrist_pose_inverts_wrist_coordinates():
     T[:, :3, :3] = Rotation.random(7, random_state=3).as_matrix()
     T[:, :3, 3] = np.random.default_rng(0).uniform(-1, 1, (7, 3))
     np.testing.assert_allclose(wrist_pose(base_R, wrist_coordinates(base_R, T)), T, atol=1e-12)
+
+
+def test_the_wrist_target_ramps_and_the_hand_moves_at_its_speed(task, control_cfg):
+    """Within one control period the wrist's PD target goes linearly from the last target to the new
+    one, and each hand actuator's target moves at most a full stroke per ``hand_stroke_s``."""
+    import mujoco
+
+    env = GraspEnv(task, control_cfg, mode="replay", seed=0)
+    env.reset(seed=0, options={"motion": (0.0, 0.0, 0.0)})
+    gm, d = env.gm, env.data
+    w0, h0 = d.ctrl[gm.wrist_act].copy(), d.ctrl[gm.hand_act].copy()
+    w = w0 + np.array([0.03, 0.0, 0.0, 0.0, 0.0, 0.1])
+    h = env._ctrl_hi.copy()  # close every actuator fully
+    seen = []
+    real_step = mujoco.mj_step
+    try:
+        mujoco.mj_step = lambda m, data, nstep=1: (seen.append(data.ctrl.copy()), real_step(m, data, nstep))
+        env._actuate(w, h)
+    finally:
+        mujoco.mj_step = real_step
+    assert len(seen) == env.n_sub
+    wrist = np.array([c[gm.wrist_act] for c in seen])
+    frac = np.arange(1, env.n_sub + 1) / env.n_sub
+    assert np.allclose(wrist, w0 + frac[:, None] * (w - w0))
+    moved = seen[-1][gm.hand_act] - h0
+    most = (env._ctrl_hi - env._ctrl_lo) / control_cfg.hand_stroke_s * env.n_sub * env.model.opt.timestep
+    assert np.all(moved <= most + 1e-9) and np.all(moved >= 0.5 * np.minimum(most, h - h0)), (moved, most, h - h0)
+    jump = control_cfg.model_copy(update={"wrist_ramp": False, "hand_stroke_s": 0.0})
+    env2 = GraspEnv(task, jump, mode="replay", seed=0)
+    env2.reset(seed=0, options={"motion": (0.0, 0.0, 0.0)})
+    env2._actuate(w, h)
+    assert np.allclose(env2.data.ctrl[gm.wrist_act], w) and np.allclose(env2.data.ctrl[gm.hand_act], h)
