@@ -66,11 +66,15 @@ joint_map:
 # the hand-eye camera).
 hardware:
   protocol: inspire-rh56
-  newton_per_force_unit: 0.0075
+  # FORCE_ACT's scale at the fingertip, N per unit: index 0.0075, middle 0.0065, thumb bend 0.0125, as
+  # measured against a force meter on an RH56DFX (correlllab/rh56_controller, 2025-11-04: 7.06 /
+  # 6.47 / 12.93 N at 1000). Ring and little are taken as the middle-index mean, thumb rotation as the
+  # thumb bend (not measured there).
+  newton_per_force_unit: 0.007
   dofs:
     - {actuator: pinky, q_open: 0.0, q_closed: 1.47}
     - {actuator: ring, q_open: 0.0, q_closed: 1.47}
-    - {actuator: middle, q_open: 0.0, q_closed: 1.47}
-    - {actuator: index, q_open: 0.0, q_closed: 1.47}
-    - {actuator: thumb_pitch, q_open: 0.0, q_closed: 0.6}
-    - {actuator: thumb_yaw, q_open: 0.0, q_closed: 1.308}
+    - {actuator: middle, q_open: 0.0, q_closed: 1.47, newton_per_force_unit: 0.0065}
+    - {actuator: index, q_open: 0.0, q_closed: 1.47, newton_per_force_unit: 0.0075}
+    - {actuator: thumb_pitch, q_open: 0.0, q_closed: 0.6, newton_per_force_unit: 0.0125}
+    - {actuator: thumb_yaw, q_open: 0.0, q_closed: 1.308, newton_per_force_unit: 0.0125}

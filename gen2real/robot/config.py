@@ -53,6 +53,9 @@ class HandRegister(_Strict):
     q_closed: float
     open: int = Field(1000, ge=0, le=1000)
     closed: int = Field(0, ge=0, le=1000)
+    newton_per_force_unit: float | None = Field(
+        None, gt=0.0, description="N of fingertip force per FORCE_ACT unit of this dof (default: the hand's)"
+    )
 
     def to_register(self, q):
         """Register values (ints in 0-1000) of joint angles ``q`` (rad), clipped to the stroke."""
@@ -72,6 +75,10 @@ class HandHardware(_Strict):
     protocol: Literal["inspire-rh56"] = "inspire-rh56"
     dofs: list[HandRegister]
     newton_per_force_unit: float = Field(0.0075, gt=0.0, description="N of fingertip force per FORCE_ACT unit")
+
+    def force_units(self) -> np.ndarray:
+        """(dofs,) N of fingertip force per FORCE_ACT unit, each dof's own or the hand's."""
+        return np.array([d.newton_per_force_unit or self.newton_per_force_unit for d in self.dofs])
 
 
 class RobotConfig(_Strict):

@@ -334,6 +334,7 @@ class SimHand:
         self._hi = m.actuator_ctrlrange[tw.register_act, 1].copy()
         self.joint_qpos = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in tw.register_act])
         self._closing = np.sign([d.q_closed - d.q_open for d in self.cal.dofs])
+        self._unit = self.cal.force_units()
 
     def angles_rad(self, reg: np.ndarray) -> np.ndarray:
         return np.array([d.to_angle(r) for d, r in zip(self.cal.dofs, reg, strict=True)], dtype=float)
@@ -372,7 +373,7 @@ class SimHand:
     def _force(self) -> np.ndarray:
         """Each dof's FORCE_ACT (units): its actuator's load as fingertip force."""
         load = np.abs(self.env.data.actuator_force[self.env.twin.register_act])
-        return load / (self.env.twin.register_levers * self.cal.newton_per_force_unit)
+        return load / (self.env.twin.register_levers * self._unit)
 
     def read(self) -> HandState:
         d = self.env.data

@@ -69,14 +69,15 @@ def test_the_ik_follows_a_moving_target_without_the_proportional_lag():
 
 
 def test_the_hand_models_limits_are_the_rh56_full_scale():
-    """Each actuator's force limit is FORCE_ACT's 1000 units at its fingertip (7.5 N), within 2 %."""
+    """Each actuator's force limit is FORCE_ACT's 1000 units at its fingertip (the calibration's N per
+    unit of its dof), within 2 %."""
     robot = RobotConfig.load("inspire_right")
     m = mujoco.MjModel.from_xml_path(str(robot.model_path))
     levers = actuator_levers(m, robot)
-    full = 1000 * robot.hardware.newton_per_force_unit
+    units = dict(zip([d.actuator for d in robot.hardware.dofs], robot.hardware.force_units(), strict=True))
     for act, lever in levers.items():
-        tip = m.actuator(act).forcerange[1] / lever
-        assert full * 0.98 <= tip <= full, (act, tip)
+        tip, full = m.actuator(act).forcerange[1] / lever, 1000 * units[act]
+        assert full * 0.98 <= tip <= full, (act, tip, full)
 
 
 @pytest.fixture
@@ -101,7 +102,7 @@ def test_force_act_reads_each_actuators_load_at_its_fingertip(closing):
     env = closing
     _run(env, 0.1)
     load = np.abs(env.data.actuator_force[env.twin.register_act])
-    expect = load / (env.twin.register_levers * env.twin.hand_calibration.newton_per_force_unit)
+    expect = load / (env.twin.register_levers * env.twin.hand_calibration.force_units())
     assert load.max() > 0 and np.array_equal(env.hand.read().force, np.rint(expect).astype(int))
 
 

@@ -145,17 +145,18 @@
     <joint joint1="pinky_intermediate_joint" joint2="pinky_proximal_joint" polycoef="-0.04545 1.06399 0 0 0" solref="0.005 1" solimp="0.95 0.99 0.001"/>
   </equality>
 
-  <!-- Actuator force limits: the RH56's full scale, FORCE_ACT 1000 units at about 0.0075 N each
-       (../shared/ASSETS.md), 7.5 N at a fingertip, times each actuator's lever arm at its fingertip
-       with the couplings applied and every actuator at mid-stroke (gen2real.rollout.twin.
-       actuator_levers: thumb rotation 0.054 m, thumb bend 0.178, index 0.120, middle 0.126, ring
-       0.120, little 0.103), rounded down. -->
+  <!-- Actuator force limits: the RH56's full scale, FORCE_ACT 1000 units, as force at each fingertip
+       (configs/robots/inspire_right.yaml's hardware: per unit, index 7.5 N, middle 6.5, thumb 12.5,
+       ring and little 7.0 at full scale), times each actuator's lever arm at its fingertip with the
+       couplings applied and every actuator at mid-stroke (gen2real.rollout.twin.actuator_levers:
+       thumb rotation 0.054 m, thumb bend 0.178, index 0.120, middle 0.126, ring 0.120, little
+       0.103), rounded down. -->
   <actuator>
-    <position name="thumb_yaw" class="inspire" joint="thumb_proximal_yaw_joint" ctrlrange="0 1.308" forcerange="-0.40 0.40"/>
-    <position name="thumb_pitch" class="inspire" joint="thumb_proximal_pitch_joint" ctrlrange="0 0.6" forcerange="-1.33 1.33"/>
+    <position name="thumb_yaw" class="inspire" joint="thumb_proximal_yaw_joint" ctrlrange="0 1.308" forcerange="-0.67 0.67"/>
+    <position name="thumb_pitch" class="inspire" joint="thumb_proximal_pitch_joint" ctrlrange="0 0.6" forcerange="-2.22 2.22"/>
     <position name="index" class="inspire" joint="index_proximal_joint" ctrlrange="0 1.47" forcerange="-0.89 0.89"/>
-    <position name="middle" class="inspire" joint="middle_proximal_joint" ctrlrange="0 1.47" forcerange="-0.94 0.94"/>
-    <position name="ring" class="inspire" joint="ring_proximal_joint" ctrlrange="0 1.47" forcerange="-0.89 0.89"/>
-    <position name="pinky" class="inspire" joint="pinky_proximal_joint" ctrlrange="0 1.47" forcerange="-0.77 0.77"/>
+    <position name="middle" class="inspire" joint="middle_proximal_joint" ctrlrange="0 1.47" forcerange="-0.81 0.81"/>
+    <position name="ring" class="inspire" joint="ring_proximal_joint" ctrlrange="0 1.47" forcerange="-0.83 0.83"/>
+    <position name="pinky" class="inspire" joint="pinky_proximal_joint" ctrlrange="0 1.47" forcerange="-0.72 0.72"/>
   </actuator>
 </mujoco>
