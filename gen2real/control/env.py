@@ -139,6 +139,7 @@ class GraspEnv(gym.Env):
         self._hand_act_idx = np.array([joints.index(j) for j in self.gm.hand_act_joints])  # into the J joints
         self._ctrl_lo = m.actuator_ctrlrange[self.gm.hand_act, 0].copy()
         self._ctrl_hi = m.actuator_ctrlrange[self.gm.hand_act, 1].copy()
+        self._hand_step = hand_rate(self._ctrl_lo, self._ctrl_hi, cfg.hand_stroke_s) * m.opt.timestep  # per substep
         self._tip_index = {int(b): k for k, b in enumerate(self.gm.tip_bodies)}
         self.reference = self._with_kinematics(ref)
         coords = wrist_coordinates(base_R, self.reference.T_world_wrist)
@@ -224,7 +225,7 @@ class GraspEnv(gym.Env):
             mujoco.mj_step(self.model, d, nstep=self.n_sub)
             return
         w0 = d.ctrl[gm.wrist_act].copy()
-        rate = hand_rate(self._ctrl_lo, self._ctrl_hi, c.hand_stroke_s) * self.model.opt.timestep
+        rate = self._hand_step
         for i in range(1, self.n_sub + 1):
             d.ctrl[gm.wrist_act] = w0 + (w - w0) * (i / self.n_sub) if c.wrist_ramp else w
             now = d.ctrl[gm.hand_act]

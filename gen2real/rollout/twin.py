@@ -216,8 +216,7 @@ def actuator_levers(m: mujoco.MjModel, robot: RobotConfig, prefix: str = "", at:
     base = place(mid)
     out, h = {}, 1e-5
     for act, joint in robot.actuators.items():
-        moved = place({**mid, joint: mid[joint] + h})
-        place(mid)
+        moved = place({**mid, joint: mid[joint] + h})  # every actuator is set again on each call
         ks = _tips_of(m, prefix + joint, tips)
         out[act] = float(max(np.linalg.norm(moved[k] - base[k]) for k in ks) / h) if ks else float("nan")
     return out
@@ -335,6 +334,7 @@ class SimHand:
         self.joint_qpos = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in tw.register_act])
         self._closing = np.sign([d.q_closed - d.q_open for d in self.cal.dofs])
         self._unit = self.cal.force_units()
+        self._rate = hand_rate(self._lo, self._hi, env.cfg.hand_stroke_s)  # at SPEED_SET 1000
 
     def angles_rad(self, reg: np.ndarray) -> np.ndarray:
         return np.array([d.to_angle(r) for d, r in zip(self.cal.dofs, reg, strict=True)], dtype=float)
@@ -363,7 +363,7 @@ class SimHand:
         (the RH56's firmware stops the motor; the lead screw holds the grip)."""
         d = self.env.data
         ids = self.env.twin.register_act
-        rate = hand_rate(self._lo, self._hi, self.env.cfg.hand_stroke_s) * (self.speed / 1000.0)
+        rate = self._rate * (self.speed / 1000.0)
         now = d.ctrl[ids]
         step = np.clip(self.target - now, -rate * dt, rate * dt)
         held = (self._closing * step > 0) & (self._force() >= self.force_set)
