@@ -554,6 +554,27 @@ class AnchorConfig(_Config):
 ACTION_SPACE_ALIASES = {"actuators6": "actuators", "joints12": "joints"}
 
 
+class RandomizeConfig(_Config):
+    """What each trial draws beyond the object's planar pose (training and ``evaluate`` alike)."""
+
+    wrist_offset_m: float = Field(
+        0.006,
+        ge=0.0,
+        le=0.05,
+        description="m per axis: the wrist's calibration error, drawn once per trial. The hand lands this far from "
+        "where the controller believes it is, as on an arm whose base is known to rollout.base_tolerance_m (3 mm) "
+        "and _deg (0.3 deg, about 3.4 mm at the default base's 0.65 m reach); the policy sees the believed wrist",
+    )
+    wrist_offset_deg: float = Field(
+        0.3, ge=0.0, le=5.0, description="deg per axis: the calibration's rotation error, about the anchor's mean wrist"
+    )
+
+    @classmethod
+    def none(cls) -> RandomizeConfig:
+        """No randomization beyond the object's pose (the nominal world)."""
+        return cls(wrist_offset_m=0.0, wrist_offset_deg=0.0)
+
+
 class ControlConfig(_Config):
     """The MuJoCo grasping environment (stage 7 trains in it, stage 8 evaluates in it)."""
 
@@ -598,6 +619,7 @@ class ControlConfig(_Config):
     terminate_on_failure: bool = Field(
         True, description="training episodes end at the first step failing a success criterion"
     )
+    randomize: RandomizeConfig = Field(RandomizeConfig(), description="what each trial draws beyond the object's pose")
     anchor: AnchorConfig = Field(AnchorConfig(), description="grasp closure of the anchor")
     reward: RewardConfig = Field(RewardConfig(), description="the paper's four reward terms")
     success: SuccessConfig = Field(SuccessConfig(), description="the paper's success criteria")

@@ -2,8 +2,9 @@
 its evaluation under the paper's success criteria."""
 
 #: bump when the environment, reward or success rules change (Policy and EvalReport recompute);
-#: 4: observation and action sizes from the robot config, recorded in Policy and EvalReport
-CONTROL_STAGE_VERSION = "4"
+#: 4: observation and action sizes from the robot config, recorded in Policy and EvalReport;
+#: 5: the wrist's calibration error drawn per trial (control.randomize), the policy sees the believed wrist
+CONTROL_STAGE_VERSION = "5"
 
 
 def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg):
@@ -28,6 +29,9 @@ def with_closure(task, cfg):
 
     if not cfg.anchor.closure:
         return task
+    from gen2real.config.schema import RandomizeConfig
+
+    cfg = cfg.model_copy(update={"randomize": RandomizeConfig.none()})  # the anchor is closed in the nominal world
     env = GraspEnv(task, cfg, mode="replay")
     sim = None
     if cfg.anchor.search_candidates > 0:  # the lift test replays whole trials

@@ -154,6 +154,13 @@ class GraspEnv(gym.Env):
         self._rng = np.random.default_rng(seed)
         self._t = 0
         self._ep: Reference = self.reference
+        # the floating wrist's root (its joints' parent, in the world): a trial's calibration error moves it
+        self._wrist_root = int(m.jnt_bodyid[m.jnt_qposadr.tolist().index(self.gm.wrist_qpos[0])])
+        assert m.body_parentid[self._wrist_root] == 0, "the floating wrist's root must hang from the world"
+        self._root_T0 = np.eye(4)
+        self._root_T0[:3, :3] = Rotation.from_quat(m.body_quat[self._wrist_root], scalar_first=True).as_matrix()
+        self._root_T0[:3, 3] = m.body_pos[self._wrist_root]
+        self._calib = np.eye(4)  # world <- the controller's belief: where the hand is, for where it is believed
 
     # -- set-up ---------------------------------------------------------------------------------
     def _pose_hand(self, T_wrist: np.ndarray, joints: np.ndarray) -> None:
@@ -204,10 +211,30 @@ class GraspEnv(gym.Env):
         self._steps = 0
         return self._obs(), {"motion": (float(dx), float(dy), float(yaw))}
 
+    def _draw_calibration(self, ep: Reference) -> None:
+        """The trial's wrist calibration error (``control.randomize.wrist_offset_*``): a rotation about the
+        anchor's mean wrist and a translation, applied to the floating wrist's root, so that the hand lands
+        at ``calib @ pose`` for every pose its joints are commanded to (the arm's twin draws its base
+        instead, :mod:`gen2real.rollout.twin`)."""
+        r = self.cfg.randomize
+        C = np.eye(4)
+        if r.wrist_offset_m > 0.0 or r.wrist_offset_deg > 0.0:
+            g = self._rng
+            R = Rotation.from_euler("xyz", g.uniform(-r.wrist_offset_deg, r.wrist_offset_deg, 3), degrees=True)
+            p = ep.T_world_wrist[:, :3, 3].mean(0)
+            C[:3, :3] = R.as_matrix()
+            C[:3, 3] = p - C[:3, :3] @ p + g.uniform(-r.wrist_offset_m, r.wrist_offset_m, 3)
+        self._calib = C
+        T = C @ self._root_T0
+        m = self.model
+        m.body_pos[self._wrist_root] = T[:3, 3]
+        m.body_quat[self._wrist_root] = Rotation.from_matrix(T[:3, :3]).as_quat(scalar_first=True)
+
     def _start(self, ep: Reference) -> None:
-        """Pose the hand on the episode's first anchor frame and hold it there (the floating
-        wrist's joints are set; a robot arm's twin, :mod:`gen2real.rollout.twin`, solves for its
-        joints instead)."""
+        """Draw the trial's calibration error, pose the hand on the episode's first anchor frame
+        (where the controller believes it) and hold it there (the floating wrist's joints are set; a
+        robot arm's twin, :mod:`gen2real.rollout.twin`, solves for its joints instead)."""
+        self._draw_calibration(ep)
         self._pose_hand(ep.T_world_wrist[0], ep.joints[0])
         self.data.ctrl[self.gm.wrist_act] = self._anchor_coords[0]
         self.data.ctrl[self.gm.hand_act] = ep.joints[0][self._hand_act_idx]
@@ -259,6 +286,7 @@ class GraspEnv(gym.Env):
         if not np.all(np.isfinite(d.qpos)):  # the simulation blew up: a failed trial, not a crash
             return self._obs(finite=False), -1.0, True, False, {"is_success": False, "diverged": True}
         state = self.state()
+        seen = self.believed(state)
         errs = step_errors(state["T_object"], self._ep.T_world_object[k], state["links"], self._ep.links[k],
                            state["tips"], self._ep.tips[k])  # fmt: skip
         passed = errs.passes(self.cfg.success)
@@ -273,7 +301,7 @@ class GraspEnv(gym.Env):
         T_obj, ep = state["T_object"], self._ep
         terms = {
             "object": rw.object_following(T_obj, ep.T_world_object[k], state["v_object"], self._v_obj[k], rc),
-            "wrist": rw.wrist_tracking(state["T_wrist"], ep.T_world_wrist[k], state["v_wrist"], self._v_wrist[k], rc),
+            "wrist": rw.wrist_tracking(seen["T_wrist"], ep.T_world_wrist[k], seen["v_wrist"], self._v_wrist[k], rc),
             "finger": rw.finger_joints(state["q"], q_ref, state["qd"], self._v_joints[k], rc),
             "contact": rw.contact(state["tip_forces"], bool(ep.contact_expected[k]), rc),
         }
@@ -285,7 +313,7 @@ class GraspEnv(gym.Env):
         if terminated or truncated:
             info["is_success"] = bool(self._ok and k >= self._ep.steps - 1)
             info["trial"] = self.trial_summary(completed=k >= self._ep.steps - 1)
-        return self._obs(state), float(r), terminated, truncated, info
+        return self._obs(seen), float(r), terminated, truncated, info
 
     def trial_summary(self, completed: bool) -> dict[str, Any]:
         n = max(self._steps, 1)
@@ -335,10 +363,23 @@ class GraspEnv(gym.Env):
             "links": d.xpos[gm.link_bodies].copy(),
         }  # fmt: skip
 
+    def believed(self, state: dict) -> dict:
+        """``state`` as the controller sees it: the wrist where it believes the hand is (the trial's
+        calibration error taken out); everything else as measured."""
+        if np.array_equal(self._calib, np.eye(4)):
+            return state
+        s = dict(state)
+        inv = np.linalg.inv(self._calib)
+        s["T_wrist"] = inv @ s["T_wrist"]
+        R = inv[:3, :3]
+        s["v_wrist"] = np.concatenate([R @ s["v_wrist"][:3], R @ s["v_wrist"][3:]])
+        return s
+
     def _obs(self, state: dict | None = None, finite: bool = True) -> np.ndarray:
+        """The policy's observation of ``state`` (one :meth:`believed` already; default: the current)."""
         if not finite:
             return np.zeros(self.observation_space.shape, np.float32)
-        s = state or self.state()
+        s = state or self.believed(self.state())
         k = min(self._t + 1, self._ep.steps - 1)
         Tw, To = self._ep.T_world_wrist[k], self._ep.T_world_object[k]
         parts = [s["q"], s["qd"], s["T_wrist"][:3, 3], _rot6(s["T_wrist"][:3, :3]), s["v_wrist"],

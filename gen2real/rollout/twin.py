@@ -623,14 +623,10 @@ class TwinEnv(GraspEnv):
 
     def _obs(self, state: dict | None = None, finite: bool = True) -> np.ndarray:
         """The policy's observation: the wrist where the controller believes it is (the nominal
-        base), the object from :attr:`observe_object` (default: the simulator)."""
+        base, :meth:`GraspEnv.believed`), the object from :attr:`observe_object` (default: the simulator)."""
         if not finite:
             return super()._obs(state, finite)
-        s = dict(state or self.state())
-        inv = np.linalg.inv(self._calib)
-        s["T_wrist"] = inv @ s["T_wrist"]
-        R = inv[:3, :3]
-        s["v_wrist"] = np.concatenate([R @ s["v_wrist"][:3], R @ s["v_wrist"][3:]])
+        s = dict(state) if state is not None else self.believed(self.state())
         if self.observe_object is not None:
             s["T_object"], s["v_object"] = self.observe_object(self, s)
         return super()._obs(s, finite)

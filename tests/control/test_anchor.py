@@ -5,13 +5,16 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from gen2real.config.schema import RandomizeConfig
 from gen2real.control import with_closure
 from gen2real.control.env import GraspEnv
 from gen2real.control.synthetic import box_task, can_task
 
 
 def _replay(task, cfg):
-    env = GraspEnv(task, cfg.model_copy(update={"terminate_on_failure": False}), mode="replay")
+    """A replay in the nominal world (no calibration error), where the closure is computed."""
+    nominal = {"terminate_on_failure": False, "randomize": RandomizeConfig.none()}
+    env = GraspEnv(task, cfg.model_copy(update=nominal), mode="replay")
     env.reset(options={"motion": (0.0, 0.0, 0.0)})
     while True:
         _, _, term, trunc, info = env.step(np.zeros(env.action_space.shape))

@@ -25,7 +25,7 @@ def test_observation_is_the_papers_state(task, control_cfg):
     assert env.observation_space.shape == obs.shape == (2 * J + 15 + 15 + K + 9 + J + 9,)
     parts = observation_parts(task.robot)
     assert sum(parts.values()) == obs.shape[0] and parts["fingertip_forces"] == K
-    s = env.state()
+    s = env.believed(env.state())  # the wrist where the controller believes it is
     assert np.allclose(obs[:J], s["q"], atol=1e-6) and np.allclose(obs[J : 2 * J], s["qd"], atol=1e-6)
     assert np.allclose(obs[2 * J : 2 * J + 3], s["T_wrist"][:3, 3], atol=1e-6)
     assert np.allclose(obs[2 * J + 15 : 2 * J + 18], s["T_object"][:3, 3], atol=1e-6)
@@ -45,7 +45,8 @@ def test_random_trial_moves_anchor_and_object_together(task, control_cfg):
     nominal = np.linalg.inv(task.T_world_object0) @ task.reference.T_world_wrist[0]
     moved = np.linalg.inv(s["T_object"]) @ env._ep.T_world_wrist[0]
     assert np.allclose(nominal, moved, atol=1e-6)  # the anchor keeps its pose relative to the object
-    assert np.allclose(s["T_wrist"], env._ep.T_world_wrist[0], atol=1e-6)  # the hand starts on the anchor
+    seen = env.believed(s)["T_wrist"]
+    assert np.allclose(seen, env._ep.T_world_wrist[0], atol=1e-6)  # the hand starts on the anchor, as believed
     other = GraspEnv(task, control_cfg, seed=3)
     assert other.reset(seed=3)[1]["motion"] == info["motion"]  # seeded
 
@@ -136,6 +137,42 @@ def test_a_trial_reports_success_and_each_criterion(task, control_cfg):
     t = info["trial"]
     assert info["is_success"] and t["success"]  # the box rests, as its reference does; the hand tracks
     assert t["max_translation_m"] < 0.005 and t["max_fingertip_position_m"] < 0.06
+
+
+def test_each_trial_draws_the_wrists_calibration_error(task, control_cfg):
+    """The hand lands at ``calib @ pose`` for every pose its joints are driven to, the policy sees the
+    believed pose, and the error stays within ``control.randomize``; none: the nominal world."""
+    from scipy.spatial.transform import Rotation
+
+    from gen2real.config.schema import RandomizeConfig
+
+    r = control_cfg.randomize
+    assert r.wrist_offset_m > 0.0 and r.wrist_offset_deg > 0.0  # on by default
+    env = GraspEnv(task, control_cfg, mode="replay", seed=5)
+    offsets = []
+    for seed in range(4):
+        obs, _ = env.reset(seed=seed, options={"motion": (0.0, 0.0, 0.0)})
+        C = env._calib
+        angles = Rotation.from_matrix(C[:3, :3]).as_euler("xyz", degrees=True)
+        assert np.all(np.abs(angles) <= r.wrist_offset_deg + 1e-9)
+        p = env._ep.T_world_wrist[:, :3, 3].mean(0)  # the rotation's pivot
+        assert np.all(np.abs(C[:3, :3] @ p + C[:3, 3] - p) <= r.wrist_offset_m + 1e-9)
+        offsets.append(C[:3, 3].copy())
+        for _ in range(6):
+            obs, *_ = env.step(np.zeros(env.action_space.shape))
+        true = env.state()["T_wrist"]
+        believed = env.believed(env.state())["T_wrist"]
+        assert np.allclose(true, C @ believed, atol=1e-9)
+        J = len(task.robot.joints)
+        assert np.allclose(obs[2 * J : 2 * J + 3], believed[:3, 3], atol=1e-5)  # the policy sees the belief
+        # the PD drives the believed wrist onto the anchor, so the true hand sits off it by the error
+        k = env._t
+        assert np.linalg.norm(believed[:3, 3] - env._ep.T_world_wrist[k][:3, 3]) < 0.01
+    assert len({tuple(np.round(o, 9)) for o in offsets}) == 4  # a new draw every trial
+    nominal = GraspEnv(task, control_cfg.model_copy(update={"randomize": RandomizeConfig.none()}), seed=5)
+    nominal.reset(seed=0)
+    assert np.array_equal(nominal._calib, np.eye(4))
+    assert np.allclose(nominal.state()["T_wrist"], nominal._ep.T_world_wrist[0], atol=1e-6)
 
 
 def test_wrist_pose_inverts_wrist_coordinates():

@@ -5,6 +5,7 @@ import numpy as np
 import pandas as pd
 
 from gen2real.config import load_config
+from gen2real.config.schema import RandomizeConfig
 from gen2real.control.evaluate import run_trials, summarize
 from gen2real.control.synthetic import box_task
 from gen2real.control.train import VALIDATION_SEED, train_policy
@@ -19,6 +20,8 @@ def test_residual_policy_improves_on_anchor_replay(tmp_path):
     0.50-1.0 (the anchor's 0). On 4 trials, as before, sampling alone moved the success rate
     between 0.25 and 1.0 and one run's translation errors did not drop at all."""
     cfg = load_config("quick")
+    # in the nominal world (no calibration error), where the margins below were measured
+    cfg = cfg.model_copy(update={"control": cfg.control.model_copy(update={"randomize": RandomizeConfig.none()})})
     task = box_task(cfg.control, kind="push")  # replaying the anchor pushes the box 2.5 cm short
     metrics = train_policy(task, cfg.control, cfg.policy, seed=0, out_dir=tmp_path)
     assert metrics["timesteps"] >= cfg.policy.total_timesteps and (tmp_path / "learning_curve.png").exists()

@@ -72,7 +72,7 @@ def test_each_trial_draws_the_base_within_its_tolerance(box, control, rollout_cf
         assert np.abs(d[:3, 3]).max() < 0.02 and not np.allclose(d, np.eye(4))
         seen.append(d.copy())
         s = env.state()  # the policy sees the wrist where the controller believes it is
-        obs = env._obs(s)
+        obs = env._obs()  # of the current state, as believed
         assert np.allclose(obs[2 * 12 : 2 * 12 + 3], (np.linalg.inv(d) @ s["T_wrist"])[:3, 3], atol=1e-5)
     assert not np.allclose(seen[0], seen[1])
     env.close()
