@@ -389,6 +389,16 @@ class HandParseConfig(_Config):
     backward_pass: bool = Field(
         True, description="also track each frame backward from its successor; keep the better fit"
     )
+    max_wrist_turn_deg_s: float = Field(
+        720.0,
+        gt=0.0,
+        description=(
+            "deg/s, the fastest a human wrist turns between two frames: in the backward pass a frame whose forward "
+            "fit turns faster than this to its successor's takes the backward fit even where the forward one explains "
+            "it a little better (a back-to-front fit before a flip check turned it round). Reach-to-grasp wrists "
+            "peak near 100-200 deg/s; the banana's parse turned 126 deg in one 67 ms frame, 150-170 deg off the truth"
+        ),
+    )
     init_flexion: float = Field(
         0.1, ge=0.0, le=1.0, description="fraction of each joint's flexion range in the initial poses (0: straight)"
     )

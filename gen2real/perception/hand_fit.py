@@ -24,7 +24,9 @@ that many tracked frames the tracked hand is also turned 180° about each of its
 axes and refitted: from depth alone a hand can be fitted back to front (its palm where its back
 is, or its fingers where its wrist is) and still explain the first frames about as well, and
 tracking keeps that basin; a turned fit that explains the frame clearly better (``flip_margin``)
-replaces it, and the backward pass carries it to the frames before. A frame is
+replaces it, and the backward pass carries it to the frames before: it takes the backward fit where
+that explains a frame better, or where the forward fit turns to its successor's faster than a wrist
+can (``max_wrist_turn_deg_s``; the frames before a flip may fit the wrong basin a little better). A frame is
 *valid* when it has ``min_pixels`` hand pixels and its mean observed-to-skin distance is under
 ``max_residual_m``; confidence is ``exp(-residual / residual_scale_m)`` (0 when invalid).
 """
@@ -44,6 +46,21 @@ from gen2real.config.schema import HandParseConfig
 from gen2real.geometry.camera import backproject
 from gen2real.hand import HandModel, HandShape, JointLimits
 from gen2real.trajectory import HandTrajectory
+
+
+def turn_degrees(orient_a: torch.Tensor, orient_b: torch.Tensor) -> float:
+    """Degrees between two wrist rotations (axis-angle)."""
+    rel = Rotation.from_rotvec(orient_a.detach().double().numpy()).inv() * Rotation.from_rotvec(
+        orient_b.detach().double().numpy()
+    )
+    return float(np.degrees(rel.magnitude()))
+
+
+def prefer_backward(back_loss: float, forward_loss: float, forward_turn_deg: float, max_turn_deg: float) -> bool:
+    """The backward pass's choice for one frame: the backward fit (tracked from the successor) where it
+    explains the frame better, or where the forward fit turns more than ``max_turn_deg`` to the
+    successor's fit, faster than a wrist can (the forward one is then the wrong basin)."""
+    return back_loss < forward_loss or forward_turn_deg > max_turn_deg
 
 
 @dataclass(frozen=True, eq=False)
@@ -339,7 +356,11 @@ class HandFitter:
                     _, r = self._optimize(frames[i], o, t, loc, sc, s.track_iterations, prev=nxt)
                     back = self._data_loss(frames[i], (o[0], t[0], loc[0]), scale)
                     fwd = np.inf if states[i] is None else self._data_loss(frames[i], states[i], scale)
-                    if back < fwd and float(r[0]) <= s.max_residual_m:
+                    turn = 0.0 if states[i] is None else turn_degrees(states[i][0], nxt[0])
+                    if (
+                        prefer_backward(back, fwd, turn, s.max_wrist_turn_deg_s / fps)
+                        and float(r[0]) <= s.max_residual_m
+                    ):
                         states[i], residual[i], valid[i], method[i] = (o[0], t[0], loc[0]), float(r[0]), True, "back"
                         orient_out[i], transl_out[i], local_out[i] = (x.numpy() for x in states[i])
                 if progress is not None:

@@ -73,3 +73,19 @@ def test_a_hand_fitted_back_to_front_is_turned_round(case, axis):
 def test_a_hand_fitted_right_is_kept(case):
     fitter, frame, truth = case
     assert fitter._flip(frame, truth, 1.0) is None
+
+
+def test_the_backward_pass_carries_a_flip_to_the_frames_before_it(case):
+    """A back-to-front forward fit just before a flip turns ~180 degrees to its successor's: the
+    backward fit replaces it even where the wrong fit explains that frame a little better; a forward
+    fit that turns as a wrist can is kept unless the backward one explains the frame better."""
+    from gen2real.perception.hand_fit import prefer_backward, turn_degrees
+
+    fitter, _, truth = case
+    wrong = fitter._turned(truth, 1.0)[0][1]  # the hand turned palm for back
+    per_frame = HandParseConfig().max_wrist_turn_deg_s / 15.0  # at 15 fps
+    assert turn_degrees(wrong, truth[0]) == pytest.approx(180.0, abs=1e-6)
+    assert turn_degrees(truth[0], truth[0]) == pytest.approx(0.0, abs=1e-6)
+    assert prefer_backward(1.1, 1.0, turn_degrees(wrong, truth[0]), per_frame)  # the flip carried back
+    assert not prefer_backward(1.1, 1.0, 10.0, per_frame)  # a plausible turn: the better fit stays
+    assert prefer_backward(0.9, 1.0, 10.0, per_frame)
