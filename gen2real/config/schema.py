@@ -861,10 +861,10 @@ class RolloutConfig(_Config):
     trials: int = Field(40, ge=1, description="randomized trials per variant (sim twin)")
     wrist: Literal["compliant", "interpolate"] = Field(
         "compliant",
-        description="how the policy's wrist target reaches the arm at 500 Hz: compliant (the flange follows a virtual "
-        "floating wrist with the training's mass, PD gains and limits, and the hand sits on the flange through "
-        "springs and dampers of the training's wrist gains: the compliance the policy learned with) | interpolate "
-        "(linear / slerp from the last target, the hand rigidly mounted)",
+        description="how the policy's wrist target reaches the arm at 500 Hz: compliant (the flange follows the "
+        "target through the lag of the training's wrist gains, and the hand hangs from it on a mount applying the "
+        "training's wrist PD law, as an admittance controller on a force-torque sensor would: the compliance the "
+        "policy learned with) | interpolate (linear / slerp from the last target, the hand rigidly mounted)",
     )
     object_source: Literal["sim", "tracker"] = Field(
         "sim",

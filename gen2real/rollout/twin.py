@@ -7,8 +7,8 @@ observation, reward, anchor and success criteria) with the floating wrist replac
 Each policy step's wrist target becomes a flange target (through the mount and the base
 calibration). At the servo's 500 Hz the flange's path between two policy targets is, by
 ``rollout.wrist``, the policy's target through a first-order lag (:class:`FlangePath`;
-``compliant``, the default, where the hand hangs on springs of the training's wrist gains, so it
-feels the training's wrist PD force exactly) or a linear / slerp interpolation from the last target
+``compliant``, the default, where the hand hangs from the flange on a mount that applies the
+training's wrist PD law, :class:`MountLaw`) or a linear / slerp interpolation from the last target
 (``interpolate``, a rigid mount). Differential IK (:class:`~gen2real.robot.arm_ik.ArmIK`: mink on the arm alone,
 joint position, velocity and acceleration limits) gives the joints, the safety layer checks them
 and sends them to the arm backend, and the physics advances one 2 ms step. The hand gets its 6 actuator commands once
@@ -96,8 +96,8 @@ def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, roll
                base_R: np.ndarray, floating: GraspModel) -> TwinModel:  # fmt: skip
     """Compile the twin: the table scene, the arm at ``rollout.base_T_world`` and ``robot``'s hand
     on the flange at ``rollout.mount``. ``rollout.wrist``: ``compliant`` keeps the hand's six wrist
-    joints as springs and dampers with the training's wrist gains (the compliance an admittance
-    controller on the flange's force-torque sensor gives the arm, or a compliant wrist unit);
+    joints between flange and hand, driven by :class:`MountLaw` with the training's wrist law (the
+    compliance an admittance controller on the flange's force-torque sensor gives the arm);
     ``interpolate`` removes them (a rigid mount)."""
     robot.check_simulation()
     period = 1.0 / ur5e.SERVO_HZ
@@ -121,10 +121,10 @@ def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, roll
     hand = mujoco.MjSpec.from_file(str(robot.model_path))
     hand.option.timestep = period
     for i, name in enumerate(WRIST_JOINTS):
-        if rollout.wrist == "compliant":  # the floating wrist's joints become the mount's springs
+        if rollout.wrist == "compliant":  # the floating wrist's joints become the mount's (MountLaw drives them)
             j = hand.joint(name)
-            j.stiffness = [control.wrist_kp_pos if i < 3 else control.wrist_kp_rot, 0.0, 0.0]  # linear spring
-            j.damping = [control.wrist_kv_pos if i < 3 else control.wrist_kv_rot, 0.0, 0.0]
+            j.stiffness = [0.0, 0.0, 0.0]
+            j.damping = [control.wrist_kv_pos if i < 3 else control.wrist_kv_rot, 0.0, 0.0]  # implicit; MountLaw gives it back
         else:
             hand.delete(hand.joint(name))
     flange = spec.body(f"{ARM_PREFIX}flange")
@@ -387,17 +387,69 @@ class SimHand:
 
 
 # -- the flange's path ----------------------------------------------------------------------------
+class MountLaw:
+    """The compliant mount's law (``rollout.wrist=compliant``): the hand on the flange feels the
+    training's wrist PD exactly, ``kp (u - x) - kv x'`` in the floating wrist's six coordinates (position
+    along ``base_R``'s axes, the intrinsic x-y-z hinge angles), clipped at ``control.wrist_force`` and
+    ``wrist_torque`` per coordinate, ``u`` the wrist target of this servo cycle (ramped as in training).
+
+    The hand hangs from the flange on six joints of the same kinds (three slides, then three hinges
+    about the same centre), so the training's law is carried over as its wrench (a force through the
+    hinges' centre, a torque) and set as the mount joints' generalized forces. Springs on the hand's
+    deviation from the flange instead agree with the training only near the wrist frame's own
+    orientation: measured on the mug's residual policy with an exact base, 6/10 and 8/10 twin trials
+    for two policies against 10/10 with this law (10/10 floating). The mount's damping stays in the
+    model, integrated implicitly (a light hand on a stiff rotational damper is unstable explicitly at
+    2 ms), and is given back in the applied force; the law is in the controller's frame (the
+    believed base), as the wrist the policy saw.
+    """
+
+    def __init__(self, model: mujoco.MjModel, cfg: ControlConfig, base_R: np.ndarray, wrist_body: int):
+        self.joints = np.array([model.joint(PREFIX + n).id for n in WRIST_JOINTS])
+        self.dofs = model.jnt_dofadr[self.joints].copy()
+        self.damping = model.dof_damping[self.dofs].copy()
+        self.kp = np.array([cfg.wrist_kp_pos] * 3 + [cfg.wrist_kp_rot] * 3)
+        self.kv = np.array([cfg.wrist_kv_pos] * 3 + [cfg.wrist_kv_rot] * 3)
+        self.limit = np.array([cfg.wrist_force] * 3 + [cfg.wrist_torque] * 3)
+        self.base_R = np.asarray(base_R, dtype=float)
+        self.wrist_body = wrist_body
+        self._v = np.zeros(6)
+
+    def wrench(self, model: mujoco.MjModel, data: mujoco.MjData, u: np.ndarray, calib: np.ndarray):
+        """The training's wrist force and torque (world frame) on the hand now, toward coordinates ``u``."""
+        b = self.wrist_body
+        Rw = calib[:3, :3] @ self.base_R  # the floating wrist's axes, in the world
+        R = Rw.T @ data.xmat[b].reshape(3, 3)
+        pos = Rw.T @ (data.xpos[b] - calib[:3, 3])
+        ang = Rotation.from_matrix(R).as_euler("XYZ")
+        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, b, self._v, 0)
+        ca, sa, cb, sb = np.cos(ang[0]), np.sin(ang[0]), np.cos(ang[1]), np.sin(ang[1])
+        # the hinge axes (x, then y turned by the first angle, then z by both), in the wrist's axes
+        A = np.array([[1.0, 0.0, sb], [0.0, ca, -sa * cb], [0.0, sa, ca * cb]])
+        rates = np.linalg.solve(A, Rw.T @ self._v[:3])
+        x = np.concatenate([pos, ang])
+        xd = np.concatenate([Rw.T @ self._v[3:], rates])
+        Q = np.clip(self.kp * (u - x) - self.kv * xd, -self.limit, self.limit)
+        return Rw @ Q[:3], Rw @ np.linalg.solve(A.T, Q[3:])
+
+    def apply(self, model: mujoco.MjModel, data: mujoco.MjData, u: np.ndarray, calib: np.ndarray) -> None:
+        """Set the mount joints' generalized forces for the next physics step."""
+        force, torque = self.wrench(model, data, u, calib)
+        axes = data.xaxis[self.joints]
+        gen = np.concatenate([axes[:3] @ force, axes[3:] @ torque])
+        data.qfrc_applied[self.dofs] = gen + self.damping * data.qvel[self.dofs]
+
+
 class FlangePath:
     """Where the flange goes between policy steps (``rollout.wrist=compliant``), in the floating
     wrist's six coordinates (position along ``base_R``'s axes, the three hinge angles): the policy's
     target ``u`` through a first-order lag of time constant ``kv / kp``, the training's wrist gains.
 
-    Why: in training the hand feels the wrist PD's ``kp (u - x) - kv x'``. On the arm it hangs on the
-    mount's springs, ``kp (f - x) - kv (x' - f')`` for a flange at ``f``. With ``kp f + kv f' = kp u``
-    the two are the same force at every instant, in free space and in contact alike, so the hand
-    moves as it did in training wherever the arm keeps the flange on ``f``. (A path of the free
-    floating hand instead puts a second lag behind the first: 5-15 mm off the trained path on the
-    mug's approach.)
+    Why: the hand on the mount feels the training's wrist PD ``kp (u - x) - kv x'`` (:class:`MountLaw`).
+    With ``kp f + kv f' = kp u`` that is ``kp (f - x) - kv (x' - f')``, the force of a spring and damper
+    to a flange at ``f``: the path on which the flange carries the hand as the trained wrist moved, in free
+    space and in contact alike, so the mount stays near its rest. (A path of the free floating hand
+    instead puts a second lag behind the first: 5-15 mm off the trained path on the mug's approach.)
     """
 
     def __init__(self, cfg: ControlConfig):
@@ -480,6 +532,8 @@ class TwinEnv(GraspEnv):
         self._t_obs: float | None = None
         self._stop_event = None
         self.path = FlangePath(cfg)
+        self.mount = (MountLaw(self.model, cfg, floating.base_R, self.gm.wrist_body)
+                      if rollout.wrist == "compliant" else None)  # fmt: skip
         self.nominal_q = check_reachable(self.ik, self._home, self._base_targets(self.reference.T_world_wrist))
 
     # -- frames ---------------------------------------------------------------------------------
@@ -554,7 +608,7 @@ class TwinEnv(GraspEnv):
         """One policy step on the arm: the hand command, then ``n_servo`` servo cycles toward the
         wrist target, each IK + safety + one physics step."""
         if self._stop_event is not None or self._unreachable is not None:  # stopped: the world runs on, uncommanded
-            mujoco.mj_step(self.model, self.data, nstep=self.n_servo)
+            self._physics(self.n_servo)
             return
         target = self._flange_targets(wrist_pose(self.gm.base_R, w))[0]
         start = self._T_flange_cmd
@@ -581,6 +635,8 @@ class TwinEnv(GraspEnv):
                 if i == 1 and self._t_obs is not None:
                     self.timing.obs_to_command.append(t1 - self._t_obs)
                 self.hand.advance(self.period)
+                if self.mount is not None:
+                    self.mount.apply(self.model, self.data, u, self._calib)
                 mujoco.mj_step(self.model, self.data)
                 self.arm.after_step()
                 self.timing.ik_safety.append(t1 - t0)
@@ -594,7 +650,17 @@ class TwinEnv(GraspEnv):
             self._stop_event = stop.event
             self.events.append((stop.event, float(self.data.time)))
             if self.n_servo > done:
-                mujoco.mj_step(self.model, self.data, nstep=self.n_servo - done)
+                self._physics(self.n_servo - done)
+
+    def _physics(self, steps: int) -> None:
+        """``steps`` physics steps with the arm stopped: the mount holds the hand to the stopped flange
+        (its law toward the flange's coordinates, :class:`MountLaw`)."""
+        if self.mount is None:
+            mujoco.mj_step(self.model, self.data, nstep=steps)
+            return
+        for _ in range(steps):
+            self.mount.apply(self.model, self.data, self.path.q, self._calib)
+            mujoco.mj_step(self.model, self.data)
 
     def _record(self, T_cmd: np.ndarray) -> None:
         d = self.data

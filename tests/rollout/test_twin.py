@@ -37,8 +37,11 @@ def test_the_twin_holds_the_arm_the_hand_and_the_scene(box, control, rollout_cfg
     assert len(arm) == 6 and env.n_servo == round(1 / (control.control_hz * 0.002))
     assert m.opt.timestep == pytest.approx(0.002)  # the physics steps at the servo's 500 Hz
     assert m.body("robot_wrist").parentid != 0  # the hand hangs on the flange, not the world
-    # compliant: the floating wrist's joints are springs with the training's gains
-    assert m.jnt_stiffness[m.joint("robot_wrist_x").id] == control.wrist_kp_pos
+    # compliant: the floating wrist's joints are the mount's, driven by the training's law (MountLaw);
+    # their damping stays in the model (implicit), no spring
+    x = m.joint("robot_wrist_x").id
+    assert env.mount is not None and m.jnt_stiffness[x] == 0.0
+    assert m.dof_damping[m.jnt_dofadr[x]] == control.wrist_kv_pos
     assert env.nominal_q.shape == (env.reference.steps, 6)  # the whole demonstration was found reachable
     env.close()
 

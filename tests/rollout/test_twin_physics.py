@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from gen2real.robot.config import RobotConfig
-from gen2real.rollout.twin import FlangePath, actuator_levers
+from gen2real.rollout.twin import FlangePath, MountLaw, actuator_levers
 
 
 def _pd_mass(kp, kv, m, dt, u, f=None, fd=None, push=None):
@@ -48,6 +48,32 @@ def test_the_hand_on_the_lagged_flange_feels_the_trained_wrist_force(quick):
     free = _pd_mass(kp, kv, m, dt, u)  # the free floating hand as the flange's path: a second lag
     double = _pd_mass(kp, kv, m, dt, u, f=free, fd=np.gradient(free, dt))
     assert np.abs(double - _pd_mass(kp, kv, m, dt, u)).max() > 2e-3
+
+
+def test_the_mount_applies_the_training_wrist_pd(box, quick):
+    """The mount's law is the floating wrist's PD actuators' force, joint by joint, at turned wrists
+    (where springs on the deviation from the flange are off), moving, and at the force limits."""
+    from gen2real.config.schema import RandomizeConfig
+    from gen2real.control.env import GraspEnv
+
+    c = quick.control.model_copy(update={"randomize": RandomizeConfig.none()})
+    env = GraspEnv(box, c, mode="replay", seed=0)
+    env.reset(seed=0)
+    m, d, gm = env.model, env.data, env.gm
+    law = MountLaw(m, c, gm.base_R, gm.wrist_body)
+    g = np.random.default_rng(4)
+    for k in range(12):
+        d.qpos[gm.wrist_qpos] = np.r_[g.uniform(-0.2, 0.2, 3), g.uniform(-0.6, 0.6, 3)]
+        d.qvel[gm.wrist_dof] = np.r_[g.uniform(-0.3, 0.3, 3), g.uniform(-2.0, 2.0, 3)]
+        far = 10.0 if k % 4 == 3 else 1.0  # every fourth target far off: the force limits
+        u = d.qpos[gm.wrist_qpos] + far * np.r_[g.uniform(-0.05, 0.05, 3), g.uniform(-0.3, 0.3, 3)]
+        d.ctrl[gm.wrist_act] = u
+        mujoco.mj_forward(m, d)
+        trained = d.qfrc_actuator[gm.wrist_dof]
+        force, torque = law.wrench(m, d, u, np.eye(4))
+        axes = d.xaxis[law.joints]
+        mine = np.r_[axes[:3] @ force, axes[3:] @ torque]
+        np.testing.assert_allclose(mine, trained, atol=1e-6 * max(1.0, np.abs(trained).max()))
 
 
 def test_the_ik_follows_a_moving_target_without_the_proportional_lag():
