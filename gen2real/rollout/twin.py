@@ -124,7 +124,8 @@ def build_twin(robot: RobotConfig, task: GraspTask, control: ControlConfig, roll
         if rollout.wrist == "compliant":  # the floating wrist's joints become the mount's (MountLaw drives them)
             j = hand.joint(name)
             j.stiffness = [0.0, 0.0, 0.0]
-            j.damping = [control.wrist_kv_pos if i < 3 else control.wrist_kv_rot, 0.0, 0.0]  # implicit; MountLaw gives it back
+            kv = control.wrist_kv_pos if i < 3 else control.wrist_kv_rot
+            j.damping = [kv, 0.0, 0.0]  # integrated implicitly; MountLaw gives it back
         else:
             hand.delete(hand.joint(name))
     flange = spec.body(f"{ARM_PREFIX}flange")
