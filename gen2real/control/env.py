@@ -23,7 +23,9 @@ the object reference there (pose): ``3 J + K + 48`` numbers, J joints and K fing
 robot config (the Inspire: 89). World frame; normalization is the trainer's (``VecNormalize``).
 
 **Episode**: one trial from a random initial object pose (``control.x_range``, ``y_range``,
-``yaw_range_deg``; anchor and object reference move with it), the demonstration's length plus
+``yaw_range_deg``; anchor and object reference move with it) and a random wrist calibration error
+(``control.randomize``: the hand lands off where the controller believes it, and the observation
+and the wrist reward see the believed wrist, as on an arm), the demonstration's length plus
 ``hold_seconds``. ``info`` carries the step's errors and reward terms; the last step's
 ``info["is_success"]`` says whether the trial met the success criteria at every step
 (:mod:`gen2real.control.success`). With ``terminate_on_failure`` a trial ends at its first
