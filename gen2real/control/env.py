@@ -44,10 +44,11 @@ from scipy.spatial.transform import Rotation
 
 from gen2real.config.schema import ControlConfig, SceneConfig
 from gen2real.control import reward as rw
-from gen2real.control.model import GraspModel, build_grasp_model, hand_action_size
+from gen2real.control.model import PREFIX, GraspModel, build_grasp_model, hand_action_size
 from gen2real.control.reference import Reference, planar_motion
 from gen2real.control.success import step_errors
 from gen2real.robot.config import RobotConfig
+from gen2real.robot.render import WRIST_JOINTS
 from gen2real.sim import ObjectBody
 
 Mode = Literal["residual", "absolute", "replay"]
@@ -157,7 +158,7 @@ class GraspEnv(gym.Env):
         self._t = 0
         self._ep: Reference = self.reference
         # the floating wrist's root (its joints' parent, in the world): a trial's calibration error moves it
-        self._wrist_root = int(m.jnt_bodyid[m.jnt_qposadr.tolist().index(self.gm.wrist_qpos[0])])
+        self._wrist_root = int(m.jnt_bodyid[m.joint(PREFIX + WRIST_JOINTS[0]).id])
         assert m.body_parentid[self._wrist_root] == 0, "the floating wrist's root must hang from the world"
         self._root_T0 = np.eye(4)
         self._root_T0[:3, :3] = Rotation.from_quat(m.body_quat[self._wrist_root], scalar_first=True).as_matrix()

@@ -388,6 +388,13 @@ class SimHand:
 
 
 # -- the flange's path ----------------------------------------------------------------------------
+def wrist_gains(cfg: ControlConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The training's wrist PD per coordinate (3 positions, 3 hinge angles): kp, kv and the force limit."""
+    kp = np.array([cfg.wrist_kp_pos] * 3 + [cfg.wrist_kp_rot] * 3)
+    kv = np.array([cfg.wrist_kv_pos] * 3 + [cfg.wrist_kv_rot] * 3)
+    return kp, kv, np.array([cfg.wrist_force] * 3 + [cfg.wrist_torque] * 3)
+
+
 class MountLaw:
     """The compliant mount's law (``rollout.wrist=compliant``): the hand on the flange feels the
     training's wrist PD exactly, ``kp (u - x) - kv x'`` in the floating wrist's six coordinates (position
@@ -409,9 +416,7 @@ class MountLaw:
         self.joints = np.array([model.joint(PREFIX + n).id for n in WRIST_JOINTS])
         self.dofs = model.jnt_dofadr[self.joints].copy()
         self.damping = model.dof_damping[self.dofs].copy()
-        self.kp = np.array([cfg.wrist_kp_pos] * 3 + [cfg.wrist_kp_rot] * 3)
-        self.kv = np.array([cfg.wrist_kv_pos] * 3 + [cfg.wrist_kv_rot] * 3)
-        self.limit = np.array([cfg.wrist_force] * 3 + [cfg.wrist_torque] * 3)
+        self.kp, self.kv, self.limit = wrist_gains(cfg)
         self.base_R = np.asarray(base_R, dtype=float)
         self.wrist_body = wrist_body
         self._v = np.zeros(6)
@@ -454,8 +459,7 @@ class FlangePath:
     """
 
     def __init__(self, cfg: ControlConfig):
-        kp = np.array([cfg.wrist_kp_pos] * 3 + [cfg.wrist_kp_rot] * 3)
-        kv = np.array([cfg.wrist_kv_pos] * 3 + [cfg.wrist_kv_rot] * 3)
+        kp, kv, _ = wrist_gains(cfg)
         self.tau = kv / kp
         self.q = np.zeros(6)
 
