@@ -486,6 +486,15 @@ class RetargetConfig(_Config):
     iterations: int = Field(25, ge=1, description="Levenberg-Marquardt iterations (all frames at once)")
     restarts: int = Field(1, ge=0, description="restarts of the frames left above tolerance")
     tolerance: float = Field(0.002, gt=0.0, description="m, mean fingertip error that counts as solved")
+    wrist_clearance_m: float | None = Field(
+        0.045,
+        ge=0.0,
+        le=0.5,
+        description="m, the robot wrist's lowest height over the table top (world z = 0), held exactly: the wrist is "
+        "where the arm's flange meets the hand, and the UR5e's wrist-3 link ends in a 4.5 cm radius about it "
+        "(gen2real.robot.ur5e), so a wrist lower than that puts the arm in the table whatever the hand's "
+        "orientation. null: no floor (a hand on a floating wrist only). The copy method copies the human wrist",
+    )
     render_frames: int = Field(4, ge=0, le=12, description="frames of the retargeted hand rendered over the object")
 
     @model_validator(mode="after")
@@ -567,22 +576,28 @@ ACTION_SPACE_ALIASES = {"actuators6": "actuators", "joints12": "joints"}
 class RandomizeConfig(_Config):
     """What each trial draws beyond the object's planar pose (training and ``evaluate`` alike)."""
 
-    wrist_offset_m: float = Field(
-        0.006,
+    base_error_m: float = Field(
+        0.003,
         ge=0.0,
         le=0.05,
-        description="m per axis: the wrist's calibration error, drawn once per trial. The hand lands this far from "
-        "where the controller believes it is, as on an arm whose base is known to rollout.base_tolerance_m (3 mm) "
-        "and _deg (0.3 deg, about 3.4 mm at the default base's 0.65 m reach); the policy sees the believed wrist",
+        description="m per axis: the arm base's calibration error, drawn once per trial as the sim twin draws it "
+        "(rollout.base_tolerance_m). The floating hand lands where an arm on the erring base would put it, off "
+        "where the controller believes it; the policy sees the believed wrist",
     )
-    wrist_offset_deg: float = Field(
-        0.3, ge=0.0, le=5.0, description="deg per axis: the calibration's rotation error, about the anchor's mean wrist"
+    base_error_deg: float = Field(
+        0.3, ge=0.0, le=5.0, description="deg per axis: the base calibration's rotation error, about the base "
+        "(rollout.base_tolerance_deg; about 3.4 mm at the wrist at the default base's 0.65 m reach)",
+    )  # fmt: skip
+    base_T_world: tuple[float, float, float, float, float, float] = Field(
+        (-0.65, 0.0, 0.0, 0.0, 0.0, 180.0),
+        description="the arm's base the error is drawn about (x y z m, roll pitch yaw deg): rollout.base_T_world's "
+        "default, where the policies are meant to run",
     )
 
     @classmethod
     def none(cls) -> RandomizeConfig:
         """No randomization beyond the object's pose (the nominal world)."""
-        return cls(wrist_offset_m=0.0, wrist_offset_deg=0.0)
+        return cls(base_error_m=0.0, base_error_deg=0.0)
 
 
 class ControlConfig(_Config):

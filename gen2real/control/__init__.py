@@ -4,7 +4,8 @@ its evaluation under the paper's success criteria."""
 #: bump when the environment, reward or success rules change (Policy and EvalReport recompute);
 #: 4: observation and action sizes from the robot config, recorded in Policy and EvalReport;
 #: 5: the wrist's calibration error drawn per trial (control.randomize), the policy sees the believed wrist
-CONTROL_STAGE_VERSION = "5"
+#: 6: that error drawn as the twin draws its base: about the arm base (control.randomize.base_*)
+CONTROL_STAGE_VERSION = "6"
 
 
 def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg):

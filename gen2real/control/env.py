@@ -47,6 +47,7 @@ from gen2real.control import reward as rw
 from gen2real.control.model import PREFIX, GraspModel, build_grasp_model, hand_action_size
 from gen2real.control.reference import Reference, planar_motion
 from gen2real.control.success import step_errors
+from gen2real.geometry.transforms import calibration_error, pose6
 from gen2real.robot.config import RobotConfig
 from gen2real.robot.render import WRIST_JOINTS
 from gen2real.sim import ObjectBody
@@ -215,18 +216,16 @@ class GraspEnv(gym.Env):
         return self._obs(), {"motion": (float(dx), float(dy), float(yaw))}
 
     def _draw_calibration(self, ep: Reference) -> None:
-        """The trial's wrist calibration error (``control.randomize.wrist_offset_*``): a rotation about the
-        anchor's mean wrist and a translation, applied to the floating wrist's root, so that the hand lands
-        at ``calib @ pose`` for every pose its joints are commanded to (the arm's twin draws its base
-        instead, :mod:`gen2real.rollout.twin`)."""
+        """The trial's calibration error (``control.randomize``): the arm's base, calibrated at
+        ``B = base_T_world``, is truly at ``B @ d`` (drawn as the sim twin draws its base,
+        :func:`~gen2real.geometry.transforms.calibration_error`), so the hand lands at ``calib @ pose``,
+        ``calib = B d B⁻¹``, for every pose its joints are commanded to: the floating wrist's root moves
+        by ``calib``."""
         r = self.cfg.randomize
         C = np.eye(4)
-        if r.wrist_offset_m > 0.0 or r.wrist_offset_deg > 0.0:
-            g = self._rng
-            R = Rotation.from_euler("xyz", g.uniform(-r.wrist_offset_deg, r.wrist_offset_deg, 3), degrees=True)
-            p = ep.T_world_wrist[:, :3, 3].mean(0)
-            C[:3, :3] = R.as_matrix()
-            C[:3, 3] = p - C[:3, :3] @ p + g.uniform(-r.wrist_offset_m, r.wrist_offset_m, 3)
+        if r.base_error_m > 0.0 or r.base_error_deg > 0.0:
+            B = pose6(r.base_T_world)
+            C = B @ calibration_error(self._rng, r.base_error_m, r.base_error_deg) @ np.linalg.inv(B)
         self._calib = C
         T = C @ self._root_T0
         m = self.model

@@ -36,3 +36,18 @@ def from_mujoco_pose(pos: np.ndarray, quat_wxyz: np.ndarray) -> np.ndarray:
     """``T`` (4, 4) from MuJoCo's position and (w, x, y, z) quaternion."""
     w, x, y, z = quat_wxyz
     return make_transform(Rotation.from_quat([x, y, z, w]).as_matrix(), pos)
+
+
+def pose6(v) -> np.ndarray:
+    """4 x 4 of ``(x, y, z, roll, pitch, yaw)`` (m, degrees, extrinsic xyz)."""
+    return make_transform(Rotation.from_euler("xyz", v[3:], degrees=True).as_matrix(), v[:3])
+
+
+def calibration_error(rng: np.random.Generator, metres: float, degrees: float) -> np.ndarray:
+    """A frame's calibration error ``d`` (4, 4), in the frame itself: a translation uniform in
+    ``±metres`` and a rotation of extrinsic x-y-z angles uniform in ``±degrees`` about its origin.
+    A base calibrated as ``B`` is truly at ``B @ d``. The sim twin draws its arm's base so, and the
+    floating wrist's training draws the same error about the same base (:mod:`gen2real.control.env`)."""
+    t = rng.uniform(-metres, metres, 3)
+    R = Rotation.from_euler("xyz", rng.uniform(-degrees, degrees, 3), degrees=True).as_matrix()
+    return make_transform(R, t)

@@ -26,8 +26,11 @@ real hand can execute: the couplings hold exactly and no penalty weight needs tu
 actuated joints are kept in ``[lo, hi]``, the range that keeps every follower inside its own
 limits too, by projection: each step is clipped to the box, and a joint resting on a bound
 whose gradient points outward leaves that step's system (an active set), so joint limits
-hold exactly as well. (A sigmoid reparametrization saturates: a Gauss–Newton step from near a
-limit lands where its derivative is 0 and the joint never moves again.)
+hold exactly as well. The wrist's height has a floor the same way (``wrist_floor``, world z):
+the hand's wrist is where an arm's flange meets it, and a demonstration whose wrist skims the
+table (a side grasp of a box) would put the flange link in the table top. (A sigmoid
+reparametrization saturates: a Gauss–Newton step from near a limit lands where its derivative
+is 0 and the joint never moves again.)
 
 Solver: Levenberg–Marquardt, all frames batched in torch, with analytic Jacobians
 (:class:`~gen2real.robot.compiled.CompiledTips`; the rotation residuals use the inverse left
@@ -73,6 +76,7 @@ class RetargetWeights:
     tolerance: float = 0.002
     rtol: float = 1e-6
     outlier_factor: float = 1.5
+    wrist_floor: float | None = None  # m, the wrist position's lowest world z (None: no floor)
 
 
 @dataclass(frozen=True)
@@ -264,7 +268,10 @@ class Retargeter:
             ga = g[:, : self.na]
             act = ((u <= lo + 1e-12) & (ga > 0)) | ((u >= hi - 1e-12) & (ga < 0))
             if self.n > self.na:
-                act = torch.cat([act, torch.zeros_like(act[:, :1]).expand(-1, self.n - self.na)], 1)
+                pose = torch.zeros_like(act[:, :1]).expand(-1, self.n - self.na).clone()
+                if self.w.wrist_floor is not None:  # the wrist resting on its floor, pushed down
+                    pose[:, -1] = (x[:, 2] <= self.w.wrist_floor + 1e-12) & (g[:, -1] > 0)
+                act = torch.cat([act, pose], 1)
             keep = (~act).to(u.dtype)
             H = H * keep[:, :, None] * keep[:, None, :] + torch.diag_embed(act.to(u.dtype))
             g = g * keep
@@ -274,7 +281,7 @@ class Retargeter:
             un = torch.maximum(torch.minimum(u + step[:, : self.na], hi), lo)
             if self.free_wrist:
                 Rn = so3_exp(step[:, self.na : self.na + 3]) @ R
-                xn = x + step[:, self.na + 3 :]
+                xn = self._floor(x + step[:, self.na + 3 :])
             else:
                 Rn, xn = R, x
             rn, Jn, _ = self._data(un, Rn, xn, target)
@@ -294,8 +301,15 @@ class Retargeter:
         return u, R, x
 
     def _initial_position(self, a, R, tips):
-        """The wrist position that best fits the fingertips for joints ``a`` and rotation ``R``."""
-        return (tips - self.tips_fn(a) @ R.transpose(-1, -2)).mean(1)
+        """The wrist position that best fits the fingertips for joints ``a`` and rotation ``R`` (on
+        or above the wrist's floor)."""
+        return self._floor((tips - self.tips_fn(a) @ R.transpose(-1, -2)).mean(1))
+
+    def _floor(self, x: torch.Tensor) -> torch.Tensor:
+        """Wrist positions ``x`` (T, 3) lifted onto the floor where they are below it."""
+        if self.w.wrist_floor is None or not self.free_wrist:
+            return x
+        return torch.cat([x[:, :2], x[:, 2:].clamp(min=self.w.wrist_floor)], dim=1)
 
     def __call__(self, *args, **kwargs) -> RetargetResult:
         """See :meth:`solve`; runs with one intra-op thread: these tensors are far too small
@@ -342,7 +356,7 @@ class Retargeter:
                 if wrist_t is None:
                     raise ValueError("a wrist position weight needs the human wrist position wrist_t")
                 target["t"] = wrist_t.to(dt)
-            x0 = init_wrist_t.to(dt) if init_wrist_t is not None else self._initial_position(a0, R0, tips)
+            x0 = self._floor(init_wrist_t.to(dt)) if init_wrist_t is not None else self._initial_position(a0, R0, tips)
         u, R, x = self._solve(self._u(a0), R0, x0, target, self.w.iterations)
         iters = self.w.iterations
         for _ in range(self.w.restarts):

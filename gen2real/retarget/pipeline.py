@@ -38,7 +38,8 @@ def weights(cfg: RetargetConfig) -> RetargetWeights:
     return RetargetWeights(orientation=cfg.orientation_weight, joints=cfg.joint_weight, smooth=cfg.smooth_weight,
                            position=cfg.wrist_position_weight,
                            shape=cfg.shape_weight,
-                           iterations=cfg.iterations, restarts=cfg.restarts, tolerance=cfg.tolerance)  # fmt: skip
+                           iterations=cfg.iterations, restarts=cfg.restarts, tolerance=cfg.tolerance,
+                           wrist_floor=cfg.wrist_clearance_m)  # fmt: skip
 
 
 def _link_frames(kin, joints: torch.Tensor, wrist_frame: str, link_frame) -> tuple[list, np.ndarray]:
@@ -129,6 +130,10 @@ def retarget_hand(
         "tip_error_mm_per_frame": [round(float(e) * 1e3, 3) for e in per_frame],
         "wrist_rotation_deg_mean": round(float(ori_deg.mean()), 3),
         "wrist_position_mm_mean": round(float((x - ht.wrist_t).norm(dim=-1).mean()) * 1e3, 3),
+        "wrist_height_m_min": round(float(x[:, 2].min()), 4),
+        "wrist_frames_on_floor": int((x[:, 2] <= (cfg.wrist_clearance_m or 0.0) + 1e-6).sum())
+        if cfg.method == "optimize" and cfg.wrist_clearance_m is not None
+        else 0,
         "joint_map_disagreement_rad_mean": round(float((a - ht.joints).abs().mean()), 4),
         "joint_limit_violation_rad_max": limit_violation,
         "coupling_violation_rad_max": coupling,

@@ -35,7 +35,7 @@ def addresses(hw: HardwareConfig) -> tuple[str, str]:
 
 def base_from_hand_eye(T_world_camera: np.ndarray, T_base_camera: tuple[float, ...]) -> tuple[float, ...]:
     """``rollout.base_T_world`` (x y z m, roll pitch yaw deg) from the hand-eye calibration."""
-    from gen2real.rollout.twin import pose6
+    from gen2real.geometry.transforms import pose6
 
     T = T_world_camera @ np.linalg.inv(pose6(T_base_camera))
     rpy = Rotation.from_matrix(T[:3, :3]).as_euler("xyz", degrees=True)

@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -74,12 +75,29 @@ def _camera(task: GraspTask):
     return K, camera_pose(task.scene, object_bounds(task.obj.parts, task.T_world_object0))
 
 
+def _training_base(control: ControlConfig, rollout: RolloutConfig) -> dict:
+    """Whether the policies were trained for this base: ``control.randomize`` draws the floating
+    wrist's error about the base and with the tolerance the twin draws here. A mismatch is logged,
+    and recorded in the RolloutLog's manifest; it does not stop the run (a base moved on purpose is
+    an experiment)."""
+    r = control.randomize
+    same = (tuple(r.base_T_world) == tuple(rollout.base_T_world) and r.base_error_m == rollout.base_tolerance_m
+            and r.base_error_deg == rollout.base_tolerance_deg)  # fmt: skip
+    if not same:
+        logging.getLogger(__name__).warning(
+            "the policies were trained for a base at %s within %.4g m / %.3g deg; this rollout's base is at %s "
+            "within %.4g m / %.3g deg", list(r.base_T_world), r.base_error_m, r.base_error_deg,
+            list(rollout.base_T_world), rollout.base_tolerance_m, rollout.base_tolerance_deg)  # fmt: skip
+    return {"trained_for_base": {"base_T_world": list(r.base_T_world), "error_m": r.base_error_m,
+                                 "error_deg": r.base_error_deg, "matches_rollout": same}}  # fmt: skip
+
+
 def rollout_object(task: GraspTask, control: ControlConfig, rollout: RolloutConfig, policies: dict[str, Path | None],
                    seed: int, progress=None, workers: int = 2) -> RolloutResult:  # fmt: skip
     K, T_world_camera = _camera(task)
     common = {"robot": task.robot.name, "object_source": rollout.object_source,
               "base_T_world": list(rollout.base_T_world), "mount": list(rollout.mount),
-              "safety": rollout.safety.model_dump(mode="json")}  # fmt: skip
+              "safety": rollout.safety.model_dump(mode="json"), **_training_base(control, rollout)}  # fmt: skip
     ticks = [0.0]
 
     def tick(_=None):

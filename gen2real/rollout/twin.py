@@ -36,7 +36,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from gen2real.config.schema import ControlConfig, RolloutConfig
 from gen2real.control.env import GraspEnv, GraspTask, hand_rate, wrist_pose
 from gen2real.control.model import PREFIX, GraspModel
-from gen2real.geometry.transforms import mujoco_quat
+from gen2real.geometry.transforms import calibration_error, mujoco_quat, pose6
 from gen2real.robot import ur5e
 from gen2real.robot.arm_ik import ArmIK, UnreachableError, check_reachable
 from gen2real.robot.config import HandHardware, HandRegister, RobotConfig
@@ -53,14 +53,6 @@ ARM_PREFIX = "ur5e_"
 #: command is tracked without the lag a plain PD has
 ARM_KP = (20000.0, 20000.0, 15000.0, 4000.0, 4000.0, 2500.0)
 ARM_KV = tuple(0.01 * k for k in ARM_KP)
-
-
-def pose6(v) -> np.ndarray:
-    """4 x 4 of ``(x, y, z, roll, pitch, yaw)`` (m, degrees, extrinsic xyz)."""
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_euler("xyz", v[3:], degrees=True).as_matrix()
-    T[:3, 3] = v[:3]
-    return T
 
 
 def hand_hardware(robot: RobotConfig, model: mujoco.MjModel | None = None, prefix: str = "") -> HandHardware:
@@ -557,10 +549,7 @@ class TwinEnv(GraspEnv):
         keeps the nominal)."""
         r = self.rollout
         g = self._rng
-        d = np.eye(4)
-        d[:3, 3] = g.uniform(-r.base_tolerance_m, r.base_tolerance_m, 3)
-        d[:3, :3] = Rotation.from_euler("xyz", g.uniform(-r.base_tolerance_deg, r.base_tolerance_deg, 3),
-                                        degrees=True).as_matrix()  # fmt: skip
+        d = calibration_error(g, r.base_tolerance_m, r.base_tolerance_deg)
         B = self.twin.base_T_world
         true = B @ d
         self._B = true

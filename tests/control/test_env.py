@@ -145,18 +145,20 @@ def test_each_trial_draws_the_wrists_calibration_error(task, control_cfg):
     from scipy.spatial.transform import Rotation
 
     from gen2real.config.schema import RandomizeConfig
+    from gen2real.geometry.transforms import pose6
 
     r = control_cfg.randomize
-    assert r.wrist_offset_m > 0.0 and r.wrist_offset_deg > 0.0  # on by default
+    assert r.base_error_m > 0.0 and r.base_error_deg > 0.0  # on by default
+    B = pose6(r.base_T_world)
     env = GraspEnv(task, control_cfg, mode="replay", seed=5)
     offsets = []
     for seed in range(4):
         obs, _ = env.reset(seed=seed, options={"motion": (0.0, 0.0, 0.0)})
         C = env._calib
-        angles = Rotation.from_matrix(C[:3, :3]).as_euler("xyz", degrees=True)
-        assert np.all(np.abs(angles) <= r.wrist_offset_deg + 1e-9)
-        p = env._ep.T_world_wrist[:, :3, 3].mean(0)  # the rotation's pivot
-        assert np.all(np.abs(C[:3, :3] @ p + C[:3, 3] - p) <= r.wrist_offset_m + 1e-9)
+        d = np.linalg.inv(B) @ C @ B  # the base's error, in the base's frame
+        angles = Rotation.from_matrix(d[:3, :3]).as_euler("xyz", degrees=True)
+        assert np.all(np.abs(angles) <= r.base_error_deg + 1e-9) and np.abs(angles).max() > 0.0
+        assert np.all(np.abs(d[:3, 3]) <= r.base_error_m + 1e-9)  # about the base: its origin moves that little
         offsets.append(C[:3, 3].copy())
         for _ in range(6):
             obs, *_ = env.step(np.zeros(env.action_space.shape))
@@ -217,3 +219,26 @@ def test_the_wrist_target_ramps_and_the_hand_moves_at_its_speed(task, control_cf
     env2.reset(seed=0, options={"motion": (0.0, 0.0, 0.0)})
     env2._actuate(w, h)
     assert np.allclose(env2.data.ctrl[gm.wrist_act], w) and np.allclose(env2.data.ctrl[gm.hand_act], h)
+
+
+def test_training_draws_the_twins_base_error():
+    """By default the floating wrist's error is the sim twin's: the same base, the same tolerance, the
+    same draw (``calib = B d B⁻¹``), so a policy is trained for the arm it runs on."""
+    from gen2real.config.schema import RandomizeConfig, RolloutConfig
+    from gen2real.geometry.transforms import calibration_error, pose6
+    from gen2real.rollout.run import _training_base
+
+    r, ro = RandomizeConfig(), RolloutConfig()
+    assert tuple(r.base_T_world) == tuple(ro.base_T_world)
+    assert (r.base_error_m, r.base_error_deg) == (ro.base_tolerance_m, ro.base_tolerance_deg)
+    from gen2real.config.schema import ControlConfig
+
+    assert _training_base(ControlConfig(), ro)["trained_for_base"]["matches_rollout"]
+    moved = ro.model_copy(update={"base_T_world": (-0.6, 0.1, 0.0, 0.0, 0.0, 180.0)})
+    assert not _training_base(ControlConfig(), moved)["trained_for_base"]["matches_rollout"]
+    B = pose6(r.base_T_world)
+    d = calibration_error(np.random.default_rng(0), 0.003, 0.3)
+    C = B @ d @ np.linalg.inv(B)
+    wrist = np.array([0.0, 0.0, 0.1, 1.0])  # a wrist over the table, 0.65 m from the base
+    moved_by = np.linalg.norm((C @ wrist - wrist)[:3])
+    assert 0.0 < moved_by < 0.003 * np.sqrt(3) + np.deg2rad(0.3) * np.sqrt(3) * 0.67

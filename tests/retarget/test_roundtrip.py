@@ -70,3 +70,26 @@ def test_fast_rotation_maps_agree_with_roma():
     d = 1e-6 * torch.randn(205, 3, generator=g, dtype=torch.float64)
     moved = roma.rotmat_to_rotvec(roma.rotvec_to_rotmat(d) @ R)
     assert torch.allclose(moved - phi, (Jinv @ d[..., None])[..., 0], atol=1e-11)
+
+
+def test_the_wrist_floor_holds_exactly_and_leaves_reachable_poses_alone(kin):
+    """A floor under the wrist (``wrist_floor``, the arm's flange clear of the table) holds exactly:
+    poses whose wrist is above it still round-trip within 2 mm; those below it rest on it."""
+    a, R, t, a0, R0, t0 = _random_poses(kin, 60, seed=3)
+    tips = kin.fingertips(a, R, t)
+    floor = float(t[:, 2].median())
+    free = Retargeter(kin, RetargetWeights(joints=0.0))(tips, R, init_actuated=a0, init_wrist_R=R0, init_wrist_t=t0)
+    assert float(free.wrist_t[:, 2].min()) < floor - 0.02  # without it, the wrist goes where the tips lead
+    res = Retargeter(kin, RetargetWeights(joints=0.0, wrist_floor=floor))(
+        tips, R, init_actuated=a0, init_wrist_R=R0, init_wrist_t=t0
+    )
+    z = res.wrist_t[:, 2]
+    assert float(z.min()) >= floor - 1e-12
+    err = (kin.fingertips(res.actuated, res.wrist_R, res.wrist_t) - tips).norm(dim=-1).max(-1).values
+    above = t[:, 2] > floor + 0.01
+    assert err[above].max() < 0.002, float(err[above].max())
+    below = t[:, 2] < floor - 0.01
+    on = (z[below] - floor).abs() < 1e-9
+    assert on.float().mean() > 0.9, z[below] - floor
+    # most tips it could reach only from under the floor are missed (a few hands reach some by turning)
+    assert (err[below] > 0.002).float().mean() > 0.8, err[below]
