@@ -5,7 +5,8 @@ its evaluation under the paper's success criteria."""
 #: 4: observation and action sizes from the robot config, recorded in Policy and EvalReport;
 #: 5: the wrist's calibration error drawn per trial (control.randomize), the policy sees the believed wrist
 #: 6: that error drawn as the twin draws its base: about the arm base (control.randomize.base_*)
-CONTROL_STAGE_VERSION = "6"
+#: 7: a residual policy starts at exactly zero residual (its action head zeroed)
+CONTROL_STAGE_VERSION = "7"
 
 
 def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg):

@@ -2,16 +2,16 @@
 
 Vectorized environments (one worker process each with ``vec_env: subproc``), observations
 normalized by ``VecNormalize`` (its statistics are saved beside the policy and frozen for
-evaluation), seeded end to end (``PPO(seed)``, each worker ``seed + rank``). The policy's
-initial action is ~0 (SB3 initializes the action head with gain 0.01) and its exploration
-noise ``exp(log_std_init)``, so residual training starts at anchor replay.
+evaluation), seeded end to end (``PPO(seed)``, each worker ``seed + rank``). A residual
+policy's initial action is exactly 0 (its action head starts at zero, :func:`make_ppo`) and its
+exploration noise ``exp(log_std_init)``, so residual training starts at anchor replay.
 
 With ``keep_best`` the saved policy is the best checkpoint, not necessarily the last one: PPO
 on these tasks can find a grasp and then lose it late in a run, and a residual can make an
 anchor that already grasps worse before it makes it better. With ``validation_trials`` > 0
 "best" is measured on **validation trials**: the deterministic policy on a fixed set of
 randomized trials (seed ``seed + VALIDATION_SEED``, never an evaluation seed), before
-training (the anchor with a ~0 residual), every ``validation_every`` environment steps and
+training (the anchor with a zero residual), every ``validation_every`` environment steps and
 at the end; the highest success rate wins, ties to the lower mean worst-step translation
 error. With ``validation_trials: 0`` it is the training success rate over the last
 ``best_window`` episodes (checked at every rollout's end). The normalization statistics are
@@ -84,6 +84,27 @@ def make_vec_env(task: GraspTask, control: ControlConfig, mode: str, n_envs: int
 # one torch thread for PPO whatever the budget: its MLP is far too small to gain from more, and the
 # trained policy does not depend on the machine's thread count; the env workers take their share
 @limited(1)
+def make_ppo(vec, cfg: PolicyConfig, seed: int):
+    """The PPO model ``train_policy`` trains. A residual policy's action head (the mean's last
+    layer) starts at exactly zero, so the untrained policy is anchor replay itself, not a residual
+    of SB3's ~0.01-gain initialization: on an anchor that grasps within millimetres (the cracker
+    box's), that small residual already breaks the grasp. The head's gradient is not zero (the
+    hidden layers' activations), so it learns from the first update; the layers below follow."""
+    import torch
+    from stable_baselines3 import PPO
+
+    model = PPO("MlpPolicy", vec, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+                learning_rate=_schedule(cfg), gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+                clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, target_kl=cfg.target_kl, seed=seed,
+                device="cpu", verbose=0,
+                policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.log_std_init})  # fmt: skip
+    if cfg.mode == "residual":
+        with torch.no_grad():
+            model.policy.action_net.weight.zero_()
+            model.policy.action_net.bias.zero_()
+    return model
+
+
 def train_policy(
     task: GraspTask,
     control: ControlConfig,
@@ -97,7 +118,6 @@ def train_policy(
     ``learning_curve.png`` into ``out_dir`` and returns the training metrics."""
     import pandas as pd
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -128,7 +148,7 @@ def train_policy(
 
     class Curve(BaseCallback):
         def _on_training_start(self) -> None:
-            if validating:  # the untrained policy: the anchor with a ~0 residual
+            if validating:  # the untrained policy: the anchor with a zero residual (residual mode)
                 run_validation(self.model, 0)
 
         def _on_rollout_end(self) -> None:
@@ -157,11 +177,7 @@ def train_policy(
     vec = make_vec_env(task, control, cfg.mode, cfg.n_envs, seed, cfg.vec_env)
     try:
         vec = VecNormalize(vec, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=cfg.gamma)
-        model = PPO("MlpPolicy", vec, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
-                    learning_rate=_schedule(cfg), gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
-                    clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, target_kl=cfg.target_kl, seed=seed,
-                    device="cpu", verbose=0,
-                    policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.log_std_init})  # fmt: skip
+        model = make_ppo(vec, cfg, seed)
         t0 = time.perf_counter()
         model.learn(total_timesteps=cfg.total_timesteps, callback=Curve(), progress_bar=progress_bar)
         wall = time.perf_counter() - t0

@@ -77,3 +77,35 @@ def test_validation_keeps_the_anchor_when_training_only_makes_it_worse(tmp_path)
     again = run_trials(task, control, "residual", tmp_path, bad.validation_trials, seed=0 + VALIDATION_SEED, n_envs=1)
     assert again["success"].mean() == 1.0
     assert np.isclose(again["max_translation_m"].mean(), val["max_translation_m"].iloc[0], atol=1e-6)
+
+
+def test_an_untrained_residual_policy_is_exactly_anchor_replay():
+    """A residual policy's action head starts at zero: its deterministic action is exactly 0 on any
+    observation, where SB3's own initialization gives ~0.01 (what broke the cracker box's anchor).
+    It still learns: one update moves the head. An absolute policy keeps SB3's initialization."""
+    import gymnasium as gym
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from gen2real.config.schema import PolicyConfig
+    from gen2real.control.train import make_ppo
+
+    class Line(gym.Env):
+        observation_space = gym.spaces.Box(-10.0, 10.0, (5,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            self._x = self.np_random.normal(size=5).astype(np.float32)
+            return self._x, {}
+
+        def step(self, a):
+            return self._x, -float(np.sum((a - 0.5) ** 2)), False, True, {}
+
+    obs = np.random.default_rng(0).normal(size=(32, 5)).astype(np.float32) * 3.0
+    cfg = PolicyConfig(n_steps=64, batch_size=32, n_epochs=2, mode="residual")
+    model = make_ppo(make_vec_env(Line, n_envs=1, seed=0), cfg, seed=0)
+    assert np.array_equal(model.predict(obs, deterministic=True)[0], np.zeros((32, 3), np.float32))
+    model.learn(total_timesteps=128)
+    assert np.abs(model.predict(obs, deterministic=True)[0]).max() > 1e-4
+    absolute = make_ppo(make_vec_env(Line, n_envs=1, seed=0), cfg.model_copy(update={"mode": "absolute"}), seed=0)
+    assert np.abs(absolute.predict(obs, deterministic=True)[0]).max() > 0.0
