@@ -5,7 +5,7 @@ its evaluation under the paper's success criteria."""
 #: 4: observation and action sizes from the robot config, recorded in Policy and EvalReport;
 #: 5: the wrist's calibration error drawn per trial (control.randomize), the policy sees the believed wrist
 #: 6: that error drawn as the twin draws its base: about the arm base (control.randomize.base_*)
-#: 7: a residual policy starts at exactly zero residual (its action head zeroed)
+#: 7: a residual policy that keeps its step-0 checkpoint keeps anchor replay exactly (train.zero_residual)
 CONTROL_STAGE_VERSION = "7"
 
 

@@ -3,16 +3,17 @@
 Vectorized environments (one worker process each with ``vec_env: subproc``), observations
 normalized by ``VecNormalize`` (its statistics are saved beside the policy and frozen for
 evaluation), seeded end to end (``PPO(seed)``, each worker ``seed + rank``). A residual
-policy's initial action is exactly 0 (its action head starts at zero, :func:`make_ppo`) and its
-exploration noise ``exp(log_std_init)``, so residual training starts at anchor replay.
+policy's initial action is ~0 (SB3 initializes the action head with gain 0.01) and its exploration
+noise ``exp(log_std_init)``, so residual training starts near anchor replay; the step-0 validation
+candidate is anchor replay exactly (:func:`zero_residual`).
 
 With ``keep_best`` the saved policy is the best checkpoint, not necessarily the last one: PPO
 on these tasks can find a grasp and then lose it late in a run, and a residual can make an
 anchor that already grasps worse before it makes it better. With ``validation_trials`` > 0
 "best" is measured on **validation trials**: the deterministic policy on a fixed set of
 randomized trials (seed ``seed + VALIDATION_SEED``, never an evaluation seed), before
-training (the anchor with a zero residual), every ``validation_every`` environment steps and
-at the end; the highest success rate wins, ties to the lower mean worst-step translation
+training (the anchor with a zero residual, :func:`zero_residual`), every ``validation_every``
+environment steps and at the end; the highest success rate wins, ties to the lower mean worst-step translation
 error. With ``validation_trials: 0`` it is the training success rate over the last
 ``best_window`` episodes (checked at every rollout's end). The normalization statistics are
 saved with each checkpoint; the learning curve marks the one kept.
@@ -23,6 +24,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -85,24 +87,38 @@ def make_vec_env(task: GraspTask, control: ControlConfig, mode: str, n_envs: int
 # trained policy does not depend on the machine's thread count; the env workers take their share
 @limited(1)
 def make_ppo(vec, cfg: PolicyConfig, seed: int):
-    """The PPO model ``train_policy`` trains. A residual policy's action head (the mean's last
-    layer) starts at exactly zero, so the untrained policy is anchor replay itself, not a residual
-    of SB3's ~0.01-gain initialization: on an anchor that grasps within millimetres (the cracker
-    box's), that small residual already breaks the grasp. The head's gradient is not zero (the
-    hidden layers' activations), so it learns from the first update; the layers below follow."""
-    import torch
+    """The PPO model ``train_policy`` trains (SB3's own initialization: its action head's 0.01 gain)."""
     from stable_baselines3 import PPO
 
-    model = PPO("MlpPolicy", vec, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
-                learning_rate=_schedule(cfg), gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
-                clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, target_kl=cfg.target_kl, seed=seed,
-                device="cpu", verbose=0,
-                policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.log_std_init})  # fmt: skip
-    if cfg.mode == "residual":
+    return PPO("MlpPolicy", vec, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+               learning_rate=_schedule(cfg), gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+               clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, target_kl=cfg.target_kl, seed=seed,
+               device="cpu", verbose=0,
+               policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.log_std_init})  # fmt: skip
+
+
+@contextmanager
+def zero_residual(model):
+    """``model`` with its action head (the mean's last layer) at exactly zero, restored on exit: a
+    residual policy that is anchor replay itself. The step-0 validation candidate is this, not SB3's
+    initialization: its ~0.01 gain residual already breaks an anchor that grasps within millimetres
+    (the cracker box's: 98.5 % nominal replay, 4.5 % with it). Training itself starts from SB3's
+    initialization: from a zeroed head, Adam moves every weight of it the same way at once and PPO
+    lost the drill's grasp for good (validation 0.75 → 0.31 → 0, training success 0; SB3's: 1.0 at
+    92k steps, `/work/scratch/init_ab.py`, stop 36)."""
+    import torch
+
+    head = model.policy.action_net
+    saved = head.weight.detach().clone(), head.bias.detach().clone()
+    with torch.no_grad():
+        head.weight.zero_()
+        head.bias.zero_()
+    try:
+        yield model
+    finally:
         with torch.no_grad():
-            model.policy.action_net.weight.zero_()
-            model.policy.action_net.bias.zero_()
-    return model
+            head.weight.copy_(saved[0])
+            head.bias.copy_(saved[1])
 
 
 def train_policy(
@@ -148,8 +164,9 @@ def train_policy(
 
     class Curve(BaseCallback):
         def _on_training_start(self) -> None:
-            if validating:  # the untrained policy: the anchor with a zero residual (residual mode)
-                run_validation(self.model, 0)
+            if validating:  # the untrained policy: anchor replay itself in residual mode
+                with zero_residual(self.model) if cfg.mode == "residual" else nullcontext():
+                    run_validation(self.model, 0)
 
         def _on_rollout_end(self) -> None:
             if validating:

@@ -48,7 +48,7 @@ def test_residual_policy_improves_on_anchor_replay(tmp_path):
 
 def test_validation_keeps_the_anchor_when_training_only_makes_it_worse(tmp_path):
     """The hover task: the hand sways high above a box whose reference is to stay put, so the anchor
-    (replay plus the untrained ~0 residual) meets every success criterion on every validation trial.
+    (replay with a zero residual) meets every success criterion on every validation trial.
     Too large a learning rate with no KL stop drives the policy's mean onto the action bounds, and
     residual scales 5x the profile's put a saturated residual's hand far outside the fingertip and joint
     criteria (6 and 8 cm): every later checkpoint validates worse, and the kept one is the untrained
@@ -73,21 +73,27 @@ def test_validation_keeps_the_anchor_when_training_only_makes_it_worse(tmp_path)
     # a margin no measured run came near: the anchor succeeds in every trial, no later checkpoint in most
     assert val["success"].iloc[0] == 1.0 and val["success"].iloc[1:].max() <= 0.5, val
     assert metrics["kept_validation_success"] == 1.0
+    # the kept untrained policy is anchor replay exactly: a zero residual, not SB3's ~0.01 initial one
+    from gen2real.control.train import load_policy
+
+    kept, _ = load_policy(tmp_path)
+    o = np.random.default_rng(1).normal(size=(16, kept.observation_space.shape[0])).astype(np.float32)
+    assert np.array_equal(kept.predict(o, deterministic=True)[0], np.zeros((16, kept.action_space.shape[0])))
     # the saved policy and normalization are that checkpoint's: they reproduce its validation
     again = run_trials(task, control, "residual", tmp_path, bad.validation_trials, seed=0 + VALIDATION_SEED, n_envs=1)
     assert again["success"].mean() == 1.0
     assert np.isclose(again["max_translation_m"].mean(), val["max_translation_m"].iloc[0], atol=1e-6)
 
 
-def test_an_untrained_residual_policy_is_exactly_anchor_replay():
-    """A residual policy's action head starts at zero: its deterministic action is exactly 0 on any
-    observation, where SB3's own initialization gives ~0.01 (what broke the cracker box's anchor).
-    It still learns: one update moves the head. An absolute policy keeps SB3's initialization."""
+def test_zero_residual_is_exactly_anchor_replay_and_training_keeps_its_own_init():
+    """``zero_residual``: the deterministic action is exactly 0 on any observation (SB3's own
+    initialization gives ~0.01, which broke the cracker box's anchor), and the model is restored on
+    exit: training starts from SB3's initialization."""
     import gymnasium as gym
     from stable_baselines3.common.env_util import make_vec_env
 
     from gen2real.config.schema import PolicyConfig
-    from gen2real.control.train import make_ppo
+    from gen2real.control.train import make_ppo, zero_residual
 
     class Line(gym.Env):
         observation_space = gym.spaces.Box(-10.0, 10.0, (5,), np.float32)
@@ -95,17 +101,15 @@ def test_an_untrained_residual_policy_is_exactly_anchor_replay():
 
         def reset(self, *, seed=None, options=None):
             super().reset(seed=seed)
-            self._x = self.np_random.normal(size=5).astype(np.float32)
-            return self._x, {}
+            return self.np_random.normal(size=5).astype(np.float32), {}
 
         def step(self, a):
-            return self._x, -float(np.sum((a - 0.5) ** 2)), False, True, {}
+            return np.zeros(5, np.float32), 0.0, False, True, {}
 
     obs = np.random.default_rng(0).normal(size=(32, 5)).astype(np.float32) * 3.0
-    cfg = PolicyConfig(n_steps=64, batch_size=32, n_epochs=2, mode="residual")
-    model = make_ppo(make_vec_env(Line, n_envs=1, seed=0), cfg, seed=0)
-    assert np.array_equal(model.predict(obs, deterministic=True)[0], np.zeros((32, 3), np.float32))
-    model.learn(total_timesteps=128)
-    assert np.abs(model.predict(obs, deterministic=True)[0]).max() > 1e-4
-    absolute = make_ppo(make_vec_env(Line, n_envs=1, seed=0), cfg.model_copy(update={"mode": "absolute"}), seed=0)
-    assert np.abs(absolute.predict(obs, deterministic=True)[0]).max() > 0.0
+    model = make_ppo(make_vec_env(Line, n_envs=1, seed=0), PolicyConfig(n_steps=64, batch_size=32), seed=0)
+    own = model.predict(obs, deterministic=True)[0]
+    assert np.abs(own).max() > 0.0
+    with zero_residual(model):
+        assert np.array_equal(model.predict(obs, deterministic=True)[0], np.zeros((32, 3), np.float32))
+    assert np.array_equal(model.predict(obs, deterministic=True)[0], own)
