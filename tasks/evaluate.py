@@ -10,7 +10,7 @@ from artifacts_schema import ArtifactRef
 from artifacts_schema.evaluation import write_rollouts_mcap
 from gen2real.config.schema import ControlConfig, EvaluateConfig, RetargetConfig, SceneConfig
 from gen2real.control import CONTROL_STAGE_VERSION
-from gen2real.control.plots import success_figure, success_rows
+from gen2real.control.plots import strength_figure, strength_rows, success_figure, success_rows
 from tasks.common import load_grasp_task, policy_folders
 from tasks.runtime import Runtime
 from tasks.stage import current_run, stage_task
@@ -62,7 +62,8 @@ def evaluate_task(
     residual_policy: ArtifactRef | None = None,
     absolute_policy: ArtifactRef | None = None,
 ) -> ArtifactRef:
-    """N randomized trials of each variant in ``config.variants`` (the same trials for all)."""
+    """N randomized trials of each variant in ``config.variants`` (the same trials for all), at each
+    randomization strength of ``config.strengths``."""
     from gen2real.control.evaluate import evaluate_variants, record_rollout
 
     run = current_run()
@@ -86,8 +87,11 @@ def evaluate_task(
         write_rollouts_mcap(draft.path("rollouts.mcap"), info, rollouts, draft.provenance_fields(), draft.config)
         success_figure(draft.path("success.png"), summary,
                        f"{object_id}: {config.trials} trials per variant ({control.action_space})")  # fmt: skip
+        strength_figure(draft.path("strengths.png"), summary, config.strengths, f"{object_id}: success vs strength")
         stored = run.put(draft, " · ".join(f"{v}: {s['success_rate']:.1%}" for v, s in summary.items()))
     publish_table(artifact_key("evaluate", object_id, "success-rates"), success_rows(summary),
                   f"success per variant for {object_id}")  # fmt: skip
+    publish_table(artifact_key("evaluate", object_id, "strengths"), strength_rows(summary, config.strengths),
+                  f"success per variant and randomization strength for {object_id}")  # fmt: skip
     progress.update(100.0)
     return stored.ref

@@ -594,10 +594,88 @@ class RandomizeConfig(_Config):
         "default, where the policies are meant to run",
     )
 
+    friction_scale: Range = Field(
+        (0.8, 1.2),
+        description="every contact's friction (the fingertips on the object, the object on the table) scaled by a "
+        "factor drawn per trial: cardboard, paint and plastic on the RH56's rubber pads span about +-20 % of one value",
+    )
+    mass_scale: Range = Field(
+        (0.85, 1.15),
+        description="the object's mass (and inertia) scaled per trial: a real item's fill and packaging against the "
+        "YCB catalogue's one weighed sample",
+    )
+    com_offset_m: float = Field(
+        0.005, ge=0.0, le=0.05, description="m per axis (object frame): the centre of mass moved per trial; the "
+        "scan's CoM assumes uniform density, a bottle's or can's contents do not",
+    )  # fmt: skip
+    hand_gain_scale: Range = Field(
+        (0.9, 1.1),
+        description="each hand actuator's position gain (stiffness) scaled per trial and actuator: the RH56's linear "
+        "actuators differ from unit to unit and with load",
+    )
+    action_delay_s: Range = Field(
+        (0.0, 0.016),
+        description="s, each command takes effect this late within its period (drawn per trial, in physics steps): "
+        "a Modbus round trip to the RH56 (about 10 ms) and the UR's RTDE cycle (2 ms)",
+    )
+    obs_object_position_m: float = Field(
+        0.002, ge=0.0, le=0.05, description="m, std of the noise on the object position the policy sees, per step: "
+        "the tracker on the twin's RGB-D is off by about that much",
+    )  # fmt: skip
+    obs_object_rotation_deg: float = Field(
+        1.0, ge=0.0, le=20.0, description="deg, std of the noise on the object orientation the policy sees, per step"
+    )
+    obs_joint_rad: float = Field(
+        0.005, ge=0.0, le=0.2, description="rad, std of the noise on the hand joints the policy sees: the RH56 reports "
+        "its angles in 1/1000 of a stroke (about 1.7 mrad), with backlash",
+    )  # fmt: skip
+    obs_tip_force_n: float = Field(
+        0.05, ge=0.0, le=2.0, description="N, std of the noise on each fingertip force the policy sees (the RH56's "
+        "FORCE_ACT registers)",
+    )  # fmt: skip
+
+    @model_validator(mode="after")
+    def _ranges(self) -> RandomizeConfig:
+        for name in ("friction_scale", "mass_scale", "hand_gain_scale", "action_delay_s"):
+            lo, hi = getattr(self, name)
+            if not 0.0 <= lo <= hi:
+                raise ValueError(f"control.randomize.{name} must be a range 0 <= low <= high, got {(lo, hi)}")
+        return self
+
+    def scaled(self, k: float) -> RandomizeConfig:
+        """Every deviation from the nominal world ``k`` times as wide (0: none, 1: as configured)."""
+
+        def around_one(r):
+            return (max(0.0, 1.0 + k * (r[0] - 1.0)), 1.0 + k * (r[1] - 1.0))
+
+        return self.model_copy(update={
+            "base_error_m": k * self.base_error_m, "base_error_deg": k * self.base_error_deg,
+            "friction_scale": around_one(self.friction_scale), "mass_scale": around_one(self.mass_scale),
+            "com_offset_m": k * self.com_offset_m, "hand_gain_scale": around_one(self.hand_gain_scale),
+            "action_delay_s": (k * self.action_delay_s[0], k * self.action_delay_s[1]),
+            "obs_object_position_m": k * self.obs_object_position_m,
+            "obs_object_rotation_deg": k * self.obs_object_rotation_deg,
+            "obs_joint_rad": k * self.obs_joint_rad, "obs_tip_force_n": k * self.obs_tip_force_n,
+        })  # fmt: skip
+
+    def strength(self, name: str) -> RandomizeConfig:
+        """The named strength: ``none`` (the nominal world), ``default`` (this config), ``strong`` (twice as wide)."""
+        if name not in RANDOMIZE_STRENGTHS:
+            raise ValueError(f"unknown randomization strength {name!r}; known: {', '.join(RANDOMIZE_STRENGTHS)}")
+        return self.scaled(RANDOMIZE_STRENGTHS[name])
+
+    @property
+    def is_none(self) -> bool:
+        return self == self.scaled(0.0)
+
     @classmethod
     def none(cls) -> RandomizeConfig:
         """No randomization beyond the object's pose (the nominal world)."""
-        return cls(base_error_m=0.0, base_error_deg=0.0)
+        return cls().scaled(0.0)
+
+
+#: named randomization strengths: how many times the configured widths
+RANDOMIZE_STRENGTHS = {"none": 0.0, "default": 1.0, "strong": 2.0}
 
 
 class ControlConfig(_Config):
@@ -711,6 +789,22 @@ class EvaluateConfig(_Config):
     )
     record_rollouts: int = Field(3, ge=0, le=20, description="trials per variant recorded into rollouts.mcap")
     seed_offset: int = Field(100_000, description="added to trial seeds: evaluation never reuses a training seed")
+    strengths: tuple[Literal["none", "default", "strong"], ...] = Field(
+        ("none", "default", "strong"),
+        description="control.randomize's strengths each variant is evaluated at, on the same trials: none (the "
+        "nominal world), default (as configured, the report's success rate), strong (twice as wide)",
+    )
+    strength_trials: int | None = Field(
+        None, ge=1, description="trials per variant at each strength other than default (null: trials)"
+    )
+
+    @model_validator(mode="after")
+    def _default_strength(self) -> EvaluateConfig:
+        if "default" not in self.strengths:
+            raise ValueError("evaluate.strengths must include default: the report's success rate is taken there")
+        if len(set(self.strengths)) != len(self.strengths):
+            raise ValueError(f"evaluate.strengths lists a strength twice: {self.strengths}")
+        return self
 
 
 class FanoutConfig(_Config):

@@ -128,6 +128,9 @@ def hand_rate(lo: np.ndarray, hi: np.ndarray, stroke_s: float) -> np.ndarray:
 
 class GraspEnv(gym.Env):
     metadata: ClassVar[dict] = {"render_modes": []}
+    #: the object's pose the policy sees gets ``control.randomize``'s sensor noise (off where a real
+    #: sensor, the twin's tracker, reports it)
+    object_noise: bool = True
 
     def __init__(self, task: GraspTask, cfg: ControlConfig, mode: Mode = "residual", seed: int | None = None):
         super().__init__()
@@ -165,6 +168,10 @@ class GraspEnv(gym.Env):
         self._root_T0[:3, :3] = Rotation.from_quat(m.body_quat[self._wrist_root], scalar_first=True).as_matrix()
         self._root_T0[:3, 3] = m.body_pos[self._wrist_root]
         self._calib = np.eye(4)  # world <- the controller's belief: where the hand is, for where it is believed
+        self._nominal: dict[str, Any] | None = None  # the model's physics before any trial's draw
+        self._delay_sub = 0  # physics steps each command waits within its period (control.randomize)
+        self._noise = np.random.default_rng(0)  # the observation noise's stream (reseeded per trial)
+        self.physics: dict[str, Any] = {}  # the trial's draw, for its summary
 
     # -- set-up ---------------------------------------------------------------------------------
     def _pose_hand(self, T_wrist: np.ndarray, joints: np.ndarray) -> None:
@@ -206,6 +213,7 @@ class GraspEnv(gym.Env):
         d.qpos[self.gm.object_qpos + 3 : self.gm.object_qpos + 7] = Rotation.from_matrix(To[:3, :3]).as_quat(
             scalar_first=True
         )
+        self._draw_physics()
         self._start(ep)
         mujoco.mj_forward(m, d)
         self._t = 0
@@ -214,6 +222,43 @@ class GraspEnv(gym.Env):
         self._sum = dict.fromkeys(self._worst, 0.0)
         self._steps = 0
         return self._obs(), {"motion": (float(dx), float(dy), float(yaw))}
+
+    def _draw_physics(self) -> None:
+        """The trial's physics (``control.randomize``), each from the nominal model: every contact's
+        friction (all geoms scaled alike: MuJoCo takes the larger of two geoms' friction, so scaling
+        the object's alone would only ever raise it), the object's mass and inertia and its centre of
+        mass, each hand actuator's stiffness, the command delay, and a fresh seed for this trial's
+        observation noise. The draws come after the object's pose on the trial's stream."""
+        m, gm, r = self.model, self.gm, self.cfg.randomize
+        if self._nominal is None or self._nominal["model"] is not m:
+            b, act = gm.object_body, gm.hand_act
+            self._nominal = {"model": m, "friction": m.geom_friction.copy(), "mass": float(m.body_mass[b]),
+                             "inertia": m.body_inertia[b].copy(), "ipos": m.body_ipos[b].copy(),
+                             "gain": m.actuator_gainprm[act, 0].copy(),
+                             "bias": m.actuator_biasprm[act, 1].copy()}  # fmt: skip
+        nom, g, b, act = self._nominal, self._rng, gm.object_body, gm.hand_act
+        friction = g.uniform(*r.friction_scale)
+        mass = g.uniform(*r.mass_scale)
+        com = g.uniform(-r.com_offset_m, r.com_offset_m, 3)
+        gains = g.uniform(*r.hand_gain_scale, len(act))
+        delay = g.uniform(*r.action_delay_s)
+        m.geom_friction[:] = nom["friction"] * friction
+        m.body_mass[b] = nom["mass"] * mass
+        m.body_inertia[b] = nom["inertia"] * mass
+        m.body_ipos[b] = nom["ipos"] + com
+        m.actuator_gainprm[act, 0] = nom["gain"] * gains
+        m.actuator_biasprm[act, 1] = nom["bias"] * gains
+        if np.any(com):  # the inertial frame leaves the body's: the compiler's shortcut no longer holds
+            m.body_sameframe[b], m.body_simple[b] = 0, 0
+        changed = bool(mass != 1.0 or np.any(com))
+        if changed or self._nominal.get("changed"):  # the solver's constants follow the inertia (mj_setConst)
+            mujoco.mj_setConst(m, self.data)
+        self._nominal["changed"] = changed
+        self._delay_sub = min(self.n_sub - 1, round(delay / m.opt.timestep))
+        self._noise = np.random.default_rng(g.integers(2**63))
+        self.physics = {"friction_scale": float(friction), "mass_scale": float(mass),
+                        "com_offset_m": [float(v) for v in com], "hand_gain_scale": [float(v) for v in gains],
+                        "action_delay_s": self._delay_sub * float(m.opt.timestep)}  # fmt: skip
 
     def _draw_calibration(self, ep: Reference) -> None:
         """The trial's calibration error (``control.randomize``): the arm's base, calibrated at
@@ -248,15 +293,18 @@ class GraspEnv(gym.Env):
         (``control.wrist_ramp``), and each hand actuator's target moves toward ``h`` at the hand's
         speed (``control.hand_stroke_s`` a full stroke)."""
         d, gm, c = self.data, self.gm, self.cfg
+        if self._delay_sub:  # the command arrives late: the last one's targets hold until then
+            mujoco.mj_step(self.model, d, nstep=self._delay_sub)
+        n = self.n_sub - self._delay_sub
         if not c.wrist_ramp and c.hand_stroke_s <= 0.0:
             d.ctrl[gm.wrist_act] = w
             d.ctrl[gm.hand_act] = h
-            mujoco.mj_step(self.model, d, nstep=self.n_sub)
+            mujoco.mj_step(self.model, d, nstep=n)
             return
         w0 = d.ctrl[gm.wrist_act].copy()
         rate = self._hand_step
-        for i in range(1, self.n_sub + 1):
-            d.ctrl[gm.wrist_act] = w0 + (w - w0) * (i / self.n_sub) if c.wrist_ramp else w
+        for i in range(1, n + 1):
+            d.ctrl[gm.wrist_act] = w0 + (w - w0) * (i / n) if c.wrist_ramp else w
             now = d.ctrl[gm.hand_act]
             d.ctrl[gm.hand_act] = now + np.clip(h - now, -rate, rate)
             mujoco.mj_step(self.model, d)
@@ -319,7 +367,15 @@ class GraspEnv(gym.Env):
 
     def trial_summary(self, completed: bool) -> dict[str, Any]:
         n = max(self._steps, 1)
+        p = self.physics
+        drawn = {}
+        if p:
+            drawn = {"friction_scale": p["friction_scale"], "mass_scale": p["mass_scale"],
+                     "com_offset_m": float(np.linalg.norm(p["com_offset_m"])),
+                     "hand_gain_scale": float(np.mean(p["hand_gain_scale"])),
+                     "action_delay_s": p["action_delay_s"]}  # fmt: skip
         return {"success": bool(self._ok and completed), "steps": self._steps,
+                **{f"physics_{k}": v for k, v in drawn.items()},
                 **{f"max_{k}": v for k, v in self._worst.items()},
                 **{f"mean_{k}": v / n for k, v in self._sum.items()}}  # fmt: skip
 
@@ -377,11 +433,29 @@ class GraspEnv(gym.Env):
         s["v_wrist"] = np.concatenate([R @ s["v_wrist"][:3], R @ s["v_wrist"][3:]])
         return s
 
+    def _noisy(self, s: dict) -> dict:
+        """``s`` as the policy's sensors report it (``control.randomize.obs_*``): Gaussian noise on the
+        object's pose, the hand's joints and the fingertip forces; the wrist (the arm's encoders) and
+        the rewards see none."""
+        r = self.cfg.randomize
+        if not (r.obs_object_position_m or r.obs_object_rotation_deg or r.obs_joint_rad or r.obs_tip_force_n):
+            return s
+        g, s = self._noise, dict(s)
+        if self.object_noise:
+            T = s["T_object"].copy()
+            T[:3, 3] += g.normal(0.0, r.obs_object_position_m, 3)
+            dR = Rotation.from_rotvec(np.radians(g.normal(0.0, r.obs_object_rotation_deg, 3))).as_matrix()
+            T[:3, :3] = dR @ T[:3, :3]
+            s["T_object"] = T
+        s["q"] = s["q"] + g.normal(0.0, r.obs_joint_rad, len(s["q"]))
+        s["tip_forces"] = np.maximum(0.0, s["tip_forces"] + g.normal(0.0, r.obs_tip_force_n, len(s["tip_forces"])))
+        return s
+
     def _obs(self, state: dict | None = None, finite: bool = True) -> np.ndarray:
         """The policy's observation of ``state`` (one :meth:`believed` already; default: the current)."""
         if not finite:
             return np.zeros(self.observation_space.shape, np.float32)
-        s = state or self.believed(self.state())
+        s = self._noisy(state or self.believed(self.state()))
         k = min(self._t + 1, self._ep.steps - 1)
         Tw, To = self._ep.T_world_wrist[k], self._ep.T_world_object[k]
         parts = [s["q"], s["qd"], s["T_wrist"][:3, 3], _rot6(s["T_wrist"][:3, :3]), s["v_wrist"],

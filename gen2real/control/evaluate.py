@@ -168,24 +168,40 @@ def record_rollout(task: GraspTask, control: ControlConfig, mode: str, policy_di
 
 def evaluate_variants(task, control: ControlConfig, cfg: EvaluateConfig, policies: dict[str, Path | None],
                       seed: int, progress=None, map_chunks=None) -> tuple[pd.DataFrame, dict]:  # fmt: skip
-    """All ``policies`` (variant → policy folder; ``replay`` needs none) on the same trials.
+    """All ``policies`` (variant → policy folder; ``replay`` needs none) on the same trials, at each
+    of ``cfg.strengths`` of ``control.randomize``.
 
-    Every variant's chunks (``cfg.n_envs`` each) are run together by ``map_chunks(jobs) → rows per
-    job`` (default :func:`pool_map` over ``cfg.n_envs`` processes); the rows, hence the report, do
-    not depend on what ran them. Each variant's summary also says what it acted on: the robot's
-    name and the observation and action sizes of its environment."""
+    Every chunk (``cfg.n_envs`` per variant and strength) is run together by ``map_chunks(jobs) →
+    rows per job`` (default :func:`pool_map` over ``cfg.n_envs`` processes); the rows, hence the
+    report, do not depend on what ran them. A trial's object pose is the same at every strength
+    (the physics is drawn after it). Each variant's summary is its ``default`` strength's, with
+    ``success_rate@<strength>`` and ``trials@<strength>`` for every strength, and says what it
+    acted on: the robot's name and the observation and action sizes of its environment. The frame
+    has a ``strength`` column."""
     sizes = {"robot": task.robot.name, "observation_size": observation_size(task.robot),
              "action_size": action_size(task.robot, control)}  # fmt: skip
-    jobs = {v: trial_chunks(task, control, v, folder, cfg.trials, seed + cfg.seed_offset, cfg.n_envs)
-            for v, folder in policies.items()}  # fmt: skip
-    flat = [j for js in jobs.values() for j in js]
+    jobs = {}
+    for strength in cfg.strengths:
+        c = control.model_copy(update={"randomize": control.randomize.strength(strength)})
+        n = cfg.trials if strength == "default" else (cfg.strength_trials or cfg.trials)
+        for v, folder in policies.items():
+            jobs[(v, strength)] = (n, trial_chunks(task, c, v, folder, n, seed + cfg.seed_offset, cfg.n_envs))
+    flat = [j for _, js in jobs.values() for j in js]
     parts = map_chunks(flat) if map_chunks is not None else pool_map(flat, cfg.n_envs, progress)
     if len(parts) != len(flat):
         raise RuntimeError(f"evaluate: {len(flat)} chunks of trials were run, {len(parts)} came back")
-    frames, summary, at = [], {}, 0
-    for variant, js in jobs.items():
-        df = trials_frame(parts[at : at + len(js)], cfg.trials, variant)
+    frames, rows, at = [], {}, 0
+    for (variant, strength), (n, js) in jobs.items():
+        df = trials_frame(parts[at : at + len(js)], n, variant)
+        df.insert(1, "strength", strength)
         at += len(js)
         frames.append(df)
-        summary[variant] = {**summarize(df, control.success), **sizes}
+        rows[(variant, strength)] = summarize(df, control.success)
+    summary = {}
+    for variant in policies:
+        s = {**rows[(variant, "default")], **sizes}
+        for strength in cfg.strengths:
+            s[f"success_rate@{strength}"] = rows[(variant, strength)]["success_rate"]
+            s[f"trials@{strength}"] = rows[(variant, strength)]["trials"]
+        summary[variant] = s
     return pd.concat(frames, ignore_index=True), summary

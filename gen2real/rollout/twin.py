@@ -518,6 +518,7 @@ class TwinEnv(GraspEnv):
         self.record_commands = record_commands
         self.commands: list[dict] = []
         self.observe_object = observe_object
+        self.object_noise = observe_object is None  # the tracker's own error is the sensor's noise
         joints = task.robot.joints
         act_joints = [task.robot.actuators[d.actuator] for d in self.twin.hand_calibration.dofs]
         self._reg_from_J = np.array([joints.index(j) for j in act_joints])  # register dof -> index into J joints
