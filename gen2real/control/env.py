@@ -267,10 +267,10 @@ class GraspEnv(gym.Env):
         ``calib = B d B⁻¹``, for every pose its joints are commanded to: the floating wrist's root moves
         by ``calib``."""
         r = self.cfg.randomize
-        C = np.eye(4)
-        if r.base_error_m > 0.0 or r.base_error_deg > 0.0:
-            B = pose6(r.base_T_world)
-            C = B @ calibration_error(self._rng, r.base_error_m, r.base_error_deg) @ np.linalg.inv(B)
+        B = pose6(r.base_T_world)  # drawn at every strength, none too: the trials' streams stay aligned
+        C = B @ calibration_error(self._rng, r.base_error_m, r.base_error_deg) @ np.linalg.inv(B)
+        if r.base_error_m == 0.0 and r.base_error_deg == 0.0:
+            C = np.eye(4)  # exactly (B d B⁻¹ rounds)
         self._calib = C
         T = C @ self._root_T0
         m = self.model

@@ -65,3 +65,24 @@ def test_the_same_training_saves_the_same_policy_file_and_it_loads(control_cfg, 
     act = _policy(GraspEnv(task, control_cfg, seed=0), "residual", tmp_path / "0")  # it loads and acts
     obs, _ = GraspEnv(task, control_cfg, seed=0).reset(seed=0)
     assert np.isfinite(act(obs)).all()
+
+
+def test_each_strength_is_evaluated_on_the_same_trials(control_cfg, quick_config):
+    """``evaluate.strengths``: each variant at none / default / strong on the same object poses; the
+    summary's rate is default's, with every strength's beside it; default is required."""
+    from gen2real.config.schema import EvaluateConfig
+
+    task = box_task(control_cfg, seconds=1.0)
+    cfg = quick_config.evaluate.model_copy(update={"trials": 3, "n_envs": 1, "strengths": ("none", "default", "strong"),
+                                                   "strength_trials": 2})  # fmt: skip
+    df, summary = evaluate_variants(task, control_cfg, cfg, {"replay": None}, seed=0)
+    assert df.groupby("strength").size().to_dict() == {"default": 3, "none": 2, "strong": 2}
+    poses = df.set_index(["strength", "trial"])[["dx", "dy", "yaw_deg"]]
+    assert np.allclose(poses.loc["none"].values, poses.loc["strong"].values)  # the same trials
+    assert np.allclose(poses.loc["none"].values, poses.loc["default"].values[:2])
+    assert (df[df.strength == "none"]["physics_friction_scale"] == 1.0).all()
+    assert df[df.strength == "strong"]["physics_mass_scale"].std() > 0.0
+    s = summary["replay"]
+    assert s["success_rate"] == s["success_rate@default"] and s["trials@none"] == 2 and s["trials@default"] == 3
+    with pytest.raises(ValueError, match="must include default"):
+        EvaluateConfig(strengths=("none", "strong"))
