@@ -182,7 +182,7 @@ STAGES: tuple[Stage, ...] = (
           inputs={"robot_trajectory": "retarget", "scene": "scene", "residual_policy": "policy?",
                   "absolute_policy": "policy_absolute?"},
           sections={"control": "control", "retarget": "retarget", "scene_config": "scene"},
-          values=("object_id", "demo_source", "seed")),
+          values=("object_id", "demo_source", "seed", "strategy")),
     Stage("rollout", "tasks.rollout:rollout_task", {"rollout": "RolloutLog"}, config="rollout",
           inputs={"robot_trajectory": "retarget", "scene": "scene", "residual_policy": "policy?",
                   "absolute_policy": "policy_absolute?", "evaluation": "evaluate?"},

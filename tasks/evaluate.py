@@ -61,13 +61,21 @@ def evaluate_task(
     runtime: Runtime,
     residual_policy: ArtifactRef | None = None,
     absolute_policy: ArtifactRef | None = None,
+    strategy: dict | None = None,
 ) -> ArtifactRef:
     """N randomized trials of each variant in ``config.variants`` (the same trials for all), at each
-    randomization strength of ``config.strengths``."""
+    randomization strength of ``config.strengths``; with the run's ``strategy``, the share of the
+    fingertips' contacts on its part (``contact_on_part``)."""
     from gen2real.control.evaluate import evaluate_variants, record_rollout
 
     run = current_run()
     gtask, _ = load_grasp_task(run.store, demo_source, robot_trajectory, scene, retarget.robot, control, scene_config)
+    if strategy is not None:  # every trial counts the fingertips' contacts on the part the instruction asked for
+        from dataclasses import replace
+
+        from gen2real.demo.language import GraspStrategy
+
+        gtask = replace(gtask, part=GraspStrategy.from_dict(strategy).part)
     policies = policy_folders(run.store, "evaluate", config.variants,
                               {"residual": residual_policy, "absolute": absolute_policy})  # fmt: skip
     progress = run.progress(description=f"evaluation of {object_id}")

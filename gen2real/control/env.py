@@ -65,6 +65,7 @@ class GraspTask:
     T_world_object0: np.ndarray  # (4, 4) the object's resting pose (the Scene's)
     reference: Reference  # nominal, at the control rate
     closure: dict | None = None  # what grasp closure changed (gen2real.control.anchor), if it ran
+    part: Any = None  # the strategy's PartRegion (object frame): trials count the fingertip contacts on it
 
 
 def observation_parts(robot: RobotConfig) -> dict[str, int]:
@@ -172,6 +173,8 @@ class GraspEnv(gym.Env):
         self._delay_sub = 0  # physics steps each command waits within its period (control.randomize)
         self._noise = np.random.default_rng(0)  # the observation noise's stream (reseeded per trial)
         self.physics: dict[str, Any] = {}  # the trial's draw, for its summary
+        self.part = task.part
+        self._contacts = [0, 0]  # the trial's fingertip-object contacts (per contact and step): all, on the part
 
     # -- set-up ---------------------------------------------------------------------------------
     def _pose_hand(self, T_wrist: np.ndarray, joints: np.ndarray) -> None:
@@ -221,6 +224,7 @@ class GraspEnv(gym.Env):
         self._worst = dict.fromkeys(("rotation_deg", "translation_m", "joint_position_m", "fingertip_position_m"), 0.0)
         self._sum = dict.fromkeys(self._worst, 0.0)
         self._steps = 0
+        self._contacts = [0, 0]
         return self._obs(), {"motion": (float(dx), float(dy), float(yaw))}
 
     def _draw_physics(self) -> None:
@@ -341,6 +345,10 @@ class GraspEnv(gym.Env):
                            state["tips"], self._ep.tips[k])  # fmt: skip
         passed = errs.passes(self.cfg.success)
         self._ok = self._ok and all(passed.values())
+        if self.part is not None:
+            pts = self.tip_contact_points(state["T_object"])
+            self._contacts[0] += len(pts)
+            self._contacts[1] += int(self.part.contains(pts).sum()) if len(pts) else 0
         self._steps += 1
         for key in self._worst:
             v = getattr(errs, key)
@@ -374,7 +382,12 @@ class GraspEnv(gym.Env):
                      "com_offset_m": float(np.linalg.norm(p["com_offset_m"])),
                      "hand_gain_scale": float(np.mean(p["hand_gain_scale"])),
                      "action_delay_s": p["action_delay_s"]}  # fmt: skip
-        return {"success": bool(self._ok and completed), "steps": self._steps,
+        counted = {}
+        if self.part is not None:
+            touched, on = self._contacts
+            counted = {"tip_contacts": touched, "tip_contacts_on_part": on,
+                       "contact_on_part": on / touched if touched else float("nan")}  # fmt: skip
+        return {"success": bool(self._ok and completed), "steps": self._steps, **counted,
                 **{f"physics_{k}": v for k, v in drawn.items()},
                 **{f"max_{k}": v for k, v in self._worst.items()},
                 **{f"mean_{k}": v / n for k, v in self._sum.items()}}  # fmt: skip
@@ -399,6 +412,20 @@ class GraspEnv(gym.Env):
                 mujoco.mj_contactForce(m, d, i, f6)
                 out[k] += abs(f6[0])
         return out
+
+    def tip_contact_points(self, T_object: np.ndarray) -> np.ndarray:
+        """(N, 3) where the fingertip links touch the object now, in the object's frame."""
+        m, d, obj = self.model, self.data, self.gm.object_geoms
+        pts = []
+        for i in range(d.ncon):
+            c = d.contact[i]
+            other = c.geom2 if c.geom1 in obj else c.geom1 if c.geom2 in obj else None
+            if other is not None and int(m.geom_bodyid[other]) in self._tip_index:
+                pts.append(c.pos)
+        if not pts:
+            return np.zeros((0, 3))
+        P = np.asarray(pts)
+        return (P - T_object[:3, 3]) @ T_object[:3, :3]
 
     def state(self) -> dict[str, np.ndarray]:
         m, d, gm = self.model, self.data, self.gm

@@ -142,6 +142,12 @@ def summarize(df: pd.DataFrame, cfg: SuccessConfig) -> dict:
         out[f"{col}_mean"] = round(float(df[col].mean()), 5)
         out[f"mean_{thr}_mean"] = round(float(df[f"mean_{thr}"].mean()), 5)
     out["diverged"] = int(df["diverged"].sum())
+    if "tip_contacts" in df:  # where the fingertips touched: the share of their contacts on the strategy's part
+        n = int(df["tip_contacts"].sum())
+        out["contact_on_part"] = round(float(df["tip_contacts_on_part"].sum()) / n, 4) if n else None
+        ok = df[df["success"]]
+        m = int(ok["tip_contacts"].sum())
+        out["contact_on_part_successes"] = round(float(ok["tip_contacts_on_part"].sum()) / m, 4) if m else None
     return out
 
 

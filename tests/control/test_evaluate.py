@@ -86,3 +86,23 @@ def test_each_strength_is_evaluated_on_the_same_trials(control_cfg, quick_config
     assert s["success_rate"] == s["success_rate@default"] and s["trials@none"] == 2 and s["trials@default"] == 3
     with pytest.raises(ValueError, match="must include default"):
         EvaluateConfig(strengths=("none", "strong"))
+
+
+def test_trials_count_the_fingertip_contacts_on_the_strategys_part(control_cfg, quick_config):
+    """With a part, every trial counts its fingertips' contacts with the object and how many fall on
+    the part (object frame): the whole object holds all of them, a box beside it none."""
+    from dataclasses import replace
+
+    from gen2real.demo.language import PartRegion
+
+    task = box_task(control_cfg, kind="push")  # the fingertips push the box along
+    cfg = quick_config.evaluate.model_copy(update={"trials": 4, "n_envs": 1, "strengths": ("default",)})
+    rates = {}
+    for name, part in (("whole", PartRegion("body")), ("beside", PartRegion("far", (1.0, 1.0, 1.0), (1.1, 1.1, 1.1)))):
+        df, summary = evaluate_variants(replace(task, part=part), control_cfg, cfg, {"replay": None}, seed=0)
+        assert df["tip_contacts"].sum() > 0  # the push touches the box (where the trial puts it in reach)
+        rates[name] = summary["replay"]["contact_on_part"]
+    assert rates == {"whole": 1.0, "beside": 0.0}
+    env = GraspEnv(task, control_cfg, mode="replay", seed=0)
+    env.reset(seed=0)
+    assert env.tip_contact_points(env.state()["T_object"]).shape[1] == 3
