@@ -10,6 +10,15 @@ run (the id's name, the catalogue name, its synonyms) and its words for any othe
 - it names another object ("pick up the banana" on the mug; also "the mug next to the banana":
   the scene holds only the object run, so a second object cannot be honoured).
 
+Negation: a clause's words after "not", "don't", "avoid", "without", "except", "never" or "away
+from" (up to the clause's end or a "but" / "instead" / "rather") are what *not* to do. A part named
+there excludes its strategies ("pick up the mug, not by the handle"); a grasping word only there
+asks for no grasp ("don't grab the mug"). Approach and grasp type follow what was asked on any
+strategy: "from above" / "from the top" / "top down" approach downward, "from the side" horizontally
+(the strategy's own side, else -y); "from below" is refused (the table is there); the cues of one
+grasp type ("with the fingertips", "with the whole hand") set it, and the strategy's name says so
+("body_pinch_from_above").
+
 A word that names both this object and another ("cup": the mug and the YCB cups) names this one.
 Pronouns are the object run ("grab it"). Then the instruction is scored against each strategy's cue
 words and phrases (its part's words) and its grasp type's cues; the best strictly-unique score wins,
@@ -350,6 +359,13 @@ class StrategyBook:
             return default
         reading = self.read(object_id, instruction, object_name)
         listing = self._listing(object_id, strategies)
+        stems, mask = negated_mask(instruction)
+        intent = [_phrase(v) for v in self._intent]
+        if reading.intent and not any(_found(stems, mask, p, False) for p in intent):
+            raise StrategyError(
+                f"instruction {instruction!r} says only what not to grasp ({reading.describe()}): every grasping "
+                f"word is negated; say how to grasp {object_id}. {listing}"
+            )
         if not reading.intent:
             raise StrategyError(
                 f"instruction {instruction!r} asks for no grasp ({reading.describe()}); say how to grasp "
@@ -362,17 +378,67 @@ class StrategyBook:
                 f"the scene holds only {object_id}: name no other object, or run on {_ids(tuple(others))} "
                 f"instead. {listing}"
             )
-        scores = [self._score(s, reading.stems) for s in strategies]
+        # the words a part is scored on: not negated, and not inside a grasp type's phrase ("whole hand")
+        typed = [False] * len(stems)
+        for spec in self._types.values():
+            for c in spec.get("cues", ()):
+                ph = _phrase(c)
+                for i in range(len(stems) - len(ph) + 1) if len(ph) > 1 else ():
+                    if stems[i : i + len(ph)] == ph:
+                        typed[i : i + len(ph)] = [True] * len(ph)
+        positive = tuple(st for st, m, t in zip(stems, mask, typed, strict=True) if not m and not t)
+        excluded = {s.name for s in strategies if any(_found(stems, mask, _phrase(c), True) for c in s.cues)
+                    and not any(_found(stems, mask, _phrase(c), False) for c in s.cues)}  # fmt: skip
+        kept = [s for s in strategies if s.name not in excluded]
+        if not kept:
+            raise StrategyError(
+                f"instruction {instruction!r} rules out every strategy of {object_id} "
+                f"({', '.join(sorted(excluded))} negated); say which part to grasp. {listing}"
+            )
+        scores = [self._score(s, positive) for s in kept]
         best = max(scores)
         if best == 0:
-            return default
-        winners = [s for s, sc in zip(strategies, scores, strict=True) if sc == best]
+            chosen = default if default in kept else kept[0]
+            return self._as_asked(chosen, stems, mask, instruction, listing)
+        winners = [s for s, sc in zip(kept, scores, strict=True) if sc == best]
         if len(winners) == 1:
-            return winners[0]
+            return self._as_asked(winners[0], stems, mask, instruction, listing)
         raise StrategyError(
             f"instruction {instruction!r} fits several strategies of {object_id} equally "
             f"({', '.join(w.name for w in winners)}); say which part. {listing}"
         )
+
+    def _as_asked(self, strategy: GraspStrategy, stems, mask, instruction: str, listing: str) -> GraspStrategy:
+        """``strategy`` with the approach and grasp type the instruction asks for, where it asks."""
+        from dataclasses import replace
+
+        asked = {APPROACHES[p] for p in APPROACHES if _found(stems, mask, p, False)}
+        if any(direction is None for _, direction in asked):
+            raise StrategyError(
+                f"instruction {instruction!r} asks to approach {strategy.object_id} from below: the table is there; "
+                f"approach from above or from the side. {listing}"
+            )
+        if len({name for name, _ in asked}) > 1:
+            raise StrategyError(f"instruction {instruction!r} asks for two approaches "
+                                f"({', '.join(sorted(n for n, _ in asked))}); say one. {listing}")  # fmt: skip
+        name, approach = strategy.name, strategy.approach
+        if asked:
+            label, direction = next(iter(asked))
+            if direction == "side":
+                horizontal = abs(strategy.approach[2]) < 0.5
+                direction = strategy.approach if horizontal else (0.0, -1.0, 0.0)
+            if tuple(direction) != tuple(strategy.approach):
+                approach, name = tuple(float(x) for x in direction), f"{name}_{label}"
+        types = [t for t, spec in self._types.items()
+                 if any(_found(stems, mask, _phrase(c), False) for c in spec.get("cues", ()))]  # fmt: skip
+        grasp_type = strategy.grasp_type
+        if len(types) == 1 and types[0] != grasp_type:
+            grasp_type = types[0]
+            name = f"{strategy.part.name}_{grasp_type}" + name[len(strategy.name) :]
+        if (name, approach, grasp_type) == (strategy.name, strategy.approach, strategy.grasp_type):
+            return strategy
+        return replace(strategy, name=name, approach=approach, grasp_type=grasp_type,
+                       fingers=tuple(self._types[grasp_type]["fingers"]), default=False)  # fmt: skip
 
     def _score(self, strategy: GraspStrategy, stems: tuple[str, ...]) -> float:
         """How well ``stems`` fit a strategy: 1 per part cue found (+0.5 per extra word of a
@@ -398,3 +464,61 @@ def _has(stems: tuple[str, ...], phrase: tuple[str, ...]) -> bool:
     """Whether the stemmed ``phrase`` occurs in ``stems`` as consecutive words."""
     n = len(phrase)
     return n > 0 and any(stems[i : i + n] == phrase for i in range(len(stems) - n + 1))
+
+
+#: words that open a negated span, and words that close one early (its clause's end closes it too)
+NEGATORS = (("not",), ("dont",), ("do", "not"), ("avoid",), ("without",), ("except",), ("never",), ("away", "from"),
+            ("no",), ("cant",), ("cannot",))  # fmt: skip
+_CLOSERS = frozenset({"but", "instead", "rather", "and", "then"})
+
+#: what an approach phrase asks for: a direction (object frame, the way the hand moves in), or
+#: "side" (horizontal), or None (refused: the table is under the object)
+APPROACHES: dict[tuple[str, ...], tuple[str, tuple[float, float, float] | str | None]] = {
+    _phrase("from above"): ("from_above", (0.0, 0.0, -1.0)),
+    _phrase("from the top"): ("from_above", (0.0, 0.0, -1.0)),
+    _phrase("from top"): ("from_above", (0.0, 0.0, -1.0)),
+    _phrase("top down"): ("from_above", (0.0, 0.0, -1.0)),
+    _phrase("from overhead"): ("from_above", (0.0, 0.0, -1.0)),
+    _phrase("from the side"): ("from_side", "side"),
+    _phrase("from a side"): ("from_side", "side"),
+    _phrase("from its side"): ("from_side", "side"),
+    _phrase("sideways"): ("from_side", "side"),
+    _phrase("from the front"): ("from_side", "side"),
+    _phrase("from below"): ("from_below", None),
+    _phrase("from underneath"): ("from_below", None),
+    _phrase("from the bottom"): ("from_below", None),
+}
+
+
+def clauses(text: str) -> list[list[str]]:
+    """``text``'s clauses (split at , . ; : ! ? and dashes), each as its words (:func:`_words`)."""
+    return [w for part in re.split(r"[,.;:!?\u2014\u2013]|\s-\s", text) if (w := _words(part))]
+
+
+def negated_mask(text: str) -> tuple[tuple[str, ...], tuple[bool, ...]]:
+    """Every word's stem in order, and whether it lies in a negated span (see the module docstring)."""
+    stems, mask = [], []
+    for words in clauses(text):
+        st = [_stem(w) for w in words]
+        neg = [False] * len(st)
+        i = 0
+        while i < len(st):
+            hit = next((n for n in NEGATORS if tuple(st[i : i + len(n)]) == n), None)
+            if hit is None:
+                i += 1
+                continue
+            j = i + len(hit)
+            while j < len(st) and st[j] not in _CLOSERS:
+                neg[j] = True
+                j += 1
+            i = j
+        stems += st
+        mask += neg
+    return tuple(stems), tuple(mask)
+
+
+def _found(stems: tuple[str, ...], mask: tuple[bool, ...], phrase: tuple[str, ...], negated: bool) -> bool:
+    """Whether ``phrase`` occurs in ``stems`` with every word inside (``negated``) or outside a negated span."""
+    n = len(phrase)
+    return n > 0 and any(stems[i : i + n] == phrase and all(m == negated for m in mask[i : i + n])
+                         for i in range(len(stems) - n + 1))  # fmt: skip
