@@ -33,6 +33,9 @@ class ObjectInfo:
     name: str
     mass: float | None
     mesh_path: Path
+    upright: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    """The mesh axis that points up when the object stands (z for most scans; a scan lying on its
+    side names its own: the power drill's +y)."""
 
     @property
     def source(self) -> str:
@@ -100,4 +103,5 @@ class ObjectCatalog:
             name=facts.get("name", default_name),
             mass=facts.get("mass"),
             mesh_path=self._dir / f"{object_id}.stl",
+            upright=tuple(float(x) for x in facts.get("upright", (0.0, 0.0, 1.0))),
         )
