@@ -215,7 +215,7 @@ class GraspEnv(gym.Env):
         self._steps = 0
         return self._obs(), {"motion": (float(dx), float(dy), float(yaw))}
 
-    def _draw_calibration(self, ep: Reference) -> None:
+    def _draw_calibration(self) -> None:
         """The trial's calibration error (``control.randomize``): the arm's base, calibrated at
         ``B = base_T_world``, is truly at ``B @ d`` (drawn as the sim twin draws its base,
         :func:`~gen2real.geometry.transforms.calibration_error`), so the hand lands at ``calib @ pose``,
@@ -236,7 +236,7 @@ class GraspEnv(gym.Env):
         """Draw the trial's calibration error, pose the hand on the episode's first anchor frame
         (where the controller believes it) and hold it there (the floating wrist's joints are set; a
         robot arm's twin, :mod:`gen2real.rollout.twin`, solves for its joints instead)."""
-        self._draw_calibration(ep)
+        self._draw_calibration()
         self._pose_hand(ep.T_world_wrist[0], ep.joints[0])
         self.data.ctrl[self.gm.wrist_act] = self._anchor_coords[0]
         self.data.ctrl[self.gm.hand_act] = ep.joints[0][self._hand_act_idx]

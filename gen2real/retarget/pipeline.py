@@ -131,7 +131,7 @@ def retarget_hand(
         "wrist_rotation_deg_mean": round(float(ori_deg.mean()), 3),
         "wrist_position_mm_mean": round(float((x - ht.wrist_t).norm(dim=-1).mean()) * 1e3, 3),
         "wrist_height_m_min": round(float(x[:, 2].min()), 4),
-        "wrist_frames_on_floor": int((x[:, 2] <= (cfg.wrist_clearance_m or 0.0) + 1e-6).sum())
+        "wrist_frames_on_floor": int((x[:, 2] <= cfg.wrist_clearance_m + 1e-6).sum())
         if cfg.method == "optimize" and cfg.wrist_clearance_m is not None
         else 0,
         "joint_map_disagreement_rad_mean": round(float((a - ht.joints).abs().mean()), 4),
