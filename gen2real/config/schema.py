@@ -567,6 +567,14 @@ class AnchorConfig(_Config):
     search_hold_m: float = Field(
         0.02, gt=0.0, description="m; a grasp holds when the object's height stays this close to the reference's"
     )
+    search_shortlist: int = Field(
+        12, ge=1, description="lift-tested candidates (smallest height error first) also tried in randomized trials"
+    )
+    search_trials: int = Field(
+        16, ge=0, description="randomized replay trials per shortlisted grasp (control.randomize and the object's "
+        "pose, as in training; the same trials for every candidate); the most successful is kept (0: the lift "
+        "test alone decides)",
+    )  # fmt: skip
 
 
 #: the hand action spaces' names before they were hand-agnostic (still read, as the new names)

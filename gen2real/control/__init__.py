@@ -6,7 +6,8 @@ its evaluation under the paper's success criteria."""
 #: 5: the wrist's calibration error drawn per trial (control.randomize), the policy sees the believed wrist
 #: 6: that error drawn as the twin draws its base: about the arm base (control.randomize.base_*)
 #: 7: a residual policy that keeps its step-0 checkpoint keeps anchor replay exactly (train.zero_residual)
-CONTROL_STAGE_VERSION = "7"
+#: 8: the grasp search keeps the grasp most successful in randomized replay trials (anchor.search_trials)
+CONTROL_STAGE_VERSION = "8"
 
 
 def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg):
@@ -33,10 +34,14 @@ def with_closure(task, cfg):
         return task
     from gen2real.config.schema import RandomizeConfig
 
+    randomized = cfg
     cfg = cfg.model_copy(update={"randomize": RandomizeConfig.none()})  # the anchor is closed in the nominal world
     env = GraspEnv(task, cfg, mode="replay")
-    sim = None
+    sim = trials = None
     if cfg.anchor.search_candidates > 0:  # the lift test replays whole trials
         sim = GraspEnv(task, cfg.model_copy(update={"terminate_on_failure": False}), mode="replay")
-    ref, report = close_grasp(env, task.reference, task.robot, cfg.anchor, task.T_world_object0, sim=sim)
+        if cfg.anchor.search_trials > 0:  # its robustness trials: training's randomized world
+            trials = GraspEnv(task, randomized.model_copy(update={"terminate_on_failure": True}), mode="replay")
+    ref, report = close_grasp(env, task.reference, task.robot, cfg.anchor, task.T_world_object0, sim=sim,
+                              trials=trials)  # fmt: skip
     return replace(task, reference=ref, closure=None if report is None else report.as_dict())
