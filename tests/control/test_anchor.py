@@ -114,3 +114,25 @@ def test_lift_test_keeps_a_nominal_grasp_that_already_holds(can, control_cfg):
     plain = with_closure(can, _with_search(control_cfg, 0))
     assert "search" not in plain.closure
     assert np.allclose(closed.reference.T_world_wrist, plain.reference.T_world_wrist)
+
+
+def test_robustness_trials_keep_the_grasp_that_survives_the_calibration_error(control_cfg):
+    """The hand 7 cm up the can: the nominal grasp holds at the nominal pose, so the lift test
+    keeps it, but with the base's 3 mm / 0.3° calibration error it drops about a third of the
+    time. The robustness trials keep a perturbed grasp instead, and on fresh trials (the
+    evaluation's seeds, not the search's) it succeeds clearly more often."""
+    from gen2real.control.evaluate import run_trials
+
+    cfg = _with_search(control_cfg, 16)
+    assert cfg.randomize.base_error_m == 0.003 and cfg.anchor.search_trials > 0
+    task = can_task(cfg, raise_wrist=0.07)
+    robust = with_closure(task, cfg)
+    lift = with_closure(task, cfg.model_copy(update={"anchor": cfg.anchor.model_copy(update={"search_trials": 0})}))
+    rep = robust.closure["search"]["robustness"]
+    assert rep["lift_choice"] == 0 == lift.closure["search"]["chosen"]
+    assert robust.closure["search"]["chosen"] > 0
+    assert rep["chosen_success"] > rep["lift_choice_success"] == rep["nominal_success"]
+    assert "robustness" not in lift.closure["search"]
+    fresh = {name: run_trials(t, cfg, "replay", None, 48, 100_000, 1)["success"].mean()
+             for name, t in (("robust", robust), ("lift", lift))}  # fmt: skip
+    assert fresh["robust"] >= fresh["lift"] + 0.15, fresh
