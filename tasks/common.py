@@ -3,6 +3,7 @@ a control stage starts from, and the grasping task of one object."""
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,10 +44,34 @@ def human_demo(store: ArtifactStore, demo_source: str, source: ArtifactRef | str
     return HumanDemo(getattr(gt, hand), getattr(gt, obj))
 
 
+#: the last grasping tasks built in this process (content key → (task, record)): the policy, evaluate
+#: and rollout stages of one run build the same task, and its grasp closure's search replays hundreds
+#: of trials; every input is an immutable artifact or a config value, all in the key
+_TASKS: OrderedDict[tuple, tuple] = OrderedDict()
+_TASKS_KEPT = 4
+
+
 def load_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: ArtifactRef, scene: ArtifactRef,
                     robot_name: str, control: ControlConfig, scene_config: SceneConfig):  # fmt: skip
     """The grasping task of one object (anchor, object reference, the object and its rest pose)
-    and the RobotTrajectory record it was built from."""
+    and the RobotTrajectory record it was built from (the same object again for the same inputs
+    in one process, :data:`_TASKS`)."""
+    from gen2real.control import CONTROL_STAGE_VERSION
+
+    key = (store.url, demo_source, robot_trajectory.id, scene.id, robot_name, control.model_dump_json(),
+           scene_config.model_dump_json(), CONTROL_STAGE_VERSION)  # fmt: skip
+    if key in _TASKS:
+        _TASKS.move_to_end(key)
+        return _TASKS[key]
+    out = _build_grasp_task(store, demo_source, robot_trajectory, scene, robot_name, control, scene_config)
+    _TASKS[key] = out
+    while len(_TASKS) > _TASKS_KEPT:
+        _TASKS.popitem(last=False)
+    return out
+
+
+def _build_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: ArtifactRef, scene: ArtifactRef,
+                      robot_name: str, control: ControlConfig, scene_config: SceneConfig):  # fmt: skip
     from gen2real.control import grasp_task
     from gen2real.objects import ObjectCatalog
     from gen2real.robot.config import RobotConfig
