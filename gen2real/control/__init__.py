@@ -7,7 +7,8 @@ its evaluation under the paper's success criteria."""
 #: 6: that error drawn as the twin draws its base: about the arm base (control.randomize.base_*)
 #: 7: a residual policy that keeps its step-0 checkpoint keeps anchor replay exactly (train.zero_residual)
 #: 8: the grasp search keeps the grasp most successful in randomized replay trials (anchor.search_trials)
-CONTROL_STAGE_VERSION = "8"
+#: 9: randomized physics (friction, mass, CoM, hand gains, delay, sensor noise); fingertip contacts on the part
+CONTROL_STAGE_VERSION = "9"
 
 
 def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg):
