@@ -3,6 +3,7 @@ a control stage starts from, and the grasping task of one object."""
 
 from __future__ import annotations
 
+import json
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -11,7 +12,7 @@ from artifacts_schema import ArtifactRef, CollisionAssetRecord, GroundTruthRecor
 from artifacts_schema.perception import InteractionTrajectoryRecord
 from artifacts_schema.robot import RobotTrajectoryRecord
 from gen2real.config.schema import ControlConfig, SceneConfig
-from gen2real.errors import MissingResourceError
+from gen2real.errors import ConfigError, MissingResourceError
 from gen2real.store import ArtifactStore
 from gen2real.trajectory import HandTrajectory, ObjectTrajectory
 
@@ -94,13 +95,27 @@ def _build_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: 
 
 
 def policy_folders(
-    store: ArtifactStore, stage: str, variants, refs: dict[str, ArtifactRef | None]
+    store: ArtifactStore, stage: str, variants, refs: dict[str, ArtifactRef | None], closure: dict | None = None
 ) -> dict[str, Path | None]:
     """Variant → the folder of its stored policy (``replay`` needs none), for the variants a
-    stage runs; a variant without its trained policy is a clear error naming the stage."""
+    stage runs; a variant without its trained policy is a clear error naming the stage. With the
+    stage's grasp ``closure`` (its task's), a policy trained on another anchor is one too: a
+    residual means nothing on an anchor it was not trained on (the grasp search's robustness
+    trials run in ``control.randomize``'s world, so the same trajectory under another
+    ``control`` can close on another grasp)."""
     out: dict[str, Path | None] = {}
     for v in variants:
         if v != "replay" and refs.get(v) is None:
             raise ValueError(f"{stage}: variant {v} needs its trained policy (add it to evaluate.variants)")
-        out[v] = None if v == "replay" else Path(store.get(refs[v].id).path("policy.zip")).parent
+        if v == "replay":
+            out[v] = None
+            continue
+        art = store.get(refs[v].id)
+        trained = store.manifest(refs[v].id).metrics.get("anchor_closure")
+        if closure is not None and trained is not None and json.loads(json.dumps(closure)) != trained:
+            raise ConfigError(f"{stage}: the {v} policy {refs[v].short} was trained on another anchor than this "
+                              f"stage's (grasp closure {trained.get('search', {}).get('chosen')} vs "
+                              f"{closure.get('search', {}).get('chosen')}): give it the control config it was "
+                              "trained with")  # fmt: skip
+        out[v] = Path(art.path("policy.zip")).parent
     return out

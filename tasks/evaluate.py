@@ -68,7 +68,7 @@ def evaluate_task(
     run = current_run()
     gtask, _ = load_grasp_task(run.store, demo_source, robot_trajectory, scene, retarget.robot, control, scene_config)
     policies = policy_folders(run.store, "evaluate", config.variants,
-                              {"residual": residual_policy, "absolute": absolute_policy})  # fmt: skip
+                              {"residual": residual_policy, "absolute": absolute_policy}, gtask.closure)  # fmt: skip
     progress = run.progress(description=f"evaluation of {object_id}")
     df, summary = evaluate_variants(gtask, control, config, policies, seed,
                                     map_chunks=_chunk_mapper(runtime, config.n_envs, progress))  # fmt: skip

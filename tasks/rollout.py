@@ -50,7 +50,7 @@ def rollout_task(
     run = current_run()
     gtask, _ = load_grasp_task(run.store, demo_source, robot_trajectory, scene, retarget.robot, control, scene_config)
     policies = policy_folders(run.store, "rollout", config.variants,
-                              {"residual": residual_policy, "absolute": absolute_policy})  # fmt: skip
+                              {"residual": residual_policy, "absolute": absolute_policy}, gtask.closure)  # fmt: skip
     progress = run.progress(description=f"rollout of {object_id} ({config.backend})")
     result = rollout_object(gtask, control, config, policies, seed, progress=progress.update)
     floating = _floating(run.store, evaluation)

@@ -1,5 +1,6 @@
-"""The grasping task is built once per process for the same inputs (tasks.common.load_grasp_task):
-the policy, evaluate and rollout stages of a run share one grasp closure."""
+"""What the control stages share (tasks.common): the grasping task, built once per process for the
+same inputs (the policy, evaluate and rollout stages of a run share one grasp closure), and the
+policy folders, refused for a policy trained on another anchor."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import pytest
 import tasks.common as common
 from artifacts_schema import ArtifactRef
 from gen2real.config.schema import ControlConfig, SceneConfig
+from gen2real.errors import ConfigError
 
 
 @pytest.fixture()
@@ -45,3 +47,18 @@ def test_the_same_inputs_build_the_task_once_and_any_change_builds_it_again(buil
     assert len(common._TASKS) == common._TASKS_KEPT
     common.load_grasp_task(store, "parsed", _ref("a"), scene, "inspire_right", ctl, sc)
     assert len(builds) == 9
+
+
+def test_a_policy_trained_on_another_anchor_is_refused(tmp_path):
+    closure = {"grasp_step": 41, "search": {"chosen": 29, "robustness": {"chosen_success": 0.9375}}}
+    manifests = {"a" * 64: SimpleNamespace(metrics={"anchor_closure": closure})}
+    store = SimpleNamespace(get=lambda i: SimpleNamespace(path=lambda name: tmp_path / name),
+                            manifest=lambda i: manifests[i])  # fmt: skip
+    refs = {"residual": ArtifactRef(id="a" * 64, type="Policy", schema_version=1)}
+    same = {"grasp_step": 41, "search": {"chosen": 29, "robustness": {"chosen_success": 0.9375}}}
+    out = common.policy_folders(store, "evaluate", ("residual", "replay"), refs, same)
+    assert out == {"residual": tmp_path, "replay": None}
+    other = {"grasp_step": 41, "search": {"chosen": 32, "robustness": {"chosen_success": 1.0}}}
+    with pytest.raises(ConfigError, match=r"trained on another anchor.*29 vs 32"):
+        common.policy_folders(store, "evaluate", ("residual",), refs, other)
+    assert common.policy_folders(store, "rollout", ("replay",), {}, other) == {"replay": None}
