@@ -77,7 +77,7 @@ def evaluate_task(
 
         gtask = replace(gtask, part=GraspStrategy.from_dict(strategy).part)
     policies = policy_folders(run.store, "evaluate", config.variants,
-                              {"residual": residual_policy, "absolute": absolute_policy})  # fmt: skip
+                              {"residual": residual_policy, "absolute": absolute_policy}, gtask.closure)  # fmt: skip
     progress = run.progress(description=f"evaluation of {object_id}")
     df, summary = evaluate_variants(gtask, control, config, policies, seed,
                                     map_chunks=_chunk_mapper(runtime, config.n_envs, progress))  # fmt: skip
