@@ -52,8 +52,8 @@ and after the grasp, with kinematic geometry queries on the simulation model
    as in training, from :data:`SEARCH_SEED`, a seed no training or evaluation trial uses), judged
    by the paper's success criteria. The most successful grasp is kept, ties to the lift test's
    own choice, then to holding, then to the least perturbed; when none succeeds the lift test
-   decides. On the
-   parsed banana the lift test's choice succeeds in 9 of 16 such trials and the kept grasp in 16.
+   decides. On the parsed banana the lift test's choice succeeds in 13 of 16 such trials and the
+   kept grasp in 16; over evaluate's 200 trials its replay went from 72 % to 100 %.
 
 ``control.anchor.closure=false`` gives the paper's anchor, the retargeted trajectory itself.
 """
