@@ -50,3 +50,6 @@ piom:  # the model's architecture is the shipped checkpoint's in every profile: 
 rollout:
   trials: 2
   record_rollouts: 1
+control:
+  anchor:
+    search_trials: 0  # the grasp search's robustness trials cost ~20 s a task; tests/control/test_anchor.py turns them on

@@ -124,7 +124,8 @@ def test_robustness_trials_keep_the_grasp_that_survives_the_calibration_error(co
     from gen2real.control.evaluate import run_trials
 
     cfg = _with_search(control_cfg, 16)
-    assert cfg.randomize.base_error_m == 0.003 and cfg.anchor.search_trials > 0
+    cfg = cfg.model_copy(update={"anchor": cfg.anchor.model_copy(update={"search_trials": 16, "search_shortlist": 12})})
+    assert cfg.randomize.base_error_m == 0.003
     task = can_task(cfg, raise_wrist=0.07)
     robust = with_closure(task, cfg)
     lift = with_closure(task, cfg.model_copy(update={"anchor": cfg.anchor.model_copy(update={"search_trials": 0})}))
