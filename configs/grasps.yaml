@@ -3,7 +3,9 @@
 # A part is a box in the object frame (metres; the YCB mesh frame, z up as scanned) or
 # `whole: true`; `outer_only: true` keeps only its outside (normals pointing away from its axis). A strategy names a part, an approach direction (the direction the hand
 # moves in as it closes in, object frame), a grasp type, and the cue words and phrases of
-# instructions that ask for it. Objects without an entry use `default`.
+# instructions that ask for it. Objects without an entry get strategies composed from the parts
+# their geometry names (gen2real/demo/part_strategies.py: top, body, rim, cap, neck, handle, middle,
+# end); `default` is what an object whose geometry names no graspable part gets.
 
 grasp_types:
   power: {fingers: [thumb, index, middle, ring, little], cues: [power, firmly, wrap, whole hand, palm]}

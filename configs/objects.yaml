@@ -9,7 +9,25 @@ objects:
   003_cracker_box: {name: Cracker Box, mass: 0.411}
   011_banana: {name: Banana, mass: 0.066}
   025_mug: {name: Mug, mass: 0.118}
+  # held-out objects of the sweep (masses: the YCB paper's table of objects, Calli et al. 2015)
+  002_master_chef_can: {name: Master Chef Can, mass: 0.414}
+  004_sugar_box: {name: Sugar Box, mass: 0.514}
+  006_mustard_bottle: {name: Mustard Bottle, mass: 0.603}
+  022_windex_bottle: {name: Windex Bottle, mass: 1.022}
+  024_bowl: {name: Bowl, mass: 0.147}
+  040_large_marker: {name: Large Marker, mass: 0.0158}
+  013_apple: {name: Apple, mass: 0.068}
+  077_rubiks_cube: {name: Rubik's Cube, mass: 0.252}
+  061_foam_brick: {name: Foam Brick, mass: 0.028}
 paper_objects: [005_tomato_soup_can, 035_power_drill, 021_bleach_cleanser, 003_cracker_box, 011_banana, 025_mug]
+
+# named sets of objects (`gen2real sweep --objects NAME`; `paper-6` is paper_objects).
+# non-paper-10: ten objects outside the paper's six, of varied shape: a can (the master chef can,
+# too wide to wrap), two boxes (sugar, foam brick), two bottles (mustard, Windex), a bowl,
+# a cup, a long thin object (the marker), small ones (apple, Rubik's cube).
+sets:
+  non-paper-10: [002_master_chef_can, 004_sugar_box, 006_mustard_bottle, 022_windex_bottle, 024_bowl, 065-g_cups,
+                 040_large_marker, 013_apple, 077_rubiks_cube, 061_foam_brick]
 
 # Words and phrases an instruction may use for an object besides its name (its id without the
 # number, e.g. "tomato soup can", and `name` above). gen2real/demo/language.py reads them to tell

@@ -749,6 +749,48 @@ def nightly(
     _show(doc, as_json)
 
 
+@app.command()
+def sweep(
+    object_ids: Annotated[list[str] | None, typer.Argument(metavar="OBJECT...", help="YCB ids")] = None,
+    objects_set: Annotated[str | None, typer.Option("--objects", help="a named set of objects: non-paper-10, "
+                                                     "paper-6 (configs/objects.yaml `sets`)")] = None,
+    instruction: Annotated[str | None, typer.Option(help="the grasp instruction of every run (default: each "
+                                                         "object's default strategy)")] = None,
+    profile: _PROFILE = "default", set_: _SET = None,
+    seed: Annotated[int, typer.Option(help="run seed")] = 0,
+    work_pool: Annotated[str | None, typer.Option(help="run the objects on this work pool, all at once")] = None,
+    as_json: _JSON = False, verbose: _VERBOSE = False,
+    threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
+) -> None:  # fmt: skip
+    """One per-object run per object (cached: a rerun recomputes only what changed) and the table of
+    success per object and variant, the failing stage or criterion of each failure, and wall time.
+    Every object's run is checked before the first starts."""
+    _apply_threads(threads)
+    _prepare_env(quiet=as_json)  # before Prefect loads (flows.validate imports it): it reads PREFECT_API_URL once
+    from gen2real.errors import Gen2RealError
+    from gen2real.objects import ObjectCatalog
+
+    try:
+        objects = list(object_ids or [])
+        if objects_set:
+            objects += [o for o in ObjectCatalog().object_set(objects_set) if o not in objects]
+        if not objects:
+            raise typer.BadParameter("name objects, or a set with --objects", param_hint="OBJECT...")
+        from flows.validate import validate_run
+
+        for object_id in objects:  # an unknown object or an instruction that cannot be read: before any run
+            validate_run(object_id, instruction, profile, seed, list(set_ or []), None)
+    except Gen2RealError as exc:
+        _fail(str(exc))
+    kwargs = {"objects": objects, "instruction": instruction, "profile": profile, "overrides": list(set_ or []),
+              "seed": seed, "work_pool": work_pool}  # fmt: skip
+    doc = _run_flow("the sweep", "flows.sweep:sweep_flow", kwargs, as_json, verbose)
+    if not as_json:
+        out.print(Path(doc["report"]).read_text(), highlight=False)
+    _show(doc, as_json)
+    raise typer.Exit(1 if doc["failed"] else 0)
+
+
 def _deploy_config(profile: str | None, set_: list[str] | None):
     from gen2real.config import load_config
     from gen2real.errors import ConfigError

@@ -19,7 +19,6 @@ import subprocess
 import time
 import urllib.error
 import urllib.request
-from concurrent.futures import ThreadPoolExecutor
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -27,11 +26,10 @@ from typing import Any
 from prefect import flow
 from prefect.runtime import flow_run
 
+from flows import object_runs
 from gen2real.errors import Gen2RealError
 
 ROOT = Path(__file__).resolve().parents[1]
-#: the per-object deployment's full name (flow name / deployment name)
-OBJECT_DEPLOYMENT = "gen2real-object/gen2real-object"
 
 
 class NightlyRegressionError(Gen2RealError):
@@ -48,47 +46,6 @@ def checkout_commit(root: Path = ROOT) -> str:
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return head + ("-dirty" if dirty else "")
-
-
-def _in_process(job: dict[str, Any]) -> tuple[dict[str, Any] | None, str | None]:
-    """One object's run as a subflow of this one: (summary, error)."""
-    from flows.per_object import StageFailedError, object_flow
-
-    state = object_flow(object_id=job["object_id"], profile=job["profile"], seed=job["seed"],
-                        overrides=job["overrides"], return_state=True)  # fmt: skip
-    result = state.result(raise_on_failure=False)
-    if isinstance(result, StageFailedError):
-        return result.summary, str(result)
-    if isinstance(result, BaseException):
-        return None, f"{type(result).__name__}: {result}"
-    return result, None
-
-
-def _on_pool(job: dict[str, Any]) -> tuple[dict[str, Any] | None, str | None]:
-    """One object's run as a ``gen2real-object`` deployment run (a worker of the pool runs it)."""
-    from prefect.deployments import run_deployment
-
-    run = run_deployment(OBJECT_DEPLOYMENT, parameters={k: job[k] for k in ("object_id", "profile", "seed",
-                                                                            "overrides")},
-                         timeout=None, poll_interval=2, flow_run_name=f"nightly-{job['object_id']}")  # fmt: skip
-    state = run.state
-    if state is None or not state.is_completed():
-        result = state.result(raise_on_failure=False) if state is not None else None
-        summary = getattr(result, "summary", None)
-        message = str(result) if isinstance(result, BaseException) else (state.message if state else "no state")
-        return summary, f"flow run {run.name} ended {state.name if state else '?'}: {message}"
-    return state.result(), None
-
-
-def _metrics(store, summary: dict[str, Any] | None) -> dict[str, dict[str, Any]]:
-    out: dict[str, dict[str, Any]] = {}
-    for r in (summary or {}).get("stages", []):
-        if r["name"] in ("evaluate", "perception_quality", "retarget") and r.get("artifact_id"):
-            try:
-                out[r["name"]] = dict(store.get(r["artifact_id"]).manifest.metrics)
-            except Exception:  # a report that cannot be read leaves its columns empty, not the night
-                out[r["name"]] = {}
-    return out
 
 
 def post_webhook(url: str, doc: dict[str, Any], timeout: float = 10.0) -> str:
@@ -136,18 +93,13 @@ def nightly_flow(objects: list[str] | None = None, profile: str | None = None,
     t0 = time.perf_counter()
     print(f"nightly {night['date']} at {night['commit'][:12]}: {len(jobs)} objects, profile {profile}, "
           + (f"on work pool {settings.work_pool}" if settings.work_pool else "in this process"))  # fmt: skip
-    outcomes: list[tuple[dict[str, Any] | None, str | None]]
-    if settings.work_pool:
-        with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
-            outcomes = list(pool.map(_on_pool, jobs))
-        progress.update(90.0)
-    else:
-        outcomes = []
-        for i, job in enumerate(jobs):
-            outcomes.append(_in_process(job))
-            progress.update(90.0 * (i + 1) / len(jobs))
-            print(f"[{i + 1}/{len(jobs)}] {job['object_id']}: {outcomes[-1][1] or 'done'}")
-    rows = [ops.trend_row(night, j["object_id"], profile, digest, s, e, _metrics(store, s))
+
+    def done(i, total, job, outcome):
+        progress.update(90.0 * i / total)
+        print(f"[{i}/{total}] {job['object_id']}: {outcome[1] or 'done'}")
+
+    outcomes = object_runs.run_objects(jobs, settings.work_pool, "nightly", done)
+    rows = [ops.trend_row(night, j["object_id"], profile, digest, s, e, object_runs.report_metrics(store, s))
             for j, (s, e) in zip(jobs, outcomes, strict=True)]  # fmt: skip
     folder = home.root / "nightly"
     table = ops.append_trend(folder / "trend.parquet", rows)

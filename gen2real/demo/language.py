@@ -19,6 +19,12 @@ strategy: "from above" / "from the top" / "top down" approach downward, "from th
 grasp type ("with the fingertips", "with the whole hand") set it, and the strategy's name says so
 ("body_pinch_from_above").
 
+An approach asked with no part named takes the first strategy (the default first) that already
+approaches that way ("lift the apple from above": its top pinch, not its side grasp turned).
+
+Objects without an entry in ``grasps.yaml`` get strategies composed from the parts their geometry
+names (:mod:`gen2real.demo.part_strategies`), each with its part's names and synonyms as cues.
+
 A word that names both this object and another ("cup": the mug and the YCB cups) names this one.
 Pronouns are the object run ("grab it"). Then the instruction is scored against each strategy's cue
 words and phrases (its part's words) and its grasp type's cues; the best strictly-unique score wins,
@@ -46,9 +52,15 @@ class StrategyError(Gen2RealError, ValueError):
     """An instruction that asks for no grasp, names another object, or fits several strategies equally."""
 
 
+#: how far (m) a point may lie from a computed part's nearest surface sample and still be on it: the
+#: contacts MuJoCo reports lie on the convex collision parts, up to ~1 cm off a concave mesh
+COMPUTED_PART_RADIUS = 0.02
+
+
 @dataclass(frozen=True)
 class PartRegion:
-    """A named region of the object, a box in the object frame or the whole object."""
+    """A named region of the object: a box in the object frame, the whole object, or (``computed``:
+    the object's id) the part of that name its geometry names (:mod:`gen2real.objects.parts`)."""
 
     name: str
     box_min: tuple[float, float, float] | None = None
@@ -56,13 +68,19 @@ class PartRegion:
     outer_only: bool = False
     """Only the outside counts (e.g. a mug's body: not its inner wall), judged by surface
     normals pointing away from the part's vertical axis."""
+    computed: str | None = None
 
     @property
     def whole(self) -> bool:
-        return self.box_min is None
+        return self.box_min is None and self.computed is None
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """(N,) bool: which object-frame points (N, 3) lie in the part."""
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        if self.computed is not None:
+            from gen2real.demo.part_strategies import cached_parts
+
+            return cached_parts(self.computed).contains(self.name, points, radius=COMPUTED_PART_RADIUS)
         if self.whole:
             return np.ones(len(points), dtype=bool)
         return np.all((points >= self.box_min) & (points <= self.box_max), axis=1)
@@ -100,6 +118,7 @@ class GraspStrategy:
             "part_box_min": list(self.part.box_min) if self.part.box_min else None,
             "part_box_max": list(self.part.box_max) if self.part.box_max else None,
             "part_outer_only": self.part.outer_only,
+            **({"part_computed": self.part.computed} if self.part.computed else {}),
             "approach": list(self.approach),
             "grasp_type": self.grasp_type,
             "fingers": list(self.fingers),
@@ -115,7 +134,7 @@ class GraspStrategy:
     def from_dict(cls, d: dict) -> GraspStrategy:
         box_min, box_max = d.get("part_box_min"), d.get("part_box_max")
         part = PartRegion(d["part"], tuple(box_min) if box_min else None, tuple(box_max) if box_max else None,
-                          bool(d.get("part_outer_only", False)))  # fmt: skip
+                          bool(d.get("part_outer_only", False)), d.get("part_computed"))  # fmt: skip
         return cls(d["object_id"], d["name"], part, tuple(d["approach"]), d["grasp_type"], tuple(d["fingers"]),
                    tuple(d.get("cues", ())), bool(d.get("default", False)))  # fmt: skip
 
@@ -282,8 +301,17 @@ class StrategyBook:
         return ObjectNames.load(self._objects_file)
 
     def strategies(self, object_id: str) -> list[GraspStrategy]:
-        """Every strategy of ``object_id`` (the defaults if it has no entry)."""
-        entry = self._objects.get(object_id, self._default)
+        """Every strategy of ``object_id``: its entry's, else those composed from the parts its
+        geometry names (:mod:`gen2real.demo.part_strategies`), else (no part to grasp) the
+        ``default`` entry's whole-body ones."""
+        entry = self._objects.get(object_id)
+        if entry is None:
+            from gen2real.demo.part_strategies import computed_strategies
+
+            found = computed_strategies(object_id, self._types)
+            if found:
+                return found
+            entry = self._default
         parts = {}
         for name, spec in entry["parts"].items():
             if spec.get("whole"):
@@ -397,8 +425,11 @@ class StrategyBook:
             )
         scores = [self._score(s, positive) for s in kept]
         best = max(scores)
-        if best == 0:
-            chosen = default if default in kept else kept[0]
+        if best == 0:  # no part named: the default, or the first strategy that already approaches as asked
+            ordered = ([default] if default in kept else []) + [s for s in kept if s is not default]
+            asked = {APPROACHES[p][1] for p in APPROACHES if _found(stems, mask, p, False)}
+            fits = [s for s in ordered if len(asked) == 1 and _approaches(s, next(iter(asked)))]
+            chosen = fits[0] if fits else ordered[0]
             return self._as_asked(chosen, stems, mask, instruction, listing)
         winners = [s for s, sc in zip(kept, scores, strict=True) if sc == best]
         if len(winners) == 1:
@@ -458,6 +489,15 @@ class StrategyBook:
             for s in strategies
         ]
         return f"Strategies of {object_id}: " + "; ".join(items)
+
+
+def _approaches(strategy: GraspStrategy, direction) -> bool:
+    """Whether ``strategy`` already approaches as an approach phrase asks (``"side"``: horizontally)."""
+    if direction is None:
+        return False
+    if direction == "side":
+        return abs(strategy.approach[2]) < 0.5
+    return float(np.dot(strategy.approach, direction)) > 0.9
 
 
 def _has(stems: tuple[str, ...], phrase: tuple[str, ...]) -> bool:

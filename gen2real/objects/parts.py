@@ -11,7 +11,8 @@ its battery with the mesh's +y up). In it, from the surface samples (points and 
   - **open** ones (looking down the middle, the first surface lies far below the top: mugs,
     bowls, cups): ``rim`` (the top ``RIM`` of the height);
   - **bottles** (a body of even cross-section, within 30 %, whose top narrows under
-    ``NECK_WIDTH`` of the body's: not a ball):
+    ``NECK_WIDTH`` of the body's: not a ball; and ``BOTTLE_TALL`` times taller than wide: not a
+    flat box, a sponge or a clamp):
     ``cap`` (the top ``CAP`` of the height) and ``neck`` below it, from where the cross-section
     stays under ``NECK_TAPER`` of the body's;
   - the rest: ``top`` (the top ``TOP`` of the height);
@@ -41,6 +42,7 @@ WAIST_WIDTH = 0.7
 PROTRUSION_M = 0.003
 CAP = 0.20
 NECK_TAPER = 0.8
+BOTTLE_TALL = 1.2
 SLICES = 24
 
 #: each computed part's names: the first is its name, the rest what instructions call it
@@ -163,7 +165,8 @@ def compute_parts(mesh: trimesh.Trimesh, up=(0.0, 0.0, 1.0), samples: int = 6000
         and np.all(np.diff(narrow) == 1)
         and narrow[-1] == SLICES - 1
         and np.ptp(width[body_slices.start : int(0.6 * SLICES)]) < 0.3 * body_width
-    ):  # a cylinder's body: no ball
+        and BOTTLE_TALL * 2.0 * body_width <= H
+    ):  # a cylinder's body (no ball), standing taller than wide (no flat box, sponge or clamp)
         shape = "bottle"
         cap_from = 1.0 - CAP
         # the neck: from where every slice above stays under NECK_TAPER of the body's width

@@ -108,6 +108,7 @@ def webhook():
 
 def test_nightly_flow_flags_a_regression_and_calls_the_webhook(prefect_harness, home, monkeypatch, webhook):
     import flows.nightly as nightly
+    from flows import object_runs
 
     url, received = webhook
     success = {"025_mug": 1.0}
@@ -117,14 +118,14 @@ def test_nightly_flow_flags_a_regression_and_calls_the_webhook(prefect_harness, 
             return _summary("011_banana", {"scene": 0.1}, failed="parse"), "stage parse failed: no hand found"
         return _summary(job["object_id"], {"scene": 0.1, "policy": 50.0}), None
 
-    monkeypatch.setattr(nightly, "_in_process", fake_run)
+    monkeypatch.setattr(object_runs, "in_process", fake_run)
 
     def fake_metrics(store, summary):
         if summary["object"] not in success:
             return {}
         return {"evaluate": {"residual.success_rate": success[summary["object"]]}}
 
-    monkeypatch.setattr(nightly, "_metrics", fake_metrics)
+    monkeypatch.setattr(object_runs, "report_metrics", fake_metrics)
     args = {"objects": ["025_mug", "011_banana"], "profile": "quick",
             "overrides": [f"nightly.webhook_url={url}", "nightly.success_drop_points=10"]}  # fmt: skip
     first = nightly.nightly_flow(**args)
