@@ -601,7 +601,9 @@ class TwinEnv(GraspEnv):
 
     def _actuate(self, w: np.ndarray, h: np.ndarray) -> None:
         """One policy step on the arm: the hand command, then ``n_servo`` servo cycles toward the
-        wrist target, each IK + safety + one physics step."""
+        wrist target, each IK + safety + one physics step. With the trial's command delay
+        (``control.randomize.action_delay_s``, as in training), the first cycles still servo toward
+        the last command and the hand gets its new one when the delay has passed."""
         if self._stop_event is not None or self._unreachable is not None:  # stopped: the world runs on, uncommanded
             self._physics(self.n_servo)
             return
@@ -611,16 +613,21 @@ class TwinEnv(GraspEnv):
         compliant = self.rollout.wrist == "compliant"
         if not compliant:
             slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([start[:3, :3], target[:3, :3]])))
+        lag = min(self.n_servo - 1, round(float(self.physics.get("action_delay_s", 0.0)) / self.period))
+        n = self.n_servo - lag
         done = 0
         try:
-            self.safety.hand_command(self.hand.registers(h[self._reg_from_h]))
             for i in range(1, self.n_servo + 1):
                 t0 = time.perf_counter()
+                k = max(0, i - lag)  # cycles since the command arrived
+                if i == lag + 1:
+                    self.safety.hand_command(self.hand.registers(h[self._reg_from_h]))
                 if compliant:  # the flange on the lagged target (FlangePath), ramped as in training
-                    u = self._w_last + (w - self._w_last) * (i / self.n_servo) if self.cfg.wrist_ramp else w
+                    ramp = (k / n) if self.cfg.wrist_ramp else float(k > 0)
+                    u = self._w_last + (w - self._w_last) * ramp
                     T = self._flange_targets(wrist_pose(self.gm.base_R, self.path.step(u, self.period)))[0]
                 else:  # linear in position, slerp in rotation, from the last target to this one
-                    s = i / self.n_servo
+                    s = k / n
                     T = np.eye(4)
                     T[:3, :3] = slerp([s]).as_matrix()[0]
                     T[:3, 3] = (1 - s) * start[:3, 3] + s * target[:3, 3]

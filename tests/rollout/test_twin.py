@@ -81,6 +81,31 @@ def test_each_trial_draws_the_base_within_its_tolerance(box, control, rollout_cf
     env.close()
 
 
+def test_the_command_delay_of_training_holds_the_last_command_first(box, control, rollout_cfg):
+    """``control.randomize.action_delay_s`` reaches the twin as it reaches training: for the first
+    cycles of each period the arm still servos toward the last command, and the hand gets its new
+    command only when the delay has passed."""
+    rnd = control.randomize.model_copy(update={"action_delay_s": (0.01, 0.01)})
+    late = control.model_copy(update={"randomize": rnd})
+    cfg = rollout_cfg.model_copy(update={"wrist": "interpolate"})  # the commanded flange is the interpolation
+    env = TwinEnv(box, late, cfg, mode="replay", seed=0, record_commands=True)
+    env.reset(seed=1)
+    lag = round(0.01 / env.period)
+    assert env.physics["action_delay_s"] == pytest.approx(0.01) and 0 < lag < env.n_servo
+    sent = []
+    send = env.safety.hand_command
+    env.safety.hand_command = lambda reg: (sent.append(len(env.commands)), send(reg))[1]
+    for _ in range(3):
+        env.step(np.zeros(env.action_space.shape))
+    n, cmds = env.n_servo, [c["wrist_cmd"] for c in env.commands]
+    assert sent == [k * n + lag for k in range(3)]  # each period's hand command, ``lag`` cycles in
+    for k in (1, 2):
+        held = cmds[k * n : k * n + lag]
+        assert all(np.allclose(c, cmds[k * n - 1]) for c in held)  # still the last period's target
+        assert not np.allclose(cmds[k * n + lag], cmds[k * n - 1])  # then on to the new one
+    env.close()
+
+
 def test_a_protective_stop_mid_trial_ends_it_cleanly(box, control, rollout_cfg):
     env = TwinEnv(box, control, rollout_cfg, mode="replay", seed=0)
     env.reset(seed=1)
