@@ -27,6 +27,7 @@ evaluate:
   trials: 4
   n_envs: 1
   record_rollouts: 1
+  strengths: [default]  # tests/control/test_evaluate.py evaluates the three strengths itself
 parse:
   hand:
     init_candidates: 12

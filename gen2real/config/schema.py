@@ -803,8 +803,9 @@ class EvaluateConfig(_Config):
         "nominal world), default (as configured, the report's success rate), strong (twice as wide)",
     )
     strength_trials: int | None = Field(
-        None, ge=1, description="trials per variant at each strength other than default (null: trials)"
-    )
+        100, ge=1, description="trials per variant at each strength other than default (null: trials); half the "
+        "default's 200 keeps the evaluation at twice its cost for three strengths"
+    )  # fmt: skip
 
     @model_validator(mode="after")
     def _default_strength(self) -> EvaluateConfig:
