@@ -6,10 +6,16 @@ Environment variables are set before Prefect is imported anywhere.
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
 _SESSION_DIR = Path(tempfile.mkdtemp(prefix="gen2real-tests-"))
+# every temporary file of the session (ours, SB3's, the store's drafts, pytest's tmp_path, the spawned
+# workers': they inherit TMPDIR) goes under the session folder, removed when the session passes
+(_SESSION_DIR / "tmp").mkdir()
+os.environ["TMPDIR"] = str(_SESSION_DIR / "tmp")
+tempfile.tempdir = str(_SESSION_DIR / "tmp")
 os.environ["PREFECT_HOME"] = str(_SESSION_DIR / "prefect-home")
 os.environ["PREFECT_SERVER_ANALYTICS_ENABLED"] = "false"
 os.environ["PREFECT_UI_ENABLED"] = "false"
@@ -57,6 +63,12 @@ def shared_asset(relpath: str) -> Path:
 
 
 SHARED = shared_dir()  # compat: tests call shared_asset(relpath), which skips where the file is absent
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """A passing session leaves nothing in the temp dir; a failing one keeps its folder to look into."""
+    if exitstatus == 0:
+        shutil.rmtree(_SESSION_DIR, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")

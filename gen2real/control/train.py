@@ -89,12 +89,17 @@ def make_vec_env(task: GraspTask, control: ControlConfig, mode: str, n_envs: int
 def make_ppo(vec, cfg: PolicyConfig, seed: int):
     """The PPO model ``train_policy`` trains (SB3's own initialization: its action head's 0.01 gain)."""
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
 
-    return PPO("MlpPolicy", vec, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+    model = PPO("MlpPolicy", vec, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
                learning_rate=_schedule(cfg), gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
                clip_range=cfg.clip_range, ent_coef=cfg.ent_coef, target_kl=cfg.target_kl, seed=seed,
                device="cpu", verbose=0,
                policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.log_std_init})  # fmt: skip
+    # a logger of our own, writing nowhere (the learning curve is the callback's): without one, each
+    # ``learn`` makes SB3 create an empty folder SB3-<date> in the temp dir, left behind for good
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
 
 
 @contextmanager

@@ -113,3 +113,32 @@ def test_zero_residual_is_exactly_anchor_replay_and_training_keeps_its_own_init(
     with zero_residual(model):
         assert np.array_equal(model.predict(obs, deterministic=True)[0], np.zeros((32, 3), np.float32))
     assert np.array_equal(model.predict(obs, deterministic=True)[0], own)
+
+
+def test_training_leaves_no_folder_in_the_temp_dir(tmp_path, monkeypatch):
+    """SB3's default logger creates an empty ``SB3-<date>`` folder in the temp dir at every ``learn``;
+    ``make_ppo`` gives the model a logger that writes nowhere, so a run leaves none behind."""
+    import tempfile
+
+    import gymnasium as gym
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from gen2real.config.schema import PolicyConfig
+    from gen2real.control.train import make_ppo
+
+    class Still(gym.Env):
+        observation_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            return np.zeros(2, np.float32), {}
+
+        def step(self, a):
+            return np.zeros(2, np.float32), 0.0, False, True, {}
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    model = make_ppo(make_vec_env(Still, n_envs=1, seed=0), PolicyConfig(n_steps=32, batch_size=16, n_epochs=1), seed=0)
+    model.learn(total_timesteps=64)
+    assert model.num_timesteps >= 64
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith("SB3-")] == []
