@@ -5,6 +5,7 @@ Environment variables are set before Prefect is imported anywhere.
 
 from __future__ import annotations
 
+import atexit
 import os
 import shutil
 import tempfile
@@ -65,10 +66,23 @@ def shared_asset(relpath: str) -> Path:
 SHARED = shared_dir()  # compat: tests call shared_asset(relpath), which skips where the file is absent
 
 
+_PASSED = []
+
+
+def _remove_session_dir() -> None:
+    if _PASSED:
+        shutil.rmtree(_SESSION_DIR, ignore_errors=True)
+
+
+# at exit, after the Prefect harness's own clean-up of its folder inside ours (atexit runs the
+# last registered first, and the harness registers when it starts, after this)
+atexit.register(_remove_session_dir)
+
+
 def pytest_sessionfinish(session, exitstatus):
     """A passing session leaves nothing in the temp dir; a failing one keeps its folder to look into."""
     if exitstatus == 0:
-        shutil.rmtree(_SESSION_DIR, ignore_errors=True)
+        _PASSED.append(True)
 
 
 @pytest.fixture(scope="session")

@@ -22,6 +22,7 @@ def second():
     return robot
 
 
+@pytest.mark.slow  # 75 s: the second hand's environment, retargeting and evaluation have their own plain-tier tests
 def test_the_quick_flow_runs_through_evaluate_with_a_second_hand(prefect_harness, home, second):
     from flows.per_object import object_flow
     from flows.stages import planned

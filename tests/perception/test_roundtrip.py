@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from gen2real.config.schema import HandParseConfig, ObjectParseConfig
@@ -67,6 +68,7 @@ def test_hand_fit_explains_the_depth_and_recovers_the_hand(demo_clip):
     _check_fit(*_fit_errors(demo_clip, HandParseConfig()))
 
 
+@pytest.mark.slow  # 90 s: the plain tier keeps the clean fit's own test; this one re-initializes every few frames
 def test_periodic_reinitialisation_runs_and_keeps_the_clean_fit(demo_clip, monkeypatch):
     """``reinit_every``: the initialisation runs again every that many tracked frames, and a
     re-initialised fit only replaces the tracked one where it explains the frame better, so the
