@@ -5,11 +5,18 @@ Environment variables are set before Prefect is imported anywhere.
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
 _SESSION_DIR = Path(tempfile.mkdtemp(prefix="gen2real-tests-"))
+# every temporary file of the session (ours, SB3's, the store's drafts, pytest's tmp_path, the spawned
+# workers': they inherit TMPDIR) goes under the session folder, removed when the session passes
+(_SESSION_DIR / "tmp").mkdir()
+os.environ["TMPDIR"] = str(_SESSION_DIR / "tmp")
+tempfile.tempdir = str(_SESSION_DIR / "tmp")
 os.environ["PREFECT_HOME"] = str(_SESSION_DIR / "prefect-home")
 os.environ["PREFECT_SERVER_ANALYTICS_ENABLED"] = "false"
 os.environ["PREFECT_UI_ENABLED"] = "false"
@@ -57,6 +64,25 @@ def shared_asset(relpath: str) -> Path:
 
 
 SHARED = shared_dir()  # compat: tests call shared_asset(relpath), which skips where the file is absent
+
+
+_PASSED = []
+
+
+def _remove_session_dir() -> None:
+    if _PASSED:
+        shutil.rmtree(_SESSION_DIR, ignore_errors=True)
+
+
+# at exit, after the Prefect harness's own clean-up of its folder inside ours (atexit runs the
+# last registered first, and the harness registers when it starts, after this)
+atexit.register(_remove_session_dir)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """A passing session leaves nothing in the temp dir; a failing one keeps its folder to look into."""
+    if exitstatus == 0:
+        _PASSED.append(True)
 
 
 @pytest.fixture(scope="session")
