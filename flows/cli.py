@@ -759,6 +759,7 @@ def sweep(
     profile: _PROFILE = "default", set_: _SET = None,
     seed: Annotated[int, typer.Option(help="run seed")] = 0,
     work_pool: Annotated[str | None, typer.Option(help="run the objects on this work pool, all at once")] = None,
+    until: Annotated[str, typer.Option(help="each run's last stage; `rollout`: the sim twin too")] = "evaluate",
     as_json: _JSON = False, verbose: _VERBOSE = False,
     threads: Annotated[int | None, typer.Option(min=1, help=_THREADS_HELP)] = None,
 ) -> None:  # fmt: skip
@@ -779,11 +780,11 @@ def sweep(
         from flows.validate import validate_run
 
         for object_id in objects:  # an unknown object or an instruction that cannot be read: before any run
-            validate_run(object_id, instruction, profile, seed, list(set_ or []), None)
+            validate_run(object_id, instruction, profile, seed, list(set_ or []), until)
     except Gen2RealError as exc:
         _fail(str(exc))
     kwargs = {"objects": objects, "instruction": instruction, "profile": profile, "overrides": list(set_ or []),
-              "seed": seed, "work_pool": work_pool}  # fmt: skip
+              "seed": seed, "work_pool": work_pool, "until": until}  # fmt: skip
     doc = _run_flow("the sweep", "flows.sweep:sweep_flow", kwargs, as_json, verbose)
     if not as_json:
         out.print(Path(doc["report"]).read_text(), highlight=False)

@@ -15,7 +15,7 @@ OBJECT_DEPLOYMENT = "gen2real-object/gen2real-object"
 #: the stages whose manifests' metrics a run's row reads
 REPORT_STAGES = ("evaluate", "perception_quality", "retarget")
 #: a job's keys that are the per-object flow's parameters
-PARAMETERS = ("object_id", "instruction", "profile", "seed", "overrides")
+PARAMETERS = ("object_id", "instruction", "profile", "seed", "overrides", "until")
 
 Outcome = tuple[dict[str, Any] | None, str | None]
 

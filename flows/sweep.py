@@ -44,6 +44,7 @@ def sweep_flow(
     overrides: list[str] | None = None,
     seed: int = 0,
     work_pool: str | None = None,
+    until: str | None = "evaluate",
 ) -> dict[str, Any]:
     """Every object's run with the same instruction, profile and overrides, and the sweep's table.
 
@@ -52,6 +53,8 @@ def sweep_flow(
         instruction: the grasp instruction of every run (default: each object's default strategy).
         profile, overrides, seed: of every run.
         work_pool: run the objects as deployment runs on this work pool (default: here, in turn).
+        until: each run's last stage (default ``evaluate``, whose success the table reports; None:
+            the whole flow, the sim twin's rollout included).
     """
     from gen2real.config import load_config
     from gen2real.home import Home
@@ -65,7 +68,14 @@ def sweep_flow(
     store = ArtifactStore(home.store_url(cfg.store.root), cache_dir=home.root / "cache")
     started = datetime.now(UTC)
     jobs = [
-        {"object_id": o, "instruction": instruction, "profile": profile, "seed": seed, "overrides": overrides}
+        {
+            "object_id": o,
+            "instruction": instruction,
+            "profile": profile,
+            "seed": seed,
+            "overrides": overrides,
+            "until": until,
+        }
         for o in objects
     ]
     progress = Progress(artifact_key("sweep", "progress"), f"sweep: {len(jobs)} object runs")

@@ -102,7 +102,7 @@ def test_the_sweep_flow_makes_a_row_per_object_even_when_one_fails(prefect_harne
     seen = []
 
     def fake_run(job):
-        seen.append((job["object_id"], job["instruction"], job["overrides"]))
+        seen.append((job["object_id"], job["instruction"], job["overrides"], job["until"]))
         if job["object_id"] == "040_large_marker":
             return _summary(job["object_id"], failed="video"), "stage video failed: no grasp"
         return _summary(job["object_id"]), None
@@ -113,8 +113,8 @@ def test_the_sweep_flow_makes_a_row_per_object_even_when_one_fails(prefect_harne
     monkeypatch.setattr(sweep, "_causes", lambda store, s, thresholds: {})
     doc = sweep.sweep_flow(objects=["024_bowl", "040_large_marker"], instruction="pick it up", profile="quick",
                            overrides=["evaluate.trials=4"])  # fmt: skip
-    assert seen == [("024_bowl", "pick it up", ["evaluate.trials=4"]),
-                    ("040_large_marker", "pick it up", ["evaluate.trials=4"])]  # fmt: skip
+    assert seen == [("024_bowl", "pick it up", ["evaluate.trials=4"], "evaluate"),
+                    ("040_large_marker", "pick it up", ["evaluate.trials=4"], "evaluate")]  # fmt: skip
     assert doc["failed"] == ["040_large_marker"] and doc["mean_residual_success"] == 0.375
     rows = pd.read_parquet(doc["rows"])
     assert rows["object"].tolist() == ["024_bowl", "040_large_marker"]
