@@ -256,7 +256,10 @@ class GraspEnv(gym.Env):
             m.body_sameframe[b], m.body_simple[b] = 0, 0
         changed = bool(mass != 1.0 or np.any(com))
         if changed or self._nominal.get("changed"):  # the solver's constants follow the inertia (mj_setConst)
-            mujoco.mj_setConst(m, self.data)
+            # on scratch data: mj_setConst poses its data at qpos0, and the trial's object pose is set already
+            if self._nominal.get("scratch") is None:
+                self._nominal["scratch"] = mujoco.MjData(m)
+            mujoco.mj_setConst(m, self._nominal["scratch"])
         self._nominal["changed"] = changed
         self._delay_sub = min(self.n_sub - 1, round(delay / m.opt.timestep))
         self._noise = np.random.default_rng(g.integers(2**63))

@@ -13,13 +13,20 @@ from gen2real.robot.config import robot_names
 SIZES = {"inspire_right": (12, 6, 5), "tri_right": (9, 4, 3)}
 
 
+def _nominal(cfg: ControlConfig) -> ControlConfig:
+    """``cfg`` in the nominal world: no physics drawn, no sensor noise, no delay (control.randomize none)."""
+    from gen2real.config.schema import RandomizeConfig
+
+    return cfg.model_copy(update={"randomize": RandomizeConfig.none()})
+
+
 @pytest.fixture(scope="module", params=robot_names())
 def task(request, control_cfg):
     return box_task(control_cfg, robot=request.param)
 
 
 def test_observation_is_the_papers_state(task, control_cfg):
-    env = GraspEnv(task, control_cfg, seed=0)
+    env = GraspEnv(task, _nominal(control_cfg), seed=0)  # no sensor noise: the observation is the state
     obs, _ = env.reset(seed=0)
     J, _, K = SIZES[task.robot.name]
     assert env.observation_space.shape == obs.shape == (2 * J + 15 + 15 + K + 9 + J + 9,)
@@ -194,7 +201,7 @@ def test_the_wrist_target_ramps_and_the_hand_moves_at_its_speed(task, control_cf
     one, and each hand actuator's target moves at most a full stroke per ``hand_stroke_s``."""
     import mujoco
 
-    env = GraspEnv(task, control_cfg, mode="replay", seed=0)
+    env = GraspEnv(task, _nominal(control_cfg), mode="replay", seed=0)  # no command delay: every substep ramps
     env.reset(seed=0, options={"motion": (0.0, 0.0, 0.0)})
     gm, d = env.gm, env.data
     w0, h0 = d.ctrl[gm.wrist_act].copy(), d.ctrl[gm.hand_act].copy()

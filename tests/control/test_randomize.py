@@ -49,6 +49,20 @@ def test_none_is_the_nominal_model(task, control_cfg):
     assert np.array_equal(obs, env._obs())  # no sensor noise: the same state reads the same
 
 
+def test_the_trials_object_pose_survives_its_physics_draw(task, control_cfg):
+    """A new mass re-derives the solver's constants (``mj_setConst``), which poses its data at
+    qpos0: done on the trial's own data it put the object back at its nominal pose while the anchor
+    had moved with it, and the hand missed. It runs on scratch data: the object starts where the
+    trial moved it, and the anchor keeps its pose relative to it."""
+    r = RandomizeConfig.none().model_copy(update={"mass_scale": (1.1, 1.1), "com_offset_m": 0.004})
+    env = _env(task, control_cfg, r)
+    env.reset(seed=2, options={"motion": (0.02, -0.01, 0.3)})
+    T = env.state()["T_object"]
+    assert np.allclose(T, env._G @ task.T_world_object0, atol=1e-6)
+    nominal = np.linalg.inv(task.T_world_object0) @ task.reference.T_world_wrist[0]
+    assert np.allclose(np.linalg.inv(T) @ env._ep.T_world_wrist[0], nominal, atol=1e-6)
+
+
 def test_each_trial_draws_its_physics_from_the_nominal_model(task, control_cfg):
     r = RandomizeConfig().strength("strong")
     env = _env(task, control_cfg, r)
