@@ -745,7 +745,7 @@ def nightly(
     kwargs = {"objects": list(object_ids or []) or None, "profile": profile, "overrides": list(set_ or [])}
     doc = _run_flow("the nightly evaluation", "flows.nightly:nightly_flow", kwargs, as_json, verbose)
     if not as_json:
-        out.print(Path(doc["report"]).read_text(), highlight=False)
+        out.print(Path(doc["report"]).read_text(), highlight=False, markup=False, soft_wrap=True)  # markdown as written
     _show(doc, as_json)
 
 
@@ -787,7 +787,7 @@ def sweep(
               "seed": seed, "work_pool": work_pool, "until": until}  # fmt: skip
     doc = _run_flow("the sweep", "flows.sweep:sweep_flow", kwargs, as_json, verbose)
     if not as_json:
-        out.print(Path(doc["report"]).read_text(), highlight=False)
+        out.print(Path(doc["report"]).read_text(), highlight=False, markup=False, soft_wrap=True)  # markdown as written
     _show(doc, as_json)
     raise typer.Exit(1 if doc["failed"] else 0)
 
