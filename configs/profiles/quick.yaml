@@ -27,7 +27,7 @@ evaluate:
   trials: 4
   n_envs: 1
   record_rollouts: 1
-  strengths: [default]  # tests/control/test_evaluate.py evaluates the three strengths itself
+  strength_trials: 1  # the none and strong strengths: one trial each per variant
 parse:
   hand:
     init_candidates: 12
