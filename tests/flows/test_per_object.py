@@ -396,8 +396,11 @@ def test_policy_and_evaluation_stages(shared, chain):
     assert closure["grasp_step"] > 0 and set(closure["contact"]) == {"thumb_pitch", "index", "middle", "ring", "pinky"}
     for v in ("residual", "replay", "absolute"):
         assert m.metrics[f"{v}.trials"] == 4 and 0.0 <= m.metrics[f"{v}.success_rate"] <= 1.0
-    df = pd.read_parquet(ev.path("trials.parquet"))
-    assert len(df) == 12 and set(df["variant"]) == {"residual", "replay", "absolute"}
+    every = pd.read_parquet(ev.path("trials.parquet"))
+    # 4 trials per variant at the default strength, 1 at none and at strong (the quick profile)
+    assert every.groupby("strength").size().to_dict() == {"default": 12, "none": 3, "strong": 3}
+    df = every[every.strength == "default"]
+    assert set(df["variant"]) == {"residual", "replay", "absolute"}
     # the same randomized trials for every variant
     a = df[df.variant == "replay"][["dx", "dy", "yaw_deg"]].to_numpy()
     b = df[df.variant == "residual"][["dx", "dy", "yaw_deg"]].to_numpy()
