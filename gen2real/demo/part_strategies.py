@@ -38,8 +38,9 @@ import numpy as np
 
 #: the widest body (m, its thinnest horizontal extent) given a power grasp by default: the paper
 #: objects grasped that way measure 0.068 m across (the tomato soup can, the bleach bottle's
-#: depth), the mug's body 0.092 m; wider ones (the master chef can's 0.102 m) get a pinch from above
-POWER_SPAN_M = 0.09
+#: depth) and 0.092 m (the mug's body). The master chef can (0.102 m) is wrapped too: a pinch from
+#: above of its 0.102 m lid closed no finger on it (the sweep of stop 38: 0 % replay, no contact)
+POWER_SPAN_M = 0.11
 #: the lowest body (m) a power grasp from the side wraps without the fingers meeting the table
 POWER_MIN_HEIGHT_M = 0.07
 #: an open object lower than this fraction of its width is a bowl or a plate: pinch its rim

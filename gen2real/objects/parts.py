@@ -47,7 +47,7 @@ SLICES = 24
 
 #: each computed part's names: the first is its name, the rest what instructions call it
 SYNONYMS: dict[str, tuple[str, ...]] = {
-    "top": ("top", "upper part", "head", "above", "upper"),
+    "top": ("top", "upper part", "head", "above", "upper", "lid"),
     "bottom": ("bottom", "base", "underside", "foot"),
     "body": ("body", "side", "sides", "around", "outside", "wall", "middle"),
     "middle": ("middle", "center", "centre", "body"),

@@ -15,7 +15,7 @@ def book():
 
 # (object, its shape, its default strategy): the held-out sweep's objects, one of each kind
 DEFAULTS = [
-    ("002_master_chef_can", "upright", "top_pinch"),  # 0.102 m across: too wide to wrap
+    ("002_master_chef_can", "upright", "body_power"),  # 0.102 m across: wrapped, as the mug's 0.092 m body
     ("004_sugar_box", "upright", "body_power"),
     ("006_mustard_bottle", "bottle", "body_power"),
     ("022_windex_bottle", "upright", "body_power"),
