@@ -88,7 +88,7 @@ def _build_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: 
     if demo_source == "parsed":  # the Scene's true pose is GroundTruth: place the object where perception found it
         from gen2real.scene.stage import settle_on_table
 
-        T_rest = settle_on_table(obj, scene_config, demo.object.T_object[0])
+        T_rest = settle_on_table(obj, scene_config, demo.object.T_object[0], snap=True)
     else:
         T_rest = sc.T_world_object
     return grasp_task(robot, rt, demo.object.T_object, obj, scene_config, T_rest, control), rt

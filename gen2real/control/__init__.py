@@ -8,7 +8,7 @@ its evaluation under the paper's success criteria."""
 #: 7: a residual policy that keeps its step-0 checkpoint keeps anchor replay exactly (train.zero_residual)
 #: 8: the grasp search keeps the grasp most successful in randomized replay trials (anchor.search_trials)
 #: 9: randomized physics (friction, mass, CoM, hand gains, delay, sensor noise); fingertip contacts on the part
-CONTROL_STAGE_VERSION = "9"
+CONTROL_STAGE_VERSION = "10"
 
 
 def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg):

@@ -47,12 +47,42 @@ def sample_placement(parts, cfg: SceneConfig, seed: int) -> np.ndarray:
     return T
 
 
-def settle_on_table(obj: ObjectBody, cfg: SceneConfig, T_start: np.ndarray) -> np.ndarray:
-    """Where an object put at ``T_start`` comes to rest: raised (or lowered) so its lowest part
-    point is ``drop_height`` above the table, then settled by MuJoCo for ``settle_seconds``. A
-    pose perception estimated sits a few millimetres in or above the table; the simulation
-    needs one it holds at rest."""
-    T = np.asarray(T_start, dtype=np.float64).copy()
+#: the largest tilt (deg) of a perceived pose from one of the object's stable resting poses that
+#: :func:`settle_on_table` takes for perception's error and removes
+SNAP_TILT_DEG = 20.0
+
+
+def snap_upright(obj: ObjectBody, T: np.ndarray, max_tilt_deg: float = SNAP_TILT_DEG) -> np.ndarray:
+    """``T`` turned, by the smallest rotation about its origin, onto the nearest of the object's
+    stable resting poses (trimesh's, on the hull of its collision parts) when it is tilted from it
+    by at most ``max_tilt_deg``; else ``T`` as it is. An object resting on a table rests on one of
+    them: a few degrees of tilt in a perceived pose are perception's error, and on a tall box (the
+    sugar box tips at 15.6 degrees) enough to topple it before the hand arrives."""
+    import trimesh
+    from scipy.spatial.transform import Rotation
+
+    hull = trimesh.convex.convex_hull(np.vstack([np.asarray(v) for v, _ in obj.parts]))
+    poses, _ = trimesh.poses.compute_stable_poses(hull, n_samples=1, threshold=0.0)
+    R = np.asarray(T, dtype=np.float64)[:3, :3]
+    up = np.array([0.0, 0.0, 1.0])
+    resting_ups = np.array([S[:3, :3].T @ up for S in poses])  # object-frame directions up in each pose
+    believed = resting_ups @ (R.T @ up)
+    best = int(np.argmax(believed))
+    if np.degrees(np.arccos(np.clip(believed[best], -1.0, 1.0))) > max_tilt_deg:
+        return np.asarray(T, dtype=np.float64).copy()
+    fix, _ = Rotation.align_vectors([up], [R @ resting_ups[best]])
+    out = np.asarray(T, dtype=np.float64).copy()
+    out[:3, :3] = fix.as_matrix() @ R
+    return out
+
+
+def settle_on_table(obj: ObjectBody, cfg: SceneConfig, T_start: np.ndarray, snap: bool = False) -> np.ndarray:
+    """Where an object put at ``T_start`` comes to rest: (``snap``: turned onto its nearest stable
+    resting pose, :func:`snap_upright`), raised (or lowered) so its lowest part point is
+    ``drop_height`` above the table, then settled by MuJoCo for ``settle_seconds``. A pose
+    perception estimated sits a few millimetres in or above the table and a few degrees off; the
+    simulation needs one it holds at rest."""
+    T = snap_upright(obj, T_start) if snap else np.asarray(T_start, dtype=np.float64).copy()
     z_min = min(transform_points(T, v)[:, 2].min() for v, _ in obj.parts)
     T[2, 3] += cfg.placement.drop_height - z_min
     model = build_table_scene(obj, cfg).compile()

@@ -133,3 +133,36 @@ def test_object_framing_keeps_a_tall_object_and_the_room_above_it_in_view(catalo
     mug_box = object_bounds(mug.parts, sample_placement(mug.parts, cfg.scene, seed=0))
     mug_target = (mug_box[0] + mug_box[1] + [0, 0, c.headroom_m]) / 2
     assert np.linalg.norm(camera_pose(cfg.scene, mug_box)[:3, 3] - mug_target) == pytest.approx(c.distance)
+
+
+def test_a_perceived_pose_tilted_off_its_resting_pose_is_set_upright_before_it_settles(quick_config):
+    """A tall box (the sugar box's 0.049 x 0.094 x 0.176 m) perceived 18 degrees off upright,
+    towards its narrow side, tips over when settled as perceived (it tips at 15.6 degrees; the real
+    sugar box of the sweep, perceived 5 degrees off, was settled mid-fall at 17);
+    snapped onto its nearest stable pose it stands, its yaw and place kept. A pose too far from any
+    resting pose (40 degrees) is not snapped."""
+    from scipy.spatial.transform import Rotation
+
+    from gen2real.scene.stage import settle_on_table, snap_upright
+
+    box = trimesh.creation.box(extents=(0.049, 0.094, 0.176))
+    box.apply_translation((0.0, 0.0, 0.088))  # its frame on its base, as a YCB scan's
+    obj = ObjectBody((np.asarray(box.vertices), np.asarray(box.faces)), ((np.asarray(box.vertices),
+                     np.asarray(box.faces)),), 0.514)  # fmt: skip
+    tilted = np.eye(4)
+    tilted[:3, :3] = Rotation.from_euler("ZY", [35.0, 18.0], degrees=True).as_matrix()
+    tilted[:3, 3] = (0.01, -0.02, 0.0)
+
+    def tilt(T):
+        return float(np.degrees(np.arccos(np.clip(T[2, 2], -1.0, 1.0))))
+
+    snapped = snap_upright(obj, tilted)
+    assert tilt(snapped) < 1e-6 and np.allclose(snapped[:3, 3], tilted[:3, 3])
+    yaw = np.degrees(np.arctan2(snapped[1, 0], snapped[0, 0]))
+    assert abs(yaw - 35.0) < 2.0  # the smallest turn: the yaw stays
+    cfg = quick_config.scene.model_copy(update={"settle_seconds": 1.5})
+    assert tilt(settle_on_table(obj, cfg, tilted, snap=True)) < 1.0  # it stands
+    assert tilt(settle_on_table(obj, cfg, tilted)) > 60.0  # as perceived: it falls over
+    far = tilted.copy()
+    far[:3, :3] = Rotation.from_euler("x", 40.0, degrees=True).as_matrix()
+    assert np.array_equal(snap_upright(obj, far), far)
