@@ -122,3 +122,22 @@ def test_the_sweep_flow_makes_a_row_per_object_even_when_one_fails(prefect_harne
     report = Path(doc["report"]).read_text()
     assert "instruction 'pick it up'" in report and "| 040_large_marker |" in report
     assert (Path(doc["report"]).parent / "success.png").exists()
+
+
+def test_the_causes_are_read_from_the_runs_stored_evaluation(home):
+    """``flows.sweep._causes``: the evaluate stage's stored trials give the causes; a run without
+    an evaluation, or whose report cannot be read, gives none (and does not fail the sweep)."""
+    from flows.sweep import _causes
+    from gen2real.store import ArtifactDraft
+    from tasks.runtime import Runtime
+
+    store = Runtime.create(home).store()
+    with ArtifactDraft(type="EvalReport", schema_version=1, stage="evaluate", stage_version="test", backend="test",
+                       seed=0) as draft:  # fmt: skip
+        _trials("residual", [(True, 5.0, 0.01), (False, 45.0, 0.01)]).to_parquet(draft.path("trials.parquet"))
+        ev = store.put(draft).ref.id
+    summary = {"stages": [{"name": "evaluate", "state": "Completed", "artifact_id": ev}]}
+    assert _causes(store, summary, THRESHOLDS)["residual"]["causes"]["rotation"] == 1
+    assert _causes(store, {"stages": [{"name": "video", "state": "Failed", "artifact_id": None}]}, THRESHOLDS) == {}
+    assert _causes(store, {"stages": [{"name": "evaluate", "artifact_id": "f" * 64}]}, THRESHOLDS) == {}
+    assert _causes(store, None, THRESHOLDS) == {}
