@@ -75,6 +75,7 @@ def _build_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: 
                       robot_name: str, control: ControlConfig, scene_config: SceneConfig):  # fmt: skip
     from gen2real.control import grasp_task
     from gen2real.objects import ObjectCatalog
+    from gen2real.objects.symmetry import revolution_axis
     from gen2real.robot.config import RobotConfig
     from gen2real.sim import ObjectBody
 
@@ -82,7 +83,8 @@ def _build_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: 
     demo = human_demo(store, demo_source, rt.source_id)
     sc = store.read(scene, SceneRecord)
     col = store.read(sc.collision_asset_id, CollisionAssetRecord)
-    mesh = ObjectCatalog().get(rt.object_id).load_mesh()
+    info = ObjectCatalog().get(rt.object_id)
+    mesh = info.load_mesh()
     obj = ObjectBody((mesh.vertices, mesh.faces), col.parts, col.mass)
     robot = RobotConfig.load(robot_name)
     if demo_source == "parsed":  # the Scene's true pose is GroundTruth: place the object where perception found it
@@ -91,7 +93,8 @@ def _build_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: 
         T_rest = settle_on_table(obj, scene_config, demo.object.T_object[0], snap=True)
     else:
         T_rest = sc.T_world_object
-    return grasp_task(robot, rt, demo.object.T_object, obj, scene_config, T_rest, control), rt
+    axis = revolution_axis(mesh, info.upright)
+    return grasp_task(robot, rt, demo.object.T_object, obj, scene_config, T_rest, control, axis), rt
 
 
 def policy_folders(

@@ -541,8 +541,24 @@ class AnchorConfig(_Config):
     lift_threshold: float = Field(0.005, gt=0.0, description="m the object reference rises to count as lifted")
     grasp_lead_seconds: float = Field(0.1, ge=0.0, description="s, the grasp frame comes this long before the lift")
     close_seconds: float = Field(
-        0.8, gt=0.0, description="s of approach (first half) then closing (second half) before the grasp frame"
+        0.8, gt=0.0, description="s of the closing window before the grasp frame at the least: the open hand "
+        "goes to its stand-off (first quarter), moves in (second), then the fingers close (second half)",
+    )  # fmt: skip
+    pregrasp_m: float = Field(
+        0.03, ge=0.0, description="m the open hand stands off the grasp along the palm normal before it moves in "
+        "(a hand opened next to a free-standing box pushed it over)",
+    )  # fmt: skip
+    near_m: float = Field(
+        0.03, ge=0.0, description="m; the closing window starts earlier where the retargeted hand first comes this "
+        "close to the resting object",
+    )  # fmt: skip
+    window_max_seconds: float = Field(
+        1.6, gt=0.0, description="s, the longest the closing window reaches back from the grasp frame"
     )
+    touch_fraction: float = Field(
+        0.7, gt=0.0, lt=1.0, description="share of the closing at which every finger reaches its first contact "
+        "together (then the squeeze): a hand that closes one side first pushes a light object over",
+    )  # fmt: skip
     palm_margin: float = Field(0.004, ge=0.0, description="m left between palm and object after the approach")
     approach_max: float = Field(0.05, ge=0.0, description="m, the furthest the wrist moves toward the object")
     squeeze: float = Field(0.25, ge=0.0, description="rad past first contact: the grip")
@@ -564,6 +580,10 @@ class AnchorConfig(_Config):
     )
     search_offset_m: float = Field(0.04, ge=0.0, description="m, wrist offset range along and across the fingers")
     search_roll_deg: float = Field(30.0, ge=0.0, description="roll range about the palm normal")
+    search_aimed: bool = Field(
+        True, description="the search also tries the wrist turned to face the object (and its perturbations): a "
+        "retargeted palm can face past it (a tall box's grasp closed on air)",
+    )  # fmt: skip
     search_hold_m: float = Field(
         0.02, gt=0.0, description="m; a grasp holds when the object's height stays this close to the reference's"
     )

@@ -8,18 +8,34 @@ its evaluation under the paper's success criteria."""
 #: 7: a residual policy that keeps its step-0 checkpoint keeps anchor replay exactly (train.zero_residual)
 #: 8: the grasp search keeps the grasp most successful in randomized replay trials (anchor.search_trials)
 #: 9: randomized physics (friction, mass, CoM, hand gains, delay, sensor noise); fingertip contacts on the part
-CONTROL_STAGE_VERSION = "10"
+#: 10: a parsed rest pose set onto the object's nearest stable pose
+#: 11: a body of revolution's spin left out of its reference and rotation errors; the anchor's stand-off, its
+#:     fingers timed to touch together, the search's aimed wrists
+CONTROL_STAGE_VERSION = "11"
 
 
-def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg):
+def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg, symmetry_axis=None):
     """A :class:`~gen2real.control.env.GraspTask` from a RobotTrajectory record (the anchor),
-    the object reference poses (T, 4, 4) at the same frames, the object and its resting pose."""
+    the object reference poses (T, 4, 4) at the same frames, the object and its resting pose.
+    ``symmetry_axis`` (object frame), a body of revolution's: the reference's spin about it (which
+    no camera sees: a parse's is noise) is replaced by the resting pose's."""
     from gen2real.control.env import GraspTask
     from gen2real.control.reference import Reference
 
+    if symmetry_axis is not None:
+        import numpy as np
+
+        from gen2real.objects.symmetry import spin_free
+
+        T_world_object_ref = np.array(T_world_object_ref, dtype=np.float64)
+        axis = np.asarray(symmetry_axis, dtype=np.float64)
+        T_world_object_ref[:, :3, :3] = spin_free(T_world_object_ref[:, :3, :3], T_world_object0[:3, :3], axis)
+        symmetry_axis = tuple(float(x) for x in axis)
+
     ref = Reference.from_demo(robot_traj.times, robot_traj.T_world_wrist, robot_traj.joints, robot_traj.actuators,
                               T_world_object_ref, cfg.control_hz, cfg.hold_seconds)  # fmt: skip
-    task = GraspTask(robot=robot, obj=obj, scene=scene_cfg, T_world_object0=T_world_object0, reference=ref)
+    task = GraspTask(robot=robot, obj=obj, scene=scene_cfg, T_world_object0=T_world_object0, reference=ref,
+                     symmetry_axis=symmetry_axis)
     return with_closure(task, cfg)
 
 

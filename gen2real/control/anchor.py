@@ -80,11 +80,14 @@ class ClosureReport:
     targets: dict[str, float]  # closing actuator -> target (rad)
     contact: dict[str, bool]  # closing actuator -> its links reached the object
     search: dict | None = None  # the lift test's candidates and choice, when it ran
+    window_step: int | None = None  # the closing window's first frame
 
     def as_dict(self) -> dict:
         out = {"grasp_step": self.grasp_step, "approach_mm": round(self.approach_m * 1e3, 2),
                "palm_distance_mm": round(self.palm_distance_m * 1e3, 2),
                "targets_rad": {k: round(v, 4) for k, v in self.targets.items()}, "contact": self.contact}  # fmt: skip
+        if self.window_step is not None:
+            out["window_step"] = self.window_step
         if self.search is not None:
             out["search"] = self.search
         return out
@@ -151,6 +154,8 @@ class _Grasp:
     target: np.ndarray  # actuated targets
     touched: dict[str, bool]
     palm_distance: float
+    reach: np.ndarray  # actuated values at each closing finger's first contact (its target where it touched none)
+    T_pre: np.ndarray  # (4, 4) the stand-off: the grasp's wrist backed off along its palm normal
 
 
 class _Closer:
@@ -186,6 +191,33 @@ class _Closer:
         u = u - (u @ f) * f
         return u / max(np.linalg.norm(u), 1e-9), f
 
+    def aimed(self, T_w: np.ndarray) -> np.ndarray:
+        """``T_w`` turned about the palm's centre until its palm normal points at the object: at
+        its vertical axis (through its parts' mean, at the palm's height within the object's),
+        or its centre when the palm faces down. A retargeted wrist can face past the object (the
+        human hand's palm is not the Inspire's), and then its fingers close on air."""
+        geo = self.geo
+        u, _ = self.axes(T_w)
+        geo.pose(T_w, self.full(self.a_open), self.T_o)
+        p = geo.d.geom_xpos[geo.palm].mean(0)
+        c = geo.d.geom_xpos[geo.obj]
+        t = c.mean(0)
+        if u[2] > -0.7:  # from the side: aim level at its axis
+            t[2] = np.clip(p[2], c[:, 2].min(), c[:, 2].max())
+        d = t - p
+        if np.linalg.norm(d) < 1e-6:
+            return T_w.copy()
+        R = Rotation.align_vectors([d / np.linalg.norm(d)], [u])[0].as_matrix()
+        out = T_w.copy()
+        out[:3, :3] = R @ T_w[:3, :3]
+        out[:3, 3] = R @ (T_w[:3, 3] - p) + p
+        # and brought in along it to within reach of the approach (a palm turned about its centre
+        # can stand a hand's length off the object)
+        u, _ = self.axes(out)
+        geo.pose(out, self.full(self.a_open), self.T_o)
+        out[:3, 3] += max(0.0, geo.distance(geo.palm, geo.obj) - AIM_STANDOFF_M) * u
+        return out
+
     def plan(self, T_w0: np.ndarray) -> _Grasp:
         geo, cfg, full, T_o = self.geo, self.cfg, self.full, self.T_o
         a_open = self.a_open
@@ -204,6 +236,14 @@ class _Closer:
             return geo.distance(geo.palm, geo.obj), geo.distance(geo.hand, geo.obj), geo.distance(geo.hand, geo.table)
 
         s_best, step = 0.0, cfg.sweep_step_m
+        if clear(0.0)[1] < 0.0:  # the open hand starts inside the object (a perturbed grasp): back off first
+            for s in np.arange(-step, -cfg.approach_max - 1e-9, -step):
+                s_best = float(s)
+                if clear(s)[1] >= 0.0:
+                    break
+            T_w[:3, 3] += s_best * u
+            geo.pose(T_w, full(a_open), T_o)
+            palm_d, s_best = geo.distance(geo.palm, geo.obj), 0.0
         if palm_d > cfg.palm_margin:  # forward while nothing touches and the palm is short of its margin
             last = palm_d
             for s in np.arange(step, cfg.approach_max + 1e-9, step):
@@ -219,7 +259,7 @@ class _Closer:
         T_w[:3, 3] += s_best * u
         geo.pose(T_w, full(a_open), T_o)
         palm_after = geo.distance(geo.palm, geo.obj)
-        target, touched = self._close(T_w, a_open, self.closing)
+        target, touched, reach = self._close(T_w, a_open, self.closing)
         opp = self.robot.opposition_actuator
         if opp is not None:  # a thumb that misses at the retargeted opposition: search the opposition
             thumb = [a for a in self.closing if set(geo.finger[a]) <= set(geo.finger[opp])]
@@ -234,16 +274,22 @@ class _Closer:
                     geo.pose(T_w, full(base), T_o)
                     if geo.distance(geo.finger[opp], geo.obj) < 0.0 or geo.distance(geo.finger[opp], geo.table) < 0.0:
                         continue
-                    t2, h2 = self._close(T_w, base, thumb)
+                    t2, h2, r2 = self._close(T_w, base, thumb)
                     if all(h2.values()):
                         target, touched = t2, {**touched, **h2}
+                        reach = np.where(np.isin(np.arange(len(reach)), [self.idx[a] for a in thumb]), r2, reach)
+                        reach[i] = v
                         break
-        return _Grasp(T_w, target, touched, float(palm_after))
+        T_pre = T_w.copy()
+        T_pre[:3, 3] -= cfg.pregrasp_m * self.axes(T_w)[0]
+        return _Grasp(T_w, target, touched, float(palm_after), reach, T_pre)
 
     def _close(self, T_w, base, names):
-        """Each of ``names`` swept from ``base`` until its links touch the object, plus the squeeze."""
+        """Each of ``names`` swept from ``base`` until its links touch the object, plus the squeeze:
+        ``(targets, touched, values at first contact)``."""
         geo, cfg = self.geo, self.cfg
         out, hits = base.copy(), {}
+        reach = base.copy()
         for a in names:
             i = self.idx[a]
             v, hit = base[i], False
@@ -259,8 +305,9 @@ class _Closer:
                     hit = True
                     break
             out[i] = min(v + cfg.squeeze, self.hi[i]) if hit else max(v, base[i])
+            reach[i] = v if hit else out[i]
             hits[a] = hit
-        return out, hits
+        return out, hits, reach
 
 
 def _blend(T: np.ndarray, s: float) -> np.ndarray:
@@ -271,18 +318,34 @@ def _blend(T: np.ndarray, s: float) -> np.ndarray:
     return out
 
 
-def _trajectory(ref, grasp: _Grasp, a_open, k_s: int, k_g: int, T_o: np.ndarray, cfg: AnchorConfig, full):
+def _window(ref, k_s: int, k_g: int, cfg: AnchorConfig) -> tuple[int, int]:
+    """The closing window's phase boundaries ``(k_a, k_m)`` in ``[k_s, k_g]``: to the stand-off
+    until ``k_a``, in to the grasp until ``k_m``, the fingers close until ``k_g``."""
+    n = k_g - k_s
+    n_c = min(max(1, round(0.5 * cfg.close_seconds / ref.dt)), max(n - 2, 1))
+    n_b = min(max(1, round(0.25 * cfg.close_seconds / ref.dt)), max(n - n_c - 1, 0))
+    return k_g - n_c - n_b, k_g - n_c
+
+
+def _trajectory(ref, grasp: _Grasp, a_pre, k_s: int, k_g: int, T_o: np.ndarray, cfg: AnchorConfig, full):
     """Step 4: the anchor around and after the grasp frame (the module docstring)."""
     act = ref.actuated.copy()
     Tw = ref.T_world_wrist.copy()
-    k_m = k_s + (k_g - k_s) // 2
-    L = np.linalg.inv(ref.T_world_wrist[k_g]) @ grasp.T_wrist  # the grasp, in the retargeted wrist's frame
-    for k in range(k_s, k_g + 1):
-        s1 = float(_smoothstep(np.array((k - k_s) / max(k_m - k_s, 1))))
-        s2 = float(_smoothstep(np.array((k - k_m) / max(k_g - k_m, 1)))) if k >= k_m else 0.0
-        Tw[k] = ref.T_world_wrist[k] @ _blend(L, s1)
-        base = (1.0 - s1) * ref.actuated[k] + s1 * a_open  # open while approaching
-        act[k] = (1.0 - s2) * base + s2 * grasp.target
+    k_a, k_m = _window(ref, k_s, k_g, cfg)
+    L_in = np.linalg.inv(grasp.T_pre) @ grasp.T_wrist  # the stand-off to the grasp
+    for k in range(k_s, k_a + 1):  # to the stand-off, the hand opening
+        s1 = float(_smoothstep(np.array((k - k_s) / max(k_a - k_s, 1))))
+        Tw[k] = ref.T_world_wrist[k] @ _blend(np.linalg.inv(ref.T_world_wrist[k]) @ grasp.T_pre, s1)
+        act[k] = (1.0 - s1) * ref.actuated[k] + s1 * a_pre
+    for k in range(k_a + 1, k_m + 1):  # in along the palm normal, open
+        Tw[k] = grasp.T_pre @ _blend(L_in, float(_smoothstep(np.array((k - k_a) / max(k_m - k_a, 1)))))
+        act[k] = a_pre
+    f = cfg.touch_fraction
+    for k in range(k_m + 1, k_g + 1):  # every finger reaches its first contact at f, then squeezes
+        s2 = float(_smoothstep(np.array((k - k_m) / max(k_g - k_m, 1))))
+        Tw[k] = grasp.T_wrist
+        act[k] = (a_pre + (grasp.reach - a_pre) * min(s2 / f, 1.0)
+                  + (grasp.target - grasp.reach) * max(0.0, (s2 - f) / (1.0 - f)))  # fmt: skip
     R_g = ref.T_world_object[k_g]
     hold = np.linalg.inv(R_g) @ Tw[k_g]  # the wrist in the reference's object frame at the grasp
     C = np.linalg.inv(T_o) @ R_g  # carries the object from where it rests onto the reference
@@ -292,6 +355,19 @@ def _trajectory(ref, grasp: _Grasp, a_open, k_s: int, k_g: int, T_o: np.ndarray,
         Tw[k] = ref.T_world_object[k] @ _blend(C, w) @ hold
     act[k_g:] = grasp.target
     return replace(ref, T_world_wrist=Tw, actuated=act, joints=full(act), tips=None, links=None)
+
+
+def _window_start(geo: _Geometry, ref, k_g: int, T_o: np.ndarray, cfg: AnchorConfig) -> int:
+    """The closing window's first frame: ``close_seconds`` before the grasp frame, or earlier
+    (at most ``window_max_seconds``) where the retargeted hand first comes within ``near_m`` of
+    the resting object (its approach there would push a free-standing object)."""
+    k_late = max(0, k_g - max(4, round(cfg.close_seconds / ref.dt)))
+    k_early = max(0, k_g - max(4, round(cfg.window_max_seconds / ref.dt)))
+    for k in range(k_early, k_late):
+        geo.pose(ref.T_world_wrist[k], ref.joints[k], T_o)
+        if geo.distance(geo.hand, geo.obj) < cfg.near_m:
+            return k
+    return k_late
 
 
 def _lift_error(sim, ref) -> np.ndarray:
@@ -334,16 +410,29 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
         return ref, None
     k_lift = int(np.argmax(z > cfg.lift_threshold))
     k_g = max(0, k_lift - round(cfg.grasp_lead_seconds / ref.dt))
-    k_s = max(0, k_g - max(2, round(cfg.close_seconds / ref.dt)))
     T_o = np.asarray(T_world_object0, dtype=np.float64)
-    closer = _Closer(env, _Geometry(env), ref.actuated[k_g], robot, cfg, T_o)
+    geo = _Geometry(env)
+    k_s = _window_start(geo, ref, k_g, T_o, cfg)
+    closer = _Closer(env, geo, ref.actuated[k_g], robot, cfg, T_o)
     T_w0 = ref.T_world_wrist[k_g]
 
-    axes0 = closer.axes(T_w0) if cfg.search_candidates > 0 else None  # the frame every perturbation is in
+    searching = cfg.search_candidates > 0
+    axes0 = closer.axes(T_w0) if searching else None  # the frame every perturbation is in
+    T_wa = closer.aimed(T_w0) if searching and cfg.search_aimed else None
+    if T_wa is not None and np.degrees(Rotation.from_matrix(T_wa[:3, :3] @ T_w0[:3, :3].T).magnitude()) < 5.0:
+        T_wa = None  # it already faces the object
+    bases = [(T_w0, axes0)] + ([(T_wa, closer.axes(T_wa))] if T_wa is not None else [])
 
     def build(perturbation):
-        grasp = closer.plan(_perturbed(axes0, T_w0, perturbation, cfg))
-        return grasp, _trajectory(ref, grasp, closer.a_open, k_s, k_g, T_o, cfg, closer.full)
+        """A grasp from the 4-vector (along, across, roll, family): family 1 is the aimed wrist."""
+        p = np.zeros(4)
+        p[: len(perturbation)] = perturbation
+        T_base, axes = bases[int(p[3])]
+        grasp = closer.plan(_perturbed(axes, T_base, p[:3], cfg))
+        a_pre = closer.a_open.copy()  # open, the thumb at the grasp's opposition
+        keep = [i for a, i in closer.idx.items() if a not in closer.closing]
+        a_pre[keep] = grasp.target[keep]
+        return grasp, _trajectory(ref, grasp, a_pre, k_s, k_g, T_o, cfg, closer.full)
 
     grasp, out = build(np.zeros(3))
     search = None
@@ -353,11 +442,11 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
         if cfg.search_trials > 0 and trials is None:
             raise ValueError("the grasp search's robustness trials (control.anchor.search_trials > 0) need a "
                              "randomized replay env")  # fmt: skip
-        out, grasp, search = _search(sim, build, grasp, out, k_g, cfg, trials)
+        out, grasp, search = _search(sim, build, grasp, out, k_g, cfg, trials, families=len(bases))
     names = list(robot.actuators)
     report = ClosureReport(k_g, float(np.linalg.norm(grasp.T_wrist[:3, 3] - T_w0[:3, 3])), grasp.palm_distance,
                            {a: float(grasp.target[closer.idx[a]]) for a in names}, grasp.touched,
-                           search)  # fmt: skip
+                           search, k_s)  # fmt: skip
     return out, report
 
 
@@ -385,7 +474,15 @@ def _success_rate(env, ref, n: int) -> float:
     return float(np.mean([r["success"] for r in rows]))
 
 
-def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None):
+#: what the aimed family's grasps count as perturbation, beside the offsets' and roll's share (a
+#: grasp of the retargeted wrist is preferred where it does as well)
+AIM_COST = 1.5
+
+#: m, where the aimed palm is put before its approach sweep
+AIM_STANDOFF_M = 0.02
+
+
+def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, families: int = 1):
     """The lift test: the nominal grasp and ``search_candidates`` perturbed ones (a scrambled
     Sobol sequence, seed 0), each replayed; a grasp *holds* when its object's height stays
     within ``search_hold_m`` of the reference's from the grasp frame on. The least perturbed
@@ -397,13 +494,15 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None):
 
     n = cfg.search_candidates
     pts = 2.0 * qmc.Sobol(3, scramble=True, seed=0).random(1 << int(np.ceil(np.log2(n))))[:n] - 1.0
-    cands = [(np.zeros(3), grasp, out)] + [(p, *build(p)) for p in pts]
+    pts = np.concatenate([np.hstack([pts, np.zeros((n, 1))])]
+                         + [np.vstack([[0.0, 0.0, 0.0, f], np.hstack([pts, np.full((n, 1), f)])]) for f in range(1, families)])  # fmt: skip
+    cands = [(np.zeros(4), grasp, out)] + [(p, *build(p)) for p in pts]
     errs = []
     for _, _, r in cands:
         e = _lift_error(sim, r)[max(k_g - 1, 0) :]
         errs.append(float(e.max()) if e.size else np.inf)
     errs = np.asarray(errs)
-    size = np.array([np.abs(p).sum() for p, _, _ in cands])
+    size = np.array([np.abs(p[:3]).sum() + AIM_COST * p[3] for p, _, _ in cands])
     holds = errs < cfg.search_hold_m
     ok = np.flatnonzero(holds)
     if not ok.size:
@@ -426,7 +525,7 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None):
             "chosen_height_error_mm": round(float(errs[best]) * 1e3, 2), "chosen": best,
             "offset_along_fingers_mm": round(float(p[0]) * cfg.search_offset_m * 1e3, 2),
             "offset_across_fingers_mm": round(float(p[1]) * cfg.search_offset_m * 1e3, 2),
-            "roll_deg": round(float(p[2]) * cfg.search_roll_deg, 2)}  # fmt: skip
+            "roll_deg": round(float(p[2]) * cfg.search_roll_deg, 2), "aimed": bool(p[3])}  # fmt: skip
     if robust is not None:
         info["robustness"] = robust
     return out, grasp, info

@@ -66,6 +66,7 @@ class GraspTask:
     reference: Reference  # nominal, at the control rate
     closure: dict | None = None  # what grasp closure changed (gen2real.control.anchor), if it ran
     part: Any = None  # the strategy's PartRegion (object frame): trials count the fingertip contacts on it
+    symmetry_axis: tuple[float, float, float] | None = None  # a body of revolution's axis (object frame)
 
 
 def observation_parts(robot: RobotConfig) -> dict[str, int]:
@@ -345,7 +346,7 @@ class GraspEnv(gym.Env):
         state = self.state()
         seen = self.believed(state)
         errs = step_errors(state["T_object"], self._ep.T_world_object[k], state["links"], self._ep.links[k],
-                           state["tips"], self._ep.tips[k])  # fmt: skip
+                           state["tips"], self._ep.tips[k], self.task.symmetry_axis)  # fmt: skip
         passed = errs.passes(self.cfg.success)
         self._ok = self._ok and all(passed.values())
         if self.part is not None:
@@ -361,7 +362,8 @@ class GraspEnv(gym.Env):
         q_ref = self._ep.joints[k]
         T_obj, ep = state["T_object"], self._ep
         terms = {
-            "object": rw.object_following(T_obj, ep.T_world_object[k], state["v_object"], self._v_obj[k], rc),
+            "object": rw.object_following(T_obj, ep.T_world_object[k], state["v_object"], self._v_obj[k], rc,
+                                          self.task.symmetry_axis),
             "wrist": rw.wrist_tracking(seen["T_wrist"], ep.T_world_wrist[k], seen["v_wrist"], self._v_wrist[k], rc),
             "finger": rw.finger_joints(state["q"], q_ref, state["qd"], self._v_joints[k], rc),
             "contact": rw.contact(state["tip_forces"], bool(ep.contact_expected[k]), rc),

@@ -17,11 +17,15 @@ def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
     return float(np.arccos(np.clip(c, -1.0, 1.0)))
 
 
-def object_following(T_obj, T_ref, vel, vel_ref, cfg: RewardConfig) -> float:
+def object_following(T_obj, T_ref, vel, vel_ref, cfg: RewardConfig, axis=None) -> float:
     """r_O: the object's pose ``T_obj ⊖ T_ref`` (position metres, rotation radians) and its
-    velocity (6-D, linear then angular) against the object reference."""
+    velocity (6-D, linear then angular) against the object reference; ``axis`` (object frame), a
+    body of revolution's: its spin about it does not count."""
+    from gen2real.objects.symmetry import axis_angle
+
     e_p = float(np.linalg.norm(T_obj[:3, 3] - T_ref[:3, 3]))
-    e_r = rotation_angle(T_obj[:3, :3], T_ref[:3, :3])
+    Ra, Rb = T_obj[:3, :3], T_ref[:3, :3]
+    e_r = rotation_angle(Ra, Rb) if axis is None else axis_angle(Ra, Rb, np.asarray(axis))
     e_v = float(np.linalg.norm(np.asarray(vel) - np.asarray(vel_ref)))
     return float(np.exp(-cfg.object_pos_scale * e_p - cfg.object_rot_scale * e_r - cfg.object_vel_scale * e_v))
 

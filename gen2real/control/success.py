@@ -5,7 +5,9 @@ the rule of the trackers these thresholds come from), in the **world frame**:
 
 * **rotation error**: geodesic angle between the simulated object's rotation and the object
   reference's (the demonstration's object trajectory, moved with the trial's random initial
-  pose), < ``rotation_deg`` (30°);
+  pose), < ``rotation_deg`` (30°); for a body of revolution (a can, a bowl: its spin about its
+  axis cannot be seen, :mod:`gen2real.objects.symmetry`) the angle minimised over those spins,
+  the tilt between the two poses' axes;
 * **translation error**: distance between the object's frame origin and the reference's,
   < ``translation_m`` (3 cm);
 * **mean per-joint position error**: the mean, over the hand's jointed links, of the distance
@@ -25,6 +27,7 @@ import numpy as np
 
 from gen2real.config.schema import SuccessConfig
 from gen2real.control.reward import rotation_angle
+from gen2real.objects.symmetry import axis_angle
 
 
 @dataclass(frozen=True)
@@ -43,9 +46,12 @@ class StepErrors:
         }
 
 
-def step_errors(T_obj, T_obj_ref, links, links_ref, tips, tips_ref) -> StepErrors:
+def step_errors(T_obj, T_obj_ref, links, links_ref, tips, tips_ref, axis=None) -> StepErrors:
+    """The four errors of one step; ``axis`` (object frame), a body of revolution's."""
+    Ra, Rb = T_obj[:3, :3], T_obj_ref[:3, :3]
+    rot = rotation_angle(Ra, Rb) if axis is None else axis_angle(Ra, Rb, np.asarray(axis))
     return StepErrors(
-        rotation_deg=float(np.degrees(rotation_angle(T_obj[:3, :3], T_obj_ref[:3, :3]))),
+        rotation_deg=float(np.degrees(rot)),
         translation_m=float(np.linalg.norm(T_obj[:3, 3] - T_obj_ref[:3, 3])),
         joint_position_m=float(np.linalg.norm(links - links_ref, axis=-1).mean()),
         fingertip_position_m=float(np.linalg.norm(tips - tips_ref, axis=-1).mean()),
