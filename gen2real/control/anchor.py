@@ -81,6 +81,7 @@ class ClosureReport:
     contact: dict[str, bool]  # closing actuator -> its links reached the object
     search: dict | None = None  # the lift test's candidates and choice, when it ran
     window_step: int | None = None  # the closing window's first frame
+    touch: dict[str, float] | None = None  # closing actuator -> its value at first contact (rad)
 
     def as_dict(self) -> dict:
         out = {"grasp_step": self.grasp_step, "approach_mm": round(self.approach_m * 1e3, 2),
@@ -88,6 +89,8 @@ class ClosureReport:
                "targets_rad": {k: round(v, 4) for k, v in self.targets.items()}, "contact": self.contact}  # fmt: skip
         if self.window_step is not None:
             out["window_step"] = self.window_step
+        if self.touch is not None:
+            out["touch_rad"] = {k: round(v, 4) for k, v in self.touch.items()}
         if self.search is not None:
             out["search"] = self.search
         return out
@@ -446,7 +449,7 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
     names = list(robot.actuators)
     report = ClosureReport(k_g, float(np.linalg.norm(grasp.T_wrist[:3, 3] - T_w0[:3, 3])), grasp.palm_distance,
                            {a: float(grasp.target[closer.idx[a]]) for a in names}, grasp.touched,
-                           search, k_s)  # fmt: skip
+                           search, k_s, {a: float(grasp.reach[closer.idx[a]]) for a in closer.closing})  # fmt: skip
     return out, report
 
 

@@ -42,10 +42,27 @@ def test_closure_shape_of_the_anchor(can, control_cfg):
     closed = with_closure(can, control_cfg)
     ref, new, k_g = can.reference, closed.reference, closed.closure["grasp_step"]
     cfg = control_cfg.anchor
-    n_win = round(cfg.close_seconds / ref.dt)
+    k_s = closed.closure["window_step"]
+    assert k_g - round(cfg.window_max_seconds / ref.dt) <= k_s <= k_g - round(cfg.close_seconds / ref.dt)
     # before the closing window: the retargeted anchor itself
-    assert np.allclose(new.actuated[: k_g - n_win], ref.actuated[: k_g - n_win])
-    assert np.allclose(new.T_world_wrist[: k_g - n_win], ref.T_world_wrist[: k_g - n_win])
+    assert np.allclose(new.actuated[:k_s], ref.actuated[:k_s])
+    assert np.allclose(new.T_world_wrist[:k_s], ref.T_world_wrist[:k_s])
+    # the open hand moves in along a line from its stand-off (pregrasp_m) to the grasp, then stays
+    n_c, n_b = round(0.5 * cfg.close_seconds / ref.dt), round(0.25 * cfg.close_seconds / ref.dt)
+    k_m, k_a = k_g - n_c, k_g - n_c - n_b
+    path = new.T_world_wrist[k_a : k_m + 1, :3, 3]
+    assert abs(np.linalg.norm(path[-1] - path[0]) - cfg.pregrasp_m) < 1e-6
+    d = (path[-1] - path[0]) / cfg.pregrasp_m
+    assert np.allclose(np.cross(path - path[0], d), 0.0, atol=1e-9)
+    assert np.allclose(new.T_world_wrist[k_m : k_g + 1], new.T_world_wrist[k_g], atol=1e-12)
+    # every closing finger reaches its first-contact value at the same frame (touch_fraction)
+    idx = {a: i for i, a in enumerate(can.robot.actuators)}
+    touch = closed.closure["touch_rad"]
+    shares = np.stack([(new.actuated[k_m : k_g + 1, idx[a]] - new.actuated[k_m, idx[a]])
+                       / (touch[a] - new.actuated[k_m, idx[a]]) for a in touch
+                       if abs(touch[a] - new.actuated[k_m, idx[a]]) > 0.05])  # fmt: skip
+    early = shares[:, shares.max(0) <= 1.0 + 1e-3]
+    assert early.shape[1] >= 2 and np.allclose(early, early[0], atol=0.01)
     # fingers closed past the open anchor and within the actuated range; held from the grasp on
     fingers = slice(2, 6)
     assert np.all(new.actuated[k_g, fingers] > ref.actuated[k_g, fingers] + 0.3)
