@@ -34,8 +34,14 @@ def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_ob
 
     ref = Reference.from_demo(robot_traj.times, robot_traj.T_world_wrist, robot_traj.joints, robot_traj.actuators,
                               T_world_object_ref, cfg.control_hz, cfg.hold_seconds)  # fmt: skip
-    task = GraspTask(robot=robot, obj=obj, scene=scene_cfg, T_world_object0=T_world_object0, reference=ref,
-                     symmetry_axis=symmetry_axis)
+    task = GraspTask(
+        robot=robot,
+        obj=obj,
+        scene=scene_cfg,
+        T_world_object0=T_world_object0,
+        reference=ref,
+        symmetry_axis=symmetry_axis,
+    )
     return with_closure(task, cfg)
 
 

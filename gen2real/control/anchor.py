@@ -497,8 +497,10 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, fa
 
     n = cfg.search_candidates
     pts = 2.0 * qmc.Sobol(3, scramble=True, seed=0).random(1 << int(np.ceil(np.log2(n))))[:n] - 1.0
-    pts = np.concatenate([np.hstack([pts, np.zeros((n, 1))])]
-                         + [np.vstack([[0.0, 0.0, 0.0, f], np.hstack([pts, np.full((n, 1), f)])]) for f in range(1, families)])  # fmt: skip
+    fams = [np.hstack([pts, np.zeros((n, 1))])]  # family 0: perturbations of the retargeted wrist
+    for f in range(1, families):  # each other family: its own unperturbed grasp, then the same perturbations
+        fams.append(np.vstack([[0.0, 0.0, 0.0, f], np.hstack([pts, np.full((n, 1), f)])]))
+    pts = np.concatenate(fams)
     cands = [(np.zeros(4), grasp, out)] + [(p, *build(p)) for p in pts]
     errs = []
     for _, _, r in cands:

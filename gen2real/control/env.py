@@ -362,8 +362,9 @@ class GraspEnv(gym.Env):
         q_ref = self._ep.joints[k]
         T_obj, ep = state["T_object"], self._ep
         terms = {
-            "object": rw.object_following(T_obj, ep.T_world_object[k], state["v_object"], self._v_obj[k], rc,
-                                          self.task.symmetry_axis),
+            "object": rw.object_following(
+                T_obj, ep.T_world_object[k], state["v_object"], self._v_obj[k], rc, self.task.symmetry_axis
+            ),
             "wrist": rw.wrist_tracking(seen["T_wrist"], ep.T_world_wrist[k], seen["v_wrist"], self._v_wrist[k], rc),
             "finger": rw.finger_joints(state["q"], q_ref, state["qd"], self._v_joints[k], rc),
             "contact": rw.contact(state["tip_forces"], bool(ep.contact_expected[k]), rc),
