@@ -20,15 +20,24 @@ and after the grasp, with kinematic geometry queries on the simulation model
    geometry would touch the object or the table; a palm already closer than its margin backs
    off instead.
    First, a hand the retargeting left in the table is raised until it clears the table by
-   ``table_clearance``.
+   ``table_clearance``, and an open hand that starts inside the object (a perturbed grasp of
+   step 5) backs off along the palm normal until it clears it.
 3. **Closure**: each closing actuator (the robot config's ``closing_actuators``, with its
    coupled followers) is swept from open toward its upper limit until one of its
    links comes within ``contact_tolerance`` of the object; its target is that value plus
    ``squeeze`` (the position error that makes the grip force), clipped to the limit. A finger
    that touches the table first stops there; one that never touches closes fully (it wraps).
-4. **Trajectory**: over ``close_seconds`` before ``k_g`` the wrist moves from the retargeted
-   pose to the grasp's (in the retargeted wrist's frame) while the hand opens (first half),
-   then the fingers close (second half), both by smoothstep; from ``k_g`` on the fingers hold
+4. **Trajectory**: the closing window starts ``close_seconds`` before ``k_g``, or earlier (at
+   most ``window_max_seconds``) at the first frame where the retargeted hand comes within
+   ``near_m`` of the resting object: a retargeted approach that runs into a free-standing box
+   pushes it over before any finger closes (the sugar box's index links were 2-20 mm inside it).
+   In the window the wrist goes from the retargeted pose to a **stand-off** ``pregrasp_m``
+   back from the grasp along the palm normal while the hand opens (to the first quarter of
+   ``close_seconds`` before ``k_g``), moves in along that line with the hand open (second
+   quarter), and then the fingers close (second half), each by smoothstep. The fingers are
+   **timed to touch together**: each reaches the value at which it first touched the object
+   at ``touch_fraction`` of the closing, and its squeeze after (a hand that closes one side
+   first pushes a light object away from the other). From ``k_g`` on the fingers hold
    their targets and the wrist follows the object reference's **motion** from ``k_g``
    rigidly (``T_ref(k) T_ref(k_g)⁻¹`` applied to the grasp's wrist pose), so the anchor
    carries what the reference lifts. With ``carry_to_reference`` the offset between where the
@@ -39,7 +48,12 @@ and after the grasp, with kinematic geometry queries on the simulation model
    pinch may slip, a box may pivot out). The nominal grasp and ``search_candidates`` perturbed
    ones (the wrist offset along and across the fingers within ``search_offset_m`` and rolled
    about the palm normal within ``search_roll_deg``, a scrambled Sobol sequence) each go
-   through steps 2-4 and are replayed in the simulation at the object's nominal pose. A grasp
+   through steps 2-4 and are replayed in the simulation at the object's nominal pose. With
+   ``search_aimed`` a second family joins them: the wrist turned about the palm's centre until
+   its palm normal points at the object's axis (the retargeted Inspire palm can face past the
+   object: the human's palm is not the robot's; the master chef can's palm stood edge-on to it),
+   brought within reach, and the same perturbations of it (counted ``AIM_COST`` more perturbed,
+   so the retargeted wrist is kept where it does as well). A grasp
    holds when the object's height stays within ``search_hold_m`` of the reference's from the
    grasp frame on; the least perturbed grasp that holds is kept (the nominal one when it
    holds: the anchor stays as close to the demonstration as physics allows), else the one
@@ -159,6 +173,14 @@ class _Grasp:
     palm_distance: float
     reach: np.ndarray  # actuated values at each closing finger's first contact (its target where it touched none)
     T_pre: np.ndarray  # (4, 4) the stand-off: the grasp's wrist backed off along its palm normal
+
+
+#: what the aimed family's grasps count as perturbation, beside the offsets' and roll's share (a
+#: grasp of the retargeted wrist is preferred where it does as well)
+AIM_COST = 1.5
+
+#: m, where the aimed palm is put before its approach sweep
+AIM_STANDOFF_M = 0.02
 
 
 class _Closer:
@@ -475,14 +497,6 @@ def _success_rate(env, ref, n: int) -> float:
     env.reference = env._with_kinematics(ref)
     rows = trial_rows(env, lambda obs: np.zeros(env.action_space.shape), SEARCH_SEED, n, 0)
     return float(np.mean([r["success"] for r in rows]))
-
-
-#: what the aimed family's grasps count as perturbation, beside the offsets' and roll's share (a
-#: grasp of the retargeted wrist is preferred where it does as well)
-AIM_COST = 1.5
-
-#: m, where the aimed palm is put before its approach sweep
-AIM_STANDOFF_M = 0.02
 
 
 def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, families: int = 1):
