@@ -24,8 +24,10 @@ def _spun_can(control_cfg, axis):
     T_w[:, 0, 3] -= 0.2
     demo = SimpleNamespace(times=ref.dt * np.arange(ref.steps), T_world_wrist=T_w, joints=ref.joints,
                            actuators=ref.actuated)  # fmt: skip
-    cfg = control_cfg.model_copy(update={"anchor": control_cfg.anchor.model_copy(update={"closure": False}),
-                                         "randomize": RandomizeConfig.none(), "terminate_on_failure": False})  # fmt: skip
+    anchor = control_cfg.anchor.model_copy(update={"closure": False})
+    cfg = control_cfg.model_copy(
+        update={"anchor": anchor, "randomize": RandomizeConfig.none(), "terminate_on_failure": False}
+    )
     return grasp_task(base.robot, demo, T_obj, base.obj, base.scene, base.T_world_object0, cfg, axis), cfg
 
 
