@@ -309,6 +309,11 @@ class ObjectParseConfig(_Config):
     off_centre_weight: float = Field(
         1.0, ge=0.0, description="first frame: preference for the component the view is framed on"
     )
+    iou_depth_m: float = Field(
+        0.01, ge=0.0, description="m; in that overlap a silhouette pixel whose depth is this close to the posed mesh's "
+        "counts as matched, whichever segment holds it (a lying Windex bottle's sprayer head was segmented apart "
+        "from its body, which alone reached an IoU of 0.68)",
+    )  # fmt: skip
     foundationpose: AdapterConfig = Field(
         AdapterConfig(), description="the foundationpose backend's service or weights"
     )

@@ -206,15 +206,42 @@ class ObjectTracker:
         dist, _ = cKDTree(obs).query(p[ok][visible], distance_upper_bound=2 * self.s.inlier_m)
         return float(np.isfinite(dist).mean())
 
-    def iou(self, mask: np.ndarray, T_co: np.ndarray, hidden: np.ndarray | None = None) -> float:
+    def iou(self, mask: np.ndarray, T_co: np.ndarray, hidden: np.ndarray | None = None,
+            depth: np.ndarray | None = None) -> float:  # fmt: skip
         """Intersection over union of a segmented component and the posed model's silhouette
         (pixels ``hidden`` by the hand left out): a mesh registered onto something else of a
-        similar size, a prop, leaves part of either outline unexplained."""
+        similar size, a prop, leaves part of either outline unexplained. With ``depth``, a
+        silhouette pixel outside the component whose observed depth lies within ``iou_depth_m``
+        of the posed mesh's nearest surface there matches too: segmentation can split one object
+        in two (a sprayer head and its bottle), and the mesh explains both."""
         sil = self.silhouette(T_co, mask.shape, dilate=1)
         if hidden is not None:
             sil &= ~hidden
+        matched = mask
+        if depth is not None and self.s.iou_depth_m > 0:
+            matched = mask | (sil & (np.abs(depth - self.model_depth(T_co, mask.shape)) < self.s.iou_depth_m))
         union = (sil | mask).sum()
-        return float((sil & mask).sum() / union) if union else 0.0
+        return float((sil & matched).sum() / union) if union else 0.0
+
+    def model_depth(self, T_co: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """(H, W) m, the posed model's nearest surface depth per pixel (inf off it); the gaps
+        between its samples closed as its silhouette's are."""
+        from scipy import ndimage
+
+        p = self.model @ T_co[:3, :3].T + T_co[:3, 3]
+        z = p[:, 2]
+        ok = z > 1e-3
+        u = np.round(self.K[0, 0] * p[ok, 0] / z[ok] + self.K[0, 2]).astype(int)
+        v = np.round(self.K[1, 1] * p[ok, 1] / z[ok] + self.K[1, 2]).astype(int)
+        h, w = shape
+        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        zb = np.full(shape, np.inf)
+        np.minimum.at(zb, (v[inside], u[inside]), z[ok][inside])
+        if ok.any():
+            k = int(np.ceil(0.5 * self.K[0, 0] * self.spacing / np.median(z[ok])))
+            if k > 0:
+                zb = ndimage.minimum_filter(zb, size=2 * k + 1)
+        return zb
 
     def score(self, obs: np.ndarray, depth: np.ndarray, T_co: np.ndarray) -> float:
         """Fitness + coverage − ``free_space_weight`` × free-space share."""
@@ -251,7 +278,7 @@ class ObjectTracker:
                 continue
             obs = np.asarray(_pcd(obs).voxel_down_sample(0.5 * self.s.voxel).points)
             T, score = self.register(obs, depth, seed)
-            iou = self.iou(comp, T, hidden)
+            iou = self.iou(comp, T, hidden, depth)
             best_iou = max(best_iou, iou)
             if iou < self.s.min_iou:  # the mesh does not match this component's outline
                 continue

@@ -49,3 +49,25 @@ def test_empty_or_nan_depth_fails_clearly():
     depth[0, 5, 5] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         parse_video(c.rgb, depth, c.K, c.mesh, ParseConfig(), fps=c.fps)
+
+
+def test_an_object_segmented_in_two_still_matches_its_outline_where_the_depth_agrees():
+    import trimesh
+
+    box = trimesh.creation.box((0.06, 0.06, 0.2))
+    K = np.array([[300.0, 0.0, 160.0], [0.0, 300.0, 120.0], [0.0, 0.0, 1.0]])
+    tr = ObjectTracker(box.vertices, box.faces, K, ObjectParseConfig(), seed=0)
+    T = np.eye(4)
+    T[:3, 3] = (0.0, 0.0, 0.6)
+    shape = (240, 320)
+    sil = tr.silhouette(T, shape, dilate=1)
+    model = tr.model_depth(T, shape)
+    cols = np.flatnonzero(sil.any(0))
+    part = sil.copy()
+    part[:, cols[len(cols) // 2] :] = False  # segmentation kept only one half of the object
+    depth = np.where(np.isfinite(model), model, 1.0)
+    alone = tr.iou(part, T)
+    assert 0.4 < alone < 0.6
+    assert tr.iou(part, T, depth=depth) > 0.95  # the other half is where the mesh says: matched
+    behind = np.where(part, depth, depth + 0.1)  # the rest of the outline is background: no match
+    assert tr.iou(part, T, depth=behind) == pytest.approx(alone)
