@@ -541,7 +541,7 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, fa
                   "chosen_success": rate[best]}  # fmt: skip
     p, grasp, out = cands[best]
     info = {"candidates": len(cands), "nominal_height_error_mm": round(float(errs[0]) * 1e3, 2),
-            "chosen_height_error_mm": round(float(errs[best]) * 1e3, 2), "chosen": best,
+            "chosen_height_error_mm": round(float(errs[best]) * 1e3, 2), "chosen": best, "families": families,
             "offset_along_fingers_mm": round(float(p[0]) * cfg.search_offset_m * 1e3, 2),
             "offset_across_fingers_mm": round(float(p[1]) * cfg.search_offset_m * 1e3, 2),
             "roll_deg": round(float(p[2]) * cfg.search_roll_deg, 2), "aimed": bool(p[3])}  # fmt: skip

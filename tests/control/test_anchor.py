@@ -120,7 +120,8 @@ def test_lift_test_search_finds_a_grasp_where_the_nominal_one_drops(control_cfg)
     assert not nominal["success"] and T_n[2, 3] < 0.06
     assert searched["success"] and T_s[2, 3] > 0.12, searched
     rep = searched_task.closure["search"]
-    assert rep["candidates"] == 17 and rep["chosen"] > 0
+    # the retargeted wrist's 16 perturbations and, where it does not face the can, the aimed wrist and its 16
+    assert rep["candidates"] == 1 + 16 + 17 * (rep["families"] - 1) and rep["chosen"] > 0
     assert rep["nominal_height_error_mm"] > 50.0 > 20.0 > rep["chosen_height_error_mm"]
 
 

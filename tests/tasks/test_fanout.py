@@ -87,7 +87,7 @@ def test_the_evaluation_gives_the_same_rows_on_dask_as_in_the_pool(quick_config,
 
     control_cfg = quick_config.control
     gtask = box_task(control_cfg, seconds=0.5)
-    cfg = quick_config.evaluate.model_copy(update={"trials": 3, "n_envs": 2})
+    cfg = quick_config.evaluate.model_copy(update={"trials": 3, "n_envs": 2, "strengths": ("default",)})
     runtime = Runtime(home=str(tmp_path), store_url=str(tmp_path / "store"))
     progress = Progress()
     mapper = _chunk_mapper(runtime, cfg.n_envs, progress)
