@@ -145,6 +145,7 @@ class _Geometry:
 
         moved = set().union(*(subtree(jbody[j]) for j in robot.joints))
         self.palm = [g for g in self.hand if m.geom_bodyid[g] not in moved]
+        self._hand_set, self._obj_set = set(self.hand), set(self.obj)
         self.finger = {a: [g for g in self.hand if m.geom_bodyid[g] in subtree(jbody[j])]
                        for a, j in robot.actuators.items()}  # fmt: skip
 
@@ -156,6 +157,20 @@ class _Geometry:
         d.qpos[q : q + 3] = T_obj[:3, 3]
         d.qpos[q + 3 : q + 7] = Rotation.from_matrix(T_obj[:3, :3]).as_quat(scalar_first=True)
         mujoco.mj_kinematics(self.m, d)
+
+    def penetration(self, T_wrist, joints, T_obj) -> float:
+        """m, the deepest overlap of the posed hand with the object (0: none), from the
+        simulator's own collision pass (broad phase first: cheap enough for every frame of a path)."""
+        self.pose(T_wrist, joints, T_obj)
+        m, d = self.m, self.d
+        mujoco.mj_collision(m, d)
+        hand, obj = self._hand_set, self._obj_set
+        deepest = 0.0
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if (c.geom1 in hand and c.geom2 in obj) or (c.geom2 in hand and c.geom1 in obj):
+                deepest = max(deepest, -float(c.dist))
+        return deepest
 
     def distance(self, geoms, others) -> float:
         """Smallest signed distance (m) between two geom sets (capped at 0.2 m)."""
@@ -352,16 +367,43 @@ def _window(ref, k_s: int, k_g: int, cfg: AnchorConfig) -> tuple[int, int]:
     return k_g - n_c - n_b, k_g - n_c
 
 
-def _trajectory(ref, grasp: _Grasp, a_pre, k_s: int, k_g: int, T_o: np.ndarray, cfg: AnchorConfig, full):
-    """Step 4: the anchor around and after the grasp frame (the module docstring)."""
+#: m, the bows tried for the path to the stand-off, smallest first, until no frame of it overlaps
+#: the object by more than ``TRANSIT_TOLERANCE_M`` (the retargeted path into a box cut through it)
+TRANSIT_BUMPS_M = (0.02, 0.04, 0.06, 0.08)
+TRANSIT_TOLERANCE_M = 0.001
+
+
+def _trajectory(ref, grasp: _Grasp, a_pre, k_s: int, k_g: int, T_o: np.ndarray, cfg: AnchorConfig, full,
+                geo: _Geometry | None = None):  # fmt: skip
+    """Step 4: the anchor around and after the grasp frame (the module docstring); with ``geo``
+    the path to the stand-off bows away from the object until the hand stays out of it."""
     act = ref.actuated.copy()
     Tw = ref.T_world_wrist.copy()
     k_a, k_m = _window(ref, k_s, k_g, cfg)
     L_in = np.linalg.inv(grasp.T_pre) @ grasp.T_wrist  # the stand-off to the grasp
-    for k in range(k_s, k_a + 1):  # to the stand-off, the hand opening
-        s1 = float(_smoothstep(np.array((k - k_s) / max(k_a - k_s, 1))))
-        Tw[k] = ref.T_world_wrist[k] @ _blend(np.linalg.inv(ref.T_world_wrist[k]) @ grasp.T_pre, s1)
-        act[k] = (1.0 - s1) * ref.actuated[k] + s1 * a_pre
+    away = grasp.T_pre[:3, 3] - grasp.T_wrist[:3, 3]
+    away = away / max(np.linalg.norm(away), 1e-9)  # from the object, along the grasp's palm normal
+
+    def transit(bump):
+        """The frames to the stand-off, the hand opening, bowed ``bump`` m away from the object."""
+        for k in range(k_s, k_a + 1):
+            x = (k - k_s) / max(k_a - k_s, 1)
+            s1 = float(_smoothstep(np.array(x)))
+            Tw[k] = ref.T_world_wrist[k] @ _blend(np.linalg.inv(ref.T_world_wrist[k]) @ grasp.T_pre, s1)
+            Tw[k][:3, 3] += bump * np.sin(np.pi * x) * away
+            act[k] = (1.0 - s1) * ref.actuated[k] + s1 * a_pre
+
+    def clear():
+        return all(geo.penetration(Tw[k], full(act[k]), T_o) < TRANSIT_TOLERANCE_M for k in range(k_s + 1, k_a))
+
+    transit(0.0)
+    if geo is not None and not clear():  # the least bow whose path keeps the hand out of the object, if any does
+        for bump in TRANSIT_BUMPS_M:
+            transit(bump)
+            if clear():
+                break
+        else:
+            transit(0.0)
     for k in range(k_a + 1, k_m + 1):  # in along the palm normal, open
         Tw[k] = grasp.T_pre @ _blend(L_in, float(_smoothstep(np.array((k - k_a) / max(k_m - k_a, 1)))))
         act[k] = a_pre
@@ -457,7 +499,7 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
         a_pre = closer.a_open.copy()  # open, the thumb at the grasp's opposition
         keep = [i for a, i in closer.idx.items() if a not in closer.closing]
         a_pre[keep] = grasp.target[keep]
-        return grasp, _trajectory(ref, grasp, a_pre, k_s, k_g, T_o, cfg, closer.full)
+        return grasp, _trajectory(ref, grasp, a_pre, k_s, k_g, T_o, cfg, closer.full, geo)
 
     grasp, out = build(np.zeros(3))
     search = None
