@@ -85,15 +85,9 @@ def test_validation_keeps_the_anchor_when_training_only_makes_it_worse(tmp_path)
     assert np.isclose(again["max_translation_m"].mean(), val["max_translation_m"].iloc[0], atol=1e-6)
 
 
-def test_zero_residual_is_exactly_anchor_replay_and_training_keeps_its_own_init():
-    """``zero_residual``: the deterministic action is exactly 0 on any observation (SB3's own
-    initialization gives ~0.01, which broke the cracker box's anchor), and the model is restored on
-    exit: training starts from SB3's initialization."""
+def _line_env():
+    """A one-step environment (5 random observations, 3 actions): PPO's own machinery, no grasping."""
     import gymnasium as gym
-    from stable_baselines3.common.env_util import make_vec_env
-
-    from gen2real.config.schema import PolicyConfig
-    from gen2real.control.train import make_ppo, zero_residual
 
     class Line(gym.Env):
         observation_space = gym.spaces.Box(-10.0, 10.0, (5,), np.float32)
@@ -106,8 +100,20 @@ def test_zero_residual_is_exactly_anchor_replay_and_training_keeps_its_own_init(
         def step(self, a):
             return np.zeros(5, np.float32), 0.0, False, True, {}
 
+    return Line
+
+
+def test_zero_residual_is_exactly_anchor_replay_and_training_keeps_its_own_init():
+    """``zero_residual``: the deterministic action is exactly 0 on any observation (SB3's own
+    initialization gives ~0.01, which broke the cracker box's anchor), and the model is restored on
+    exit: training starts from SB3's initialization."""
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from gen2real.config.schema import PolicyConfig
+    from gen2real.control.train import make_ppo, zero_residual
+
     obs = np.random.default_rng(0).normal(size=(32, 5)).astype(np.float32) * 3.0
-    model = make_ppo(make_vec_env(Line, n_envs=1, seed=0), PolicyConfig(n_steps=64, batch_size=32), seed=0)
+    model = make_ppo(make_vec_env(_line_env(), n_envs=1, seed=0), PolicyConfig(n_steps=64, batch_size=32), seed=0)
     own = model.predict(obs, deterministic=True)[0]
     assert np.abs(own).max() > 0.0
     with zero_residual(model):
@@ -120,25 +126,14 @@ def test_training_leaves_no_folder_in_the_temp_dir(tmp_path, monkeypatch):
     ``make_ppo`` gives the model a logger that writes nowhere, so a run leaves none behind."""
     import tempfile
 
-    import gymnasium as gym
     from stable_baselines3.common.env_util import make_vec_env
 
     from gen2real.config.schema import PolicyConfig
     from gen2real.control.train import make_ppo
 
-    class Still(gym.Env):
-        observation_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
-        action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
-
-        def reset(self, *, seed=None, options=None):
-            super().reset(seed=seed)
-            return np.zeros(2, np.float32), {}
-
-        def step(self, a):
-            return np.zeros(2, np.float32), 0.0, False, True, {}
-
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    model = make_ppo(make_vec_env(Still, n_envs=1, seed=0), PolicyConfig(n_steps=32, batch_size=16, n_epochs=1), seed=0)
+    cfg = PolicyConfig(n_steps=32, batch_size=16, n_epochs=1)
+    model = make_ppo(make_vec_env(_line_env(), n_envs=1, seed=0), cfg, seed=0)
     model.learn(total_timesteps=64)
     assert model.num_timesteps >= 64
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith("SB3-")] == []
