@@ -145,6 +145,14 @@ class SceneConfig(_Config):
     backend: Literal["mujoco"] = Field("mujoco", description="mujoco: the YCB mesh on a table, rendered with MuJoCo")
     timestep: float = Field(0.002, gt=0.0, le=0.02, description="s, physics step used to settle the object")
     settle_seconds: float = Field(0.6, ge=0.0, le=10.0, description="s of free fall and settling after placement")
+    settle_max_seconds: float = Field(
+        4.0, ge=0.0, le=20.0, description="s; settling goes on past settle_seconds while the object still moves, up to "
+        "this (a Windex bottle toppling over its sprayer head was recorded mid-fall, 32 deg and 9 cm/s, after 0.6 s)",
+    )  # fmt: skip
+    settle_speed_mps: float = Field(
+        0.003, gt=0.0, description="m/s; the object is at rest when no point of it moves faster (its centre's speed "
+        "plus its turn rate times its size)",
+    )  # fmt: skip
     table: TableConfig = Field(TableConfig(), description="the table the object stands on")
     object: ObjectLookConfig = Field(ObjectLookConfig(), description="the object's colour and material")
     placement: PlacementConfig = Field(PlacementConfig(), description="the object's seeded random planar pose")

@@ -91,10 +91,31 @@ def settle_on_table(obj: ObjectBody, cfg: SceneConfig, T_start: np.ndarray, snap
     data.qpos[qadr : qadr + 3] = T[:3, 3]
     data.qpos[qadr + 3 : qadr + 7] = mujoco_quat(T[:3, :3])
     mujoco.mj_forward(model, data)
-    for _ in range(round(cfg.settle_seconds / cfg.timestep)):
-        mujoco.mj_step(model, data)
+    settle(model, data, obj, cfg)
     quat = data.qpos[qadr + 3 : qadr + 7].copy()
     return from_mujoco_pose(data.qpos[qadr : qadr + 3].copy(), quat / np.linalg.norm(quat))
+
+
+def settle(model: mujoco.MjModel, data: mujoco.MjData, obj: ObjectBody, cfg: SceneConfig) -> tuple[int, float]:
+    """Step the scene ``settle_seconds``, then on while the object still moves faster than
+    ``settle_speed_mps`` anywhere (checked every 10 steps), up to ``settle_max_seconds``:
+    ``(steps, the fastest point's speed at the end, m/s)``."""
+    dadr = model.jnt_dofadr[model.body(OBJECT_BODY).jntadr[0]]
+    size = max(float(np.abs(v).max()) for v, _ in obj.parts)  # a bound on its points' distance from its frame
+
+    def speed() -> float:
+        v = data.qvel[dadr : dadr + 6]
+        return float(np.linalg.norm(v[:3]) + np.linalg.norm(v[3:]) * size)
+
+    n = round(cfg.settle_seconds / cfg.timestep)
+    for _ in range(n):
+        mujoco.mj_step(model, data)
+    n_max = max(n, round(cfg.settle_max_seconds / cfg.timestep))
+    while n < n_max and speed() > cfg.settle_speed_mps:
+        for _ in range(10):
+            mujoco.mj_step(model, data)
+        n += 10
+    return n, speed()
 
 
 def camera_pose(cfg: SceneConfig, bounds: np.ndarray | None = None) -> np.ndarray:
@@ -156,11 +177,7 @@ def make_scene(
     data.qpos[qadr : qadr + 3] = T_place[:3, 3]
     data.qpos[qadr + 3 : qadr + 7] = mujoco_quat(T_place[:3, :3])
     mujoco.mj_forward(model, data)
-    n_steps = round(cfg.settle_seconds / cfg.timestep)
-    for _ in range(n_steps):
-        mujoco.mj_step(model, data)
-    dadr = model.jnt_dofadr[model.body(OBJECT_BODY).jntadr[0]]
-    residual_speed = float(np.linalg.norm(data.qvel[dadr : dadr + 3]))
+    n_steps, residual_speed = settle(model, data, obj, cfg)
     pos = data.qpos[qadr : qadr + 3].copy()
     quat = data.qpos[qadr + 3 : qadr + 7].copy()
     quat /= np.linalg.norm(quat)

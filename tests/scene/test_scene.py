@@ -166,3 +166,27 @@ def test_a_perceived_pose_tilted_off_its_resting_pose_is_set_upright_before_it_s
     far = tilted.copy()
     far[:3, :3] = Rotation.from_euler("x", 40.0, degrees=True).as_matrix()
     assert np.array_equal(snap_upright(obj, far), far)
+
+
+def test_settling_waits_until_the_object_is_at_rest(quick_config):
+    """A tall box put just past its tipping angle topples slowly: after ``settle_seconds`` alone it
+    is still falling (the Windex bottle of the sweep was recorded so, mid-fall at 32 degrees); the
+    settling goes on until it lies at rest."""
+    from scipy.spatial.transform import Rotation
+
+    from gen2real.scene.stage import settle_on_table
+
+    box = trimesh.creation.box(extents=(0.04, 0.06, 0.2))
+    box.apply_translation((0.0, 0.0, 0.1))
+    obj = ObjectBody((np.asarray(box.vertices), np.asarray(box.faces)), ((np.asarray(box.vertices),
+                     np.asarray(box.faces)),), 0.3)  # fmt: skip
+    start = np.eye(4)
+    start[:3, :3] = Rotation.from_euler("y", np.degrees(np.arctan2(0.04, 0.2)) + 0.3, degrees=True).as_matrix()
+
+    def tilt(T):
+        return float(np.degrees(np.arccos(np.clip(T[2, 2], -1.0, 1.0))))
+
+    cfg = quick_config.scene.model_copy(update={"settle_seconds": 0.6})
+    hurried = settle_on_table(obj, cfg.model_copy(update={"settle_max_seconds": 0.6}), start)
+    assert 15.0 < tilt(hurried) < 80.0  # caught mid-fall
+    assert abs(tilt(settle_on_table(obj, cfg, start)) - 90.0) < 2.0  # lying, at rest
