@@ -27,10 +27,15 @@ def can(control_cfg):
     return can_task(control_cfg)
 
 
-def test_closure_turns_a_non_grasping_anchor_into_a_lift(can, control_cfg):
+@pytest.fixture(scope="module")
+def closed(can, control_cfg):
+    """The can's anchor closed (its grasp search is most of a minute: computed once)."""
+    return with_closure(can, control_cfg)
+
+
+def test_closure_turns_a_non_grasping_anchor_into_a_lift(can, closed, control_cfg):
     raw, T_raw = _replay(can, control_cfg)
     assert not raw["success"] and T_raw[2, 3] < 0.06  # the open hand leaves the can on the table
-    closed = with_closure(can, control_cfg)
     rep = closed.closure
     assert rep is not None and sum(rep["contact"][a] for a in ("index", "middle", "ring", "pinky")) >= 3
     trial, T = _replay(closed, control_cfg)
@@ -38,8 +43,7 @@ def test_closure_turns_a_non_grasping_anchor_into_a_lift(can, control_cfg):
     assert T[2, 3] > 0.05 + 0.07  # lifted most of the reference's 10 cm
 
 
-def test_closure_shape_of_the_anchor(can, control_cfg):
-    closed = with_closure(can, control_cfg)
+def test_closure_shape_of_the_anchor(can, closed, control_cfg):
     ref, new, k_g = can.reference, closed.reference, closed.closure["grasp_step"]
     cfg = control_cfg.anchor
     k_s = closed.closure["window_step"]
