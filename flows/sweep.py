@@ -85,36 +85,39 @@ def sweep_flow(
         + (f", on work pool {work_pool}" if work_pool else ", in this process")
     )
 
-    def done(i, total, job, outcome):
-        progress.update(95.0 * i / total)
-        print(f"[{i}/{total}] {job['object_id']}: {outcome[1] or 'done'}")
-
-    outcomes = object_runs.run_objects(jobs, work_pool, "sweep", done)
     thresholds = cfg.control.success.model_dump()
-    rows = [
-        ops.sweep_row(
-            j["object_id"],
-            instruction,
-            profile,
-            s,
-            e,
-            object_runs.report_metrics(store, s),
-            _causes(store, s, thresholds),
-        )
-        for j, (s, e) in zip(jobs, outcomes, strict=True)
-    ]
     run_id = str(flow_run.get_id() or f"local-{started.timestamp():.0f}")
     out = home.root / "sweeps" / f"{started.strftime('%Y%m%d-%H%M%S')}-{run_id[:8]}"
     out.mkdir(parents=True, exist_ok=True)
+    head = (
+        f"# Sweep {started.isoformat(timespec='seconds')}\n\nprofile `{profile}`, instruction "
+        f"{instruction!r}, overrides {overrides or 'none'}\n\n"
+    )
+
+    def row(job, outcome):
+        s, e = outcome
+        metrics = object_runs.report_metrics(store, s)
+        return ops.sweep_row(job["object_id"], instruction, profile, s, e, metrics, _causes(store, s, thresholds))
+
+    finished: list[dict[str, Any]] = []
+
+    def done(i, total, job, outcome):
+        progress.update(95.0 * i / total)
+        print(f"[{i}/{total}] {job['object_id']}: {outcome[1] or 'done'}")
+        if i < total:  # the table so far: a sweep stopped early still leaves the rows it finished
+            finished.append(row(job, outcome))
+            (out / "report.md").write_text(
+                head + f"{i} of {total} objects done, the sweep still running\n\n" + ops.markdown_table(finished)
+            )
+
+    outcomes = object_runs.run_objects(jobs, work_pool, "sweep", done)
+    rows = [row(j, o) for j, o in zip(jobs, outcomes, strict=True)]
     import pandas as pd
 
     pd.DataFrame(rows).to_parquet(out / "rows.parquet", index=False)
     table = ops.markdown_table(rows)
     plot = ops.plot_success(rows, out / "success.png")
-    report = (
-        f"# Sweep {started.isoformat(timespec='seconds')}\n\nprofile `{profile}`, instruction "
-        f"{instruction!r}, overrides {overrides or 'none'}\n\n{table}\n![success]({plot.name})\n"
-    )
+    report = head + f"{table}\n![success]({plot.name})\n"
     (out / "report.md").write_text(report)
     _publish(report, rows, publish_table)
     progress.update(100.0)

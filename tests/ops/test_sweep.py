@@ -98,12 +98,14 @@ def test_named_object_sets(catalog):
 def test_the_sweep_flow_makes_a_row_per_object_even_when_one_fails(prefect_harness, home, monkeypatch):
     import flows.sweep as sweep
     from flows import object_runs
+    from gen2real.home import Home
 
-    seen = []
+    seen, partial = [], []
 
     def fake_run(job):
         seen.append((job["object_id"], job["instruction"], job["overrides"], job["until"]))
-        if job["object_id"] == "040_large_marker":
+        if job["object_id"] == "040_large_marker":  # the first object's row is on disk before the second runs
+            partial.extend(p.read_text() for p in (Home.from_env().root / "sweeps").glob("*/report.md"))
             return _summary(job["object_id"], failed="video"), "stage video failed: no grasp"
         return _summary(job["object_id"]), None
 
@@ -119,8 +121,11 @@ def test_the_sweep_flow_makes_a_row_per_object_even_when_one_fails(prefect_harne
     rows = pd.read_parquet(doc["rows"])
     assert rows["object"].tolist() == ["024_bowl", "040_large_marker"]
     assert rows["failed_stage"].tolist()[1] == "video"
+    assert len(partial) == 1 and "1 of 2 objects done" in partial[0] and "| 024_bowl |" in partial[0]
+    assert "040_large_marker" not in partial[0]
     report = Path(doc["report"]).read_text()
     assert "instruction 'pick it up'" in report and "| 040_large_marker |" in report
+    assert "still running" not in report
     assert (Path(doc["report"]).parent / "success.png").exists()
 
 
