@@ -275,15 +275,21 @@ class _Closer:
             geo.pose(T, full(a_open), T_o)
             return geo.distance(geo.palm, geo.obj), geo.distance(geo.hand, geo.obj), geo.distance(geo.hand, geo.table)
 
-        s_best, step = 0.0, cfg.sweep_step_m
-        if clear(0.0)[1] < 0.0:  # the open hand starts inside the object (a perturbed grasp): back off first
+        step = cfg.sweep_step_m
+
+        def back_off(done) -> float:
+            """The first offset back along the palm normal (at most ``approach_max``) where ``done(clear(s))``."""
+            s = 0.0
             for s in np.arange(-step, -cfg.approach_max - 1e-9, -step):
-                s_best = float(s)
-                if clear(s)[1] >= 0.0:
+                if done(clear(s)):
                     break
-            T_w[:3, 3] += s_best * u
+            return float(s)
+
+        s_best = 0.0
+        if clear(0.0)[1] < 0.0:  # the open hand starts inside the object (a perturbed grasp): back off first
+            T_w[:3, 3] += back_off(lambda c: c[1] >= 0.0) * u
             geo.pose(T_w, full(a_open), T_o)
-            palm_d, s_best = geo.distance(geo.palm, geo.obj), 0.0
+            palm_d = geo.distance(geo.palm, geo.obj)
         if palm_d > cfg.palm_margin:  # forward while nothing touches and the palm is short of its margin
             last = palm_d
             for s in np.arange(step, cfg.approach_max + 1e-9, step):
@@ -292,10 +298,7 @@ class _Closer:
                     break
                 s_best, last = float(s), dp
         else:  # the palm is in or at the object: back off until it clears its margin
-            for s in np.arange(-step, -cfg.approach_max - 1e-9, -step):
-                s_best = float(s)
-                if clear(s)[0] >= cfg.palm_margin:
-                    break
+            s_best = back_off(lambda c: c[0] >= cfg.palm_margin)
         T_w[:3, 3] += s_best * u
         geo.pose(T_w, full(a_open), T_o)
         palm_after = geo.distance(geo.palm, geo.obj)
@@ -317,7 +320,8 @@ class _Closer:
                     t2, h2, r2 = self._close(T_w, base, thumb)
                     if all(h2.values()):
                         target, touched = t2, {**touched, **h2}
-                        reach = np.where(np.isin(np.arange(len(reach)), [self.idx[a] for a in thumb]), r2, reach)
+                        for a in thumb:
+                            reach[self.idx[a]] = r2[self.idx[a]]
                         reach[i] = v
                         break
         T_pre = T_w.copy()
