@@ -733,6 +733,15 @@ class ControlConfig(_Config):
     )
     control_hz: float = Field(15.0, gt=0.0, le=200.0, description="Hz, policy rate; the anchor is resampled to it")
     hold_seconds: float = Field(0.5, ge=0.0, description="s the last anchor frame is held after the reference ends")
+    rest_reference: bool = Field(
+        True,
+        description="the object reference starts at the resting pose and holds it until the demonstration lifts "
+        "the object, then joins the parse's motion (a parse's first-frame offset and its drift while the hand "
+        "occludes an untouched object are not motion) | false: the parsed poses as they are",
+    )
+    reference_join_seconds: float = Field(
+        0.4, ge=0.0, description="s over which the held reference joins the parse's motion after the lift's onset"
+    )
     noslip_iterations: int = Field(
         10, ge=0, description="MuJoCo noslip solver passes: held objects do not creep out of the grip"
     )

@@ -11,17 +11,23 @@ its evaluation under the paper's success criteria."""
 #: 10: a parsed rest pose set onto the object's nearest stable pose
 #: 11: a body of revolution's spin left out of its reference and rotation errors; the anchor's stand-off, its
 #:     fingers timed to touch together, the search's aimed wrists
-CONTROL_STAGE_VERSION = "11"
+#: 12: the object reference starts at the resting pose and holds it until the lift (control.rest_reference)
+CONTROL_STAGE_VERSION = "12"
 
 
 def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg, symmetry_axis=None):
     """A :class:`~gen2real.control.env.GraspTask` from a RobotTrajectory record (the anchor),
     the object reference poses (T, 4, 4) at the same frames, the object and its resting pose.
+    With ``cfg.rest_reference`` the object reference starts at the resting pose and stays there
+    until the demonstration lifts it (:func:`~gen2real.control.reference.rest_based`).
     ``symmetry_axis`` (object frame), a body of revolution's: the reference's spin about it (which
     no camera sees: a parse's is noise) is replaced by the resting pose's."""
     from gen2real.control.env import GraspTask
-    from gen2real.control.reference import Reference
+    from gen2real.control.reference import Reference, rest_based
 
+    if cfg.rest_reference:
+        T_world_object_ref = rest_based(robot_traj.times, T_world_object_ref, T_world_object0,
+                                        cfg.anchor.lift_threshold, cfg.reference_join_seconds)  # fmt: skip
     if symmetry_axis is not None:
         import numpy as np
 

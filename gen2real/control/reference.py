@@ -97,6 +97,48 @@ class Reference:
         return twist(self.T_world_object), twist(self.T_world_wrist), np.gradient(self.joints, self.dt, axis=0)
 
 
+def rest_based(times, T_ref, T_rest, lift_threshold: float, join_seconds: float) -> np.ndarray:
+    """The object reference ``T_ref`` (T, 4, 4, at ``times``) made to start where the simulated
+    object rests, ``T_rest``, and to stay there until the demonstration lifts it.
+
+    A parsed reference starts a centimetre or two from the resting pose (the parse's first frame is
+    set onto the table by :func:`~gen2real.scene.stage.settle_on_table`), and an untouched object's
+    reference wanders while the hand occludes it (a cup's by 4 cm in x before the grasp). Neither is
+    motion: an object nobody touches does not move. So:
+
+    1. every frame is moved by the first frame's offset to the rest pose, in the object's frame
+       (``T_ref(k) T_ref(0)⁻¹ T_rest`` would turn the lift about the world's origin; ``T_ref(k) X``,
+       ``X = T_ref(0)⁻¹ T_rest``, keeps it about the object);
+    2. the lift's onset ``k_on`` is the last frame at table height (within ``lift_threshold`` of the
+       rest height) before the reference's highest frame; up to it the reference is ``T_rest``;
+    3. from ``k_on`` the height follows the moved parse, and the horizontal position and the rotation
+       join it from the rest pose over ``join_seconds`` (a smoothstep), so that the drift the parse
+       had at the onset does not appear as a jump.
+
+    A reference that never rises ``lift_threshold`` is only moved (1): there is no onset to hold to."""
+    times = np.asarray(times, dtype=np.float64)
+    T_ref = np.asarray(T_ref, dtype=np.float64)
+    T_rest = np.asarray(T_rest, dtype=np.float64)
+    X = np.linalg.inv(T_ref[0]) @ T_rest
+    T1 = T_ref @ X
+    z = T1[:, 2, 3] - T_rest[2, 3]
+    top = int(np.argmax(z))
+    if z[top] <= lift_threshold:
+        return T1
+    k_on = int(np.flatnonzero(z[: top + 1] <= lift_threshold)[-1])
+    out = np.repeat(T_rest[None], len(T1), axis=0)
+    s = np.clip((times - times[k_on]) / join_seconds, 0.0, 1.0) if join_seconds > 0 else (times >= times[k_on]) * 1.0
+    w = s * s * (3.0 - 2.0 * s)
+    after = np.arange(len(T1)) >= k_on
+    R_rest = Rotation.from_matrix(T_rest[:3, :3])
+    for k in np.flatnonzero(after):
+        rel = (Rotation.from_matrix(T1[k, :3, :3]) * R_rest.inv()).as_rotvec()  # world frame, from the rest pose
+        out[k, :3, :3] = (Rotation.from_rotvec(w[k] * rel) * R_rest).as_matrix()
+        out[k, :2, 3] = (1.0 - w[k]) * T_rest[:2, 3] + w[k] * T1[k, :2, 3]
+        out[k, 2, 3] = T1[k, 2, 3]
+    return out
+
+
 def planar_motion(center: np.ndarray, dx: float, dy: float, yaw: float) -> np.ndarray:
     """A yaw ``yaw`` (rad) about the vertical axis through ``center``, then an offset (dx, dy)."""
     G = np.eye(4)
