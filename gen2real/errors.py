@@ -35,6 +35,11 @@ class MissingResourceError(Gen2RealError, FileNotFoundError):
     """A backend needs weights, a key, a licensed file or hardware that is absent (says how to supply it)."""
 
 
+class NoLiftError(Gen2RealError, ValueError):
+    """A demonstration whose object never leaves the table: there is no grasp to learn from it
+    (a parse that lost the object once the hand reached it reads as an object left standing)."""
+
+
 class RunCheckError(Gen2RealError):
     """A run cannot start: a check before its first stage failed (names the stage and the fix).
 

@@ -8,11 +8,13 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from artifacts_schema import ArtifactRef, CollisionAssetRecord, GroundTruthRecord, SceneRecord
 from artifacts_schema.perception import InteractionTrajectoryRecord
 from artifacts_schema.robot import RobotTrajectoryRecord
 from gen2real.config.schema import ControlConfig, SceneConfig
-from gen2real.errors import ConfigError, MissingResourceError
+from gen2real.errors import ConfigError, MissingResourceError, NoLiftError
 from gen2real.store import ArtifactStore
 from gen2real.trajectory import HandTrajectory, ObjectTrajectory
 
@@ -71,6 +73,25 @@ def load_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: Ar
     return out
 
 
+def lift_check(obj: ObjectTrajectory, lift_threshold: float, object_id: str, source_id: str,
+               parsed_valid: float | None = None) -> None:  # fmt: skip
+    """Raise :class:`NoLiftError` when the demonstration's object never rises ``lift_threshold``
+    above its first pose (``parsed_valid``: the share of frames where the parse found hand and
+    object, when a refinement filled in the rest). A grasping policy trained on it would learn to
+    leave the object where it is, and "succeed" in every trial whose object does not fall over."""
+    z = obj.T_object[:, 2, 3] - obj.T_object[0, 2, 3]
+    if (z > lift_threshold).any():
+        return
+    valid = float(np.mean(obj.valid)) if parsed_valid is None else parsed_valid
+    raise NoLiftError(
+        f"the demonstration of {object_id} (InteractionTrajectory {source_id[:12]}) never lifts the object: it "
+        f"rises at most {max(z.max(), 0.0) * 1000:.1f} mm, under control.anchor.lift_threshold "
+        f"{lift_threshold * 1000:.0f} mm ({valid:.0%} of its frames parsed). There is no grasp to learn; "
+        f"look at the parse (its ObjectTrajectory's valid_fraction: an object lost once the hand reached it "
+        f"stays where it was) or at the video"
+    )
+
+
 def _build_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: ArtifactRef, scene: ArtifactRef,
                       robot_name: str, control: ControlConfig, scene_config: SceneConfig):  # fmt: skip
     from gen2real.control import grasp_task
@@ -93,6 +114,9 @@ def _build_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: 
         T_rest = settle_on_table(obj, scene_config, demo.object.T_object[0], snap=True)
     else:
         T_rest = sc.T_world_object
+    if demo_source == "parsed":
+        parsed = store.manifest(store.resolve(rt.source_id)).metrics.get("parsed_valid_fraction")
+        lift_check(demo.object, control.anchor.lift_threshold, rt.object_id, rt.source_id, parsed)
     axis = revolution_axis(mesh, info.upright)
     return grasp_task(robot, rt, demo.object.T_object, obj, scene_config, T_rest, control, axis), rt
 

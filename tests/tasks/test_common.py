@@ -62,3 +62,17 @@ def test_a_policy_trained_on_another_anchor_is_refused(tmp_path):
     with pytest.raises(ConfigError, match=r"trained on another anchor.*29 vs 32"):
         common.policy_folders(store, "evaluate", ("residual",), refs, other)
     assert common.policy_folders(store, "rollout", ("replay",), {}, other) == {"replay": None}
+
+
+def test_a_demonstration_that_never_lifts_its_object_is_refused_with_what_to_look_at():
+    import numpy as np
+
+    from gen2real.errors import NoLiftError
+    from gen2real.trajectory import ObjectTrajectory
+
+    T = np.repeat(np.eye(4)[None], 60, axis=0)
+    T[:, 2, 3] = 0.05 + 0.004 * np.sin(np.linspace(0, 3, 60))  # a parse stuck on the table: 4 mm of noise
+    with pytest.raises(NoLiftError, match=r"040_large_marker .*never lifts.*2% of its frames parsed"):
+        common.lift_check(ObjectTrajectory(T, 30.0), 0.005, "040_large_marker", "a3be2d8f16bb" * 2, 1 / 60)
+    T[40:, 2, 3] += np.linspace(0.0, 0.1, 20)  # lifted 10 cm: a grasp to learn
+    common.lift_check(ObjectTrajectory(T, 30.0), 0.005, "040_large_marker", "a3be2d8f16bb" * 2)
