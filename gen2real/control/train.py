@@ -83,6 +83,27 @@ def make_vec_env(task: GraspTask, control: ControlConfig, mode: str, n_envs: int
     return DummyVecEnv(fns)
 
 
+def close_vec_env(vec, interrupted: bool, join_s: float = 5.0) -> None:
+    """Close a training vec env. Interrupted (Ctrl-C, an error), a :class:`SubprocVecEnv`'s workers
+    are terminated instead of asked to close: SB3's ``close`` first receives the results of a step
+    it believes pending, and a ``KeyboardInterrupt`` inside ``step_wait`` can leave it waiting for a
+    result it already took; the run then never ends (the workers ignore SIGINT)."""
+    inner = vec.unwrapped
+    processes = getattr(inner, "processes", None)
+    if not interrupted or processes is None:
+        vec.close()
+        return
+    for p in processes:
+        p.terminate()
+    for p in processes:
+        p.join(timeout=join_s)
+        if p.is_alive():
+            p.kill()
+    for r in inner.remotes:
+        r.close()
+    inner.closed = True
+
+
 # one torch thread for PPO whatever the budget: its MLP is far too small to gain from more, and the
 # trained policy does not depend on the machine's thread count; the env workers take their share
 @limited(1)
@@ -197,6 +218,7 @@ def train_policy(
 
     torch.manual_seed(seed)
     vec = make_vec_env(task, control, cfg.mode, cfg.n_envs, seed, cfg.vec_env)
+    interrupted = True
     try:
         vec = VecNormalize(vec, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=cfg.gamma)
         model = make_ppo(vec, cfg, seed)
@@ -221,8 +243,9 @@ def train_policy(
             import shutil
 
             shutil.rmtree(best_dir)
+        interrupted = False
     finally:
-        vec.close()
+        close_vec_env(vec, interrupted)
     curve = pd.DataFrame(rows, columns=["timesteps", "return", "length", "success"])
     curve.to_csv(out_dir / "learning_curve.csv", index=False)
     validation = pd.DataFrame(vals, columns=["timesteps", "success", "max_translation_m"])

@@ -137,3 +137,28 @@ def test_training_leaves_no_folder_in_the_temp_dir(tmp_path, monkeypatch):
     model.learn(total_timesteps=64)
     assert model.num_timesteps >= 64
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith("SB3-")] == []
+
+
+def test_an_interrupted_step_does_not_hang_the_close_and_no_worker_outlives_it():
+    """Ctrl-C inside SubprocVecEnv.step_wait, after one worker's result was taken: SB3's close would
+    wait for that result again, forever (the run never ends). close_vec_env(interrupted) ends the workers."""
+    import threading
+
+    from gen2real.control.train import close_vec_env, make_vec_env
+
+    control = load_config("quick").control.model_copy(update={"randomize": RandomizeConfig.none()})
+    vec = make_vec_env(box_task(control), control, "replay", 2, 0, "subproc")
+    try:
+        vec.reset()
+        vec.step_async(np.zeros((2, vec.action_space.shape[0]), dtype=np.float32))
+        vec.remotes[0].recv()  # step_wait got this far when the KeyboardInterrupt came
+        assert vec.waiting
+        closer = threading.Thread(target=close_vec_env, args=(vec, True), daemon=True)
+        closer.start()
+        closer.join(timeout=20.0)
+        assert not closer.is_alive(), "the interrupted close hangs"
+        assert not any(p.is_alive() for p in vec.processes)
+    finally:
+        for p in vec.processes:
+            if p.is_alive():
+                p.kill()
