@@ -341,6 +341,32 @@ def test_kill_9_of_the_cli_during_policy_leaves_no_process(run_home):
 
 
 @pytest.mark.slow
+def test_ctrl_c_during_policy_stops_the_run_within_seconds(run_home):
+    """Three Ctrl-Cs at different moments of training: most of its time the CLI waits in SB3's
+    step_wait for its two workers, and a SIGINT between the two results used to leave SB3's close
+    waiting for a result it had already taken (the run never ended)."""
+    for attempt in range(3):
+        run = Run(run_home, POLICY_LONG, f"ctrl-c-policy-{attempt}")
+        try:
+            run.wait_until("the stages before policy", lambda: run.stored("retarget") >= 1)  # noqa: B023
+            run.wait_until("PPO's worker processes", lambda: len(run.workers()) >= 2, timeout=300)  # noqa: B023
+            time.sleep(2.0 + 0.37 * attempt)  # into the training
+            t0 = time.monotonic()
+            os.killpg(run.sid, signal.SIGINT)  # what a terminal's Ctrl-C does
+            code = run.wait_exit(INTERRUPT_LIMIT_S + 20)
+            ended = time.monotonic() - t0
+        finally:
+            if run.proc.poll() is None:
+                os.killpg(run.sid, signal.SIGKILL)
+        left_after = _no_process_left(run, 2.0)
+        print(f"Ctrl-C during policy ({attempt}): the CLI ended {ended:.2f} s after SIGINT (code {code}); "
+              f"its last process {left_after:.2f} s after the CLI")  # fmt: skip
+        assert ended < INTERRUPT_LIMIT_S, run.output()
+        assert code == 130, run.output()
+        assert "stage policy was interrupted" in run.err_path.read_text(), run.output()
+
+
+@pytest.mark.slow
 def test_kill_9_of_the_cli_during_evaluate_leaves_no_dask_worker(run_home):
     """The evaluation's trials run on a local Dask cluster (tasks/fanout.py): its workers die with the CLI."""
     run = Run(run_home, [*EVALUATE_LONG, "--set", "evaluate.trials=3000"], "kill-9-evaluate")
