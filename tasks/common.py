@@ -96,7 +96,7 @@ def _build_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: 
                       robot_name: str, control: ControlConfig, scene_config: SceneConfig):  # fmt: skip
     from gen2real.control import grasp_task
     from gen2real.objects import ObjectCatalog
-    from gen2real.objects.symmetry import revolution_axis
+    from gen2real.objects.symmetry import body_axis
     from gen2real.robot.config import RobotConfig
     from gen2real.sim import ObjectBody
 
@@ -117,7 +117,7 @@ def _build_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: 
     if demo_source == "parsed":
         parsed = store.manifest(store.resolve(rt.source_id)).metrics.get("parsed_valid_fraction")
         lift_check(demo.object, control.anchor.lift_threshold, rt.object_id, rt.source_id, parsed)
-    axis = revolution_axis(mesh, info.upright)
+    axis = body_axis(mesh, info.upright)
     return grasp_task(robot, rt, demo.object.T_object, obj, scene_config, T_rest, control, axis), rt
 
 

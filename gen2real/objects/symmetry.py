@@ -1,11 +1,13 @@
-"""Rotational symmetry of an object's mesh: is it a body of revolution about its upright axis?
+"""Rotational symmetry of an object's mesh: is it a body of revolution, about its upright axis
+or about its long (or flat) axis?
 
 A can, a bowl, a cup or a ball looks the same from every side, so the spin about its axis is
 not observable: a parse registers each frame's mesh in any of the equivalent poses, and the
 object reference of a can standing still on the table turned 48 degrees back and forth (the
 parsed master chef can). Where the object is such a body, the control task drops that spin from
 the reference and its rotation errors (:func:`gen2real.control.success.step_errors`, the reward)
-count only the axis's tilt: the geodesic angle minimised over the spins about it.
+count only the axis's tilt: the geodesic angle minimised over the spins about it. A marker lying
+on the table is such a body about its long axis (:func:`body_axis`), its spin as unseen.
 """
 
 from __future__ import annotations
@@ -38,6 +40,29 @@ def revolution_axis(mesh: trimesh.Trimesh, up=(0.0, 0.0, 1.0), tol_m: float = 0.
         if float(np.quantile(d, quantile)) > tol_m:
             return None
     return up
+
+
+#: a principal moment this much (relative) apart from both others marks a candidate axis of revolution
+DISTINCT_MOMENT = 0.1
+
+
+def body_axis(mesh: trimesh.Trimesh, up=(0.0, 0.0, 1.0), **kw) -> np.ndarray | None:
+    """The axis (object frame) ``mesh`` is a body of revolution about: ``up`` when it is one
+    (:func:`revolution_axis`), else a principal axis of inertia whose moment stands apart from
+    the other two (a long marker's, a flat plate's), when the mesh is one about it. ``None`` for
+    none, and for a ball-like mesh whose three moments agree (every axis would do, and its
+    rotation is not observable at all: it is left to the ordinary rotation error)."""
+    a = revolution_axis(mesh, up, **kw)
+    if a is not None:
+        return a
+    w, V = np.linalg.eigh(np.asarray(mesh.moment_inertia, dtype=np.float64))
+    for k in range(3):
+        rest = [w[j] for j in range(3) if j != k]
+        if all(abs(w[k] - x) > DISTINCT_MOMENT * max(abs(w[k]), abs(x), 1e-12) for x in rest):
+            a = revolution_axis(mesh, V[:, k], **kw)
+            if a is not None:
+                return a
+    return None
 
 
 def spin_free(R: np.ndarray, R0: np.ndarray, axis: np.ndarray) -> np.ndarray:

@@ -5,7 +5,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from gen2real.control.success import step_errors
-from gen2real.objects.symmetry import axis_angle, revolution_axis, spin_free
+from gen2real.objects.symmetry import axis_angle, body_axis, revolution_axis, spin_free
 
 
 def _rz(deg):
@@ -24,6 +24,21 @@ def test_a_cylinder_is_a_body_of_revolution_a_box_or_a_handled_cup_is_not():
     lying.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, (0, 1, 0)))
     assert revolution_axis(lying) is None
     assert np.allclose(revolution_axis(lying, up=(1, 0, 0)), [1, 0, 0])
+
+
+def test_a_marker_lying_down_is_a_body_of_revolution_about_its_long_axis():
+    """body_axis: the upright axis first, else a principal axis with a moment of its own."""
+    marker = trimesh.creation.cylinder(radius=0.009, height=0.12, sections=64)
+    marker.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, (1, 0, 0)))  # its axis along y
+    assert revolution_axis(marker) is None
+    assert abs(body_axis(marker) @ [0, 1, 0]) > 0.999
+    standing = trimesh.creation.cylinder(radius=0.04, height=0.1, sections=64)
+    assert np.allclose(body_axis(standing), [0, 0, 1])  # the upright axis, when it is one
+    clip = trimesh.creation.box((0.004, 0.03, 0.02))
+    clip.apply_translation((0.0, 0.04, 0.015))
+    assert body_axis(trimesh.util.concatenate([marker, clip])) is None  # a pen's clip breaks it
+    assert body_axis(trimesh.creation.box((0.09, 0.04, 0.17))) is None
+    assert body_axis(trimesh.creation.box((0.05, 0.05, 0.05))) is None  # three equal moments: no axis of its own
 
 
 def test_spin_free_keeps_the_axis_and_drops_the_spin():
