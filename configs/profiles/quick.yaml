@@ -20,6 +20,8 @@ retarget:
   render_frames: 2
 policy:
   total_timesteps: 16384
+  learning_rate: 0.001  # a 16k-step run needs the larger steps (its tests' margins were measured with them)
+  learning_rate_final: 0.0001
   n_envs: 1
   n_steps: 256
   batch_size: 128

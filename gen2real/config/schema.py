@@ -815,9 +815,12 @@ class PolicyConfig(_Config):
     n_steps: int = Field(512, ge=8, description="steps per environment per rollout")
     batch_size: int = Field(256, ge=8, description="PPO minibatch size")
     n_epochs: int = Field(10, ge=1, description="PPO epochs per rollout")
-    learning_rate: float = Field(1e-3, gt=0.0, description="initial learning rate")
+    learning_rate: float = Field(
+        3e-4, gt=0.0, description="initial learning rate (1e-3 collapsed a residual on a marginal anchor to 0 % and "
+        "kept it there; 3e-4 took the same chef can and mustard tasks to 100 % validation success)",
+    )  # fmt: skip
     learning_rate_final: float | None = Field(
-        1e-4, gt=0.0, description="linear decay to this by the end of the run (null: constant)"
+        3e-5, gt=0.0, description="linear decay to this by the end of the run (null: constant)"
     )
     gamma: float = Field(0.98, gt=0.0, le=1.0, description="discount factor")
     gae_lambda: float = Field(0.95, gt=0.0, le=1.0, description="GAE lambda")
