@@ -267,23 +267,9 @@ def test_worker_start_refuses_the_owner_itself():
 @pytest.mark.slow
 def test_ctrl_c_during_evaluate_stops_the_run_and_the_rerun_resumes(run_home):
     run = Run(run_home, EVALUATE_LONG, "ctrl-c")
-    try:
-        run.wait_until("both policies stored", lambda: run.stored("policy") + run.stored("policy_absolute") >= 2)
-        run.wait_until("the evaluation's worker processes", lambda: len(run.workers()) >= 2, timeout=300)
-        time.sleep(1.0)  # into the trials
-        assert run.proc.poll() is None and run.stored("evaluate") == 0
-        t0 = time.monotonic()
-        os.killpg(run.sid, signal.SIGINT)  # what a terminal's Ctrl-C does
-        code = run.wait_exit(INTERRUPT_LIMIT_S + 20)
-        ended = time.monotonic() - t0
-    finally:
-        if run.proc.poll() is None:
-            os.killpg(run.sid, signal.SIGKILL)
-    left_after = _no_process_left(run, 2.0)
-    print(f"Ctrl-C during evaluate: the CLI ended {ended:.2f} s after SIGINT (code {code}); "
-          f"its last process {left_after:.2f} s after the CLI")  # fmt: skip
-    assert ended < INTERRUPT_LIMIT_S, run.output()
-    assert code == 130, run.output()
+    both = lambda: run.stored("policy") + run.stored("policy_absolute") >= 2  # noqa: E731
+    _ctrl_c_during(run, "evaluate", both, "the evaluation's worker processes", 1.0,
+                   lambda: run.stored("evaluate") == 0)  # fmt: skip
     out, err = run.out_path.read_text(), run.err_path.read_text()
     table = out[out.index("stage") :]
     for stage in ("collision", "scene", "video", "depth", "retarget", "policy", "policy_absolute"):
@@ -299,15 +285,40 @@ def test_ctrl_c_during_evaluate_stops_the_run_and_the_rerun_resumes(run_home):
     locks = StaleAwareLockManager(run_home / "g2r" / "locks")
     assert not [p.name for p in (run_home / "g2r" / "locks").glob("*.lock") if locks.is_locked(p.stem)]
 
-    # the rerun resumes after the last stored stage (a short evaluation: only its key changes)
+    # the rerun resumes after the last stored stage (a short evaluation: only its key changes, and the
+    # rollout stage after it, which reads the evaluation, runs too)
     again = Run(run_home, [*EVALUATE_LONG, "--set", "evaluate.trials=4", "--json"], "rerun")
     assert again.proc.wait(900) == 0, again.output()
     states = _rows(again.out_path.read_text())
     print("rerun after Ctrl-C:", states)
     assert states == {"collision": "Cached", "scene": "Cached", "video": "Cached", "depth": "Cached",
                       "retarget": "Cached", "policy": "Cached", "policy_absolute": "Cached",
-                      "evaluate": "Completed"}, again.output()  # fmt: skip
+                      "evaluate": "Completed", "rollout": "Completed"}, again.output()  # fmt: skip
     _no_process_left(again, 2.0)
+
+
+def _ctrl_c_during(run: Run, stage: str, stored: Callable[[], bool], workers: str, into_s: float,
+                   still: Callable[[], bool] = lambda: True) -> None:  # fmt: skip
+    """Ctrl-C (SIGINT to the run's process group, as a terminal sends it) ``into_s`` after
+    ``stored()`` holds and ``workers`` (2 or more) run, while ``still()`` holds: the CLI must end
+    within INTERRUPT_LIMIT_S with code 130, and none of its processes outlive it by 2 s."""
+    try:
+        run.wait_until("the stages before " + stage, stored)
+        run.wait_until(workers, lambda: len(run.workers()) >= 2, timeout=300)
+        time.sleep(into_s)
+        assert run.proc.poll() is None and still()
+        t0 = time.monotonic()
+        os.killpg(run.sid, signal.SIGINT)
+        code = run.wait_exit(INTERRUPT_LIMIT_S + 20)
+        ended = time.monotonic() - t0
+    finally:
+        if run.proc.poll() is None:
+            os.killpg(run.sid, signal.SIGKILL)
+    left_after = _no_process_left(run, 2.0)
+    print(f"Ctrl-C during {stage}: the CLI ended {ended:.2f} s after SIGINT (code {code}); "
+          f"its last process {left_after:.2f} s after the CLI")  # fmt: skip
+    assert ended < INTERRUPT_LIMIT_S, run.output()
+    assert code == 130, run.output()
 
 
 def _kill_9_during(run: Run, stage: str, stored: Callable[[], bool], workers: str) -> None:
@@ -347,22 +358,8 @@ def test_ctrl_c_during_policy_stops_the_run_within_seconds(run_home):
     waiting for a result it had already taken (the run never ended)."""
     for attempt in range(3):
         run = Run(run_home, POLICY_LONG, f"ctrl-c-policy-{attempt}")
-        try:
-            run.wait_until("the stages before policy", lambda: run.stored("retarget") >= 1)  # noqa: B023
-            run.wait_until("PPO's worker processes", lambda: len(run.workers()) >= 2, timeout=300)  # noqa: B023
-            time.sleep(2.0 + 0.37 * attempt)  # into the training
-            t0 = time.monotonic()
-            os.killpg(run.sid, signal.SIGINT)  # what a terminal's Ctrl-C does
-            code = run.wait_exit(INTERRUPT_LIMIT_S + 20)
-            ended = time.monotonic() - t0
-        finally:
-            if run.proc.poll() is None:
-                os.killpg(run.sid, signal.SIGKILL)
-        left_after = _no_process_left(run, 2.0)
-        print(f"Ctrl-C during policy ({attempt}): the CLI ended {ended:.2f} s after SIGINT (code {code}); "
-              f"its last process {left_after:.2f} s after the CLI")  # fmt: skip
-        assert ended < INTERRUPT_LIMIT_S, run.output()
-        assert code == 130, run.output()
+        before = lambda: run.stored("retarget") >= 1  # noqa: B023, E731
+        _ctrl_c_during(run, f"policy ({attempt})", before, "PPO's worker processes", 2.0 + 0.37 * attempt)
         assert "stage policy was interrupted" in run.err_path.read_text(), run.output()
 
 
