@@ -47,6 +47,39 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+#: monotonic times of the SIGINTs this process received inside :func:`run_lifetime`
+_SIGINTS: list[float] = []
+
+
+def _record_sigint(signum, frame) -> None:
+    """Python's own SIGINT handler (it raises KeyboardInterrupt), noting the time first: a library
+    can swallow the KeyboardInterrupt (pydantic-core turns one raised inside a serializer into a
+    PydanticSerializationError, with no ``__cause__``), and the run must still end as interrupted."""
+    _SIGINTS.append(time.monotonic())
+    signal.default_int_handler(signum, frame)
+
+
+def sigint_since(t0: float) -> bool:
+    """Whether this process received a SIGINT at or after ``t0`` (``time.monotonic()``)."""
+    return bool(_SIGINTS) and _SIGINTS[-1] >= t0
+
+
+@contextlib.contextmanager
+def recording_sigint() -> Iterator[None]:
+    """Install :func:`_record_sigint` for the block, where SIGINT has Python's default handler
+    and this is the main thread (elsewhere: nothing changes)."""
+    if threading.current_thread() is not threading.main_thread() or (
+        signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+    ):
+        yield
+        return
+    signal.signal(signal.SIGINT, _record_sigint)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 #: seconds a stopped server gets to shut down before it is killed
 STOP_GRACE_S = 5.0
 #: the least time the server gets to start: a first start creates its database, which took
@@ -187,7 +220,8 @@ def _drain_prefect_workers() -> None:
 
 @contextlib.contextmanager
 def run_lifetime(log_path: Path | None = None) -> Iterator[PrefectServer | None]:
-    """The scope of one run in the CLI's process (see the module docstring).
+    """The scope of one run in the CLI's process (see the module docstring); its SIGINTs are
+    recorded (:func:`recording_sigint`).
 
     Args:
         log_path: the run's server log; default ``$GEN2REAL_HOME/logs/prefect-server.log``.
@@ -203,12 +237,13 @@ def run_lifetime(log_path: Path | None = None) -> Iterator[PrefectServer | None]
 
     from gen2real.home import Home
 
-    if PREFECT_API_URL.value():
-        yield None
-        return
-    path = log_path or Home.from_env().root / "logs" / "prefect-server.log"
-    server = PrefectServer(path, max(PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS.value(), MIN_STARTUP_S))
     with contextlib.ExitStack() as stack:
+        stack.enter_context(recording_sigint())
+        if PREFECT_API_URL.value():
+            yield None
+            return
+        path = log_path or Home.from_env().root / "logs" / "prefect-server.log"
+        server = PrefectServer(path, max(PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS.value(), MIN_STARTUP_S))
         stack.callback(server.stop)
         server.start()
         stack.enter_context(temporary_settings(updates={PREFECT_API_URL: server.api_url}))

@@ -16,7 +16,7 @@ from prefect import flow
 from prefect.runtime import flow_run
 from prefect.states import State
 
-from flows.lifetime import RunInterrupted
+from flows.lifetime import RunInterrupted, sigint_since
 from flows.stages import STAGES, Stage
 from flows.validate import validate_run
 from gen2real.home import Home
@@ -55,15 +55,18 @@ def _run_stage(stage: Stage, task, kwargs: Mapping[str, Any]) -> tuple[dict[str,
 
     Raises:
         KeyboardInterrupt, TerminationSignal: the stage failed because the run was interrupted
-            (:func:`interrupting`); the run ends instead of recording a failed stage.
+            (:func:`interrupting`, or a SIGINT came during the stage:
+            :func:`flows.lifetime.sigint_since`); the run ends instead of recording a failed stage.
     """
-    t0 = time.perf_counter()
+    t0, since = time.perf_counter(), time.monotonic()
     state: State = task(**kwargs, return_state=True)
     row: dict[str, Any] = {"name": stage.name, "state": state.name, "artifact_id": None,
                            "seconds": round(time.perf_counter() - t0, 3)}  # fmt: skip
     if state.is_failed() or state.is_crashed() or state.is_cancelled():
         err = state.result(raise_on_failure=False)
         signal = interrupting(err) if isinstance(err, BaseException) else None
+        if signal is None and sigint_since(since):  # a library swallowed the KeyboardInterrupt
+            signal = KeyboardInterrupt(f"Ctrl-C during stage {stage.name} ({type(err).__name__} raised under it)")
         if signal is not None:
             raise signal
         row["state"] = "Failed"

@@ -440,3 +440,43 @@ def test_a_stage_failed_by_sigterm_ends_the_run_instead_of_failing(prefect_harne
     assert received == [signal.SIGTERM]
     row, result = one(broken)
     assert row["state"] == "Failed" and "EOFError: a worker crashed" in row["error"] and result is None
+
+
+def test_a_ctrl_c_a_library_swallowed_still_ends_the_run(prefect_harness):
+    """pydantic-core turns a KeyboardInterrupt raised inside a serializer into a
+    PydanticSerializationError with no ``__cause__`` (the slow evaluate test hit it: exit 1, the stage
+    "failed"). A stage that fails after a SIGINT the CLI recorded ends the run as interrupted."""
+    from types import SimpleNamespace
+
+    from prefect import flow, task
+    from pydantic import BaseModel, model_serializer
+
+    from flows.lifetime import recording_sigint
+    from flows.per_object import _run_stage
+
+    class Record(BaseModel):
+        x: int = 1
+
+        @model_serializer(mode="wrap")
+        def _ser_model(self, handler):
+            os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C, arriving while the record is serialized
+            return handler(self)
+
+    @task
+    def serializing():
+        return Record().model_dump_json()
+
+    @task
+    def broken():
+        raise EOFError("a worker crashed")
+
+    @flow
+    def one(fn):
+        return _run_stage(SimpleNamespace(name="evaluate"), fn, {})
+
+    with recording_sigint():
+        with pytest.raises(KeyboardInterrupt, match=r"during stage evaluate .*PydanticSerializationError"):
+            one(serializing)
+        row, result = one(broken)  # no SIGINT during this stage: a failed stage, the run goes on
+    assert row["state"] == "Failed" and "EOFError" in row["error"] and result is None
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
