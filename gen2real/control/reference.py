@@ -129,9 +129,8 @@ def rest_based(times, T_ref, T_rest, lift_threshold: float, join_seconds: float)
     out = np.repeat(T_rest[None], len(T1), axis=0)
     s = np.clip((times - times[k_on]) / join_seconds, 0.0, 1.0) if join_seconds > 0 else (times >= times[k_on]) * 1.0
     w = s * s * (3.0 - 2.0 * s)
-    after = np.arange(len(T1)) >= k_on
     R_rest = Rotation.from_matrix(T_rest[:3, :3])
-    for k in np.flatnonzero(after):
+    for k in range(k_on, len(T1)):
         rel = (Rotation.from_matrix(T1[k, :3, :3]) * R_rest.inv()).as_rotvec()  # world frame, from the rest pose
         out[k, :3, :3] = (Rotation.from_rotvec(w[k] * rel) * R_rest).as_matrix()
         out[k, :2, 3] = (1.0 - w[k]) * T_rest[:2, 3] + w[k] * T1[k, :2, 3]
