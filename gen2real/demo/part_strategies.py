@@ -11,7 +11,10 @@ part                               grasp type  approach (object frame: the hand 
 top, rim, cap, neck, middle, end   pinch       from above, ``(0, 0, -1)``
 body                               power       from the side, along the body's longest horizontal
                                                axis (the hand closes across its thinnest one, as
-                                               on the cracker box); ``-y`` for a round body
+                                               on the cracker box); ``-y`` for a round body; from
+                                               above for an object resting on its side (its
+                                               standing axis within :data:`LYING_DEG` of level:
+                                               the Windex bottle), the hand closing across it
 handle, a loop out of the body     pinch       from the side, from the handle towards the body
 handle, a grip under a wide head   power       from the side, as a body
 bottom                             (none)      the table is under it
@@ -47,6 +50,9 @@ POWER_MIN_HEIGHT_M = 0.07
 FLAT_OPEN = 0.6
 #: a body whose horizontal extents differ by less than this ratio is round: approach along -y
 ROUND_RATIO = 1.15
+#: an object whose standing axis (``upright``) is within this many degrees of level rests on its
+#: side: its body is wrapped from above (from the side the hand would meet its end, or its base)
+LYING_DEG = 30.0
 
 #: part → grasp type (a handle's depends on its kind: see :func:`computed_strategies`)
 PART_TYPE = {"top": "pinch", "rim": "pinch", "cap": "pinch", "neck": "pinch", "middle": "pinch", "end": "pinch",
@@ -100,6 +106,7 @@ def computed_strategies(object_id: str, types: dict, parts=None) -> list:
     pts = parts.points
     height = float(np.ptp(pts[:, 2]))
     _, longest, thinnest = _horizontal_axes(pts)
+    lying = abs(float(np.asarray(parts.up)[2])) < np.sin(np.radians(LYING_DEG))
     out = []
     for name in parts.names:
         if name == "bottom":
@@ -107,7 +114,7 @@ def computed_strategies(object_id: str, types: dict, parts=None) -> list:
         on = pts[parts.mask(name)]
         grasp_type, approach = PART_TYPE[name], ABOVE
         if name == "body":
-            approach = _side_approach(on)
+            approach = ABOVE if lying else _side_approach(on)
         elif name == "handle":
             body = pts[np.isin(parts.labels, ["body", "top", "rim", "cap", "neck"])]
             towards = (body[:, :2].mean(0) - on[:, :2].mean(0)) if len(body) else np.zeros(2)

@@ -54,6 +54,18 @@ def test_approaches_follow_the_part():
     assert abs(body.approach[int(np.argmax(ext))]) > 0.95
 
 
+def test_a_body_resting_on_its_side_is_wrapped_from_above():
+    """The Windex bottle rests on its side (its object frame is its scan turned onto its stable
+    pose): a side approach along its longest horizontal axis would meet its base end-on, so its
+    body is wrapped from above. A standing bottle's body is still approached from the side."""
+    types = StrategyBook()._types
+    assert abs(cached_parts("022_windex_bottle").up[2]) < 0.2  # its standing axis lies near level
+    body = next(s for s in computed_strategies("022_windex_bottle", types) if s.part.name == "body")
+    assert body.approach == (0.0, 0.0, -1.0) and body.grasp_type == "power" and body.default
+    standing = next(s for s in computed_strategies("006_mustard_bottle", types) if s.part.name == "body")
+    assert abs(standing.approach[2]) < 1e-9
+
+
 def test_a_loop_handle_is_approached_from_its_side_towards_the_body():
     """The mug's computed handle (its hand-written entry left aside) is pinched moving from the
     handle towards the body, as its hand-written handle_pinch ([-1, 0, 0]) is."""
