@@ -60,7 +60,8 @@ def _nearest_rest_tilt_deg(mesh) -> float:
     return float(np.degrees(np.arccos(np.clip(ups[:, 2], -1.0, 1.0))).min())
 
 
-SWEEP_AND_PAPER = PAPER + [
+SWEEP_AND_PAPER = [
+    *PAPER,
     "002_master_chef_can", "004_sugar_box", "006_mustard_bottle", "022_windex_bottle", "024_bowl",
     "065-g_cups", "040_large_marker", "013_apple", "077_rubiks_cube", "061_foam_brick",
 ]  # fmt: skip
