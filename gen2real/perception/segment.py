@@ -11,6 +11,11 @@
   object) or, without a prior, the largest, with every large component listed as a candidate:
   static props stand on the table too, and the object tracker picks among them the one the
   known mesh registers to best. The tracker then gates the object's points by the posed mesh.
+* **Colour pieces** (:func:`colour_pieces`): an object lying against a prop in the image (the
+  Windex bottle's sprayer before the green cylinder) makes one above-table component of both;
+  cut along the edges of chromaticity (colour with the brightness divided out, so shading on one
+  surface is no edge), it comes apart: the tracker tries the pieces as candidates too, and once it
+  follows the object, a piece mostly outside its prior (the previous pose's silhouette) is cut off.
 
 Pure numpy / scipy / open3d: no Prefect, no GroundTruth.
 """
@@ -43,7 +48,9 @@ class FrameMasks:
     background: np.ndarray  # (H, W) bool: neither, away from both (for camera-motion estimation)
     plane: Plane
     height: np.ndarray  # (H, W) float32 metres above the table (0 where depth is missing)
-    candidates: tuple[np.ndarray, ...] = ()  # without a prior: every large above-table component, largest first
+    candidates: tuple[
+        np.ndarray, ...
+    ] = ()  # without a prior: every large above-table component, largest first, then their colour pieces
 
 
 def skin_mask(rgb: np.ndarray, min_chroma: float = 0.18, min_red: int = 60) -> np.ndarray:
@@ -85,6 +92,39 @@ def fit_table_plane(points: np.ndarray, threshold: float = 0.006, seed: int = 0)
     if d < 0:  # the camera (origin) must be on the positive side
         n, d = -n, -d
     return Plane(n, float(d))
+
+
+#: the chromaticity step between neighbouring pixels that is a colour edge (a grey object's shading
+#: stays under 0.01; its outline against the green prop is 0.07 to 0.15)
+COLOUR_EDGE = 0.04
+
+
+#: a colour piece of the object's component stays the object's when this share of it lies in the
+#: prior (the previous frame's silhouette, dilated): a textured object's pieces all do, a prop's not
+PRIOR_SHARE = 0.5
+
+
+def colour_pieces(
+    rgb: np.ndarray, mask: np.ndarray, min_pixels: int, edge: float = COLOUR_EDGE
+) -> tuple[np.ndarray, ...]:
+    """The pieces of ``mask`` cut along colour edges (a chromaticity step over ``edge`` between
+    neighbours), each of at least ``min_pixels`` and with the edge's pixels beside it (so pieces
+    next to each other share a pixel's band); ``()`` when it does not come apart in two or more."""
+    x = rgb.astype(np.float32)
+    c = x / np.maximum(x.sum(-1, keepdims=True), 1.0)
+    step = np.zeros(mask.shape, np.float32)
+    dx = np.linalg.norm(c[:, 1:] - c[:, :-1], axis=-1)
+    dy = np.linalg.norm(c[1:] - c[:-1], axis=-1)
+    for view, d in ((step[:, 1:], dx), (step[:, :-1], dx), (step[1:], dy), (step[:-1], dy)):
+        np.maximum(view, d, out=view)
+    lab, n = ndimage.label(mask & (step <= edge))
+    if n < 2:
+        return ()
+    sizes = np.asarray(ndimage.sum(mask, lab, index=np.arange(1, n + 1)))
+    big = [k + 1 for k in np.argsort(-sizes) if sizes[k] >= min_pixels]
+    if len(big) < 2:
+        return ()
+    return tuple(mask & ndimage.binary_dilation(lab == k, iterations=1) for k in big)  # the edge's pixels back
 
 
 def _main_parts(mask: np.ndarray, fraction: float = 0.1) -> np.ndarray:
@@ -150,12 +190,19 @@ def segment_frame(
     above = valid & (height > min_height) & ~near_skin
     above = ndimage.binary_erosion(above, iterations=1)
     obj = _nearest_component(above, object_prior, min_object_pixels)
+    if object_prior is not None and object_prior.any():  # a prop the object touches in the image: cut it off
+        pieces = colour_pieces(rgb, obj, min_object_pixels)
+        inside = [p for p in pieces if (p & object_prior).sum() >= PRIOR_SHARE * p.sum()]
+        if inside:
+            obj = obj & ndimage.binary_dilation(np.logical_or.reduce(inside), iterations=1)
     candidates: tuple[np.ndarray, ...] = ()
     if object_prior is None:
         lab, n = ndimage.label(above)
         sizes = np.asarray(ndimage.sum(above, lab, index=np.arange(1, n + 1))) if n else np.zeros(0)
         order = [k for k in np.argsort(-sizes) if sizes[k] >= min_object_pixels][:max_candidates]
         candidates = tuple(lab == k + 1 for k in order)
+        pieces = [p for comp in candidates for p in colour_pieces(rgb, comp, min_object_pixels)]
+        candidates = (*candidates, *pieces[:max_candidates])
     background = valid & ~ndimage.binary_dilation(skin | obj, iterations=4)
     return FrameMasks(hand=hand, object=obj, background=background, plane=plane, height=height,
                       candidates=candidates)  # fmt: skip
