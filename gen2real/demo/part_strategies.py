@@ -23,7 +23,9 @@ bottom                             (none)      the table is under it
 The default strategy (what an instruction naming no part gets):
 
 * a long object: ``middle_pinch`` (the banana's);
-* an open object lower than :data:`FLAT_OPEN` of its width (a bowl): ``rim_pinch``;
+* an open object lower than :data:`FLAT_OPEN` of its width: ``body_power`` from the side when it
+  stands at least :data:`BOWL_MIN_HEIGHT_M` high (a bowl: the palm on its wall, the fingers over
+  its rim), else ``rim_pinch`` (a plate);
 * otherwise ``body_power`` where the hand can close around the body (its thinnest horizontal
   extent at most :data:`POWER_SPAN_M`, its height at least :data:`POWER_MIN_HEIGHT_M`: the fingers
   must wrap it above the table), else the pinch from above of its top (``top``, ``cap`` or
@@ -46,8 +48,15 @@ import numpy as np
 POWER_SPAN_M = 0.11
 #: the lowest body (m) a power grasp from the side wraps without the fingers meeting the table
 POWER_MIN_HEIGHT_M = 0.07
-#: an open object lower than this fraction of its width is a bowl or a plate: pinch its rim
+#: an open object lower than this fraction of its width is a bowl or a plate
 FLAT_OPEN = 0.6
+#: the lowest bowl (m) wrapped from the side by default; a lower one (a plate) is pinched at its rim.
+#: A pinch of a bowl's rim cannot hold it: the two contacts oppose each other across the wall, on the
+#: axis the bowl's weight turns it about (the rim's tangent), so it swings down out of the pinch (the
+#: YCB bowl, 0.147 kg at 0.08 m: 0 % replay, rim pinch or rim power). From the side with the whole
+#: hand the palm presses the wall and the fingers reach over the rim: 58 % replay of 50 randomized
+#: trials on the ground-truth demonstration, before any residual (stop 41)
+BOWL_MIN_HEIGHT_M = 0.04
 #: a body whose horizontal extents differ by less than this ratio is round: approach along -y
 ROUND_RATIO = 1.15
 #: an object whose standing axis (``upright``) is within this many degrees of level rests on its
@@ -134,7 +143,7 @@ def computed_strategies(object_id: str, types: dict, parts=None) -> list:
     if parts.shape == "long":
         default = "middle"
     elif parts.shape == "open" and height < FLAT_OPEN * longest:
-        default = "rim"
+        default = "body" if height >= BOWL_MIN_HEIGHT_M and "body" in names else "rim"
     elif "body" in names and thinnest <= POWER_SPAN_M and height >= POWER_MIN_HEIGHT_M:
         default = "body"
     else:

@@ -19,7 +19,8 @@ DEFAULTS = [
     ("004_sugar_box", "upright", "body_power"),
     ("006_mustard_bottle", "bottle", "body_power"),
     ("022_windex_bottle", "upright", "body_power"),
-    ("024_bowl", "open", "rim_pinch"),  # lower than wide
+    ("024_bowl", "open", "body_power"),  # lower than wide, but high enough to wrap from the side
+    ("029_plate", "open", "rim_pinch"),  # 0.027 m high: pinched at its rim
     ("040_large_marker", "long", "middle_pinch"),
     ("013_apple", "upright", "body_power"),
     ("077_rubiks_cube", "upright", "top_pinch"),  # 0.058 m high: too low to wrap from the side
