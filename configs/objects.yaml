@@ -33,6 +33,26 @@ sets:
   non-paper-10: [002_master_chef_can, 004_sugar_box, 006_mustard_bottle, 022_windex_bottle, 024_bowl, 065-g_cups,
                  040_large_marker, 013_apple, 077_rubiks_cube, 061_foam_brick]
 
+# named suites of runs, each [object, instruction, the part it asks for] (`gen2real sweep --suite
+# NAME`): the sweep runs each and its table says whether the instruction was read as that part and
+# what share of the fingertips' contacts landed on it.
+# language-12: two parts of the mug and of the drill, and two instructions on each of four objects
+# outside the paper's six, written as people write them (synonyms, negation, approach, grasp type).
+suites:
+  language-12:
+    - [025_mug, "pick up the mug by its handle", handle]
+    - [025_mug, "grab the mug's body, not the handle", body]
+    - [035_power_drill, "pick up the drill by the handle", handle]
+    - [035_power_drill, "grab the drill from the top", top]
+    - [006_mustard_bottle, "squeeze the mustard bottle", body]
+    - [006_mustard_bottle, "pinch the cap of the mustard bottle", cap]
+    - [004_sugar_box, "grip the sugar box from the side with the whole hand", body]
+    - [004_sugar_box, "pick up the sugar box by its top with the fingertips", top]
+    - [065-g_cups, "pick up the cup by its rim", rim]
+    - [065-g_cups, "grab the cup around its body", body]
+    - [040_large_marker, "pick up the marker by the middle", middle]
+    - [040_large_marker, "pinch the marker at one end", end]
+
 # Words and phrases an instruction may use for an object besides its name (its id without the
 # number, e.g. "tomato soup can", and `name` above). gen2real/demo/language.py reads them to tell
 # the object run from another one ("pick up the banana" on the mug is an error). A word several

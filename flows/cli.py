@@ -756,6 +756,8 @@ def sweep(
                                                      "paper-6 (configs/objects.yaml `sets`)")] = None,
     instruction: Annotated[str | None, typer.Option(help="the grasp instruction of every run (default: each "
                                                          "object's default strategy)")] = None,
+    suite: Annotated[str | None, typer.Option(help="a named suite of (object, instruction, part) runs instead: "
+                                                   "language-12 (configs/objects.yaml `suites`)")] = None,
     profile: _PROFILE = "default", set_: _SET = None,
     seed: Annotated[int, typer.Option(help="run seed")] = 0,
     work_pool: Annotated[str | None, typer.Option(help="run the objects on this work pool, all at once")] = None,
@@ -771,20 +773,29 @@ def sweep(
     from gen2real.errors import Gen2RealError
     from gen2real.objects import ObjectCatalog
 
+    instructions = asked = None
     try:
         objects = list(object_ids or [])
+        if suite:
+            if objects or objects_set or instruction:
+                raise typer.BadParameter("a suite names its own objects and instructions", param_hint="--suite")
+            runs = ObjectCatalog().suite(suite)
+            objects, instructions, asked = ([r[k] for r in runs] for k in range(3))
         if objects_set:
             objects += [o for o in ObjectCatalog().object_set(objects_set) if o not in objects]
         if not objects:
-            raise typer.BadParameter("name objects, or a set with --objects", param_hint="OBJECT...")
+            raise typer.BadParameter("name objects, a set with --objects or a suite with --suite",
+                                     param_hint="OBJECT...")  # fmt: skip
         from flows.validate import validate_run
 
-        for object_id in objects:  # an unknown object or an instruction that cannot be read: before any run
-            validate_run(object_id, instruction, profile, seed, list(set_ or []), until)
+        for k, object_id in enumerate(objects):  # an unknown object or an unreadable instruction: before any run
+            validate_run(object_id, instructions[k] if instructions else instruction, profile, seed,
+                         list(set_ or []), until)  # fmt: skip
     except Gen2RealError as exc:
         _fail(str(exc))
     kwargs = {"objects": objects, "instruction": instruction, "profile": profile, "overrides": list(set_ or []),
-              "seed": seed, "work_pool": work_pool, "until": until}  # fmt: skip
+              "seed": seed, "work_pool": work_pool, "until": until, "instructions": instructions,
+              "asked_parts": asked}  # fmt: skip
     doc = _run_flow("the sweep", "flows.sweep:sweep_flow", kwargs, as_json, verbose)
     if not as_json:
         out.print(Path(doc["report"]).read_text(), highlight=False, markup=False, soft_wrap=True)  # markdown as written

@@ -45,12 +45,17 @@ def sweep_flow(
     seed: int = 0,
     work_pool: str | None = None,
     until: str | None = "evaluate",
+    instructions: list[str | None] | None = None,
+    asked_parts: list[str | None] | None = None,
 ) -> dict[str, Any]:
     """Every object's run with the same instruction, profile and overrides, and the sweep's table.
 
     Args:
-        objects: YCB ids.
+        objects: YCB ids (one may come twice, with two instructions).
         instruction: the grasp instruction of every run (default: each object's default strategy).
+        instructions: one instruction per object instead (a suite: ``gen2real sweep --suite``).
+        asked_parts: the part each of ``instructions`` asks for: the row says whether the run's
+            strategy grasps it (``as_asked``).
         profile, overrides, seed: of every run.
         work_pool: run the objects as deployment runs on this work pool (default: here, in turn).
         until: each run's last stage (default ``evaluate``, whose success the table reports; None:
@@ -67,21 +72,27 @@ def sweep_flow(
     home = Home.from_env().ensure()
     store = ArtifactStore(home.store_url(cfg.store.root), cache_dir=home.root / "cache")
     started = datetime.now(UTC)
+    per_run = list(instructions) if instructions is not None else [instruction] * len(objects)
+    asked = list(asked_parts) if asked_parts is not None else [None] * len(objects)
+    if len(per_run) != len(objects) or len(asked) != len(objects):
+        raise ValueError(f"{len(objects)} objects, {len(per_run)} instructions and {len(asked)} asked parts")
     jobs = [
         {
             "object_id": o,
-            "instruction": instruction,
+            "instruction": per_run[k],
+            "asked_part": asked[k],
             "profile": profile,
             "seed": seed,
             "overrides": overrides,
             "until": until,
         }
-        for o in objects
+        for k, o in enumerate(objects)
     ]
     progress = Progress(artifact_key("sweep", "progress"), f"sweep: {len(jobs)} object runs")
     t0 = time.perf_counter()
     print(
-        f"sweep of {len(jobs)} objects, profile {profile}, instruction {instruction!r}"
+        f"sweep of {len(jobs)} runs, profile {profile}, instruction "
+        + ("one per run" if instructions is not None else repr(instruction))
         + (f", on work pool {work_pool}" if work_pool else ", in this process")
     )
 
@@ -91,13 +102,14 @@ def sweep_flow(
     out.mkdir(parents=True, exist_ok=True)
     head = (
         f"# Sweep {started.isoformat(timespec='seconds')}\n\nprofile `{profile}`, instruction "
-        f"{instruction!r}, overrides {overrides or 'none'}\n\n"
+        f"{'one per run' if instructions is not None else repr(instruction)}, overrides {overrides or 'none'}\n\n"
     )
 
     def row(job, outcome):
         s, e = outcome
         metrics = object_runs.report_metrics(store, s)
-        return ops.sweep_row(job["object_id"], instruction, profile, s, e, metrics, _causes(store, s, thresholds))
+        return ops.sweep_row(job["object_id"], job["instruction"], profile, s, e, metrics,
+                             _causes(store, s, thresholds), asked_part=job["asked_part"])  # fmt: skip
 
     finished: list[dict[str, Any]] = []
 
@@ -141,6 +153,9 @@ def _publish(report: str, rows: list[dict[str, Any]], publish_table) -> None:
         create_markdown_artifact(key="sweep-report", markdown=report, description="the held-out sweep")
     keep = (
         "object",
+        "instruction",
+        "asked_part",
+        "as_asked",
         "strategy",
         "state",
         "failed_stage",
@@ -148,6 +163,7 @@ def _publish(report: str, rows: list[dict[str, Any]], publish_table) -> None:
         "success.replay",
         "failed_by.residual",
         "contact_on_part.residual",
+        "contact_on_part.replay",
         "seconds",
     )
     publish_table("sweep-table", [{k: r.get(k) for k in keep} for r in rows], "the sweep's rows")

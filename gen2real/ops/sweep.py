@@ -45,9 +45,11 @@ def sweep_row(
     error: str | None,
     metrics: dict[str, dict[str, Any]],
     causes: dict[str, dict],
+    asked_part: str | None = None,
 ) -> dict[str, Any]:
     """One object's row (see the module docstring); ``causes``: :func:`failure_causes` of its
-    evaluation (empty when it has none)."""
+    evaluation (empty when it has none); ``asked_part``: the part its instruction asks for (a
+    suite's run), and ``as_asked`` says whether the run's strategy grasps that part."""
     base = trend_row({}, object_id, profile, "", summary, error, metrics)
     strategy = (summary or {}).get("strategy") or {}
     row: dict[str, Any] = {
@@ -60,6 +62,9 @@ def sweep_row(
         "error": error,
         "seconds": base["seconds"],
     }
+    if asked_part is not None:
+        row["asked_part"] = asked_part
+        row["as_asked"] = None if strategy.get("part") is None else strategy.get("part") == asked_part
     row.update({k: v for k, v in base.items() if k.startswith("seconds.")})
     ev = metrics.get("evaluate", {})
     for v in VARIANTS:
@@ -84,11 +89,18 @@ def _pct(v: Any) -> str:
 
 def markdown_table(rows: list[dict[str, Any]], variants: tuple[str, ...] = ("residual", "replay")) -> str:
     """The sweep's table: per object its strategy, each variant's success and main failure cause,
-    the fingertips' share on the part, the failing stage, the wall time; and the means."""
+    the fingertips' share on the part, the failing stage, the wall time; and the means. A suite's
+    rows (with ``asked_part``) add the instruction, the part asked for, and the share on the part
+    of every variant."""
+    suite = any(r.get("asked_part") for r in rows)
+    contacts = variants if suite else ("residual",)
     head = (
-        ["object", "strategy"]
+        ["object"]
+        + (["instruction", "asked"] if suite else [])
+        + ["strategy"]
         + [f"{v}" for v in variants]
-        + ["contacts on part (residual)", "failed at / by", "minutes"]
+        + [f"contacts on part ({v})" for v in contacts]
+        + ["failed at / by", "minutes"]
     )
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
@@ -97,21 +109,29 @@ def markdown_table(rows: list[dict[str, Any]], variants: tuple[str, ...] = ("res
             or ", ".join(f"{v}: {r.get(f'failed_by.{v}')}" for v in variants if r.get(f"failed_by.{v}"))
             or ""
         )
-        cells = [r["object"], r.get("strategy") or "—"] + [_pct(r.get(f"success.{v}")) for v in variants]
-        cells += [
-            _pct(r.get("contact_on_part.residual")),
-            why,
-            "—" if r.get("seconds") is None else f"{r['seconds'] / 60:.1f}",
-        ]
+        cells = [r["object"]]
+        if suite:
+            mark = {True: "", False: " (read as another part)", None: ""}[r.get("as_asked")]
+            cells += [r.get("instruction") or "—", f"{r.get('asked_part') or '—'}{mark}"]
+        cells += [r.get("strategy") or "—"] + [_pct(r.get(f"success.{v}")) for v in variants]
+        cells += [_pct(r.get(f"contact_on_part.{v}")) for v in contacts]
+        cells += [why, "—" if r.get("seconds") is None else f"{r['seconds'] / 60:.1f}"]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     frame = pd.DataFrame(rows)
-    means = ["**mean**", ""] + [
+    means = ["**mean**"] + (["", ""] if suite else []) + [""]
+    means += [
         _pct(pd.to_numeric(frame.get(f"success.{v}"), errors="coerce").fillna(0.0).mean())
         if f"success.{v}" in frame
         else "—"
         for v in variants
     ]
-    lines.append("| " + " | ".join([*means, "", "", ""]) + " |")
+    means += [
+        _pct(pd.to_numeric(frame[f"contact_on_part.{v}"], errors="coerce").mean())
+        if suite and f"contact_on_part.{v}" in frame
+        else ""
+        for v in contacts
+    ]
+    lines.append("| " + " | ".join([*means, "", ""]) + " |")
     return "\n".join(lines) + (
         "\n\nA failed run counts 0 in the mean. failed by: the criterion most failed trials "
         "broke (rotation, translation, joint_position, fingertip_position, diverged).\n"

@@ -171,6 +171,10 @@ def test_bad_input_is_a_clear_error(cli_home):
     assert r.returncode == 2 and "scene.camera.fov" in r.stderr
     r = _cli(["run", "025_mug", "--set", "scene.camera.width=wide"], cli_home)
     assert r.returncode == 2 and "scene.camera.width" in r.stderr
+    r = _cli(["sweep", "--suite", "language-13"], cli_home)
+    assert r.returncode == 2 and "unknown suite 'language-13'" in r.stderr
+    r = _cli(["sweep", "--suite", "language-12", "--instruction", "pick it up"], cli_home)
+    assert r.returncode == 2 and "a suite names its own objects and instructions" in r.stderr
 
 
 def test_a_run_killed_mid_stage_loses_nothing_and_the_rerun_completes(tmp_path):

@@ -146,3 +146,60 @@ def test_the_causes_are_read_from_the_runs_stored_evaluation(home):
     assert _causes(store, {"stages": [{"name": "video", "state": "Failed", "artifact_id": None}]}, THRESHOLDS) == {}
     assert _causes(store, {"stages": [{"name": "evaluate", "artifact_id": "f" * 64}]}, THRESHOLDS) == {}
     assert _causes(store, None, THRESHOLDS) == {}
+
+
+def test_the_language_suite_reads_each_instruction_as_the_part_it_asks_for(catalog):
+    """``language-12``: the mug's and drill's two parts, and two instructions on each of four
+    objects outside the paper's six; every instruction is read as its part (the runs then measure
+    where the fingertips land)."""
+    from gen2real.demo.language import StrategyBook
+    from gen2real.errors import UnknownObjectError
+
+    runs = catalog.suite("language-12")
+    assert len(runs) == len(set(runs)) == 12
+    outside = {o for o, _, _ in runs} - set(catalog.paper_objects)
+    assert len(outside) == 4 and {o for o, _, _ in runs} - outside == {"025_mug", "035_power_drill"}
+    book = StrategyBook()
+    read = [(o, book.choose(o, instruction).part.name) for o, instruction, _ in runs]
+    assert read == [(o, part) for o, _, part in runs]
+    with pytest.raises(UnknownObjectError, match="unknown suite 'language-13'; the suites are language-12"):
+        catalog.suite("language-13")
+
+
+def test_a_suite_row_says_whether_its_instruction_was_read_as_asked():
+    ev = {"evaluate": {**EVAL["evaluate"], "replay.contact_on_part": 0.5}}
+    ok = ops.sweep_row("024_bowl", "pinch the rim", "default", _summary("024_bowl"), None, ev, {}, asked_part="rim")
+    other = ops.sweep_row("024_bowl", "hold the body", "default", _summary("024_bowl"), None, ev, {},
+                          asked_part="body")  # fmt: skip
+    assert ok["as_asked"] is True and other["as_asked"] is False and ok["instruction"] == "pinch the rim"
+    table = ops.markdown_table([ok, other])
+    assert "| object | instruction | asked | strategy | residual | replay | contacts on part (residual) | " \
+           "contacts on part (replay) |" in table  # fmt: skip
+    assert "| 024_bowl | pinch the rim | rim | rim_pinch | 75.0 % | 40.0 % | 90.0 % | 50.0 % |" in table
+    assert "| 024_bowl | hold the body | body (read as another part) | rim_pinch |" in table
+    assert "| **mean** |  |  |  | 75.0 % | 40.0 % | 90.0 % | 50.0 % |" in table
+    assert "instruction" not in ops.markdown_table([ops.sweep_row("024_bowl", None, "default", _summary("024_bowl"),
+                                                                  None, ev, {})])  # fmt: skip
+
+
+def test_a_suite_sweep_gives_each_run_its_own_instruction(prefect_harness, home, monkeypatch):
+    import flows.sweep as sweep
+    from flows import object_runs
+
+    seen = []
+
+    def fake_run(job):
+        seen.append((job["object_id"], job["instruction"]))
+        return _summary(job["object_id"]), None
+
+    monkeypatch.setattr(object_runs, "in_process", fake_run)
+    monkeypatch.setattr(object_runs, "report_metrics", lambda store, s: EVAL)
+    monkeypatch.setattr(sweep, "_causes", lambda store, s, thresholds: {})
+    doc = sweep.sweep_flow(objects=["024_bowl", "024_bowl"], instructions=["pinch the rim", "hold the body"],
+                           asked_parts=["rim", "body"], profile="quick")  # fmt: skip
+    assert seen == [("024_bowl", "pinch the rim"), ("024_bowl", "hold the body")]
+    rows = pd.read_parquet(doc["rows"])
+    assert rows["as_asked"].tolist() == [True, False] and rows["asked_part"].tolist() == ["rim", "body"]
+    assert "instruction one per run" in Path(doc["report"]).read_text()
+    with pytest.raises(ValueError, match="2 objects, 1 instructions"):
+        sweep.sweep_flow.fn(objects=["024_bowl", "013_apple"], instructions=["pinch the rim"], profile="quick")
