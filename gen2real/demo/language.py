@@ -108,6 +108,10 @@ class GraspStrategy:
     fingers: tuple[str, ...]
     cues: tuple[str, ...]
     default: bool = False
+    either_sense: bool = False
+    """The approach's opposite sense grasps the part as well (a body wrapped from the side): the
+    synthetic demonstrator takes the sense its camera sees the hand from
+    (:func:`gen2real.demo.synthetic.make_demonstration`)."""
 
     def as_dict(self) -> dict:
         """Everything that defines the strategy, as plain JSON (it enters the video stage's cache key)."""
@@ -124,6 +128,7 @@ class GraspStrategy:
             "fingers": list(self.fingers),
             "cues": list(self.cues),
             "default": self.default,
+            **({"either_sense": True} if self.either_sense else {}),
         }
 
     def summary(self) -> dict[str, str]:
@@ -136,7 +141,8 @@ class GraspStrategy:
         part = PartRegion(d["part"], tuple(box_min) if box_min else None, tuple(box_max) if box_max else None,
                           bool(d.get("part_outer_only", False)), d.get("part_computed"))  # fmt: skip
         return cls(d["object_id"], d["name"], part, tuple(d["approach"]), d["grasp_type"], tuple(d["fingers"]),
-                   tuple(d.get("cues", ())), bool(d.get("default", False)))  # fmt: skip
+                   tuple(d.get("cues", ())), bool(d.get("default", False)),
+                   bool(d.get("either_sense", False)))  # fmt: skip
 
 
 def _words(text: str) -> list[str]:
@@ -452,14 +458,16 @@ class StrategyBook:
         if len({name for name, _ in asked}) > 1:
             raise StrategyError(f"instruction {instruction!r} asks for two approaches "
                                 f"({', '.join(sorted(n for n, _ in asked))}); say one. {listing}")  # fmt: skip
-        name, approach = strategy.name, strategy.approach
+        name, approach, either = strategy.name, strategy.approach, strategy.either_sense
         if asked:
             label, direction = next(iter(asked))
-            if direction == "side":
+            side = direction == "side"
+            if side:
                 horizontal = abs(strategy.approach[2]) < 0.5
                 direction = strategy.approach if horizontal else (0.0, -1.0, 0.0)
             if tuple(direction) != tuple(strategy.approach):
                 approach, name = tuple(float(x) for x in direction), f"{name}_{label}"
+                either = side  # "from the side" names no sense of its own; "from above" does
         types = [t for t, spec in self._types.items()
                  if any(_found(stems, mask, _phrase(c), False) for c in spec.get("cues", ()))]  # fmt: skip
         grasp_type = strategy.grasp_type
@@ -469,7 +477,8 @@ class StrategyBook:
         if (name, approach, grasp_type) == (strategy.name, strategy.approach, strategy.grasp_type):
             return strategy
         return replace(strategy, name=name, approach=approach, grasp_type=grasp_type,
-                       fingers=tuple(self._types[grasp_type]["fingers"]), default=False)  # fmt: skip
+                       fingers=tuple(self._types[grasp_type]["fingers"]), default=False,
+                       either_sense=either)  # fmt: skip
 
     def _score(self, strategy: GraspStrategy, stems: tuple[str, ...]) -> float:
         """How well ``stems`` fit a strategy: 1 per part cue found (+0.5 per extra word of a

@@ -14,7 +14,10 @@ body                               power       from the side, along the body's l
                                                on the cracker box); ``-y`` for a round body; from
                                                above for an object resting on its side (its
                                                standing axis within :data:`LYING_DEG` of level:
-                                               the Windex bottle), the hand closing across it
+                                               the Windex bottle), the hand closing across it.
+                                               From the side, either sense serves
+                                               (``either_sense``): the demonstrator films the
+                                               one whose hand its camera sees
 handle, a loop out of the body     pinch       from the side, from the handle towards the body
 handle, a grip under a wide head   power       from the side, as a body
 bottom                             (none)      the table is under it
@@ -122,8 +125,10 @@ def computed_strategies(object_id: str, types: dict, parts=None) -> list:
             continue
         on = pts[parts.mask(name)]
         grasp_type, approach = PART_TYPE[name], ABOVE
+        either = False  # a body from the side: either sense grasps it (the demonstrator takes the one it sees)
         if name == "body":
             approach = ABOVE if lying else _side_approach(on)
+            either = not lying
         elif name == "handle":
             body = pts[np.isin(parts.labels, ["body", "top", "rim", "cap", "neck"])]
             towards = (body[:, :2].mean(0) - on[:, :2].mean(0)) if len(body) else np.zeros(2)
@@ -136,7 +141,8 @@ def computed_strategies(object_id: str, types: dict, parts=None) -> list:
         region = PartRegion(name, outer_only=(name == "body" and parts.shape == "open"), computed=object_id)
         out.append(GraspStrategy(object_id=object_id, name=f"{name}_{grasp_type}", part=region,
                                  approach=approach, grasp_type=grasp_type,
-                                 fingers=tuple(types[grasp_type]["fingers"]), cues=cues))  # fmt: skip
+                                 fingers=tuple(types[grasp_type]["fingers"]), cues=cues,
+                                 either_sense=either))  # fmt: skip
     if not out:
         return out
     names = [s.part.name for s in out]

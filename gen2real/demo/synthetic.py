@@ -81,6 +81,33 @@ def apply_defects(
     return rendered, cams, scale
 
 
+#: the share of the hand the other sense must show beyond the first to be taken instead
+VISIBILITY_MARGIN = 0.05
+
+
+def hand_visibility(motion: DemoMotion, visual: tuple[np.ndarray, np.ndarray], T_world_object: np.ndarray,
+                    camera_position: np.ndarray, hand_points: int = 400) -> float:  # fmt: skip
+    """The share of the hand's capsule axes (5 points on each) the camera sees past the object at
+    the grasp (the first frame the hand holds it: ``phase`` 2), by casting rays (open3d) from the
+    camera at the object's mesh where it rests."""
+    import open3d as o3d
+
+    k = int(np.argmax(motion.phase >= 2))
+    h = motion.hand
+    model = HandModel(n_points=hand_points, dtype=torch.float64)
+    A, B = hand_segments(model, h.global_orient[k : k + 1], h.transl[k : k + 1], h.pose[k : k + 1])
+    pts = np.concatenate([A[0] + t * (B[0] - A[0]) for t in np.linspace(0.0, 1.0, 5)])
+    v, f = visual
+    world = np.asarray(v, np.float64) @ T_world_object[:3, :3].T + T_world_object[:3, 3]
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(world.astype(np.float32)), o3d.core.Tensor(np.asarray(f, np.uint32)))
+    d = pts - camera_position
+    dist = np.linalg.norm(d, axis=1)
+    rays = np.hstack([np.repeat(camera_position[None], len(pts), 0), d / dist[:, None]]).astype(np.float32)
+    t_hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+    return float(np.mean(t_hit >= dist - 0.005))
+
+
 def plan_demonstration(
     strategy: GraspStrategy,
     visual: tuple[np.ndarray, np.ndarray],
@@ -122,8 +149,26 @@ def make_demonstration(
     cfg: VideoConfig,
     seed: int,
 ) -> Demonstration:
-    """Synthesize the grasp, the motion (:func:`plan_demonstration`), render it and add the configured defects."""
+    """Synthesize the grasp, the motion (:func:`plan_demonstration`), render it and add the configured defects.
+
+    A strategy whose approach either sense serves (``either_sense``: a body wrapped from the side)
+    is planned both ways, and the demonstrator keeps the one whose hand the camera sees more of at
+    the grasp (:func:`hand_visibility`), as a person filming a demonstration keeps the hand in view:
+    on the sugar box the other sense hid 56 % of the hand behind the box, and its parse lost the
+    hand as it closed (MPJPE 10 → 55 mm).
+    """
     motion, grasp = plan_demonstration(strategy, visual, parts, T_world_object, cfg, seed)
+    seen: dict[str, float] = {}
+    if strategy.either_sense:
+        other = replace(strategy, approach=tuple(-float(a) for a in strategy.approach))
+        motion_o, grasp_o = plan_demonstration(other, visual, parts, T_world_object, cfg, seed)
+        cam = T_world_camera[:3, 3]
+        v, v_o = (hand_visibility(m, visual, T_world_object, cam, cfg.hand_points) for m in (motion, motion_o))
+        seen = {"hand_visible_at_grasp": v, "hand_visible_at_grasp_other_sense": v_o,
+                "approach_sense_flipped": bool(v_o > v + VISIBILITY_MARGIN)}  # fmt: skip
+        if seen["approach_sense_flipped"]:
+            motion, grasp, strategy = motion_o, grasp_o, other
+            seen["hand_visible_at_grasp"], seen["hand_visible_at_grasp_other_sense"] = v_o, v
     rng = np.random.default_rng(seed)
     approach_world = T_world_object[:3, :3] @ np.asarray(strategy.approach)
     rendered, cams, scale = apply_defects(motion, T_world_camera, approach_world, cfg.defects, rng)
@@ -144,6 +189,7 @@ def make_demonstration(
     gain = 1.0 + rng.normal(0.0, cfg.defects.flicker, len(clip.rgb))
     rgb = np.clip(clip.rgb.astype(np.float32) * gain[:, None, None, None], 0, 255).astype(np.uint8)
     metrics = {f"grasp_{k}": v for k, v in grasp.metrics.items()}
+    metrics.update(seen)
     metrics.update(
         frames=len(rgb),
         lift_m=float(motion.object.T_object[-1, 2, 3] - motion.object.T_object[0, 2, 3]),

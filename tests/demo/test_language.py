@@ -106,7 +106,7 @@ VALID = [
     ("004_sugar_box", "lift the box", "body_power"),
     # objects without a hand-written entry: strategies from the parts their geometry names
     ("024_bowl", "pick up the bowl by its rim", "rim_pinch"),
-    ("024_bowl", "lift the bowl", "rim_pinch"),
+    ("024_bowl", "lift the bowl", "body_power"),  # its default: a rim pinch lets it swing down
     ("024_bowl", "grab the bowl around its outside", "body_power"),
     ("006_mustard_bottle", "squeeze the mustard bottle", "body_power"),
     ("006_mustard_bottle", "grab the mustard bottle by the cap", "cap_pinch"),
