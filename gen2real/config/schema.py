@@ -220,6 +220,13 @@ class VideoConfig(_Config):
     approach_distance: float = Field(0.12, ge=0.0, description="m the hand travels in along the approach direction")
     lift_height: float = Field(0.10, ge=0.0, description="m the object is lifted")
     hand_points: int = Field(778, ge=64, description="skin points of the rendered hand model")
+    visible_sense: bool = Field(
+        False,
+        description="a strategy either of whose approach senses serves (a body from the side) is planned both ways "
+        "and filmed in the one whose hand the camera sees more of at the grasp. Off by default: on the sugar box it "
+        "halved the hand parse's error (MPJPE 31.7 to 16.0 mm) but the other sense's grasp (wrist above the box) did "
+        "not lift either, and the can's 100 % came from the sense it would flip (stop 41)",
+    )
     grasp: GraspConfig = Field(GraspConfig(), description="the demonstrator's grasp synthesis")
     defects: DefectsConfig = Field(DefectsConfig(), description="the defects of generated video")
     kling: KlingConfig = Field(KlingConfig(), description="the kling backend's API client")

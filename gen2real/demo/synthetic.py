@@ -151,15 +151,15 @@ def make_demonstration(
 ) -> Demonstration:
     """Synthesize the grasp, the motion (:func:`plan_demonstration`), render it and add the configured defects.
 
-    A strategy whose approach either sense serves (``either_sense``: a body wrapped from the side)
-    is planned both ways, and the demonstrator keeps the one whose hand the camera sees more of at
-    the grasp (:func:`hand_visibility`), as a person filming a demonstration keeps the hand in view:
-    on the sugar box the other sense hid 56 % of the hand behind the box, and its parse lost the
-    hand as it closed (MPJPE 10 → 55 mm).
+    With ``cfg.visible_sense``, a strategy whose approach either sense serves (``either_sense``: a
+    body wrapped from the side) is planned both ways, and the demonstrator keeps the one whose hand
+    the camera sees more of at the grasp (:func:`hand_visibility`), as a person filming a
+    demonstration keeps the hand in view: on the sugar box the default sense hid 56 % of the hand
+    behind the box, and its parse lost the hand as it closed (MPJPE 10 → 55 mm).
     """
     motion, grasp = plan_demonstration(strategy, visual, parts, T_world_object, cfg, seed)
     seen: dict[str, float] = {}
-    if strategy.either_sense:
+    if strategy.either_sense and cfg.visible_sense:
         other = replace(strategy, approach=tuple(-float(a) for a in strategy.approach))
         motion_o, grasp_o = plan_demonstration(other, visual, parts, T_world_object, cfg, seed)
         cam = T_world_camera[:3, 3]

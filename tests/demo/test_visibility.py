@@ -49,7 +49,7 @@ def test_only_a_body_from_the_side_may_be_approached_in_either_sense():
 
 def test_the_demonstrator_films_the_sense_it_sees_and_says_so(sugar):
     mesh, record, scene = sugar
-    cfg = load_config("quick")
+    cfg = load_config("quick", ["video.visible_sense=true"])
     strategy = StrategyBook().choose("004_sugar_box", None)
     assert strategy.either_sense
     cam = scene.T_world_camera[:3, 3]
@@ -71,3 +71,6 @@ def test_the_demonstrator_films_the_sense_it_sees_and_says_so(sugar):
         approach = np.asarray(demo.grasp.strategy.approach)
         worlds.append(scene.T_world_object[:3, :3] @ approach)
     assert float(worlds[0] @ worlds[1]) < -0.9  # filmed from the other side, the hand comes from the other side
+    plain = make_demonstration(strategy, (mesh.vertices, mesh.faces), record.parts, scene.T_world_object,
+                               scene.T_world_camera, cfg.scene, load_config("quick").video, 0)  # fmt: skip
+    assert plain.grasp.strategy.approach == strategy.approach and "approach_sense_flipped" not in plain.metrics
