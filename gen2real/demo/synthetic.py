@@ -158,17 +158,16 @@ def make_demonstration(
     behind the box, and its parse lost the hand as it closed (MPJPE 10 → 55 mm).
     """
     motion, grasp = plan_demonstration(strategy, visual, parts, T_world_object, cfg, seed)
-    seen: dict[str, float] = {}
+    seen: dict[str, float | bool] = {}
     if strategy.either_sense and cfg.visible_sense:
         other = replace(strategy, approach=tuple(-float(a) for a in strategy.approach))
         motion_o, grasp_o = plan_demonstration(other, visual, parts, T_world_object, cfg, seed)
         cam = T_world_camera[:3, 3]
         v, v_o = (hand_visibility(m, visual, T_world_object, cam, cfg.hand_points) for m in (motion, motion_o))
-        seen = {"hand_visible_at_grasp": v, "hand_visible_at_grasp_other_sense": v_o,
-                "approach_sense_flipped": bool(v_o > v + VISIBILITY_MARGIN)}  # fmt: skip
-        if seen["approach_sense_flipped"]:
-            motion, grasp, strategy = motion_o, grasp_o, other
-            seen["hand_visible_at_grasp"], seen["hand_visible_at_grasp_other_sense"] = v_o, v
+        flip = v_o > v + VISIBILITY_MARGIN
+        if flip:
+            motion, grasp, strategy, v, v_o = motion_o, grasp_o, other, v_o, v
+        seen = {"hand_visible_at_grasp": v, "hand_visible_at_grasp_other_sense": v_o, "approach_sense_flipped": flip}
     rng = np.random.default_rng(seed)
     approach_world = T_world_object[:3, :3] @ np.asarray(strategy.approach)
     rendered, cams, scale = apply_defects(motion, T_world_camera, approach_world, cfg.defects, rng)
