@@ -176,6 +176,11 @@ class GraspConfig(_Config):
     max_part_points: int = Field(1200, ge=50, description="surface points sampled on the grasped part")
     contact_tolerance: float = Field(0.005, gt=0.0, description="m, a fingertip this close to the surface touches")
     max_penetration: float = Field(0.005, gt=0.0, description="m, deepest skin penetration of a valid grasp")
+    side_level_deg: float = Field(
+        25.0, ge=0.0, le=90.0, description="a power grasp from the side keeps its fingers within this many degrees of "
+        "level, the hand wrapped around a standing body, not along it (0: any direction; the parsed mustard bottle's "
+        "anchor replay 2 % at 0, 100 % at 25)",
+    )  # fmt: skip
 
 
 class DefectsConfig(_Config):

@@ -10,6 +10,8 @@ Energy (all in the object frame, metres), minimised by Adam over a batch of rest
   DexGraspNet, Wang et al. 2023);
 * approach  - the palm faces along the approach direction, the wrist on the approach side;
 * palm      - (power grasps) the palm centre within 3 cm of the part;
+* level     - (power grasps from the side, with ``grasp.side_level_deg``) the open fingers within
+  that angle of level: the hand wraps a standing body, not along it;
 * table     - nothing below the table plane;
 * limits    - the joint limits of :class:`~gen2real.hand.JointLimits`; a small pose prior.
 
@@ -47,6 +49,7 @@ WEIGHTS = {
     "table": 3000.0,
     "limits": 1.0,
     "prior": 0.002,
+    "level": 50.0,
 }
 
 
@@ -127,8 +130,15 @@ def synthesize_grasp(
     extent = np.abs((pts[on_part] - centre) @ approach).max()
     B = cfg.restarts
 
+    power = strategy.grasp_type == "power"
+    # a power grasp from the side wraps the body: its fingers kept near level (both senses)
+    level = power and cfg.side_level_deg > 0 and abs(approach[2]) < 0.5 * np.linalg.norm(approach)
     # initial hands: palm facing the part from the approach side, fingers at spread angles
-    angles = (np.arange(B) / B) * 2 * np.pi + rng.uniform(0, 2 * np.pi / B)
+    if level:  # _frame_from_approach's angle 0 and pi are level fingers for a level approach
+        spread = np.radians(cfg.side_level_deg)
+        angles = np.where(np.arange(B) % 2 == 0, 0.0, np.pi) + rng.uniform(-spread, spread, B)
+    else:
+        angles = (np.arange(B) / B) * 2 * np.pi + rng.uniform(0, 2 * np.pi / B)
     R0 = np.stack([_frame_from_approach(approach, a) for a in angles])
     palm_offset = np.array([0.07, 0.0, -0.025])  # palm centre in the wrist frame
     t0 = centre[None] - approach[None] * (extent + 0.03) - np.einsum("bij,j->bi", R0, palm_offset)
@@ -146,7 +156,7 @@ def synthesize_grasp(
     pads = _pad_points(model)
     used_pads = [pads[f] for f in FINGER_ORDER if f in used]
     a_t = torch.as_tensor(approach, dtype=dtype)
-    power = strategy.grasp_type == "power"
+    sin_level = float(np.sin(np.radians(cfg.side_level_deg)))
     w = WEIGHTS
     opt = torch.optim.Adam(
         [
@@ -182,6 +192,10 @@ def synthesize_grasp(
             e_palm = torch.relu(d_palm - 0.03) ** 2
         else:
             e_palm = torch.zeros_like(e_table)
+        if level:  # the open fingers' direction (the wrist frame's x) within side_level_deg of level
+            e_level = torch.relu(out.rotations[:, 0, 2, 0].abs() - sin_level) ** 2
+        else:
+            e_level = torch.zeros_like(e_table)
         e_lim = limits.penalty(pose)
         e_prior = pose.square().sum(-1)
         total = (
@@ -193,6 +207,7 @@ def synthesize_grasp(
             + w["limits"] * e_lim
             + w["prior"] * e_prior
             + w["palm"] * e_palm
+            + w["level"] * e_level
         )
         return total, contact_d
 

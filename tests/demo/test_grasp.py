@@ -105,3 +105,21 @@ def test_every_ycb_object_gets_a_grasp_or_a_clear_error(catalog, object_id):
         assert object_id in str(exc) and "restarts" in str(exc)
         return
     assert g.metrics["penetration_mm"] < 5.0 and g.metrics["tips_in_contact"] >= 3
+
+
+@pytest.mark.parametrize("object_id", ["004_sugar_box", "006_mustard_bottle"])
+def test_a_side_power_grasp_can_be_kept_level(assets, object_id):
+    """With ``grasp.side_level_deg`` the open fingers of a power grasp from the side stay within
+    that angle of level: the hand wraps the standing body instead of reaching along it."""
+    from scipy.spatial.transform import Rotation
+
+    from gen2real.config.schema import GraspConfig
+
+    record, surface = assets(object_id)
+    strategy = StrategyBook().choose(object_id, None)
+    assert strategy.grasp_type == "power" and abs(strategy.approach[2]) < 0.5
+    cfg = GraspConfig(restarts=6, iterations=150, max_part_points=400, side_level_deg=20.0)
+    g = synthesize_grasp(strategy, record.parts, surface, table_height=float(surface[0][:, 2].min()), seed=0, cfg=cfg)
+    fingers = Rotation.from_rotvec(g.global_orient).as_matrix()[:, 0]
+    assert np.degrees(np.arcsin(abs(fingers[2]))) < 20.0 + 5.0
+    assert g.metrics["tips_in_contact"] >= 3 and g.metrics["penetration_mm"] < 5.0
