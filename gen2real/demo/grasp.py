@@ -192,10 +192,8 @@ def synthesize_grasp(
             e_palm = torch.relu(d_palm - 0.03) ** 2
         else:
             e_palm = torch.zeros_like(e_table)
-        if level:  # the open fingers' direction (the wrist frame's x) within side_level_deg of level
-            e_level = torch.relu(out.rotations[:, 0, 2, 0].abs() - sin_level) ** 2
-        else:
-            e_level = torch.zeros_like(e_table)
+        # the open fingers' direction (the wrist frame's x) within side_level_deg of level
+        e_level = torch.relu(out.rotations[:, 0, 2, 0].abs() - sin_level) ** 2 if level else torch.zeros_like(e_table)
         e_lim = limits.penalty(pose)
         e_prior = pose.square().sum(-1)
         total = (
