@@ -177,9 +177,9 @@ class GraspConfig(_Config):
     contact_tolerance: float = Field(0.005, gt=0.0, description="m, a fingertip this close to the surface touches")
     max_penetration: float = Field(0.005, gt=0.0, description="m, deepest skin penetration of a valid grasp")
     side_level_deg: float = Field(
-        25.0, ge=0.0, le=90.0, description="a power grasp from the side keeps its fingers within this many degrees of "
-        "level, the hand wrapped around a standing body, not along it (0: any direction; the parsed mustard bottle's "
-        "anchor replay 2 % at 0, 100 % at 25)",
+        25.0, ge=0.0, le=90.0, description="a power grasp from the side (of a computed strategy: level_wrap) keeps its "
+        "fingers within this many degrees of level, wrapped around a standing body, not along it (0: any direction; "
+        "the parsed mustard bottle's anchor replay 2 % at 0, 100 % at 25)",
     )  # fmt: skip
 
 

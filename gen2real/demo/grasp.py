@@ -10,8 +10,8 @@ Energy (all in the object frame, metres), minimised by Adam over a batch of rest
   DexGraspNet, Wang et al. 2023);
 * approach  - the palm faces along the approach direction, the wrist on the approach side;
 * palm      - (power grasps) the palm centre within 3 cm of the part;
-* level     - (power grasps from the side, with ``grasp.side_level_deg``) the open fingers within
-  that angle of level: the hand wraps a standing body, not along it;
+* level     - (power grasps from the side of a ``level_wrap`` strategy) the open fingers within
+  ``grasp.side_level_deg`` of level: the hand wraps a standing body, not along it;
 * table     - nothing below the table plane;
 * limits    - the joint limits of :class:`~gen2real.hand.JointLimits`; a small pose prior.
 
@@ -132,7 +132,8 @@ def synthesize_grasp(
 
     power = strategy.grasp_type == "power"
     # a power grasp from the side wraps the body: its fingers kept near level (both senses)
-    level = power and cfg.side_level_deg > 0 and abs(approach[2]) < 0.5 * np.linalg.norm(approach)
+    level = (strategy.level_wrap and power and cfg.side_level_deg > 0
+             and abs(approach[2]) < 0.5 * np.linalg.norm(approach))  # fmt: skip
     # initial hands: palm facing the part from the approach side, fingers at spread angles
     if level:  # _frame_from_approach's angle 0 and pi are level fingers for a level approach
         spread = np.radians(cfg.side_level_deg)

@@ -112,6 +112,10 @@ class GraspStrategy:
     """The approach's opposite sense grasps the part as well (a body wrapped from the side): the
     synthetic demonstrator takes the sense its camera sees the hand from
     (:func:`gen2real.demo.synthetic.make_demonstration`)."""
+    level_wrap: bool = False
+    """A power grasp of it from the side keeps its fingers level (``grasp.side_level_deg``), wrapped
+    around the standing body: the computed strategies' (:mod:`gen2real.demo.part_strategies`); the
+    paper objects' hand-written ones keep the grasps they were measured with."""
 
     def as_dict(self) -> dict:
         """Everything that defines the strategy, as plain JSON (it enters the video stage's cache key)."""
@@ -129,6 +133,7 @@ class GraspStrategy:
             "cues": list(self.cues),
             "default": self.default,
             **({"either_sense": True} if self.either_sense else {}),
+            **({"level_wrap": True} if self.level_wrap else {}),
         }
 
     def summary(self) -> dict[str, str]:
@@ -142,7 +147,7 @@ class GraspStrategy:
                           bool(d.get("part_outer_only", False)), d.get("part_computed"))  # fmt: skip
         return cls(d["object_id"], d["name"], part, tuple(d["approach"]), d["grasp_type"], tuple(d["fingers"]),
                    tuple(d.get("cues", ())), bool(d.get("default", False)),
-                   bool(d.get("either_sense", False)))  # fmt: skip
+                   bool(d.get("either_sense", False)), bool(d.get("level_wrap", False)))  # fmt: skip
 
 
 def _words(text: str) -> list[str]:

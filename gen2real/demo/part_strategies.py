@@ -17,7 +17,8 @@ body                               power       from the side, along the body's l
                                                the Windex bottle), the hand closing across it.
                                                From the side, either sense serves
                                                (``either_sense``): the demonstrator films the
-                                               one whose hand its camera sees
+                                               one whose hand its camera sees. The fingers
+                                               wrap it level (``level_wrap``)
 handle, a loop out of the body     pinch       from the side, from the handle towards the body
 handle, a grip under a wide head   power       from the side, as a body
 bottom                             (none)      the table is under it
@@ -142,7 +143,7 @@ def computed_strategies(object_id: str, types: dict, parts=None) -> list:
         out.append(GraspStrategy(object_id=object_id, name=f"{name}_{grasp_type}", part=region,
                                  approach=approach, grasp_type=grasp_type,
                                  fingers=tuple(types[grasp_type]["fingers"]), cues=cues,
-                                 either_sense=either))  # fmt: skip
+                                 either_sense=either, level_wrap=True))  # fmt: skip
     if not out:
         return out
     names = [s.part.name for s in out]

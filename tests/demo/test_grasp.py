@@ -117,9 +117,22 @@ def test_a_side_power_grasp_can_be_kept_level(assets, object_id):
 
     record, surface = assets(object_id)
     strategy = StrategyBook().choose(object_id, None)
-    assert strategy.grasp_type == "power" and abs(strategy.approach[2]) < 0.5
+    assert strategy.grasp_type == "power" and abs(strategy.approach[2]) < 0.5 and strategy.level_wrap
     cfg = GraspConfig(restarts=6, iterations=150, max_part_points=400, side_level_deg=20.0)
     g = synthesize_grasp(strategy, record.parts, surface, table_height=float(surface[0][:, 2].min()), seed=0, cfg=cfg)
     fingers = Rotation.from_rotvec(g.global_orient).as_matrix()[:, 0]
     assert np.degrees(np.arcsin(abs(fingers[2]))) < 20.0 + 5.0
     assert g.metrics["tips_in_contact"] >= 3 and g.metrics["penetration_mm"] < 5.0
+
+
+def test_only_computed_strategies_wrap_level():
+    """The paper objects' hand-written strategies keep the grasps they were measured with; every
+    computed one (any other object) asks for level fingers, and the flag round-trips."""
+    from gen2real.demo.language import GraspStrategy
+
+    book = StrategyBook()
+    for object_id in PAPER:
+        assert not any(s.level_wrap for s in book.strategies(object_id))
+    computed = book.choose("006_mustard_bottle", None)
+    assert computed.level_wrap and GraspStrategy.from_dict(computed.as_dict()) == computed
+    assert "level_wrap" not in book.choose("025_mug", None).as_dict()
