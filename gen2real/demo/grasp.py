@@ -12,6 +12,10 @@ Energy (all in the object frame, metres), minimised by Adam over a batch of rest
 * palm      - (power grasps) the palm centre within 3 cm of the part;
 * level     - (power grasps from the side of a ``level_wrap`` strategy) the open fingers within
   ``grasp.side_level_deg`` of level: the hand wraps a standing body, not along it;
+* middle    - (the same grasps of a body :data:`TALL_RATIO` times taller than wide) the fingertips'
+  mean height within 1 cm of the object's middle (its surface samples' mean, kept 2 cm inside the
+  part): a tall body held below its centre of mass tips over in the hand (the sugar box: 66 %
+  ground-truth replay held low, 100 % at its middle);
 * table     - nothing below the table plane;
 * limits    - the joint limits of :class:`~gen2real.hand.JointLimits`; a small pose prior.
 
@@ -50,7 +54,10 @@ WEIGHTS = {
     "limits": 1.0,
     "prior": 0.002,
     "level": 50.0,
+    "middle": 3000.0,
 }
+#: a body at least this many times taller than wide is held at its middle height (``middle``)
+TALL_RATIO = 1.5
 
 
 @dataclass(frozen=True)
@@ -140,9 +147,15 @@ def synthesize_grasp(
         angles = np.where(np.arange(B) % 2 == 0, 0.0, np.pi) + rng.uniform(-spread, spread, B)
     else:
         angles = (np.arange(B) / B) * 2 * np.pi + rng.uniform(0, 2 * np.pi / B)
+    start = centre.copy()  # where the palm starts, in front of the part
+    ext = np.ptp(pts, axis=0)
+    middle = level and ext[2] >= TALL_RATIO * ext[:2].max()
+    if middle:  # a level wrap of a tall body at the object's middle height (see ``middle``)
+        z = pts[on_part, 2]
+        start[2] = np.clip(pts[:, 2].mean(), z.min() + 0.02, z.max() - 0.02)
     R0 = np.stack([_frame_from_approach(approach, a) for a in angles])
     palm_offset = np.array([0.07, 0.0, -0.025])  # palm centre in the wrist frame
-    t0 = centre[None] - approach[None] * (extent + 0.03) - np.einsum("bij,j->bi", R0, palm_offset)
+    t0 = start[None] - approach[None] * (extent + 0.03) - np.einsum("bij,j->bi", R0, palm_offset)
     go = roma.rotmat_to_rotvec(torch.as_tensor(R0, dtype=dtype)).clone().requires_grad_(True)
     tr = torch.as_tensor(t0, dtype=dtype).clone().requires_grad_(True)
     used = set(strategy.fingers)
@@ -195,6 +208,11 @@ def synthesize_grasp(
             e_palm = torch.zeros_like(e_table)
         # the open fingers' direction (the wrist frame's x) within side_level_deg of level
         e_level = torch.relu(out.rotations[:, 0, 2, 0].abs() - sin_level) ** 2 if level else torch.zeros_like(e_table)
+        if middle:  # the fingertips' grip centred on the middle height
+            grip_z = torch.cat([P[:, idx, 2] for idx in used_pads], dim=1).mean(-1)
+            e_middle = torch.relu((grip_z - start[2]).abs() - 0.01) ** 2
+        else:
+            e_middle = torch.zeros_like(e_table)
         e_lim = limits.penalty(pose)
         e_prior = pose.square().sum(-1)
         total = (
@@ -207,6 +225,7 @@ def synthesize_grasp(
             + w["prior"] * e_prior
             + w["palm"] * e_palm
             + w["level"] * e_level
+            + w["middle"] * e_middle
         )
         return total, contact_d
 

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch
 import trimesh
 
 from gen2real.demo.grasp import synthesize_grasp
@@ -125,9 +126,36 @@ def test_a_side_power_grasp_can_be_kept_level(assets, object_id):
     assert g.metrics["tips_in_contact"] >= 3 and g.metrics["penetration_mm"] < 5.0
 
 
+def test_a_tall_body_is_wrapped_at_its_middle(assets):
+    """A level wrap of a body taller than wide (the sugar box, 0.176 m high) centres the
+    fingertips on the object's middle height: held low, it tipped over in the hand (ground-truth
+    replay 66 %, 100 % at its middle). A low body (the apple) is not pinned."""
+    from gen2real.config.schema import GraspConfig
+    from gen2real.demo.grasp import TALL_RATIO, _pad_points
+    from gen2real.hand import HandModel
+
+    record, surface = assets("004_sugar_box")
+    pts = surface[0]
+    ext = np.ptp(pts, axis=0)
+    assert ext[2] >= TALL_RATIO * ext[:2].max()
+    strategy = StrategyBook().choose("004_sugar_box", None)
+    cfg = GraspConfig(restarts=6, iterations=150, max_part_points=400, side_level_deg=20.0)
+    hand = HandModel()
+    pads = _pad_points(hand)
+    for seed in (0, 1):  # seed 1 held it 17 mm low before
+        g = synthesize_grasp(strategy, record.parts, surface, table_height=float(pts[:, 2].min()), seed=seed, cfg=cfg)
+        t = [torch.as_tensor(a, dtype=hand.dtype)[None] for a in (g.global_orient, g.pose, g.transl)]
+        P = hand(*t).points[0].numpy()
+        grip = np.mean([P[pads[f].numpy(), 2].mean() for f in strategy.fingers])
+        assert abs(grip - pts[:, 2].mean()) < 0.0125
+        assert g.metrics["tips_in_contact"] >= 3 and g.metrics["penetration_mm"] < 5.0
+    ext = np.ptp(assets("013_apple")[1][0], axis=0)
+    assert ext[2] < TALL_RATIO * ext[:2].max()
+
+
 def test_only_computed_strategies_wrap_level():
     """The paper objects' hand-written strategies keep the grasps they were measured with; every
-    computed one (any other object) asks for level fingers, and the flag round-trips."""
+    computed one the hand spans asks for level fingers, and the flag round-trips."""
     from gen2real.demo.language import GraspStrategy
 
     book = StrategyBook()
@@ -135,4 +163,6 @@ def test_only_computed_strategies_wrap_level():
         assert not any(s.level_wrap for s in book.strategies(object_id))
     computed = book.choose("006_mustard_bottle", None)
     assert computed.level_wrap and GraspStrategy.from_dict(computed.as_dict()) == computed
+    # a bowl (0.161 m across) is wider than the hand spans: held by its wall, the fingers over the rim
+    assert not book.choose("024_bowl", None).level_wrap and book.choose("065-g_cups", None).level_wrap
     assert "level_wrap" not in book.choose("025_mug", None).as_dict()
