@@ -18,7 +18,10 @@ body                               power       from the side, along the body's l
                                                From the side, either sense serves
                                                (``either_sense``): the demonstrator films the
                                                one whose hand its camera sees. The fingers
-                                               wrap it level (``level_wrap``)
+                                               wrap it level (``level_wrap``) where the hand
+                                               spans it (thinnest extent within
+                                               :data:`POWER_SPAN_M`; not a bowl, whose rim the
+                                               fingers reach over)
 handle, a loop out of the body     pinch       from the side, from the handle towards the body
 handle, a grip under a wide head   power       from the side, as a body
 bottom                             (none)      the table is under it
@@ -127,9 +130,13 @@ def computed_strategies(object_id: str, types: dict, parts=None) -> list:
         on = pts[parts.mask(name)]
         grasp_type, approach = PART_TYPE[name], ABOVE
         either = False  # a body from the side: either sense grasps it (the demonstrator takes the one it sees)
+        level = True  # level fingers around a side power grasp's body (grasp.side_level_deg)
         if name == "body":
             approach = ABOVE if lying else _side_approach(on)
             either = not lying
+            # a bowl wider than the hand spans is held by its wall, the fingers over the rim: not
+            # level (level fingers pushed the YCB bowl onto its edge: 0 % parsed replay, stop 43)
+            level = _horizontal_axes(on)[2] <= POWER_SPAN_M
         elif name == "handle":
             body = pts[np.isin(parts.labels, ["body", "top", "rim", "cap", "neck"])]
             towards = (body[:, :2].mean(0) - on[:, :2].mean(0)) if len(body) else np.zeros(2)
@@ -143,7 +150,7 @@ def computed_strategies(object_id: str, types: dict, parts=None) -> list:
         out.append(GraspStrategy(object_id=object_id, name=f"{name}_{grasp_type}", part=region,
                                  approach=approach, grasp_type=grasp_type,
                                  fingers=tuple(types[grasp_type]["fingers"]), cues=cues,
-                                 either_sense=either, level_wrap=True))  # fmt: skip
+                                 either_sense=either, level_wrap=level))  # fmt: skip
     if not out:
         return out
     names = [s.part.name for s in out]
