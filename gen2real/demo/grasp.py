@@ -12,10 +12,12 @@ Energy (all in the object frame, metres), minimised by Adam over a batch of rest
 * palm      - (power grasps) the palm centre within 3 cm of the part;
 * level     - (power grasps from the side of a ``level_wrap`` strategy) the open fingers within
   ``grasp.side_level_deg`` of level: the hand wraps a standing body, not along it;
-* middle    - (the same grasps of a body :data:`TALL_RATIO` times taller than wide) the fingertips'
-  mean height within 1 cm of the object's middle (its surface samples' mean, kept 2 cm inside the
-  part): a tall body held below its centre of mass tips over in the hand (the sugar box: 66 %
-  ground-truth replay held low, 100 % at its middle);
+* middle    - (the same grasps of a body :data:`TALL_RATIO` times taller than wide whose part is
+  centred over 1 cm below the object's middle, its surface samples' mean kept 2 cm inside the part)
+  the fingertips' mean height at most 1 cm below that middle: a tall box held below its centre of
+  mass tips over in the hand (the sugar box, its body centred 22 mm low: 66 % ground-truth replay
+  held low, 98 % at its middle). Only there: the mustard bottle's body is centred on its middle,
+  and held to it within 1 cm or from below it replayed at 38 % and 58 %, not 96 %;
 * table     - nothing below the table plane;
 * limits    - the joint limits of :class:`~gen2real.hand.JointLimits`; a small pose prior.
 
@@ -148,11 +150,12 @@ def synthesize_grasp(
     else:
         angles = (np.arange(B) / B) * 2 * np.pi + rng.uniform(0, 2 * np.pi / B)
     start = centre.copy()  # where the palm starts, in front of the part
-    ext = np.ptp(pts, axis=0)
-    middle = level and ext[2] >= TALL_RATIO * ext[:2].max()
-    if middle:  # a level wrap of a tall body at the object's middle height (see ``middle``)
-        z = pts[on_part, 2]
-        start[2] = np.clip(pts[:, 2].mean(), z.min() + 0.02, z.max() - 0.02)
+    ext, z = np.ptp(pts, axis=0), pts[on_part, 2]
+    mid = float(np.clip(pts[:, 2].mean(), z.min() + 0.02, z.max() - 0.02))  # the object's middle height
+    # a level wrap of a tall body whose part lies low starts, and stays, at the middle (``middle``)
+    middle = level and ext[2] >= TALL_RATIO * ext[:2].max() and mid - centre[2] > 0.01
+    if middle:
+        start[2] = mid
     R0 = np.stack([_frame_from_approach(approach, a) for a in angles])
     palm_offset = np.array([0.07, 0.0, -0.025])  # palm centre in the wrist frame
     t0 = start[None] - approach[None] * (extent + 0.03) - np.einsum("bij,j->bi", R0, palm_offset)
@@ -208,9 +211,9 @@ def synthesize_grasp(
             e_palm = torch.zeros_like(e_table)
         # the open fingers' direction (the wrist frame's x) within side_level_deg of level
         e_level = torch.relu(out.rotations[:, 0, 2, 0].abs() - sin_level) ** 2 if level else torch.zeros_like(e_table)
-        if middle:  # the fingertips' grip centred on the middle height
+        if middle:  # the fingertips' grip not below the middle height
             grip_z = torch.cat([P[:, idx, 2] for idx in used_pads], dim=1).mean(-1)
-            e_middle = torch.relu((grip_z - start[2]).abs() - 0.01) ** 2
+            e_middle = torch.relu(start[2] - 0.01 - grip_z) ** 2
         else:
             e_middle = torch.zeros_like(e_table)
         e_lim = limits.penalty(pose)

@@ -127,9 +127,9 @@ def test_a_side_power_grasp_can_be_kept_level(assets, object_id):
 
 
 def test_a_tall_body_is_wrapped_at_its_middle(assets):
-    """A level wrap of a body taller than wide (the sugar box, 0.176 m high) centres the
-    fingertips on the object's middle height: held low, it tipped over in the hand (ground-truth
-    replay 66 %, 100 % at its middle). A low body (the apple) is not pinned."""
+    """A level wrap of a body taller than wide (the sugar box, 0.176 m high) keeps the
+    fingertips' grip from below the object's middle height: held low, it tipped over in the hand
+    (ground-truth replay 66 %, 98 % at its middle). A low body (the apple) is not held to it."""
     from gen2real.config.schema import GraspConfig
     from gen2real.demo.grasp import TALL_RATIO, _pad_points
     from gen2real.hand import HandModel
@@ -142,12 +142,12 @@ def test_a_tall_body_is_wrapped_at_its_middle(assets):
     cfg = GraspConfig(restarts=6, iterations=150, max_part_points=400, side_level_deg=20.0)
     hand = HandModel()
     pads = _pad_points(hand)
-    for seed in (0, 1):  # seed 1 held it 17 mm low before
+    for seed in (1, 5):  # held 13 and 17 mm below it before
         g = synthesize_grasp(strategy, record.parts, surface, table_height=float(pts[:, 2].min()), seed=seed, cfg=cfg)
         t = [torch.as_tensor(a, dtype=hand.dtype)[None] for a in (g.global_orient, g.pose, g.transl)]
         P = hand(*t).points[0].numpy()
         grip = np.mean([P[pads[f].numpy(), 2].mean() for f in strategy.fingers])
-        assert abs(grip - pts[:, 2].mean()) < 0.0125
+        assert grip > pts[:, 2].mean() - 0.011
         assert g.metrics["tips_in_contact"] >= 3 and g.metrics["penetration_mm"] < 5.0
     ext = np.ptp(assets("013_apple")[1][0], axis=0)
     assert ext[2] < TALL_RATIO * ext[:2].max()
