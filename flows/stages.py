@@ -172,12 +172,12 @@ STAGES: tuple[Stage, ...] = (
           config_update={"mode": "residual"},
           inputs={"robot_trajectory": "retarget", "scene": "scene"},
           sections={"control": "control", "retarget": "retarget", "scene_config": "scene"},
-          values=("object_id", "demo_source", "seed"), when=trains("residual")),
+          values=("object_id", "demo_source", "seed", "strategy"), when=trains("residual")),
     Stage("policy_absolute", "tasks.policy:policy_task", {"policy": "Policy"}, config="policy",
           config_update={"mode": "absolute"},
           inputs={"robot_trajectory": "retarget", "scene": "scene"},
           sections={"control": "control", "retarget": "retarget", "scene_config": "scene"},
-          values=("object_id", "demo_source", "seed"), when=trains("absolute")),
+          values=("object_id", "demo_source", "seed", "strategy"), when=trains("absolute")),
     Stage("evaluate", "tasks.evaluate:evaluate_task", {"report": "EvalReport"}, config="evaluate",
           inputs={"robot_trajectory": "retarget", "scene": "scene", "residual_policy": "policy?",
                   "absolute_policy": "policy_absolute?"},
@@ -187,7 +187,7 @@ STAGES: tuple[Stage, ...] = (
           inputs={"robot_trajectory": "retarget", "scene": "scene", "residual_policy": "policy?",
                   "absolute_policy": "policy_absolute?", "evaluation": "evaluate?"},
           sections={"control": "control", "retarget": "retarget", "scene_config": "scene"},
-          values=("object_id", "demo_source", "seed")),
+          values=("object_id", "demo_source", "seed", "strategy")),
 )  # fmt: skip
 
 

@@ -55,18 +55,19 @@ _TASKS_KEPT = 4
 
 
 def load_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: ArtifactRef, scene: ArtifactRef,
-                    robot_name: str, control: ControlConfig, scene_config: SceneConfig):  # fmt: skip
+                    robot_name: str, control: ControlConfig, scene_config: SceneConfig,
+                    strategy: dict | None = None):  # fmt: skip
     """The grasping task of one object (anchor, object reference, the object and its rest pose)
     and the RobotTrajectory record it was built from (the same object again for the same inputs
     in one process, :data:`_TASKS`)."""
     from gen2real.control import CONTROL_STAGE_VERSION
 
     key = (store.url, demo_source, robot_trajectory.id, scene.id, robot_name, control.model_dump_json(),
-           scene_config.model_dump_json(), CONTROL_STAGE_VERSION)  # fmt: skip
+           scene_config.model_dump_json(), CONTROL_STAGE_VERSION, json.dumps(strategy, sort_keys=True))  # fmt: skip
     if key in _TASKS:
         _TASKS.move_to_end(key)
         return _TASKS[key]
-    out = _build_grasp_task(store, demo_source, robot_trajectory, scene, robot_name, control, scene_config)
+    out = _build_grasp_task(store, demo_source, robot_trajectory, scene, robot_name, control, scene_config, strategy)
     _TASKS[key] = out
     while len(_TASKS) > _TASKS_KEPT:
         _TASKS.popitem(last=False)
@@ -93,7 +94,8 @@ def lift_check(obj: ObjectTrajectory, lift_threshold: float, object_id: str, sou
 
 
 def _build_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: ArtifactRef, scene: ArtifactRef,
-                      robot_name: str, control: ControlConfig, scene_config: SceneConfig):  # fmt: skip
+                      robot_name: str, control: ControlConfig, scene_config: SceneConfig,
+                      strategy: dict | None = None):  # fmt: skip
     from gen2real.control import grasp_task
     from gen2real.objects import ObjectCatalog
     from gen2real.objects.symmetry import body_axis
@@ -118,7 +120,12 @@ def _build_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: 
         parsed = store.manifest(store.resolve(rt.source_id)).metrics.get("parsed_valid_fraction")
         lift_check(demo.object, control.anchor.lift_threshold, rt.object_id, rt.source_id, parsed)
     axis = body_axis(mesh, info.upright)
-    return grasp_task(robot, rt, demo.object.T_object, obj, scene_config, T_rest, control, axis), rt
+    part = None
+    if strategy is not None:  # the part the instruction asked for: trials count contacts on it, the search aims there
+        from gen2real.demo.language import GraspStrategy
+
+        part = GraspStrategy.from_dict(strategy).part
+    return grasp_task(robot, rt, demo.object.T_object, obj, scene_config, T_rest, control, axis, part), rt
 
 
 def policy_folders(

@@ -69,13 +69,9 @@ def evaluate_task(
     from gen2real.control.evaluate import evaluate_variants, record_rollout
 
     run = current_run()
-    gtask, _ = load_grasp_task(run.store, demo_source, robot_trajectory, scene, retarget.robot, control, scene_config)
-    if strategy is not None:  # every trial counts the fingertips' contacts on the part the instruction asked for
-        from dataclasses import replace
-
-        from gen2real.demo.language import GraspStrategy
-
-        gtask = replace(gtask, part=GraspStrategy.from_dict(strategy).part)
+    # with the strategy every trial counts the fingertips' contacts on the part the instruction asked for
+    gtask, _ = load_grasp_task(run.store, demo_source, robot_trajectory, scene, retarget.robot, control, scene_config,
+                               strategy)  # fmt: skip
     policies = policy_folders(run.store, "evaluate", config.variants,
                               {"residual": residual_policy, "absolute": absolute_policy}, gtask.closure)  # fmt: skip
     progress = run.progress(description=f"evaluation of {object_id}")

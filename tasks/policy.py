@@ -22,12 +22,15 @@ def policy_task(
     scene_config: SceneConfig,
     seed: int,
     runtime: Runtime,
+    strategy: dict | None = None,
 ) -> ArtifactRef:
-    """Train PPO (``config.mode``: residual on the anchor, or absolute) on the object's task."""
+    """Train PPO (``config.mode``: residual on the anchor, or absolute) on the object's task; with
+    the run's ``strategy`` the anchor's grasp search prefers contacts on its part."""
     from gen2real.control.train import train_policy
 
     run = current_run()
-    gtask, _ = load_grasp_task(run.store, demo_source, robot_trajectory, scene, retarget.robot, control, scene_config)
+    gtask, _ = load_grasp_task(run.store, demo_source, robot_trajectory, scene, retarget.robot, control, scene_config,
+                               strategy)  # fmt: skip
     progress = run.progress(config.mode, description=f"PPO ({config.mode}) on {object_id}")
     provenance = {"demo_source": demo_source, "mode": config.mode, "action_space": control.action_space}
     with run.draft("Policy", backend=f"sb3-ppo-{config.mode}", provenance=provenance) as draft:

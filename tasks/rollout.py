@@ -41,6 +41,7 @@ def rollout_task(
     residual_policy: ArtifactRef | None = None,
     absolute_policy: ArtifactRef | None = None,
     evaluation: ArtifactRef | None = None,
+    strategy: dict | None = None,
 ) -> ArtifactRef:
     """Each variant in ``config.variants`` over ``config.trials`` randomized twin trials (a dry run
     on hardware included), or, with ``config.execute``, one trial on the real robot."""
@@ -48,7 +49,9 @@ def rollout_task(
     from gen2real.rollout.run import rollout_object
 
     run = current_run()
-    gtask, _ = load_grasp_task(run.store, demo_source, robot_trajectory, scene, retarget.robot, control, scene_config)
+    # the anchor the policy was trained on (its grasp search saw the instruction's part)
+    gtask, _ = load_grasp_task(run.store, demo_source, robot_trajectory, scene, retarget.robot, control, scene_config,
+                               strategy)  # fmt: skip
     policies = policy_folders(run.store, "rollout", config.variants,
                               {"residual": residual_policy, "absolute": absolute_policy}, gtask.closure)  # fmt: skip
     progress = run.progress(description=f"rollout of {object_id} ({config.backend})")

@@ -620,6 +620,11 @@ class AnchorConfig(_Config):
         "pose, as in training; the same trials for every candidate); the most successful is kept (0: the lift "
         "test alone decides)",
     )  # fmt: skip
+    search_part_slack: float = Field(
+        0.0625, ge=0.0, le=1.0, description="with the instruction's part known: the share of the randomized "
+        "trials the kept grasp may succeed in less than the most successful one, for more fingertip contacts on "
+        "that part (0.0625: one of 16)",
+    )  # fmt: skip
 
 
 #: the hand action spaces' names before they were hand-agnostic (still read, as the new names)

@@ -12,16 +12,20 @@ its evaluation under the paper's success criteria."""
 #: 11: a body of revolution's spin left out of its reference and rotation errors; the anchor's stand-off, its
 #:     fingers timed to touch together, the search's aimed wrists
 #: 12: the object reference starts at the resting pose and holds it until the lift (control.rest_reference)
-CONTROL_STAGE_VERSION = "12"
+#: 13: the grasp search prefers the fingertips on the instruction's part (anchor.search_part_slack)
+CONTROL_STAGE_VERSION = "13"
 
 
-def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg, symmetry_axis=None):
+def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg, symmetry_axis=None,
+               part=None):  # fmt: skip
     """A :class:`~gen2real.control.env.GraspTask` from a RobotTrajectory record (the anchor),
     the object reference poses (T, 4, 4) at the same frames, the object and its resting pose.
     With ``cfg.rest_reference`` the object reference starts at the resting pose and stays there
     until the demonstration lifts it (:func:`~gen2real.control.reference.rest_based`).
     ``symmetry_axis`` (object frame), a body of revolution's: the reference's spin about it (which
-    no camera sees: a parse's is noise) is replaced by the resting pose's."""
+    no camera sees: a parse's is noise) is replaced by the resting pose's. ``part``, the
+    instruction's :class:`~gen2real.demo.language.PartRegion`: trials count the fingertips'
+    contacts on it, and the anchor's grasp search prefers the grasp that puts them there."""
     from gen2real.control.env import GraspTask
     from gen2real.control.reference import Reference, rest_based
 
@@ -47,6 +51,7 @@ def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_ob
         T_world_object0=T_world_object0,
         reference=ref,
         symmetry_axis=symmetry_axis,
+        part=part,
     )
     return with_closure(task, cfg)
 

@@ -66,8 +66,14 @@ and after the grasp, with kinematic geometry queries on the simulation model
    as in training, from :data:`SEARCH_SEED`, a seed no training or evaluation trial uses), judged
    by the paper's success criteria. The most successful grasp is kept, ties to the lift test's
    own choice, then to holding, then to the least perturbed; when none succeeds the lift test
-   decides. On the parsed banana the lift test's choice succeeds in 13 of 16 such trials and the
-   kept grasp in 16; over evaluate's 200 trials its replay went from 72 % to 100 %.
+   decides.
+   With the instruction's part on the task (``GraspTask.part``) every replay also
+   counts the fingertips' contacts on it: the shortlist takes in the holding grasps with the
+   largest share there, and of the grasps within ``search_part_slack`` of the best success the
+   one with the largest share in its trials is kept ("by its rim" kept a grasp whose thumb held
+   the cup's wall 2 cm under the rim). On the parsed banana the lift test's choice succeeds in
+   13 of 16 such trials and the kept grasp in 16; over evaluate's 200 trials its replay went
+   from 72 % to 100 %.
 
 ``control.anchor.closure=false`` gives the paper's anchor, the retargeted trajectory itself.
 """
@@ -441,9 +447,10 @@ def _window_start(geo: _Geometry, ref, k_g: int, T_o: np.ndarray, cfg: AnchorCon
     return k_late
 
 
-def _lift_error(sim, ref) -> np.ndarray:
-    """Replay ``ref`` in ``sim`` (the trial at the nominal pose) and return the object's height
-    error to the reference at every step (m)."""
+def _lift_error(sim, ref) -> tuple[np.ndarray, float]:
+    """Replay ``ref`` in ``sim`` (the trial at the nominal pose): the object's height error to the
+    reference at every step (m), and the share of the fingertips' contacts on the task's part
+    (nan without a part, or without contacts)."""
     sim.reference = sim._with_kinematics(ref)
     sim.reset(options={"motion": (0.0, 0.0, 0.0)})
     zero = np.zeros(sim.action_space.shape)
@@ -457,7 +464,8 @@ def _lift_error(sim, ref) -> np.ndarray:
         err.append(abs(float(sim.data.qpos[q]) - float(sim._ep.T_world_object[k, 2, 3])))
         if term or trunc:
             break
-    return np.asarray(err)
+    touched, on = sim._contacts
+    return np.asarray(err), (on / touched if sim.part is not None and touched else float("nan"))
 
 
 #: the first seed of the robustness trials (never a training seed, which counts up from the run's
@@ -535,14 +543,17 @@ def _perturbed(axes, T_w0: np.ndarray, p: np.ndarray, cfg: AnchorConfig) -> np.n
     return T
 
 
-def _success_rate(env, ref, n: int) -> float:
+def _success_rate(env, ref, n: int) -> tuple[float, float]:
     """Replay ``ref`` in ``n`` randomized trials of ``env`` from :data:`SEARCH_SEED`: the
-    fraction that meets the success criteria."""
+    fraction that meets the success criteria, and the share of all their fingertip contacts on
+    the task's part (nan without a part, or without contacts)."""
     from gen2real.control.evaluate import trial_rows
 
     env.reference = env._with_kinematics(ref)
     rows = trial_rows(env, lambda obs: np.zeros(env.action_space.shape), SEARCH_SEED, n, 0)
-    return float(np.mean([r["success"] for r in rows]))
+    touched = sum(r.get("tip_contacts", 0) for r in rows)
+    on = sum(r.get("tip_contacts_on_part", 0) for r in rows)
+    return float(np.mean([r["success"] for r in rows])), (on / touched if touched else float("nan"))
 
 
 def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, families: int = 1):
@@ -562,11 +573,13 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, fa
         fams.append(np.vstack([[0.0, 0.0, 0.0, f], np.hstack([pts, np.full((n, 1), f)])]))
     pts = np.concatenate(fams)
     cands = [(np.zeros(4), grasp, out)] + [(p, *build(p)) for p in pts]
-    errs = []
+    errs, shares = [], []
     for _, _, r in cands:
-        e = _lift_error(sim, r)[max(k_g - 1, 0) :]
+        e, share = _lift_error(sim, r)
+        e = e[max(k_g - 1, 0) :]
         errs.append(float(e.max()) if e.size else np.inf)
-    errs = np.asarray(errs)
+        shares.append(share)
+    errs, shares = np.asarray(errs), np.nan_to_num(np.asarray(shares), nan=-1.0)
     size = np.array([np.abs(p[:3]).sum() + AIM_COST * p[3] for p, _, _ in cands])
     holds = errs < cfg.search_hold_m
     ok = np.flatnonzero(holds)
@@ -576,15 +589,26 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, fa
     robust = None
     if trials is not None and cfg.search_trials > 0:
         order = np.lexsort((size, errs))  # smallest height error, ties to the least perturbed
-        short = list(dict.fromkeys([lift_best, 0, *order[: cfg.search_shortlist].tolist()]))
-        rate = {i: _success_rate(trials, cands[i][2], cfg.search_trials) for i in short}
+        short = [lift_best, 0, *order[: cfg.search_shortlist].tolist()]
+        part = bool((shares >= 0.0).any())
+        if part:  # and the holding grasps with the most of their contacts on the instruction's part
+            on_part = np.lexsort((size, errs, -shares))
+            short += [int(i) for i in on_part if holds[i]][: max(1, cfg.search_shortlist // 2)]
+        short = list(dict.fromkeys(short))
+        tried = {i: _success_rate(trials, cands[i][2], cfg.search_trials) for i in short}
+        rate = {i: r for i, (r, _) in tried.items()}
+        share = {i: (-1.0 if np.isnan(s) else s) for i, (_, s) in tried.items()}
         top = max(rate.values())
         if top > 0.0:  # ties: the lift test's own choice, then holding, then the least perturbed
-            tied = (i for i in short if rate[i] == top)
-            best = min(tied, key=lambda i: (i != lift_best, not holds[i], size[i], errs[i]))
+            tied = [i for i in short if rate[i] >= top - (cfg.search_part_slack if part else 0.0)]
+            first = (lambda i: (-share[i], -rate[i])) if part else (lambda i: ())
+            best = min(tied, key=lambda i: (*first(i), i != lift_best, not holds[i], size[i], errs[i]))
         robust = {"trials": cfg.search_trials, "shortlist": len(short), "nominal_success": rate[0],
                   "lift_choice": lift_best, "lift_choice_success": rate[lift_best],
                   "chosen_success": rate[best]}  # fmt: skip
+        if part:
+            robust["chosen_contact_on_part"] = round(share[best], 4)
+            robust["lift_choice_contact_on_part"] = round(share[lift_best], 4)
     p, grasp, out = cands[best]
     info = {"candidates": len(cands), "nominal_height_error_mm": round(float(errs[0]) * 1e3, 2),
             "chosen_height_error_mm": round(float(errs[best]) * 1e3, 2), "chosen": best, "families": families,

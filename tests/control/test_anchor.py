@@ -1,5 +1,6 @@
 """Grasp closure of the anchor (gen2real.control.anchor) on a synthetic can."""
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -159,3 +160,29 @@ def test_robustness_trials_keep_the_grasp_that_survives_the_calibration_error(co
     fresh = {name: run_trials(t, cfg, "replay", None, 48, 100_000, 1)["success"].mean()
              for name, t in (("robust", robust), ("lift", lift))}  # fmt: skip
     assert fresh["robust"] >= fresh["lift"] + 0.15, fresh
+
+
+def test_the_search_keeps_the_grasp_whose_fingertips_are_on_the_asked_part(control_cfg):
+    """Asked for the can's upper part (its top 35 mm), the search trades at most
+    ``search_part_slack`` of its robustness trials for the grasp with the most fingertip contacts
+    there; on fresh trials its fingertips are on that part clearly more often than with the grasp
+    the search keeps when no part is asked, and it still lifts the can."""
+    from gen2real.control.evaluate import run_trials
+    from gen2real.demo.language import PartRegion
+
+    cfg = _with_search(control_cfg, 16)
+    cfg = cfg.model_copy(update={"anchor": cfg.anchor.model_copy(update={"search_trials": 16, "search_shortlist": 12})})
+    upper = PartRegion("upper", box_min=(-1.0, -1.0, 0.015), box_max=(1.0, 1.0, 1.0))
+    task = can_task(cfg)
+    aware = with_closure(replace(task, part=upper), cfg)
+    blind = with_closure(task, cfg)
+    rep = aware.closure["search"]["robustness"]
+    json.dumps(aware.closure)  # it goes into the Policy's and EvalReport's manifests as it is
+    assert "chosen_contact_on_part" not in blind.closure["search"]["robustness"]
+    assert rep["chosen_contact_on_part"] > rep["lift_choice_contact_on_part"], rep
+    assert rep["chosen_success"] >= rep["lift_choice_success"] - cfg.anchor.search_part_slack - 1e-9, rep
+    fresh = {name: run_trials(replace(t, part=upper), cfg, "replay", None, 32, 100_000, 1)
+             for name, t in (("aware", aware), ("blind", blind))}  # fmt: skip
+    share = {n: df["tip_contacts_on_part"].sum() / df["tip_contacts"].sum() for n, df in fresh.items()}
+    assert share["aware"] >= share["blind"] + 0.15, share
+    assert fresh["aware"]["success"].mean() >= 0.75, fresh["aware"]["success"].mean()

@@ -18,8 +18,8 @@ from gen2real.errors import ConfigError
 def builds(monkeypatch):
     calls = []
 
-    def build(store, demo_source, rt, scene, robot, control, scene_config):
-        calls.append((rt.id, control.hold_seconds))
+    def build(store, demo_source, rt, scene, robot, control, scene_config, strategy=None):
+        calls.append((rt.id, control.hold_seconds, strategy))
         return object(), object()
 
     monkeypatch.setattr(common, "_build_grasp_task", build)
@@ -42,11 +42,17 @@ def test_the_same_inputs_build_the_task_once_and_any_change_builds_it_again(buil
     common.load_grasp_task(SimpleNamespace(url="/b"), "parsed", _ref("a"), scene, "inspire_right", ctl, sc)
     common.load_grasp_task(store, "parsed", _ref("b"), scene, "inspire_right", ctl, sc)
     assert len(builds) == 4
+    # the instruction's part steers the grasp search: another strategy is another anchor
+    rim = {"name": "rim_pinch", "object_id": "065-g_cups"}
+    common.load_grasp_task(store, "parsed", _ref("b"), scene, "inspire_right", ctl, sc, rim)
+    assert len(builds) == 5 and builds[-1][2] == rim
+    assert common.load_grasp_task(store, "parsed", _ref("b"), scene, "inspire_right", ctl, sc, dict(rim)) is not None
+    assert len(builds) == 5
     for i in "cdef":  # past the memo's size the oldest goes
         common.load_grasp_task(store, "parsed", _ref(i), scene, "inspire_right", ctl, sc)
     assert len(common._TASKS) == common._TASKS_KEPT
     common.load_grasp_task(store, "parsed", _ref("a"), scene, "inspire_right", ctl, sc)
-    assert len(builds) == 9
+    assert len(builds) == 10
 
 
 def test_a_policy_trained_on_another_anchor_is_refused(tmp_path):
