@@ -590,7 +590,7 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, fa
     if trials is not None and cfg.search_trials > 0:
         order = np.lexsort((size, errs))  # smallest height error, ties to the least perturbed
         short = [lift_best, 0, *order[: cfg.search_shortlist].tolist()]
-        part = bool((shares >= 0.0).any())
+        part = sim.part is not None
         if part:  # and the holding grasps with the most of their contacts on the instruction's part
             on_part = np.lexsort((size, errs, -shares))
             short += [int(i) for i in on_part if holds[i]][: max(1, cfg.search_shortlist // 2)]
@@ -599,7 +599,7 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, fa
         rate = {i: r for i, (r, _) in tried.items()}
         share = {i: (-1.0 if np.isnan(s) else s) for i, (_, s) in tried.items()}
         top = max(rate.values())
-        if top > 0.0:  # ties: the lift test's own choice, then holding, then the least perturbed
+        if top > 0.0:  # the most on the part within the slack; then the lift test's choice, holding, least moved
             tied = [i for i in short if rate[i] >= top - (cfg.search_part_slack if part else 0.0)]
             first = (lambda i: (-share[i], -rate[i])) if part else (lambda i: ())
             best = min(tied, key=lambda i: (*first(i), i != lift_best, not holds[i], size[i], errs[i]))
@@ -607,8 +607,8 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, fa
                   "lift_choice": lift_best, "lift_choice_success": rate[lift_best],
                   "chosen_success": rate[best]}  # fmt: skip
         if part:
-            robust["chosen_contact_on_part"] = round(share[best], 4)
-            robust["lift_choice_contact_on_part"] = round(share[lift_best], 4)
+            for key, i in (("chosen", best), ("lift_choice", lift_best)):  # None: its trials touched nothing
+                robust[f"{key}_contact_on_part"] = round(share[i], 4) if share[i] >= 0.0 else None
     p, grasp, out = cands[best]
     info = {"candidates": len(cands), "nominal_height_error_mm": round(float(errs[0]) * 1e3, 2),
             "chosen_height_error_mm": round(float(errs[best]) * 1e3, 2), "chosen": best, "families": families,
