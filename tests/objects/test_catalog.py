@@ -74,12 +74,6 @@ def test_every_object_rests_as_its_frame_says(catalog, object_id):
     assert _nearest_rest_tilt_deg(catalog.get(object_id).load_mesh()) < 20.0
 
 
-@pytest.mark.slow
-def test_every_catalogued_object_rests_as_its_frame_says(catalog):
-    tilted = {i: t for i in catalog.ids if (t := _nearest_rest_tilt_deg(catalog.get(i).load_mesh())) >= 20.0}
-    assert not tilted
-
-
 def test_a_scan_that_does_not_rest_as_scanned_is_turned_onto_its_rest(catalog):
     """The Windex bottle's base is slanted: as scanned, the nearest stable pose to z up is 86 deg
     off, so it fell on its side in the scene while its strategy was chosen standing. Turned, it
