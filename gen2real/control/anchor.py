@@ -601,8 +601,9 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, fa
         top = max(rate.values())
         if top > 0.0:  # the most on the part within the slack; then the lift test's choice, holding, least moved
             tied = [i for i in short if rate[i] >= top - (cfg.search_part_slack if part else 0.0)]
-            first = (lambda i: (-share[i], -rate[i])) if part else (lambda i: ())
-            best = min(tied, key=lambda i: (*first(i), i != lift_best, not holds[i], size[i], errs[i]))
+            w = 1.0 if part else 0.0  # without a part only success, then the ties, decide
+            best = min(tied, key=lambda i: (-w * share[i], -w * rate[i], i != lift_best, not holds[i], size[i],
+                                            errs[i]))  # fmt: skip
         robust = {"trials": cfg.search_trials, "shortlist": len(short), "nominal_success": rate[0],
                   "lift_choice": lift_best, "lift_choice_success": rate[lift_best],
                   "chosen_success": rate[best]}  # fmt: skip
