@@ -40,7 +40,7 @@ def align_task(
                            config, seed, progress=lambda f: progress.update(100 * f))  # fmt: skip
     metrics = align_metrics(al)
     alignment = {"hand_icp": al.icp, "camera_translation_mm_final": metrics["camera_translation_mm_final"],
-                 "camera_mode": config.camera.mode}  # fmt: skip
+                 "camera_mode": config.camera.mode, "object_fill": list(al.object_fill)}  # fmt: skip
     record = InteractionTrajectoryRecord.from_trajectories(
         al.hand, al.object, object_id=object_id, video_id=video.id, backend="parsed", hand_backend=h.backend,
         object_backend=o.backend, T_world_camera=al.T_world_camera, hand_points=al.hand_points,

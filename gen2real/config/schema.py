@@ -320,6 +320,10 @@ class ObjectParseConfig(_Config):
     refit_fitness: float = Field(0.7, ge=0.0, le=1.0, description="tracked fitness below this: re-register globally")
     min_fitness: float = Field(0.5, ge=0.0, le=1.0, description="fitness below this: the frame is invalid")
     min_points: int = Field(40, ge=3, description="fewer object points: the frame is invalid")
+    min_visible: float = Field(
+        0.35, ge=0.0, le=1.0, description="least share of the posed mesh's silhouette the object's segment covers; "
+        "less (occluded, by the hand): the frame is invalid, its pose filled by the align stage",
+    )  # fmt: skip
     max_jump_m: float = Field(0.05, gt=0.0, description="m per frame; a larger jump is invalid")
     max_jump_deg: float = Field(30.0, gt=0.0, description="per frame; a larger turn is invalid")
     min_height: float = Field(0.008, ge=0.0, description="m above the table to be an object pixel")
@@ -484,6 +488,15 @@ class AlignConfig(_Config):
     hand_icp_threshold: float = Field(0.01, gt=0.0, description="m, hand ICP correspondence distance")
     camera: CameraMotionConfig = Field(CameraMotionConfig(), description="camera motion from the static background")
     cloud_points: int = Field(1500, ge=10, description="points per frame kept for the hand and object clouds")
+    carry: bool = Field(
+        True, description="an unseen object moves with the wrist once the gripping hand lifts it (false: it stays "
+        "where last seen)",
+    )  # fmt: skip
+    grip_m: float = Field(
+        0.03, gt=0.0, description="m; the hand grips the object when its thumb tip and another are this close to it, "
+        "on opposite sides",
+    )  # fmt: skip
+    lift_m: float = Field(0.02, gt=0.0, description="m the gripping wrist rises before the unseen object goes with it")
 
 
 class RetargetConfig(_Config):

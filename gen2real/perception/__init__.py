@@ -12,6 +12,8 @@ depth, then put in the Scene's world frame.
 
 # parse 4: the hand fit keeps its skin out of the tracked object; 5: the refined table plane; 6: the keypoints
 # are the fitted motion's own, in float64 (gen2real.trajectory.keypoints_from)
-PARSE_STAGE_VERSION = "6"
-ALIGN_STAGE_VERSION = "3"  # 3: the ICP correction and the world frame applied by HandTrajectory.transformed
+PARSE_STAGE_VERSION = "7"  # 7: an occluded object frame (min_visible) is invalid
+#: 3: the ICP correction and the world frame applied by HandTrajectory.transformed; 4: unseen object
+#: frames held, or carried by the gripping hand
+ALIGN_STAGE_VERSION = "4"
 QUALITY_STAGE_VERSION = "3"  # 2: the camera's error; 3: the object's path is its centroid's

@@ -9,6 +9,8 @@ hand and object expressed in the Scene's world frame.
    background: every valid pixel off the hand's skin mask and the object's projected mesh.
 3. **World frame:** ``T_world_cam(t) = T_world_cam0 · T_cam0_cam(t)``, the first frame's camera
    being the Scene's (the video starts from the Scene image).
+4. **Unseen object frames** (:mod:`gen2real.perception.gaps`): held where nothing grips the
+   object, carried with the wrist once the gripping hand lifts it (``carry``, ``grip_m``, ``lift_m``).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from gen2real.config.schema import AlignConfig
 from gen2real.geometry.camera import backproject, project_mask
 from gen2real.hand import HandModel, HandShape
 from gen2real.perception.camera_motion import CameraMotion, estimate_camera_motion
+from gen2real.perception.gaps import CARRIED, HELD, SEEN, fill_object_gaps
 from gen2real.perception.hand_fit import hand_cloud
 from gen2real.perception.object_track import sample_model, splat_spacing
 from gen2real.perception.segment import skin_mask
@@ -43,6 +46,7 @@ class Aligned:
         hand_points, object_points: per frame, the observed clouds (N_i, 3) float32, world frame.
         icp: the hand ICP's figures (frames corrected, mean gain in mm).
         camera: the camera motion estimate (``T_cam0_cam``).
+        object_fill: per frame, where the object's pose comes from (``seen``, ``held``, ``carried``).
         seconds: wall times of the parts (hand ICP, camera motion, total).
     """
 
@@ -54,6 +58,7 @@ class Aligned:
     icp: dict
     camera: CameraMotion
     seconds: dict
+    object_fill: tuple[str, ...] = ()
 
 
 def _rigid(T: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -97,7 +102,7 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand: HandTrajectory, obj: Ob
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     K = np.asarray(K, dtype=np.float64)
-    model_pts, _ = sample_model(*mesh, 1500, seed)
+    model_pts, model_normals = sample_model(*mesh, 1500, seed)
     spacing = splat_spacing(*mesh, len(model_pts))
     hm = HandModel(n_points=300, dtype=torch.float64)
     with torch.no_grad():
@@ -140,6 +145,10 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand: HandTrajectory, obj: Ob
     T_wc = np.asarray(T_world_cam0, dtype=np.float64) @ cam.T_cam0_cam
     hand_w = hand.transformed(T_wc @ T_fix, "world")
     obj_w = obj.transformed(T_wc, "world")
+    if cfg.carry:
+        obj_w, fill = fill_object_gaps(hand_w, obj_w, model_pts, model_normals, cfg.grip_m, cfg.lift_m)
+    else:
+        fill = [SEEN if v else HELD for v in obj_w.valid]
 
     def world(clouds):
         out = []
@@ -151,7 +160,8 @@ def align_interaction(rgb, depth, K, T_world_cam0, hand: HandTrajectory, obj: Ob
 
     icp = {"frames_corrected": applied, "mean_gain_mm": float(np.mean(gain) * 1000) if gain else 0.0}
     return Aligned(hand_w, obj_w, T_wc, world(hand_clouds), world(obj_clouds), icp, cam,
-                   {"hand_icp": t_hand, "camera_motion": cam.seconds, "total": time.perf_counter() - t0})  # fmt: skip
+                   {"hand_icp": t_hand, "camera_motion": cam.seconds, "total": time.perf_counter() - t0},
+                   tuple(fill))  # fmt: skip
 
 
 def align_metrics(al: Aligned) -> dict:
@@ -163,6 +173,8 @@ def align_metrics(al: Aligned) -> dict:
         "frames": n,
         "hand_valid_fraction": float(np.mean(al.hand.valid)),
         "object_valid_fraction": float(np.mean(al.object.valid)),
+        "object_held_frames": al.object_fill.count(HELD),
+        "object_carried_frames": al.object_fill.count(CARRIED),
         "hand_icp_frames": al.icp["frames_corrected"],
         "hand_icp_mean_gain_mm": al.icp["mean_gain_mm"],
         "camera_translation_mm_max": float(cam_t.max() * 1000),

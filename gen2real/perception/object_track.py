@@ -14,9 +14,14 @@ and track it frame to frame.
    missed), and ICP runs from the previous pose. When the fitness drops under ``refit_fitness``
    the frame is globally re-registered and the better candidate kept.
 4. **Validity:** a frame is invalid (its pose is the last valid one, flagged) when it has too few
-   object points, its best fitness is under ``min_fitness``, or its pose jumps more than
-   ``max_jump_m`` / ``max_jump_deg`` from the last valid pose in one frame. A video whose object
-   is never found raises :class:`ObjectNotFoundError`.
+   object points, its best fitness is under ``min_fitness``, its pose jumps more than
+   ``max_jump_m`` / ``max_jump_deg`` from the last valid pose in one frame, or its segment covers
+   less than ``min_visible`` of the posed mesh's silhouette (*occluded*: the hand in front of the
+   object leaves a sliver whose depth, blurred with the hand's at the occluding edge, pulls the
+   registration off: a 5.7 cm cube behind a hand reaching over it drifted 30° in the tracker while
+   it stood still). The align stage fills invalid frames (held, or carried by the gripping hand:
+   :mod:`gen2real.perception.gaps`). A video whose object is never found raises
+   :class:`ObjectNotFoundError`.
 
 Poses are ``T_camera_object`` of each frame's own camera; the align stage puts them in the world.
 """
@@ -48,6 +53,8 @@ class ObjectTrack:
             ``fitness``).
         rmse: (T,) m, ICP inlier RMSE (inf where no pose was found).
         free_space: (T,) share of the posed model's points in front of the observed depth.
+        visible: (T,) share of the posed model's silhouette the object's segment covers (0 where
+            no pose was found).
         method: per frame, how its pose was found (``global``, ``icp``, ``reregistered``, ...).
         clouds: per frame, the observed object cloud (N_i, 3), camera frame.
         masks: per frame, the segmentation (hand, object, background).
@@ -61,6 +68,7 @@ class ObjectTrack:
     clouds: list[np.ndarray]
     masks: list[FrameMasks] = field(repr=False, default_factory=list)
     seconds: float = 0.0
+    visible: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 def splat_spacing(vertices: np.ndarray, faces: np.ndarray, n: int) -> float:
@@ -138,6 +146,11 @@ class ObjectTracker:
         d = depth[v[inside], u[inside]]
         seen = d > 0
         return float(np.mean(z[ok][inside][seen] < d[seen] - self.s.free_space_m)) if seen.any() else 0.0
+
+    def visible_share(self, mask: np.ndarray, T_co: np.ndarray) -> float:
+        """Share of the posed model's silhouette that the object's segment ``mask`` covers."""
+        sil = self.silhouette(T_co, mask.shape, dilate=0)
+        return float((sil & mask).sum() / sil.sum()) if sil.any() else 0.0
 
     def silhouette(self, T_co: np.ndarray, shape: tuple[int, int], dilate: int = 4) -> np.ndarray:
         """Mask of the pixels the posed model covers, dilated: the next frame's prior."""
@@ -299,7 +312,7 @@ class ObjectTracker:
         n = len(rgb)
         T = np.repeat(np.eye(4)[None], n, 0)
         valid = np.zeros(n, bool)
-        fit, rmse, free = np.zeros(n), np.full(n, np.inf), np.ones(n)
+        fit, rmse, free, vis = np.zeros(n), np.full(n, np.inf), np.ones(n), np.zeros(n)
         method = ["none"] * n
         clouds: list[np.ndarray] = [np.zeros((0, 3))] * n
         masks_out: list[FrameMasks] = []
@@ -329,11 +342,14 @@ class ObjectTracker:
                 f, r = self.fitness(obs, cand)
                 fs = self.free_space(depth[i], cand)
                 jump_ok = T_last is None or _jump_ok(T_last, cand, s.max_jump_m, s.max_jump_deg)
+                vis[i] = self.visible_share(masks.object, cand)
                 fit[i], rmse[i], free[i] = f, r, fs
-                if f >= s.min_fitness and fs < 0.5 and jump_ok:
+                if f >= s.min_fitness and fs < 0.5 and jump_ok and vis[i] >= s.min_visible:
                     T[i], valid[i], T_last = cand, True, cand
                 elif not jump_ok:
                     method[i] += "+jump"
+                elif vis[i] < s.min_visible:
+                    method[i] += "+occluded"
             if not valid[i] and T_last is not None:
                 T[i] = T_last
             if progress is not None:
@@ -349,7 +365,7 @@ class ObjectTracker:
         first = int(np.argmax(valid))
         T[:first] = T[first]  # frames before the object was found: its first pose, flagged invalid
         track = ObjectTrajectory(T, fps, "camera", valid, fit)
-        return ObjectTrack(track, rmse, free, method, clouds, masks_out, time.perf_counter() - t0)
+        return ObjectTrack(track, rmse, free, method, clouds, masks_out, time.perf_counter() - t0, vis)
 
 
 def _off_centre(mask: np.ndarray) -> float:

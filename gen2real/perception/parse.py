@@ -103,6 +103,7 @@ def parse_metrics(res: ParseResult, frames: int) -> tuple[dict, dict]:
         "valid_fraction": float(o.valid.mean()),
         "mean_fitness": float(o.fitness[o.valid].mean()) if o.valid.any() else None,
         "reregistrations": sum(m.startswith("reregistered") for m in obj.method),
+        "occluded_frames": sum(m.endswith("+occluded") for m in obj.method),
         "seconds_per_frame": obj.seconds / frames,
     }
     return hand_metrics, obj_metrics

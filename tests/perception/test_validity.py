@@ -71,3 +71,25 @@ def test_an_object_segmented_in_two_still_matches_its_outline_where_the_depth_ag
     assert tr.iou(part, T, depth=depth) > 0.95  # the other half is where the mesh says: matched
     behind = np.where(part, depth, depth + 0.1)  # the rest of the outline is background: no match
     assert tr.iou(part, T, depth=behind) == pytest.approx(alone)
+
+
+def test_a_frame_whose_object_the_hand_mostly_hides_is_invalid_and_holds_the_last_pose():
+    """A skin-coloured occluder in front of three quarters of the mug: what is left of it no
+    longer says where it is (the tracker would follow the sliver), so the frame is flagged."""
+    from tests.perception.conftest import to_camera
+
+    c = render(4, hand=False)
+    rgb, depth = c.rgb.copy(), c.depth.copy()
+    tr = ObjectTracker(*c.mesh, c.K, ObjectParseConfig(), seed=0)
+    sil = tr.silhouette(to_camera(c.T_world_camera[2], c.T_world_object[2]), depth[2].shape, dilate=2)
+    v, u = np.nonzero(sil)
+    cut = u.min() + 0.75 * (u.max() - u.min())
+    cover = np.zeros_like(sil)
+    cover[v.min() - 3 : v.max() + 4, u.min() - 3 : int(cut)] = True
+    rgb[2][cover] = (225, 170, 140)  # skin
+    depth[2][cover] = depth[2][cover] - 0.08  # in front of the mug
+    track = tr.track(rgb, depth, fps=c.fps)
+    assert track.trajectory.valid.tolist() == [True, True, False, True], track.method
+    assert track.method[2].endswith("+occluded") and track.visible[2] < ObjectParseConfig().min_visible
+    assert track.visible[[0, 1, 3]].min() > 0.7
+    assert np.array_equal(track.trajectory.T_object[2], track.trajectory.T_object[1])
