@@ -53,9 +53,10 @@ def _pushed_in(hand, obj, sdf, hand_model, depth_m: float = 0.004):
 
 def bench_piom(frames: int = 120, repeats: int = 9) -> dict:
     from gen2real.config.schema import PIOMConfig
+    from gen2real.geometry.sampling import farthest_point_indices
     from gen2real.hand import HandModel
     from gen2real.piom.data import ObjectAsset
-    from gen2real.piom.modeling import PIOM, farthest_point_indices
+    from gen2real.piom.modeling import PIOM
     from gen2real.piom.physics import physics_step
     from gen2real.piom.refine import refine_with_model, refine_with_offset
     from gen2real.piom.train import load_checkpoint

@@ -120,12 +120,14 @@ def _build_grasp_task(store: ArtifactStore, demo_source: str, robot_trajectory: 
         parsed = store.manifest(store.resolve(rt.source_id)).metrics.get("parsed_valid_fraction")
         lift_check(demo.object, control.anchor.lift_threshold, rt.object_id, rt.source_id, parsed)
     axis = body_axis(mesh, info.upright)
-    part = None
+    part = grasp_type = None
     if strategy is not None:  # the part the instruction asked for: trials count contacts on it, the search aims there
         from gen2real.demo.language import GraspStrategy
 
-        part = GraspStrategy.from_dict(strategy).part
-    return grasp_task(robot, rt, demo.object.T_object, obj, scene_config, T_rest, control, axis, part), rt
+        chosen = GraspStrategy.from_dict(strategy)
+        part, grasp_type = chosen.part, chosen.grasp_type
+    return grasp_task(robot, rt, demo.object.T_object, obj, scene_config, T_rest, control, axis, part,
+                      grasp_type), rt  # fmt: skip
 
 
 def policy_folders(

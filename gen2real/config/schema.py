@@ -638,6 +638,13 @@ class AnchorConfig(_Config):
         "trials the kept grasp may succeed in less than the most successful one, for more fingertip contacts on "
         "that part (0.0625: one of 16)",
     )  # fmt: skip
+    search_pinch: bool = Field(
+        True, description="for a pinch strategy with a part (\"by its handle\", \"pinch the cap\"): thumb-index "
+        "pinches aimed at the part join the search (the retargeted and aimed wrists can close on everything else)",
+    )  # fmt: skip
+    search_pinch_points: int = Field(
+        16, ge=1, description="surface points of the part (farthest point sampling) each pinch is aimed at"
+    )
 
 
 #: the hand action spaces' names before they were hand-agnostic (still read, as the new names)

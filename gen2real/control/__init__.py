@@ -13,11 +13,12 @@ its evaluation under the paper's success criteria."""
 #:     fingers timed to touch together, the search's aimed wrists
 #: 12: the object reference starts at the resting pose and holds it until the lift (control.rest_reference)
 #: 13: the grasp search prefers the fingertips on the instruction's part (anchor.search_part_slack)
-CONTROL_STAGE_VERSION = "13"
+#: 14: thumb-index pinches aimed at the part join the search when no grasp reaches it (anchor.search_pinch_share)
+CONTROL_STAGE_VERSION = "14"
 
 
 def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg, symmetry_axis=None,
-               part=None):  # fmt: skip
+               part=None, grasp_type=None):  # fmt: skip
     """A :class:`~gen2real.control.env.GraspTask` from a RobotTrajectory record (the anchor),
     the object reference poses (T, 4, 4) at the same frames, the object and its resting pose.
     With ``cfg.rest_reference`` the object reference starts at the resting pose and stays there
@@ -25,7 +26,8 @@ def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_ob
     ``symmetry_axis`` (object frame), a body of revolution's: the reference's spin about it (which
     no camera sees: a parse's is noise) is replaced by the resting pose's. ``part``, the
     instruction's :class:`~gen2real.demo.language.PartRegion`: trials count the fingertips'
-    contacts on it, and the anchor's grasp search prefers the grasp that puts them there."""
+    contacts on it, and the anchor's grasp search prefers the grasp that puts them there;
+    ``grasp_type`` the strategy's (``"pinch"``: the search also tries thumb-index pinches of the part)."""
     from gen2real.control.env import GraspTask
     from gen2real.control.reference import Reference, rest_based
 
@@ -52,6 +54,7 @@ def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_ob
         reference=ref,
         symmetry_axis=symmetry_axis,
         part=part,
+        grasp_type=grasp_type,
     )
     return with_closure(task, cfg)
 

@@ -74,12 +74,26 @@ and after the grasp, with kinematic geometry queries on the simulation model
    the cup's wall 2 cm under the rim). On the parsed banana the lift test's choice succeeds in
    13 of 16 such trials and the kept grasp in 16; over evaluate's 200 trials its replay went
    from 72 % to 100 %.
+7. **Pinches of the part** (``search_pinch``): for a pinch strategy with a part ("pick up the
+   mug by its handle": no wrist of the retargeted or the aimed family brings the fingers to the
+   handle), thumb-index pinches aimed at the part join the search as their own candidates
+   (:meth:`_Closer.pinches`): at
+   ``search_pinch_points`` points of the part's surface (farthest point sampling), the thumb
+   fully opposed and the other fingers curled, the tips' pinch midpoint put
+   :data:`PINCH_DEPTH_M` inside the surface, the hand reaching in against the surface normal
+   (tilted by :data:`PINCH_TILTS_DEG`), the pinch axis along :data:`PINCH_AXES` tangent
+   directions; each comes in with the most open shape that clears the object and the table and
+   closes the thumb and index until they touch. They go through the lift test like every other
+   candidate (counted least preferred), and the ``search_shortlist`` / 2 with the smallest
+   height error join the robustness trials whether they held or not (on the mug's handle none of
+   the three held at the nominal pose, and none had been tried).
 
 ``control.anchor.closure=false`` gives the paper's anchor, the retargeted trajectory itself.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, replace
 
 import mujoco
@@ -178,6 +192,17 @@ class _Geometry:
                 deepest = max(deepest, -float(c.dist))
         return deepest
 
+    def touch_point(self, geoms, others) -> np.ndarray:
+        """(3,) the point of ``others`` nearest to ``geoms`` (world; where they touch or would)."""
+        best, point = np.inf, np.zeros(3)
+        fromto = np.zeros(6)
+        for g in geoms:
+            for o in others:
+                dist = mujoco.mj_geomDistance(self.m, self.d, g, o, 0.2, fromto)
+                if dist < best:
+                    best, point = dist, fromto[3:].copy()
+        return point
+
     def distance(self, geoms, others) -> float:
         """Smallest signed distance (m) between two geom sets (capped at 0.2 m)."""
         return min((mujoco.mj_geomDistance(self.m, self.d, g, o, 0.2, None) for g in geoms for o in others),
@@ -194,6 +219,7 @@ class _Grasp:
     palm_distance: float
     reach: np.ndarray  # actuated values at each closing finger's first contact (its target where it touched none)
     T_pre: np.ndarray  # (4, 4) the stand-off: the grasp's wrist backed off along its palm normal
+    shape: np.ndarray | None = None  # actuated values it comes in with (None: open, the thumb at its opposition)
 
 
 #: what the aimed family's grasps count as perturbation, beside the offsets' and roll's share (a
@@ -202,6 +228,16 @@ AIM_COST = 1.5
 
 #: m, where the aimed palm is put before its approach sweep
 AIM_STANDOFF_M = 0.02
+
+#: m, how far inside the part's surface a pinch's fingertip midpoint is put (half a handle's
+#: thickness: the pads close on the surface around it)
+PINCH_DEPTH_M = 0.005
+#: m, the least gap between the thumb and index tips (their sites) the pinch's opened shape leaves
+PINCH_MIN_GAP_M = 0.025
+#: directions in the part's tangent plane a pinch's thumb-to-index axis is tried along
+PINCH_AXES = 6
+#: deg, the hand's tilts about the pinch axis tried, from reaching straight in against the normal
+PINCH_TILTS_DEG = (0.0, 30.0, -30.0)
 
 
 class _Closer:
@@ -222,6 +258,11 @@ class _Closer:
         self.a_shut = self.a_open.copy()
         for a in self.closing:
             self.a_shut[self.idx[a]] = self.hi[self.idx[a]]
+        opp = robot.opposition_actuator
+        thumb = [a for a in self.closing if opp is not None and set(geo.finger[a]) <= set(geo.finger[opp])]
+        others = [a for a in self.closing if a not in thumb]
+        #: the pinch's fingers: the thumb's closing actuators and the first other finger's (the index)
+        self.pinch_fingers = thumb + others[:1] if thumb and others else []
 
     def axes(self, T_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(u, f)``: the palm normal (where the fingertips go when the hand closes, less its
@@ -263,6 +304,108 @@ class _Closer:
         geo.pose(out, self.full(self.a_open), self.T_o)
         out[:3, 3] += max(0.0, geo.distance(geo.palm, geo.obj) - AIM_STANDOFF_M) * u
         return out
+
+    def pinch_shape(self, closed: float) -> np.ndarray:
+        """The pinch's actuated shape ``closed`` of the way from open to the pinch: the thumb fully
+        opposed, the fingers other than the pinch's curled out of the way, the thumb and index at
+        ``closed`` of their values where their tips come nearest (searched once on a grid)."""
+        if not hasattr(self, "_pinch"):
+            geo, sites = self.geo, self.env.gm.tip_sites
+            a = self.a_shut.copy()
+            opp = self.robot.opposition_actuator
+            a[self.idx[opp]] = self.hi[self.idx[opp]]
+            best = (np.inf, None)
+            grids = [np.linspace(self.lo[self.idx[f]], self.hi[self.idx[f]], 9) for f in self.pinch_fingers]
+            for vals in np.stack(np.meshgrid(*grids, indexing="ij"), -1).reshape(-1, len(grids)):
+                for f, v in zip(self.pinch_fingers, vals, strict=True):
+                    a[self.idx[f]] = v
+                geo.pose(np.eye(4), self.full(a), self.T_o)
+                gap = float(np.linalg.norm(geo.d.site_xpos[sites[0]] - geo.d.site_xpos[sites[1]]))
+                if gap < best[0]:
+                    best = (gap, a.copy())
+            self._pinch = best[1]
+        out = self._pinch.copy()
+        for f in self.pinch_fingers:
+            i = self.idx[f]
+            out[i] = self.a_open[i] + closed * (self._pinch[i] - self.a_open[i])
+        return out
+
+    def _tips(self, T_w: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.geo.pose(T_w, self.full(a), self.T_o)
+        sites = self.env.gm.tip_sites
+        return self.geo.d.site_xpos[sites[0]].copy(), self.geo.d.site_xpos[sites[1]].copy()
+
+    def pinches(
+        self, points: np.ndarray, normals: np.ndarray, n: int, part
+    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Thumb-index pinches of a part, its surface samples ``points`` (world, with outward
+        ``normals``): at ``n`` of them (farthest point sampling), for each of :data:`PINCH_AXES`
+        thumb-to-index directions in the tangent plane and each tilt of :data:`PINCH_TILTS_DEG`,
+        the wrist that puts the pinched tips' midpoint :data:`PINCH_DEPTH_M` inside the surface
+        with the hand reaching in against the normal (tilted about the pinch axis), and the most
+        open of the pinch's shapes (in tenths) whose tips stand :data:`PINCH_MIN_GAP_M` apart
+        clear of the object and the table; kept when closing it touches the object with both
+        fingers, each inside ``part`` (the object-frame region: a pinch of a handle's top can put
+        its index on the mug's rim). Returns ``(wrist, opened shape, the way out)`` of each, most
+        open first."""
+        from gen2real.geometry.sampling import farthest_point_indices
+
+        geo, cfg = self.geo, self.cfg
+        if not self.pinch_fingers or not len(points):
+            return []
+        k = farthest_point_indices(points, n)
+
+        def on_part(T, grasp) -> bool:
+            geo.pose(T, self.full(grasp.reach), self.T_o)
+            touch = np.array([geo.touch_point(geo.finger[f], geo.obj) for f in self.pinch_fingers])
+            return bool(part.contains((touch - self.T_o[:3, 3]) @ self.T_o[:3, :3]).all())
+
+        closed = self.pinch_shape(1.0)
+        th, ix = self._tips(np.eye(4), closed)
+        e_h = (ix - th) / max(np.linalg.norm(ix - th), 1e-9)  # wrist frame (posed at the identity)
+        reach = 0.5 * (th + ix)
+        reach = reach - (reach @ e_h) * e_h  # the way the hand reaches to its pinch, across the pinch axis
+        reach /= max(np.linalg.norm(reach), 1e-9)
+        out = []
+        for p, n in zip(points[k], normals[k], strict=True):
+            t1 = np.cross(n, [0.0, 0.0, 1.0] if abs(n[2]) < 0.9 else [1.0, 0.0, 0.0])
+            t1 /= np.linalg.norm(t1)
+            t2 = np.cross(n, t1)
+            mid = p - PINCH_DEPTH_M * n
+            for j, tilt in itertools.product(range(PINCH_AXES), PINCH_TILTS_DEG):
+                ang = np.pi * j / PINCH_AXES
+                e_w = np.cos(ang) * t1 + np.sin(ang) * t2
+                R = Rotation.align_vectors([e_w, -n], [e_h, reach], weights=[np.inf, 1.0])[0]
+                R = (Rotation.from_rotvec(np.radians(tilt) * e_w) * R).as_matrix()
+                T = np.eye(4)
+                T[:3, :3] = R
+                T[:3, 3] = mid - R @ (0.5 * (th + ix))
+                for _ in range(3):  # the posed tips' midpoint onto ``mid``
+                    a, b = self._tips(T, closed)
+                    T[:3, 3] += mid - 0.5 * (a + b)
+                for closed_by in np.linspace(0.0, 0.7, 8):  # the most open shape that is clear
+                    shape = self.pinch_shape(closed_by)
+                    a, b = self._tips(T, shape)
+                    if np.linalg.norm(a - b) < PINCH_MIN_GAP_M:
+                        break
+                    if geo.distance(geo.hand, geo.table) > cfg.table_clearance and geo.distance(geo.hand, geo.obj) > 0:
+                        grasp = self.plan_pinch(T, shape, n)
+                        if all(grasp.touched.values()) and on_part(T, grasp):
+                            out.append((closed_by, T, shape, n))
+                        break
+        out.sort(key=lambda c: c[0])
+        return [(T, shape, n) for _, T, shape, n in out]
+
+    def plan_pinch(self, T_w: np.ndarray, shape: np.ndarray, away: np.ndarray) -> _Grasp:
+        """The pinch at ``T_w`` from its opened ``shape``: the thumb and index closed until they
+        touch (:meth:`_close`), the other fingers as curled; the stand-off ``pregrasp_m`` along ``away``."""
+        geo = self.geo
+        target, touched, reach = self._close(T_w, shape, self.pinch_fingers)
+        geo.pose(T_w, self.full(shape), self.T_o)
+        palm_d = geo.distance(geo.palm, geo.obj)
+        T_pre = T_w.copy()
+        T_pre[:3, 3] += self.cfg.pregrasp_m * np.asarray(away)
+        return _Grasp(T_w.copy(), target, touched, float(palm_d), reach, T_pre, shape)
 
     def plan(self, T_w0: np.ndarray) -> _Grasp:
         geo, cfg, full, T_o = self.geo, self.cfg, self.full, self.T_o
@@ -501,17 +644,28 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
     if T_wa is not None and np.degrees(Rotation.from_matrix(T_wa[:3, :3] @ T_w0[:3, :3].T).magnitude()) < 5.0:
         T_wa = None  # it already faces the object
     bases = [(T_w0, axes0)] + ([(T_wa, closer.axes(T_wa))] if T_wa is not None else [])
+    pinch_bases: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
 
     def build(perturbation):
-        """A grasp from the 4-vector (along, across, roll, family): family 1 is the aimed wrist."""
+        """A grasp from the 4-vector (along, across, roll, family): family 1 is the aimed wrist;
+        a family past the perturbed ones is one pinch of the part (unperturbed)."""
         p = np.zeros(4)
         p[: len(perturbation)] = perturbation
-        T_base, axes = bases[int(p[3])]
+        f = int(p[3])
+        if f >= len(bases):
+            grasp = closer.plan_pinch(*pinch_bases[f - len(bases)])
+            return grasp, _trajectory(ref, grasp, grasp.shape, k_s, k_g, T_o, cfg, closer.full, geo)
+        T_base, axes = bases[f]
         grasp = closer.plan(_perturbed(axes, T_base, p[:3], cfg))
         a_pre = closer.a_open.copy()  # open, the thumb at the grasp's opposition
         keep = [i for a, i in closer.idx.items() if a not in closer.closing]
         a_pre[keep] = grasp.target[keep]
         return grasp, _trajectory(ref, grasp, a_pre, k_s, k_g, T_o, cfg, closer.full, geo)
+
+    def pinches():
+        """The part's pinches, each its own family of one unperturbed grasp (step 7)."""
+        pinch_bases.extend(closer.pinches(*_part_surface(env, T_o), cfg.search_pinch_points, env.task.part))
+        return [(p, *build(p)) for p in (np.array([0.0, 0.0, 0.0, len(bases) + j]) for j in range(len(pinch_bases)))]
 
     grasp, out = build(np.zeros(3))
     search = None
@@ -521,12 +675,30 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
         if cfg.search_trials > 0 and trials is None:
             raise ValueError("the grasp search's robustness trials (control.anchor.search_trials > 0) need a "
                              "randomized replay env")  # fmt: skip
-        out, grasp, search = _search(sim, build, grasp, out, k_g, cfg, trials, families=len(bases))
+        pinching = cfg.search_pinch and env.task.part is not None and env.task.grasp_type == "pinch"
+        out, grasp, search = _search(sim, build, grasp, out, k_g, cfg, trials, families=len(bases),
+                                     more=pinches if pinching else None)  # fmt: skip
     names = list(robot.actuators)
     report = ClosureReport(k_g, float(np.linalg.norm(grasp.T_wrist[:3, 3] - T_w0[:3, 3])), grasp.palm_distance,
                            {a: float(grasp.target[closer.idx[a]]) for a in names}, grasp.touched,
                            search, k_s, {a: float(grasp.reach[closer.idx[a]]) for a in closer.closing})  # fmt: skip
     return out, report
+
+
+def _part_surface(env, T_o: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The task's part: the object's surface samples inside it (of 4000, seed 0) and their outward
+    normals, in the world at ``T_o``; none without a part."""
+    import trimesh
+
+    part = env.task.part
+    if part is None:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    v, f = env.task.obj.visual
+    mesh = trimesh.Trimesh(v, f, process=False)
+    pts, face = trimesh.sample.sample_surface(mesh, 4000, seed=0)
+    pts, normals = np.asarray(pts), np.asarray(mesh.face_normals[face])
+    inside = part.contains(pts)
+    return pts[inside] @ T_o[:3, :3].T + T_o[:3, 3], normals[inside] @ T_o[:3, :3].T
 
 
 def _perturbed(axes, T_w0: np.ndarray, p: np.ndarray, cfg: AnchorConfig) -> np.ndarray:
@@ -556,14 +728,15 @@ def _success_rate(env, ref, n: int) -> tuple[float, float]:
     return float(np.mean([r["success"] for r in rows])), (on / touched if touched else float("nan"))
 
 
-def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, families: int = 1):
+def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, families: int = 1, more=None):
     """The lift test: the nominal grasp and ``search_candidates`` perturbed ones (a scrambled
     Sobol sequence, seed 0), each replayed; a grasp *holds* when its object's height stays
     within ``search_hold_m`` of the reference's from the grasp frame on. The least perturbed
     grasp that holds is kept (the nominal one if it does), the one with the smallest height
     error if none does. Only the height is asked: the lateral and rotational tracking stays
     the residual policy's job. Then, with ``trials`` (``search_trials`` > 0), the robustness
-    trials of the shortlist decide (module docstring, step 6)."""
+    trials of the shortlist decide (module docstring, step 6). ``more``: a callable that gives
+    further candidates (the part's pinches, step 7), lift-tested with the rest."""
     from scipy.stats import qmc
 
     n = cfg.search_candidates
@@ -574,13 +747,24 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, fa
     pts = np.concatenate(fams)
     cands = [(np.zeros(4), grasp, out)] + [(p, *build(p)) for p in pts]
     errs, shares = [], []
-    for _, _, r in cands:
-        e, share = _lift_error(sim, r)
-        e = e[max(k_g - 1, 0) :]
-        errs.append(float(e.max()) if e.size else np.inf)
-        shares.append(share)
+
+    def lift_test(new):
+        for _, _, r in new:
+            e, share = _lift_error(sim, r)
+            e = e[max(k_g - 1, 0) :]
+            errs.append(float(e.max()) if e.size else np.inf)
+            shares.append(share)
+
+    lift_test(cands)
+    part = sim.part is not None
+    n_pinch = 0
+    if more is not None:  # the pinches of the part
+        extra = more()
+        lift_test(extra)
+        cands += extra
+        n_pinch = len(extra)
     errs, shares = np.asarray(errs), np.nan_to_num(np.asarray(shares), nan=-1.0)
-    size = np.array([np.abs(p[:3]).sum() + AIM_COST * p[3] for p, _, _ in cands])
+    size = np.array([np.abs(p[:3]).sum() + AIM_COST * min(p[3], 1.0) + (p[3] >= families) for p, _, _ in cands])
     holds = errs < cfg.search_hold_m
     ok = np.flatnonzero(holds)
     if not ok.size:
@@ -590,10 +774,13 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, fa
     if trials is not None and cfg.search_trials > 0:
         order = np.lexsort((size, errs))  # smallest height error, ties to the least perturbed
         short = [lift_best, 0, *order[: cfg.search_shortlist].tolist()]
-        part = sim.part is not None
         if part:  # and the holding grasps with the most of their contacts on the instruction's part
             on_part = np.lexsort((size, errs, -shares))
             short += [int(i) for i in on_part if holds[i]][: max(1, cfg.search_shortlist // 2)]
+        if n_pinch:  # the part's pinches, asked for by the strategy, are tried even where they drop the object
+            pinch = np.arange(len(cands) - n_pinch, len(cands))
+            first = pinch[np.argsort(errs[pinch], kind="stable")]
+            short += [int(i) for i in first[: max(1, cfg.search_shortlist // 2)]]
         short = list(dict.fromkeys(short))
         tried = {i: _success_rate(trials, cands[i][2], cfg.search_trials) for i in short}
         rate = {i: r for i, (r, _) in tried.items()}
@@ -615,7 +802,8 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, fa
             "chosen_height_error_mm": round(float(errs[best]) * 1e3, 2), "chosen": best, "families": families,
             "offset_along_fingers_mm": round(float(p[0]) * cfg.search_offset_m * 1e3, 2),
             "offset_across_fingers_mm": round(float(p[1]) * cfg.search_offset_m * 1e3, 2),
-            "roll_deg": round(float(p[2]) * cfg.search_roll_deg, 2), "aimed": bool(p[3])}  # fmt: skip
+            "roll_deg": round(float(p[2]) * cfg.search_roll_deg, 2), "aimed": bool(p[3] == 1),
+            "pinch_candidates": n_pinch, "pinch": bool(p[3] >= families)}  # fmt: skip
     if robust is not None:
         info["robustness"] = robust
     return out, grasp, info

@@ -66,6 +66,7 @@ class GraspTask:
     reference: Reference  # nominal, at the control rate
     closure: dict | None = None  # what grasp closure changed (gen2real.control.anchor), if it ran
     part: Any = None  # the strategy's PartRegion (object frame): trials count the fingertip contacts on it
+    grasp_type: str | None = None  # the strategy's ("pinch": the grasp search tries pinches of the part)
     symmetry_axis: tuple[float, float, float] | None = None  # a body of revolution's axis (object frame)
 
 

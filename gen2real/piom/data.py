@@ -135,8 +135,8 @@ def object_asset(
     object_id: str, vertices: np.ndarray, faces: np.ndarray, n_points: int, n_centres: int, sdf=None, seed: int = 0
 ) -> ObjectAsset:
     """Surface samples of the mesh and their farthest-point sampling (open3d)."""
+    from gen2real.geometry.sampling import farthest_point_indices
     from gen2real.perception.object_track import sample_model
-    from gen2real.piom.modeling import farthest_point_indices
 
     pts = sample_model(vertices, faces, n_points, seed)[0].astype(np.float32)
     return ObjectAsset(object_id, pts, pts[farthest_point_indices(pts, n_centres)], sdf)

@@ -38,11 +38,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
-import numpy as np
 import roma
 import torch
 from torch import nn
 
+from gen2real.geometry.sampling import farthest_point_indices
 from gen2real.piom.configuration import PIOMModelConfig
 
 #: per-frame pose features: wrist translation (3) and 6-D rotation, 45 joint angles, object translation
@@ -93,16 +93,6 @@ _IDENTITY_6D = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 
 
 # -- the clouds ---------------------------------------------------------------------------------
-def farthest_point_indices(points: np.ndarray, k: int) -> np.ndarray:
-    """(P, 3) → (k,) the indices of the cloud's farthest point sampling (open3d's, from point 0)."""
-    from gen2real.open3d_serial import o3d
-
-    pts = np.asarray(points, dtype=np.float64)
-    k = min(k, len(pts))
-    picked = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).farthest_point_down_sample(k).points)
-    return np.linalg.norm(picked[:, None] - pts[None], axis=-1).argmin(1)  # the same points: exact matches
-
-
 def ball_query_indices(points: torch.Tensor, centres: torch.Tensor, radius: float, n: int) -> torch.Tensor:
     """(N, P, 3), (N, K, 3) → (N, K, n) indices of each centre's ``n`` nearest points, those beyond
     ``radius`` replaced by the nearest one (a ball query padded the usual way)."""

@@ -186,3 +186,37 @@ def test_the_search_keeps_the_grasp_whose_fingertips_are_on_the_asked_part(contr
     share = {n: df["tip_contacts_on_part"].sum() / df["tip_contacts"].sum() for n, df in fresh.items()}
     assert share["aware"] >= share["blind"] + 0.15, share
     assert fresh["aware"]["success"].mean() >= 0.75, fresh["aware"]["success"].mean()
+
+
+def test_pinches_of_a_part_close_the_thumb_and_index_on_it_from_clear_of_it(control_cfg):
+    """The pinch family's wrists (kinematics only): aimed at the can's top 10 mm, the opened
+    hand clears the can and the table, and closing the thumb and index touches the can with both,
+    inside the part."""
+    from gen2real.control.anchor import PINCH_MIN_GAP_M, _Closer, _Geometry, _part_surface
+    from gen2real.demo.language import PartRegion
+
+    rim = PartRegion("rim", box_min=(-1.0, -1.0, 0.04), box_max=(1.0, 1.0, 1.0))  # the can spans z = ±0.05
+    task = replace(can_task(control_cfg), part=rim)
+    env = GraspEnv(task, control_cfg, mode="replay")
+    geo = _Geometry(env)
+    T_o = task.T_world_object0
+    closer = _Closer(env, geo, task.reference.actuated[0], task.robot, control_cfg.anchor, T_o)
+    assert closer.pinch_fingers == ["thumb_pitch", "index"]
+    pts, normals = _part_surface(env, T_o)
+    assert len(pts) > 100 and rim.contains((pts - T_o[:3, 3]) @ T_o[:3, :3]).all()
+    cands = closer.pinches(pts, normals, 8, rim)
+    assert len(cands) >= 4, len(cands)
+    sites = env.gm.tip_sites[:2]
+    for T, shape, away in cands:
+        geo.pose(T, closer.full(shape), T_o)
+        assert geo.distance(geo.hand, geo.obj) > 0.0 and geo.distance(geo.hand, geo.table) > 0.0
+        assert np.linalg.norm(np.subtract(*geo.d.site_xpos[sites])) >= PINCH_MIN_GAP_M
+        grasp = closer.plan_pinch(T, shape, away)
+        assert all(grasp.touched.values()), grasp.touched
+        geo.pose(T, closer.full(grasp.reach), T_o)
+        tips = (geo.d.site_xpos[sites] - T_o[:3, 3]) @ T_o[:3, :3]
+        assert (tips[:, 2] > 0.025).all(), tips  # at the top of the 10 cm can, not down its side
+        for f in closer.pinch_fingers:  # each finger touches the can inside the part
+            touch = (geo.touch_point(geo.finger[f], geo.obj) - T_o[:3, 3]) @ T_o[:3, :3]
+            assert rim.contains(touch[None])[0], (f, touch)
+        assert np.allclose(grasp.T_pre[:3, 3] - T[:3, 3], control_cfg.anchor.pregrasp_m * np.asarray(away))

@@ -17,7 +17,7 @@ def sphere_sdf(q: torch.Tensor) -> torch.Tensor:
 
 
 def sphere_asset(n_points: int = 256, n_centres: int = 16, object_id: str = "sphere", seed: int = 0) -> ObjectAsset:
-    from gen2real.piom.modeling import farthest_point_indices
+    from gen2real.geometry.sampling import farthest_point_indices
 
     rng = np.random.default_rng(seed)
     p = rng.normal(size=(n_points, 3))
