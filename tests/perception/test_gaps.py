@@ -11,6 +11,8 @@ from gen2real.perception.gaps import CARRIED, HELD, SEEN, fill_object_gaps
 from gen2real.perception.object_track import sample_model
 from gen2real.trajectory import HandTrajectory, ObjectTrajectory
 
+pytestmark = pytest.mark.smoke
+
 N, SIDE = 30, 0.05  # frames; a 5 cm cube standing on the table, its frame at the bottom centre
 CUBE = trimesh.creation.box((SIDE, SIDE, SIDE), transform=trimesh.transformations.translation_matrix((0, 0, SIDE / 2)))
 POINTS, NORMALS = sample_model(CUBE.vertices, CUBE.faces, 1500, 0)
