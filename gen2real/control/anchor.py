@@ -310,7 +310,6 @@ class _Closer:
         opposed, the fingers other than the pinch's curled out of the way, the thumb and index at
         ``closed`` of their values where their tips come nearest (searched once on a grid)."""
         if not hasattr(self, "_pinch"):
-            geo, sites = self.geo, self.env.gm.tip_sites
             a = self.a_shut.copy()
             opp = self.robot.opposition_actuator
             a[self.idx[opp]] = self.hi[self.idx[opp]]
@@ -319,8 +318,8 @@ class _Closer:
             for vals in np.stack(np.meshgrid(*grids, indexing="ij"), -1).reshape(-1, len(grids)):
                 for f, v in zip(self.pinch_fingers, vals, strict=True):
                     a[self.idx[f]] = v
-                geo.pose(np.eye(4), self.full(a), self.T_o)
-                gap = float(np.linalg.norm(geo.d.site_xpos[sites[0]] - geo.d.site_xpos[sites[1]]))
+                th, ix = self._tips(np.eye(4), a)
+                gap = float(np.linalg.norm(th - ix))
                 if gap < best[0]:
                     best = (gap, a.copy())
             self._pinch = best[1]
@@ -335,9 +334,7 @@ class _Closer:
         sites = self.env.gm.tip_sites
         return self.geo.d.site_xpos[sites[0]].copy(), self.geo.d.site_xpos[sites[1]].copy()
 
-    def pinches(
-        self, points: np.ndarray, normals: np.ndarray, n: int, part
-    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    def pinches(self, points: np.ndarray, normals: np.ndarray, n: int, part) -> list[_Grasp]:
         """Thumb-index pinches of a part, its surface samples ``points`` (world, with outward
         ``normals``): at ``n`` of them (farthest point sampling), for each of :data:`PINCH_AXES`
         thumb-to-index directions in the tangent plane and each tilt of :data:`PINCH_TILTS_DEG`,
@@ -346,7 +343,7 @@ class _Closer:
         open of the pinch's shapes (in tenths) whose tips stand :data:`PINCH_MIN_GAP_M` apart
         clear of the object and the table; kept when closing it touches the object with both
         fingers, each inside ``part`` (the object-frame region: a pinch of a handle's top can put
-        its index on the mug's rim). Returns ``(wrist, opened shape, the way out)`` of each, most
+        its index on the mug's rim). Returns each one's planned grasp (:meth:`plan_pinch`), most
         open first."""
         from gen2real.geometry.sampling import farthest_point_indices
 
@@ -391,10 +388,10 @@ class _Closer:
                     if geo.distance(geo.hand, geo.table) > cfg.table_clearance and geo.distance(geo.hand, geo.obj) > 0:
                         grasp = self.plan_pinch(T, shape, n)
                         if all(grasp.touched.values()) and on_part(T, grasp):
-                            out.append((closed_by, T, shape, n))
+                            out.append((closed_by, grasp))
                         break
         out.sort(key=lambda c: c[0])
-        return [(T, shape, n) for _, T, shape, n in out]
+        return [grasp for _, grasp in out]
 
     def plan_pinch(self, T_w: np.ndarray, shape: np.ndarray, away: np.ndarray) -> _Grasp:
         """The pinch at ``T_w`` from its opened ``shape``: the thumb and index closed until they
@@ -644,7 +641,7 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
     if T_wa is not None and np.degrees(Rotation.from_matrix(T_wa[:3, :3] @ T_w0[:3, :3].T).magnitude()) < 5.0:
         T_wa = None  # it already faces the object
     bases = [(T_w0, axes0)] + ([(T_wa, closer.axes(T_wa))] if T_wa is not None else [])
-    pinch_bases: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    pinch_grasps: list[_Grasp] = []
 
     def build(perturbation):
         """A grasp from the 4-vector (along, across, roll, family): family 1 is the aimed wrist;
@@ -653,7 +650,7 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
         p[: len(perturbation)] = perturbation
         f = int(p[3])
         if f >= len(bases):
-            grasp = closer.plan_pinch(*pinch_bases[f - len(bases)])
+            grasp = pinch_grasps[f - len(bases)]
             return grasp, _trajectory(ref, grasp, grasp.shape, k_s, k_g, T_o, cfg, closer.full, geo)
         T_base, axes = bases[f]
         grasp = closer.plan(_perturbed(axes, T_base, p[:3], cfg))
@@ -664,8 +661,8 @@ def close_grasp(env, reference, robot, cfg: AnchorConfig, T_world_object0: np.nd
 
     def pinches():
         """The part's pinches, each its own family of one unperturbed grasp (step 7)."""
-        pinch_bases.extend(closer.pinches(*_part_surface(env, T_o), cfg.search_pinch_points, env.task.part))
-        return [(p, *build(p)) for p in (np.array([0.0, 0.0, 0.0, len(bases) + j]) for j in range(len(pinch_bases)))]
+        pinch_grasps.extend(closer.pinches(*_part_surface(env, T_o), cfg.search_pinch_points, env.task.part))
+        return [(p, *build(p)) for p in (np.array([0.0, 0.0, 0.0, len(bases) + j]) for j in range(len(pinch_grasps)))]
 
     grasp, out = build(np.zeros(3))
     search = None

@@ -207,11 +207,12 @@ def test_pinches_of_a_part_close_the_thumb_and_index_on_it_from_clear_of_it(cont
     cands = closer.pinches(pts, normals, 8, rim)
     assert len(cands) >= 4, len(cands)
     sites = env.gm.tip_sites[:2]
-    for T, shape, away in cands:
+    for grasp in cands:
+        T, shape = grasp.T_wrist, grasp.shape
         geo.pose(T, closer.full(shape), T_o)
         assert geo.distance(geo.hand, geo.obj) > 0.0 and geo.distance(geo.hand, geo.table) > 0.0
         assert np.linalg.norm(np.subtract(*geo.d.site_xpos[sites])) >= PINCH_MIN_GAP_M
-        grasp = closer.plan_pinch(T, shape, away)
+        away = (grasp.T_pre[:3, 3] - T[:3, 3]) / control_cfg.anchor.pregrasp_m
         assert all(grasp.touched.values()), grasp.touched
         geo.pose(T, closer.full(grasp.reach), T_o)
         tips = (geo.d.site_xpos[sites] - T_o[:3, 3]) @ T_o[:3, :3]
@@ -219,4 +220,4 @@ def test_pinches_of_a_part_close_the_thumb_and_index_on_it_from_clear_of_it(cont
         for f in closer.pinch_fingers:  # each finger touches the can inside the part
             touch = (geo.touch_point(geo.finger[f], geo.obj) - T_o[:3, 3]) @ T_o[:3, :3]
             assert rim.contains(touch[None])[0], (f, touch)
-        assert np.allclose(grasp.T_pre[:3, 3] - T[:3, 3], control_cfg.anchor.pregrasp_m * np.asarray(away))
+        assert np.isclose(np.linalg.norm(away), 1.0)  # the stand-off pregrasp_m out along a unit normal
