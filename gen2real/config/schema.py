@@ -645,6 +645,11 @@ class AnchorConfig(_Config):
     search_pinch_points: int = Field(
         16, ge=1, description="surface points of the part (farthest point sampling) each pinch is aimed at"
     )
+    pinch_descent_m: float = Field(
+        0.03, ge=0.0, description="m; where no pinch of the part clears the table with the wrist held (a lying "
+        "marker: the opened fingers reach below the closed tips), the wrist may start this far higher and "
+        "descend as the thumb and index close (0: never)",
+    )  # fmt: skip
 
 
 #: the hand action spaces' names before they were hand-agnostic (still read, as the new names)

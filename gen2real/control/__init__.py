@@ -14,7 +14,9 @@ its evaluation under the paper's success criteria."""
 #: 12: the object reference starts at the resting pose and holds it until the lift (control.rest_reference)
 #: 13: the grasp search prefers the fingertips on the instruction's part (anchor.search_part_slack)
 #: 14: thumb-index pinches aimed at the part join the search when no grasp reaches it (anchor.search_pinch_share)
-CONTROL_STAGE_VERSION = "14"
+#: 15: where no pinch of the part clears the table with the wrist held, pinches whose pads rest on the table
+#:     and whose wrist descends as they close (anchor.pinch_descent_m)
+CONTROL_STAGE_VERSION = "15"
 
 
 def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg, symmetry_axis=None,

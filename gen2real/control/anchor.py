@@ -87,6 +87,12 @@ and after the grasp, with kinematic geometry queries on the simulation model
    candidate (counted least preferred), and the ``search_shortlist`` / 2 with the smallest
    height error join the robustness trials whether they held or not (on the mug's handle none of
    the three held at the nominal pose, and none had been tried).
+   Where no such pinch clears the table with the wrist held (the 18 mm marker lying on it: the
+   opened fingers reach below the closed tips, and the pads that touch it are at the table), the
+   pinches blocked only by the table are planned again as **descending pinches**: the thumb and
+   index may reach :data:`PINCH_TABLE_PRESS_M` into the table where they touch the object (they
+   slide on it), the rest of the hand clears it by ``table_clearance``, and the wrist comes in
+   higher and descends as the fingers close (at most ``pinch_descent_m``; :meth:`_Closer.plan_pinch`).
 
 ``control.anchor.closure=false`` gives the paper's anchor, the retargeted trajectory itself.
 """
@@ -220,6 +226,16 @@ class _Grasp:
     reach: np.ndarray  # actuated values at each closing finger's first contact (its target where it touched none)
     T_pre: np.ndarray  # (4, 4) the stand-off: the grasp's wrist backed off along its palm normal
     shape: np.ndarray | None = None  # actuated values it comes in with (None: open, the thumb at its opposition)
+    #: m, the wrist's height above ``T_wrist`` at :data:`DESCENT_SAMPLES` even steps of the closing from
+    #: ``shape`` to ``reach`` (non-increasing, 0 at the touch); None: the wrist stays at ``T_wrist``
+    descent: np.ndarray | None = None
+
+    def wrist(self, s: float) -> np.ndarray:
+        """The wrist ``s`` of the way from the opened shape to the touch (``T_wrist`` but for a descent)."""
+        T = self.T_wrist.copy()
+        if self.descent is not None:
+            T[2, 3] += float(np.interp(s, np.linspace(0.0, 1.0, len(self.descent)), self.descent))
+        return T
 
 
 #: what the aimed family's grasps count as perturbation, beside the offsets' and roll's share (a
@@ -238,6 +254,11 @@ PINCH_MIN_GAP_M = 0.025
 PINCH_AXES = 6
 #: deg, the hand's tilts about the pinch axis tried, from reaching straight in against the normal
 PINCH_TILTS_DEG = (0.0, 30.0, -30.0)
+#: m, how far a descending pinch's thumb and index may reach into the table where they touch the
+#: object (the pads of a pinch of an 18 mm marker lying on it are at the table: they slide on it)
+PINCH_TABLE_PRESS_M = 0.003
+#: steps of a descending pinch's closing (from its opened shape to the touch) its wrist height is planned at
+DESCENT_SAMPLES = 11
 
 
 class _Closer:
@@ -363,7 +384,7 @@ class _Closer:
         reach = 0.5 * (th + ix)
         reach = reach - (reach @ e_h) * e_h  # the way the hand reaches to its pinch, across the pinch axis
         reach /= max(np.linalg.norm(reach), 1e-9)
-        out = []
+        out, blocked = [], []
         for p, n in zip(points[k], normals[k], strict=True):
             t1 = np.cross(n, [0.0, 0.0, 1.0] if abs(n[2]) < 0.9 else [1.0, 0.0, 0.0])
             t1 /= np.linalg.norm(t1)
@@ -380,29 +401,66 @@ class _Closer:
                 for _ in range(3):  # the posed tips' midpoint onto ``mid``
                     a, b = self._tips(T, closed)
                     T[:3, 3] += mid - 0.5 * (a + b)
+                low = None  # the most open shape clear of the object, if only the table is in its way
                 for closed_by in np.linspace(0.0, 0.7, 8):  # the most open shape that is clear
                     shape = self.pinch_shape(closed_by)
                     a, b = self._tips(T, shape)
                     if np.linalg.norm(a - b) < PINCH_MIN_GAP_M:
                         break
-                    if geo.distance(geo.hand, geo.table) > cfg.table_clearance and geo.distance(geo.hand, geo.obj) > 0:
-                        grasp = self.plan_pinch(T, shape, n)
-                        if all(grasp.touched.values()) and on_part(T, grasp):
-                            out.append((closed_by, grasp))
-                        break
+                    if geo.distance(geo.hand, geo.obj) > 0:
+                        if geo.distance(geo.hand, geo.table) > cfg.table_clearance:
+                            grasp = self.plan_pinch(T, shape, n)
+                            if all(grasp.touched.values()) and on_part(T, grasp):
+                                out.append(((closed_by, 0.0), grasp))
+                            low = None
+                            break
+                        if low is None:
+                            low = (closed_by, T.copy(), shape, n)
+                if low is not None:
+                    blocked.append(low)
+        if not out and cfg.pinch_descent_m > 0.0:  # none with the wrist held: the wrist descends as they close
+            for closed_by, T, shape, n in blocked:
+                grasp = self.plan_pinch(T, shape, n, descend=True)
+                if grasp is not None and all(grasp.touched.values()) and on_part(T, grasp):
+                    out.append(((closed_by, float(grasp.descent[0])), grasp))
         out.sort(key=lambda c: c[0])
         return [grasp for _, grasp in out]
 
-    def plan_pinch(self, T_w: np.ndarray, shape: np.ndarray, away: np.ndarray) -> _Grasp:
+    def plan_pinch(self, T_w: np.ndarray, shape: np.ndarray, away: np.ndarray, descend: bool = False) -> _Grasp | None:
         """The pinch at ``T_w`` from its opened ``shape``: the thumb and index closed until they
-        touch (:meth:`_close`), the other fingers as curled; the stand-off ``pregrasp_m`` along ``away``."""
-        geo = self.geo
-        target, touched, reach = self._close(T_w, shape, self.pinch_fingers)
+        touch (:meth:`_close`), the other fingers as curled; the stand-off ``pregrasp_m`` along ``away``.
+        ``descend``: the opened shape reaches into the table at ``T_w`` (a lying marker's pinch: the
+        open fingers point down past the tips' closed height), so the wrist comes in higher and
+        descends as they close: at each of :data:`DESCENT_SAMPLES` steps from ``shape`` to the touch,
+        as high as the highest the hand needs from there on to clear the table by
+        ``table_clearance``, the thumb and index to reach at most :data:`PINCH_TABLE_PRESS_M` into
+        it (it only goes down), 0 at the touch; None where the touching pose is deeper in the
+        table, the start is more than ``pinch_descent_m`` up, or a raised pose enters the object."""
+        geo, cfg = self.geo, self.cfg
+        target, touched, reach = self._close(T_w, shape, self.pinch_fingers, table=not descend)
+        descent = None
+        if descend:
+            pinching = {g for f in self.pinch_fingers for g in geo.finger[f]}
+            rest = [g for g in geo.hand if g not in pinching]
+            need = []
+            for s in np.linspace(0.0, 1.0, DESCENT_SAMPLES):
+                geo.pose(T_w, self.full(shape + s * (reach - shape)), self.T_o)
+                need.append(max(0.0, cfg.table_clearance - geo.distance(rest, geo.table),
+                                -PINCH_TABLE_PRESS_M - geo.distance(sorted(pinching), geo.table)))  # fmt: skip
+            descent = np.maximum.accumulate(np.asarray(need)[::-1])[::-1]
+            if descent[-1] > 0.0 or descent[0] > cfg.pinch_descent_m:
+                return None
+            grasp = _Grasp(T_w, target, touched, 0.0, reach, T_w, shape, descent)
+            for s in np.linspace(0.0, 1.0, DESCENT_SAMPLES)[:-1]:
+                geo.pose(grasp.wrist(s), self.full(shape + s * (reach - shape)), self.T_o)
+                if geo.distance(geo.hand, geo.obj) < -cfg.contact_tolerance:
+                    return None
         geo.pose(T_w, self.full(shape), self.T_o)
         palm_d = geo.distance(geo.palm, geo.obj)
         T_pre = T_w.copy()
+        T_pre[2, 3] += 0.0 if descent is None else descent[0]
         T_pre[:3, 3] += self.cfg.pregrasp_m * np.asarray(away)
-        return _Grasp(T_w.copy(), target, touched, float(palm_d), reach, T_pre, shape)
+        return _Grasp(T_w.copy(), target, touched, float(palm_d), reach, T_pre, shape, descent)
 
     def plan(self, T_w0: np.ndarray) -> _Grasp:
         geo, cfg, full, T_o = self.geo, self.cfg, self.full, self.T_o
@@ -474,9 +532,10 @@ class _Closer:
         T_pre[:3, 3] -= cfg.pregrasp_m * self.axes(T_w)[0]
         return _Grasp(T_w, target, touched, float(palm_after), reach, T_pre)
 
-    def _close(self, T_w, base, names):
+    def _close(self, T_w, base, names, table: bool = True):
         """Each of ``names`` swept from ``base`` until its links touch the object, plus the squeeze:
-        ``(targets, touched, values at first contact)``."""
+        ``(targets, touched, values at first contact)``; with ``table`` a finger that meets the
+        table first stops there (a descending pinch's wrist is above ``T_w`` until the touch)."""
         geo, cfg = self.geo, self.cfg
         out, hits = base.copy(), {}
         reach = base.copy()
@@ -488,7 +547,7 @@ class _Closer:
                 v = min(v + cfg.sweep_step_rad, self.hi[i])
                 trial[i] = v
                 geo.pose(T_w, self.full(trial), self.T_o)
-                if geo.distance(geo.finger[a], geo.table) < 0.0:
+                if table and geo.distance(geo.finger[a], geo.table) < 0.0:
                     v -= cfg.sweep_step_rad
                     break
                 if geo.distance(geo.finger[a], geo.obj) < cfg.contact_tolerance:
@@ -530,8 +589,9 @@ def _trajectory(ref, grasp: _Grasp, a_pre, k_s: int, k_g: int, T_o: np.ndarray, 
     act = ref.actuated.copy()
     Tw = ref.T_world_wrist.copy()
     k_a, k_m = _window(ref, k_s, k_g, cfg)
-    L_in = np.linalg.inv(grasp.T_pre) @ grasp.T_wrist  # the stand-off to the grasp
-    away = grasp.T_pre[:3, 3] - grasp.T_wrist[:3, 3]
+    T_in = grasp.wrist(0.0)  # where the fingers start closing (above the grasp for a descending pinch)
+    L_in = np.linalg.inv(grasp.T_pre) @ T_in  # the stand-off to it
+    away = grasp.T_pre[:3, 3] - T_in[:3, 3]
     away = away / max(np.linalg.norm(away), 1e-9)  # from the object, along the grasp's palm normal
 
     def transit(bump):
@@ -560,7 +620,7 @@ def _trajectory(ref, grasp: _Grasp, a_pre, k_s: int, k_g: int, T_o: np.ndarray, 
     f = cfg.touch_fraction
     for k in range(k_m + 1, k_g + 1):  # every finger reaches its first contact at f, then squeezes
         s2 = float(_smoothstep(np.array((k - k_m) / max(k_g - k_m, 1))))
-        Tw[k] = grasp.T_wrist
+        Tw[k] = grasp.wrist(min(s2 / f, 1.0))
         act[k] = (a_pre + (grasp.reach - a_pre) * min(s2 / f, 1.0)
                   + (grasp.target - grasp.reach) * max(0.0, (s2 - f) / (1.0 - f)))  # fmt: skip
     R_g = ref.T_world_object[k_g]
@@ -800,7 +860,8 @@ def _search(sim, build, grasp, out, k_g: int, cfg: AnchorConfig, trials=None, fa
             "offset_along_fingers_mm": round(float(p[0]) * cfg.search_offset_m * 1e3, 2),
             "offset_across_fingers_mm": round(float(p[1]) * cfg.search_offset_m * 1e3, 2),
             "roll_deg": round(float(p[2]) * cfg.search_roll_deg, 2), "aimed": bool(p[3] == 1),
-            "pinch_candidates": n_pinch, "pinch": bool(p[3] >= families)}  # fmt: skip
+            "pinch_candidates": n_pinch, "pinch": bool(p[3] >= families),
+            "pinch_descent_mm": 0.0 if grasp.descent is None else round(float(grasp.descent[0]) * 1e3, 2)}  # fmt: skip
     if robust is not None:
         info["robustness"] = robust
     return out, grasp, info

@@ -221,3 +221,71 @@ def test_pinches_of_a_part_close_the_thumb_and_index_on_it_from_clear_of_it(cont
             touch = (geo.touch_point(geo.finger[f], geo.obj) - T_o[:3, 3]) @ T_o[:3, :3]
             assert rim.contains(touch[None])[0], (f, touch)
         assert np.isclose(np.linalg.norm(away), 1.0)  # the stand-off pregrasp_m out along a unit normal
+
+
+def test_a_lying_markers_pinch_descends_onto_it_with_its_pads_at_the_table(control_cfg):
+    """An 18 mm cylinder lying on the table (the YCB marker's girth), pinched at its middle: no
+    pinch clears the table with the wrist held, so none is found without ``pinch_descent_m``;
+    with it the pinches' wrists descend as the thumb and index close (never up, to the grasp
+    at the touch, within the limit), the rest of the hand clears the table all the way, the two
+    fingers reach at most PINCH_TABLE_PRESS_M into it, and both touch the middle."""
+    import trimesh
+    from scipy.spatial.transform import Rotation
+
+    from gen2real.control.anchor import (
+        DESCENT_SAMPLES,
+        PINCH_TABLE_PRESS_M,
+        _Closer,
+        _Geometry,
+        _part_surface,
+        _trajectory,
+        _window,
+    )
+    from gen2real.demo.language import PartRegion
+    from gen2real.sim import ObjectBody
+
+    cyl = trimesh.creation.cylinder(radius=0.009, height=0.12, sections=24)
+    cyl.apply_transform(np.block([[Rotation.from_euler("y", 90, degrees=True).as_matrix(), np.zeros((3, 1))],
+                                  [np.zeros((1, 3)), np.ones((1, 1))]]))  # fmt: skip
+    T_o = np.eye(4)
+    T_o[2, 3] = 0.009
+    middle = PartRegion("middle", box_min=(-0.03, -1.0, -1.0), box_max=(0.03, 1.0, 1.0))
+    task = replace(can_task(control_cfg), obj=ObjectBody((cyl.vertices, cyl.faces), ((cyl.vertices, cyl.faces),),
+                   0.016), T_world_object0=T_o, part=middle, grasp_type="pinch")  # fmt: skip
+    env = GraspEnv(task, control_cfg, mode="replay")
+    geo = _Geometry(env)
+    surface = _part_surface(env, T_o)
+    held = control_cfg.anchor.model_copy(update={"pinch_descent_m": 0.0})
+    closer = _Closer(env, geo, task.reference.actuated[0], task.robot, held, T_o)
+    assert closer.pinches(*surface, 16, middle) == []
+    cfg = control_cfg.anchor
+    closer = _Closer(env, geo, task.reference.actuated[0], task.robot, cfg, T_o)
+    cands = closer.pinches(*surface, 16, middle)
+    assert len(cands) >= 3, len(cands)
+    pinching = sorted({g for f in closer.pinch_fingers for g in geo.finger[f]})
+    rest = [g for g in geo.hand if g not in pinching]
+    for grasp in cands:
+        h = grasp.descent
+        assert h is not None and len(h) == DESCENT_SAMPLES
+        assert (np.diff(h) <= 1e-12).all() and h[-1] == 0.0 and 0.0 <= h[0] <= cfg.pinch_descent_m
+        assert np.allclose(grasp.wrist(1.0), grasp.T_wrist)
+        assert np.isclose(np.linalg.norm(grasp.T_pre[:3, 3] - grasp.wrist(0.0)[:3, 3]), cfg.pregrasp_m)
+        for s in np.linspace(0.0, 1.0, DESCENT_SAMPLES):
+            geo.pose(grasp.wrist(s), closer.full(grasp.shape + s * (grasp.reach - grasp.shape)), T_o)
+            assert geo.distance(rest, geo.table) >= cfg.table_clearance - 1e-9
+            assert geo.distance(pinching, geo.table) >= -PINCH_TABLE_PRESS_M - 1e-9
+        assert all(grasp.touched.values()), grasp.touched
+        geo.pose(grasp.T_wrist, closer.full(grasp.reach), T_o)
+        for f in closer.pinch_fingers:
+            touch = (geo.touch_point(geo.finger[f], geo.obj) - T_o[:3, 3]) @ T_o[:3, :3]
+            assert middle.contains(touch[None])[0], (f, touch)
+    # the anchor: in to the descent's start, then down with the closing fingers to the grasp
+    ref = task.reference
+    grasp = max(cands, key=lambda g: g.descent[0])
+    k_g = ref.steps // 2
+    k_s = k_g - 24
+    out = _trajectory(ref, grasp, grasp.shape, k_s, k_g, T_o, cfg, closer.full, geo)
+    _, k_m = _window(ref, k_s, k_g, cfg)
+    z = out.T_world_wrist[k_m : k_g + 1, 2, 3]
+    assert np.isclose(z[0], grasp.wrist(0.0)[2, 3]) and np.isclose(z[-1], grasp.T_wrist[2, 3])
+    assert (np.diff(z) <= 1e-12).all() and z[0] - z[-1] > 1e-4, z
