@@ -16,7 +16,8 @@ its evaluation under the paper's success criteria."""
 #: 14: thumb-index pinches aimed at the part join the search when no grasp reaches it (anchor.search_pinch_share)
 #: 15: where no pinch of the part clears the table with the wrist held, pinches whose pads rest on the table
 #:     and whose wrist descends as they close (anchor.pinch_descent_m)
-CONTROL_STAGE_VERSION = "15"
+#: 16: a randomized centre of mass stays inside the object's support on the table (a lying marker rolled away)
+CONTROL_STAGE_VERSION = "16"
 
 
 def grasp_task(robot, robot_traj, T_world_object_ref, obj, scene_cfg, T_world_object0, cfg, symmetry_axis=None,

@@ -47,10 +47,16 @@ from gen2real.control import reward as rw
 from gen2real.control.model import PREFIX, GraspModel, build_grasp_model, hand_action_size
 from gen2real.control.reference import Reference, planar_motion
 from gen2real.control.success import step_errors
+from gen2real.geometry.support import supported_offset
 from gen2real.geometry.transforms import calibration_error, pose6
 from gen2real.robot.config import RobotConfig
 from gen2real.robot.render import WRIST_JOINTS
 from gen2real.sim import ObjectBody
+
+#: m, how far inside the hull of its support on the table a randomized centre of mass is kept, and how
+#: near the table a collision part's nearest point is part of that support (GraspEnv._resting_com)
+SUPPORT_MARGIN_M = 0.001
+SUPPORT_TOLERANCE_M = 0.0002
 
 Mode = Literal["residual", "absolute", "replay"]
 
@@ -172,6 +178,11 @@ class GraspEnv(gym.Env):
         self._root_T0[:3, 3] = m.body_pos[self._wrist_root]
         self._calib = np.eye(4)  # world <- the controller's belief: where the hand is, for where it is believed
         self._nominal: dict[str, Any] | None = None  # the model's physics before any trial's draw
+        # the object's support (GraspEnv._resting_com): its colliding mesh geoms, and the table's box
+        collides = m.geom_contype | m.geom_conaffinity
+        self._object_collision = {g for g in self.gm.object_geoms if collides[g]}
+        table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
+        self._table = table if table >= 0 and self._object_collision else None
         self._delay_sub = 0  # physics steps each command waits within its period (control.randomize)
         self._noise = np.random.default_rng(0)  # the observation noise's stream (reseeded per trial)
         self.physics: dict[str, Any] = {}  # the trial's draw, for its summary
@@ -245,7 +256,7 @@ class GraspEnv(gym.Env):
         nom, g, b, act = self._nominal, self._rng, gm.object_body, gm.hand_act
         friction = g.uniform(*r.friction_scale)
         mass = g.uniform(*r.mass_scale)
-        com = g.uniform(-r.com_offset_m, r.com_offset_m, 3)
+        com = self._resting_com(g.uniform(-r.com_offset_m, r.com_offset_m, 3), nom["ipos"])
         gains = g.uniform(*r.hand_gain_scale, len(act))
         delay = g.uniform(*r.action_delay_s)
         m.geom_friction[:] = nom["friction"] * friction
@@ -268,6 +279,36 @@ class GraspEnv(gym.Env):
         self.physics = {"friction_scale": float(friction), "mass_scale": float(mass),
                         "com_offset_m": [float(v) for v in com], "hand_gain_scale": [float(v) for v in gains],
                         "action_delay_s": self._delay_sub * float(m.opt.timestep)}  # fmt: skip
+
+    def _resting_com(self, com: np.ndarray, ipos: np.ndarray) -> np.ndarray:
+        """The drawn centre-of-mass offset ``com`` (object frame) kept where the object still rests
+        where it is posed: the horizontal part (in the world) is shortened toward the nominal
+        centre of mass until it lies :data:`SUPPORT_MARGIN_M` inside the hull of the object's
+        support (the simulator's contacts of it with the table, and the nearest point of each of
+        its parts within :data:`SUPPORT_TOLERANCE_M` of it; :func:`supported_offset`): a box on
+        its face keeps it whole; a marker lying on its side, on a line of support, keeps only the
+        part along that line (1 mm across it rolled the marker up to 100 deg and 5 cm before any
+        finger touched it). Perception sees an object where it rests: a centre of mass that would
+        roll it away is not one the real object has. The vertical part is kept, and all of it off
+        the table."""
+        m, d = self.model, self.data
+        if not np.any(com) or self._table is None:
+            return com
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        obj, table = self._object_collision, self._table
+        support = [c.pos[:2].copy() for c in d.contact[: d.ncon]
+                   if (c.geom1 == table and c.geom2 in obj) or (c.geom2 == table and c.geom1 in obj)]  # fmt: skip
+        fromto = np.zeros(6)
+        for g in obj:  # and each part that touches it without overlap (no contact): its nearest point
+            if mujoco.mj_geomDistance(m, d, g, table, SUPPORT_TOLERANCE_M, fromto) < SUPPORT_TOLERANCE_M:
+                support.append(fromto[:2].copy())
+        R = d.xmat[self.gm.object_body].reshape(3, 3)
+        c_w = R @ com
+        p0 = (d.xpos[self.gm.object_body] + R @ ipos)[:2]
+        if support:  # resting on the table
+            c_w[:2] = supported_offset(np.asarray(support), p0, c_w[:2], SUPPORT_MARGIN_M)
+        return R.T @ c_w
 
     def _draw_calibration(self) -> None:
         """The trial's calibration error (``control.randomize``): the arm's base, calibrated at

@@ -147,3 +147,47 @@ def test_the_default_strength_trains_on_a_world_a_ur5e_and_rh56_would_meet():
     assert 0.75 <= d.friction_scale[0] < 1.0 < d.friction_scale[1] <= 1.25
     assert 0.8 <= d.mass_scale[0] < 1.0 < d.mass_scale[1] <= 1.2
     assert d.action_delay_s[1] < 1.0 / 15.0 and 0.0 < d.obs_object_position_m <= 0.005
+
+
+def test_a_lying_cylinders_centre_of_mass_stays_over_its_line_of_support(control_cfg):
+    """A marker-like cylinder (9 mm radius) on its side under the strong centre-of-mass offset
+    (10 mm per axis): the drawn offset keeps no part across its axis in the world's horizontal
+    (1 mm there rolled the YCB marker up to 100 deg and 5 cm before the hand came near), keeps
+    the parts along it and vertical, and the cylinder lies still with the hand far above it."""
+    from dataclasses import replace
+
+    import trimesh
+    from scipy.spatial.transform import Rotation
+
+    from gen2real.sim import ObjectBody
+
+    cyl = trimesh.creation.cylinder(radius=0.009, height=0.12, sections=24)
+    cyl.apply_transform(
+        np.block(
+            [
+                [Rotation.from_euler("y", 90, degrees=True).as_matrix(), np.zeros((3, 1))],
+                [np.zeros((1, 3)), np.ones((1, 1))],
+            ]
+        )
+    )  # fmt: skip  (its axis along x)
+    T_o = np.eye(4)
+    T_o[2, 3] = 0.009 - 5e-5  # settled: as the scene sets an object down, its contacts 0.05 mm deep
+    task = replace(box_task(control_cfg), obj=ObjectBody((cyl.vertices, cyl.faces), ((cyl.vertices, cyl.faces),),
+                   0.016), T_world_object0=T_o)  # fmt: skip
+    r = RandomizeConfig.none().model_copy(update={"com_offset_m": 0.01})
+    env = _env(task, control_cfg, r)
+    q = env.gm.object_qpos
+    along = []
+    for seed in range(6):
+        env.reset(seed=seed, options={"motion": (0.0, 0.0, 0.0)})
+        com = np.asarray(env.physics["com_offset_m"])
+        assert abs(com[1]) < 1e-6, com  # none across the axis (the cylinder's y is the world's)
+        along.append(abs(com[0]))
+        assert abs(com[2]) > 0.0 or abs(com[0]) > 0.0
+        start = env.data.qpos[q : q + 7].copy()
+        for _ in range(15):
+            env.step(np.zeros(env.action_space.shape))
+        now = env.data.qpos[q : q + 7]
+        assert np.linalg.norm(now[:3] - start[:3]) < 1e-3, (seed, com, now[:3] - start[:3])
+        assert 2 * np.degrees(np.arccos(min(1.0, abs(float(now[3:] @ start[3:]))))) < 2.0
+    assert max(along) > 0.002  # along the axis the offset is drawn as before
