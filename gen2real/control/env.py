@@ -53,9 +53,10 @@ from gen2real.robot.config import RobotConfig
 from gen2real.robot.render import WRIST_JOINTS
 from gen2real.sim import ObjectBody
 
-#: m, how far inside the hull of its support on the table a randomized centre of mass is kept, and how
-#: near the table a collision part's nearest point is part of that support (GraspEnv._resting_com)
-SUPPORT_MARGIN_M = 0.001
+#: m, how far inside the hull of its support on the table a randomized centre of mass is kept (a strip
+#: narrower than twice this is a line), and how near the table's top a collision vertex is part of that
+#: support (GraspEnv._resting_com)
+SUPPORT_MARGIN_M = 0.0025
 SUPPORT_TOLERANCE_M = 0.0002
 
 Mode = Literal["residual", "absolute", "replay"]
@@ -180,7 +181,10 @@ class GraspEnv(gym.Env):
         self._nominal: dict[str, Any] | None = None  # the model's physics before any trial's draw
         # the object's support (GraspEnv._resting_com): its colliding mesh geoms, and the table's box
         collides = m.geom_contype | m.geom_conaffinity
-        self._object_collision = {g for g in self.gm.object_geoms if collides[g]}
+        self._object_collision = [g for g in sorted(self.gm.object_geoms)
+                                  if collides[g] and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH]  # fmt: skip
+        self._object_verts = {g: m.mesh_vert[m.mesh_vertadr[k] : m.mesh_vertadr[k] + m.mesh_vertnum[k]].copy()
+                              for g in self._object_collision for k in [m.geom_dataid[g]]}  # fmt: skip
         table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
         self._table = table if table >= 0 and self._object_collision else None
         self._delay_sub = 0  # physics steps each command waits within its period (control.randomize)
@@ -284,30 +288,30 @@ class GraspEnv(gym.Env):
         """The drawn centre-of-mass offset ``com`` (object frame) kept where the object still rests
         where it is posed: the horizontal part (in the world) is shortened toward the nominal
         centre of mass until it lies :data:`SUPPORT_MARGIN_M` inside the hull of the object's
-        support (the simulator's contacts of it with the table, and the nearest point of each of
-        its parts within :data:`SUPPORT_TOLERANCE_M` of it; :func:`supported_offset`): a box on
-        its face keeps it whole; a marker lying on its side, on a line of support, keeps only the
-        part along that line (1 mm across it rolled the marker up to 100 deg and 5 cm before any
-        finger touched it). Perception sees an object where it rests: a centre of mass that would
+        support (its collision parts' vertices within :data:`SUPPORT_TOLERANCE_M` of the table's
+        top; :func:`supported_offset`): a box on its face keeps it whole; a marker lying on its
+        side, on a strip of support narrower than twice the margin, keeps only the part along it
+        (1 mm across it rolled the marker up to 100 deg and 5 cm before any finger touched it:
+        the simulator holds each convex part at one contact point, and a strip of a few
+        millimetres is a line to it). Perception sees an object where it rests: a centre of mass that would
         roll it away is not one the real object has. The vertical part is kept, and all of it off
         the table."""
         m, d = self.model, self.data
         if not np.any(com) or self._table is None:
             return com
         mujoco.mj_kinematics(m, d)
-        mujoco.mj_collision(m, d)
-        obj, table = self._object_collision, self._table
-        support = [c.pos[:2].copy() for c in d.contact[: d.ncon]
-                   if (c.geom1 == table and c.geom2 in obj) or (c.geom2 == table and c.geom1 in obj)]  # fmt: skip
-        fromto = np.zeros(6)
-        for g in obj:  # and each part that touches it without overlap (no contact): its nearest point
-            if mujoco.mj_geomDistance(m, d, g, table, SUPPORT_TOLERANCE_M, fromto) < SUPPORT_TOLERANCE_M:
-                support.append(fromto[:2].copy())
+        verts = []
+        for g in self._object_collision:
+            v = self._object_verts[g]
+            verts.append(v @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g])
+        v = np.concatenate(verts)
+        top = d.geom_xpos[self._table][2] + m.geom_size[self._table][2]
+        support = v[v[:, 2] < top + SUPPORT_TOLERANCE_M, :2]
         R = d.xmat[self.gm.object_body].reshape(3, 3)
         c_w = R @ com
         p0 = (d.xpos[self.gm.object_body] + R @ ipos)[:2]
-        if support:  # resting on the table
-            c_w[:2] = supported_offset(np.asarray(support), p0, c_w[:2], SUPPORT_MARGIN_M)
+        if len(support):  # resting on the table
+            c_w[:2] = supported_offset(support, p0, c_w[:2], SUPPORT_MARGIN_M)
         return R.T @ c_w
 
     def _draw_calibration(self) -> None:

@@ -171,7 +171,7 @@ def test_a_lying_cylinders_centre_of_mass_stays_over_its_line_of_support(control
         )
     )  # fmt: skip  (its axis along x)
     T_o = np.eye(4)
-    T_o[2, 3] = 0.009 - 5e-5  # settled: as the scene sets an object down, its contacts 0.05 mm deep
+    T_o[2, 3] = 0.009
     task = replace(box_task(control_cfg), obj=ObjectBody((cyl.vertices, cyl.faces), ((cyl.vertices, cyl.faces),),
                    0.016), T_world_object0=T_o)  # fmt: skip
     r = RandomizeConfig.none().model_copy(update={"com_offset_m": 0.01})
