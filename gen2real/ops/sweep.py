@@ -132,10 +132,35 @@ def markdown_table(rows: list[dict[str, Any]], variants: tuple[str, ...] = ("res
         for v in contacts
     ]
     lines.append("| " + " | ".join([*means, "", ""]) + " |")
-    return "\n".join(lines) + (
-        "\n\nA failed run counts 0 in the mean. failed by: the criterion most failed trials "
-        "broke (rotation, translation, joint_position, fingertip_position, diverged).\n"
+    return (
+        "\n".join(lines)
+        + (
+            "\n\nA failed run counts 0 in the mean. failed by: the criterion most failed trials "
+            "broke (rotation, translation, joint_position, fingertip_position, diverged).\n"
+        )
+        + strength_table(rows, variants)
     )
+
+
+def strength_table(rows: list[dict[str, Any]], variants: tuple[str, ...] = ("residual", "replay")) -> str:
+    """Each object's success per variant at each randomization strength it was evaluated at
+    (``evaluate.strengths``), and the means; empty when every run was evaluated at the default
+    strength alone."""
+    from gen2real.config.schema import RANDOMIZE_STRENGTHS
+
+    cols = [(v, s) for v in variants for s in RANDOMIZE_STRENGTHS if any(f"success.{v}@{s}" in r for r in rows)]
+    if all(s == "default" for _, s in cols):
+        return ""
+    head = ["object"] + [f"{v} @ {s}" for v, s in cols]
+    lines = ["", "Success against randomization strength (control.randomize: none, default, strong = twice as wide):",
+             "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]  # fmt: skip
+    for r in rows:
+        lines.append("| " + " | ".join([r["object"]] + [_pct(r.get(f"success.{v}@{s}")) for v, s in cols]) + " |")
+    frame = pd.DataFrame(rows)
+    means = [_pct(pd.to_numeric(frame.get(f"success.{v}@{s}"), errors="coerce").fillna(0.0).mean())
+             if f"success.{v}@{s}" in frame else "—" for v, s in cols]  # fmt: skip
+    lines.append("| " + " | ".join(["**mean**", *means]) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def plot_success(rows: list[dict[str, Any]], path: Path, variants: tuple[str, ...] = ("residual", "replay")) -> Path:

@@ -77,6 +77,9 @@ def test_a_row_says_what_succeeded_and_why_the_rest_failed():
     assert "| 024_bowl | rim_pinch | 75.0 % | 40.0 % | 90.0 % | residual: translation |" in table
     assert "| 040_large_marker | rim_pinch | — | — | — | video |" in table
     assert "| **mean** |  | 25.0 % | 13.3 % |" in table  # a failed run counts 0
+    assert "| object | residual @ strong |" in table and "| 024_bowl | 50.0 % |" in table  # per strength
+    assert "| **mean** | 16.7 % |" in table
+    assert "@" not in ops.markdown_table([gone])  # evaluated at the default strength alone: no such table
 
 
 def test_the_plot_is_written(tmp_path):
