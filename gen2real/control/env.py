@@ -179,14 +179,7 @@ class GraspEnv(gym.Env):
         self._root_T0[:3, 3] = m.body_pos[self._wrist_root]
         self._calib = np.eye(4)  # world <- the controller's belief: where the hand is, for where it is believed
         self._nominal: dict[str, Any] | None = None  # the model's physics before any trial's draw
-        # the object's support (GraspEnv._resting_com): its colliding mesh geoms, and the table's box
-        collides = m.geom_contype | m.geom_conaffinity
-        self._object_collision = [g for g in sorted(self.gm.object_geoms)
-                                  if collides[g] and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH]  # fmt: skip
-        self._object_verts = {g: m.mesh_vert[m.mesh_vertadr[k] : m.mesh_vertadr[k] + m.mesh_vertnum[k]].copy()
-                              for g in self._object_collision for k in [m.geom_dataid[g]]}  # fmt: skip
-        table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
-        self._table = table if table >= 0 and self._object_collision else None
+        self._support: tuple | None = None  # the object's collision meshes and the table (GraspEnv._resting_com)
         self._delay_sub = 0  # physics steps each command waits within its period (control.randomize)
         self._noise = np.random.default_rng(0)  # the observation noise's stream (reseeded per trial)
         self.physics: dict[str, Any] = {}  # the trial's draw, for its summary
@@ -297,15 +290,18 @@ class GraspEnv(gym.Env):
         roll it away is not one the real object has. The vertical part is kept, and all of it off
         the table."""
         m, d = self.model, self.data
-        if not np.any(com) or self._table is None:
+        if self._support is None or self._support[0] is not m:  # of this model (the sim twin swaps in its own)
+            collides = (m.geom_contype | m.geom_conaffinity) & (m.geom_type == mujoco.mjtGeom.mjGEOM_MESH)
+            parts = [g for g in sorted(self.gm.object_geoms) if collides[g]]
+            meshes = {g: m.mesh_vert[m.mesh_vertadr[k] : m.mesh_vertadr[k] + m.mesh_vertnum[k]].copy()
+                      for g in parts for k in [m.geom_dataid[g]]}  # fmt: skip
+            self._support = (m, meshes, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table"))
+        _, meshes, table = self._support
+        if not np.any(com) or table < 0 or not meshes:
             return com
         mujoco.mj_kinematics(m, d)
-        verts = []
-        for g in self._object_collision:
-            v = self._object_verts[g]
-            verts.append(v @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g])
-        v = np.concatenate(verts)
-        top = d.geom_xpos[self._table][2] + m.geom_size[self._table][2]
+        v = np.concatenate([v @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g] for g, v in meshes.items()])
+        top = d.geom_xpos[table][2] + m.geom_size[table][2]
         support = v[v[:, 2] < top + SUPPORT_TOLERANCE_M, :2]
         R = d.xmat[self.gm.object_body].reshape(3, 3)
         c_w = R @ com
